@@ -1,0 +1,109 @@
+"""The nominal control law: eqs. (15) and (16), pose error with E, double-diagonalization damping.
+
+eq. (15)::
+
+    F' = Lambda' [dv_e^d; ddq_n^d; 0] + mu' [v_e^d; dq_n^d; 0]
+         + [E K_Pe dx_e + K_De dv_e;  K_Pn dq_n + K_Dn ddq_n;  0]
+
+eq. (16)::
+
+    Gamma = J_e^T F'_e + Jbar_n^T F'_n + Jbar_r^T F'_r + Gamma_mu,   Gamma_mu = J_N^T (mu - mu_bar) v_N
+
+(the paper writes ``J_n^T`` and ``J_r^T``; the rows of ``J_N`` are meant.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..spatial import quaternion_error, skew
+
+
+def pose_error(R_des: np.ndarray, p_des: np.ndarray, R: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """End-effector pose error ``dx_e = [p_d - p; d_eps]`` and the matrix E of eq. (15).
+
+    ``(d_eta, d_eps)`` is the unit quaternion of ``R_des R^T`` (world axes, ``d_eta >= 0``) and
+    ``E = diag(I_3, d_eta I_3 + S(d_eps))`` [Caccavale et al. 1999]. Units: m and (dimensionless)
+    quaternion vector part, i.e. ``sin(angle/2)`` times the axis.
+    """
+    eta, eps = quaternion_error(R_des, R)
+    dx = np.concatenate([p_des - p, eps])
+    E = np.eye(6)
+    E[3:, 3:] = eta * np.eye(3) + skew(eps)
+    return dx, E
+
+
+def double_diagonalization_damping(Lambda: np.ndarray, K: np.ndarray, zeta) -> np.ndarray:
+    """Damping matrix by double diagonalization [Albu-Schaeffer et al. 2003].
+
+    Find ``Q`` with ``Lambda = Q^T Q`` and ``K = Q^T K0 Q`` (``K0`` diagonal), then
+    ``D = Q^T diag(2 zeta_i sqrt(K0_i)) Q``: every modal coordinate of ``Lambda x'' + D x' + K x``
+    gets the damping ratio ``zeta``. With the Cholesky factor ``Lambda = L L^T`` and
+    ``L^-1 K L^-T = U diag(k0) U^T`` this is ``D = L U diag(2 zeta sqrt(k0)) U^T L^T``.
+    """
+    L = np.linalg.cholesky(Lambda)
+    Linv = np.linalg.inv(L)
+    A = Linv @ K @ Linv.T
+    k0, U = np.linalg.eigh(0.5 * (A + A.T))
+    d0 = 2.0 * np.asarray(zeta) * np.sqrt(np.clip(k0, 0.0, None))
+    B = L @ U
+    return (B * d0) @ B.T
+
+
+@dataclass
+class TaskReference:
+    """Desired task state at one instant (eq. 15).
+
+    ``R_e, p_e``: desired end-effector pose (world); ``v_e, a_e``: desired twist and its time
+    derivative, ``[v; w]`` and ``[dv/dt; dw/dt]`` in world axes; ``q_n, dq_n, ddq_n``: desired joints.
+    """
+
+    R_e: np.ndarray
+    p_e: np.ndarray
+    v_e: np.ndarray
+    a_e: np.ndarray
+    q_n: np.ndarray
+    dq_n: np.ndarray
+    ddq_n: np.ndarray
+
+
+@dataclass
+class TaskErrors:
+    """Errors of T1 and T2 at one step (desired minus actual)."""
+
+    dx_e: np.ndarray  # [m; quaternion vector part]
+    dv_e: np.ndarray
+    dq_n: np.ndarray
+    ddq_n: np.ndarray
+    E: np.ndarray
+
+
+def task_errors(ref: TaskReference, R: np.ndarray, p: np.ndarray, v_e: np.ndarray, q_n, dq_n) -> TaskErrors:
+    dx, E = pose_error(ref.R_e, ref.p_e, R, p)
+    return TaskErrors(dx, ref.v_e - v_e, ref.q_n - q_n, ref.dq_n - dq_n, E)
+
+
+def nominal_wrench(
+    Lambda_task: np.ndarray,
+    mu_task: np.ndarray,
+    ref: TaskReference,
+    err: TaskErrors,
+    K_Pe: np.ndarray,
+    K_De: np.ndarray,
+    K_Pn: np.ndarray,
+    K_Dn: np.ndarray,
+    r: int,
+) -> np.ndarray:
+    """F' of eq. (15), stacked ``[F'_e (6); F'_n (n); F'_r (r)]``."""
+    zr = np.zeros(r)
+    a_T = np.concatenate([ref.a_e, ref.ddq_n, zr])
+    v_T = np.concatenate([ref.v_e, ref.dq_n, zr])
+    fb = np.concatenate([err.E @ (K_Pe @ err.dx_e) + K_De @ err.dv_e, K_Pn @ err.dq_n + K_Dn @ err.ddq_n, zr])
+    return Lambda_task @ a_T + mu_task @ v_T + fb
+
+
+def actuation(JN: np.ndarray, F_prime: np.ndarray, F_mu: np.ndarray) -> np.ndarray:
+    """Gamma of eq. (16): ``J_N^T (F' + (mu - mu_bar) v_N)``."""
+    return JN.T @ (F_prime + F_mu)

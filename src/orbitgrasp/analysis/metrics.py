@@ -1,0 +1,115 @@
+"""Table III metrics of a run, computed from its time series.
+
+Units are SI unless the key says ``deg``. See :func:`compute_metrics` for every key.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+SETTLING_SPEED = math.radians(0.1)  # rad/s, Table III: every joint below 0.1 deg/s
+
+PAPER_TABLE_III = {
+    "sim": {
+        "approach_max_ee_position_error_m": 1.9e-5,
+        "approach_max_ee_orientation_error_deg": 2.3e-2,
+        "approach_max_joint_tracking_error_deg": 6.7e-2,
+        "post_grasp_settling_time_s": 45.0,
+    },
+    "hil": {
+        "approach_max_ee_position_error_m": 1.1e-2,
+        "approach_max_ee_orientation_error_deg": 1.5,
+        "approach_max_joint_tracking_error_deg": 2.95,
+        "post_grasp_settling_time_s": 43.0,
+    },
+}
+
+
+def _peak(log, name, mask) -> float:
+    col = log.get(f"peak_{name}")
+    if col is None:
+        col = log.get(name)
+        if col is None:
+            return float("nan")
+        col = np.abs(col).max(axis=-1) if col.ndim > 1 else col
+    return float(np.max(col[mask])) if np.any(mask) else float("nan")
+
+
+def settling_time(t: np.ndarray, dq: np.ndarray, t_grasp: float, threshold: float = SETTLING_SPEED) -> float:
+    """Time after ``t_grasp`` until every joint speed stays below ``threshold`` (Table III).
+
+    NaN if the speeds have not settled by the end of the log (the last sample is above).
+    """
+    post = t >= t_grasp
+    above = np.any(np.abs(dq) >= threshold, axis=1) & post
+    if not np.any(post):
+        return float("nan")
+    if not np.any(above):
+        return 0.0
+    last = np.flatnonzero(above)[-1]
+    if last == len(t) - 1:
+        return float("nan")
+    return float(t[last + 1] - t_grasp)
+
+
+def compute_metrics(
+    log: dict[str, np.ndarray],
+    F_c_max: np.ndarray,
+    captured: bool,
+    capture_time: float | None = None,
+    capture_position_error: float | None = None,
+    capture_relative_speed: float | None = None,
+    wall_time: float = float("nan"),
+) -> dict:
+    """Metrics of a run (the keys of ``metrics.json``).
+
+    Approach metrics are maxima over the approach phase, post-grasp ones over the post-grasp
+    phase (``post_grasp`` column > 0.5); interaction forces are the ground truth ``F_c`` of the
+    plant, in end-effector axes, relative to ``F_c_max`` component-wise.
+    """
+    t = log["t"]
+    post = log["post_grasp"] > 0.5
+    appr = ~post
+    F = np.abs(log["F_c"]) / np.asarray(F_c_max)
+    m = {
+        "approach_max_ee_position_error_m": _peak(log, "ee_position_error_m", appr),
+        "approach_max_ee_orientation_error_deg": math.degrees(_peak(log, "ee_orientation_error_rad", appr)),
+        "approach_max_joint_tracking_error_deg": math.degrees(
+            float(np.max(log["peak_joint_error_rad"][appr])) if "peak_joint_error_rad" in log and appr.any()
+            else float(np.max(np.abs(log["q_des"] - log["q"])[appr])) if appr.any() else float("nan")
+        ),
+        "approach_max_thruster_torque_Nm": _peak(log, "thruster_torque_Nm", appr) if "peak_thruster_torque_Nm" in log
+        else float(np.max(np.abs(log["base_torque"][appr]))) if appr.any() else float("nan"),
+        "captured": bool(captured),
+        "capture_time_s": float(capture_time) if capture_time is not None else None,
+        "capture_position_error_m": capture_position_error,
+        "capture_relative_speed_m_s": capture_relative_speed,
+    }
+    if captured and post.any():
+        t_g = float(capture_time) if capture_time is not None else float(t[post][0])
+        m["post_grasp_settling_time_s"] = settling_time(t, log["dq"], t_g)
+        if "peak_force_ratio" in log:
+            m["post_grasp_max_force_ratio"] = float(np.max(log["peak_force_ratio"][post]))
+            m["post_grasp_max_torque_ratio"] = float(np.max(log["peak_torque_ratio"][post]))
+        else:
+            m["post_grasp_max_force_ratio"] = float(np.max(F[post, :3]))
+            m["post_grasp_max_torque_ratio"] = float(np.max(F[post, 3:]))
+        m["post_grasp_max_thruster_torque_Nm"] = float(np.max(np.abs(log["base_torque"][post])))
+        if "peak_thruster_torque_Nm" in log:
+            m["post_grasp_max_thruster_torque_Nm"] = float(np.max(log["peak_thruster_torque_Nm"][post]))
+        lin = np.linalg.norm(log["momentum_linear"][post], axis=1)
+        m["post_grasp_peak_linear_momentum_Ns"] = float(lin.max())
+    else:
+        for k in ("post_grasp_settling_time_s", "post_grasp_max_force_ratio", "post_grasp_max_torque_ratio",
+                  "post_grasp_max_thruster_torque_Nm", "post_grasp_peak_linear_momentum_Ns"):
+            m[k] = None
+    m["final_linear_momentum_Ns"] = float(np.linalg.norm(log["momentum_linear"][-1]))
+    m["final_angular_momentum_Nms"] = float(np.linalg.norm(log["momentum_angular"][-1]))
+    m["final_wheel_momentum_Nms"] = float(np.linalg.norm(log["momentum_wheels"][-1]))
+    m["min_base_client_distance_m"] = float(np.min(log["base_client_distance_m"])) if "base_client_distance_m" in log else None
+    m["sim_time_s"] = float(t[-1]) if len(t) else 0.0
+    m["wall_time_s"] = float(wall_time)
+    m["realtime_factor"] = m["sim_time_s"] / wall_time if wall_time and wall_time > 0 else None
+    return m

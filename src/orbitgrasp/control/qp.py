@@ -1,0 +1,183 @@
+"""The two QP adaptations of the nominal controller (Sec. III-C): eqs. (19) to (25).
+
+* :class:`ForceLimitQP`, post-grasp, eqs. (19) to (22)::
+
+      min_{F'_e}  1/2 (F'_e - F_e)^T Q_c (F'_e - F_e)
+      s.t.        |F_c,i| <= F_c,max,i   with F_c = S F'_e + f           (19), (21)
+                  v_e^T (F'_e - E K_Pe dx_e) <= 0                          (22)
+
+  ``F_c`` is limited component-wise in the end-effector (interface) axes. ``S, f`` come from
+  eq. (5) (:func:`orbitgrasp.model.dynamics.constraint_wrench_map`, the default "full" model) or
+  from the first-order approximation ``F_c ~ -F'_e`` (``S = -I, f = 0``, the paper's HIL choice).
+  The strict inequality of (22) is imposed as ``<= 0``, which the nominal damping satisfies.
+
+* :class:`TorqueRedistributionQP`, both phases, eqs. (23) to (25)::
+
+      min_{F'_r}  1/2 (Gbar + Jbar_r^T F'_r)^T Q_Gamma (Gbar + Jbar_r^T F'_r)     (24)
+      s.t.        |tau_b,i| <= tau_b,max,i                                         (25)
+                  |tau_r,j| <= tau_r,max,j   (wheel motor limits, where finite)
+
+  Only r variables (eq. 23: ``Jbar_r^T F'_r`` touches the base torque and the wheel torques
+  only). ``Q_Gamma = diag(0_3, Q_tau_b I_3, 0_n, Q_tau_r I_r)``; a Tikhonov term
+  ``1e-9 (1 + max diag H) I`` makes the minimizer unique when ``Q_tau_r = 0`` (approach).
+
+Fallback (documented in docs/theory.md): when a QP is infeasible or the solver fails, the
+nominal value (``F'_e`` resp. ``F'_r`` of eq. 15) is used, the step is counted in
+``failures`` and flagged in the log; no NaN ever leaves these classes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+try:
+    import daqp as _daqp
+except ImportError:  # pragma: no cover - optional backend
+    _daqp = None
+import proxsuite
+
+INF = 1e20
+
+
+@dataclass
+class QPResult:
+    x: np.ndarray
+    ok: bool
+    active: bool  # a limiting constraint is active (|slack| small)
+    iterations: int = 0
+
+
+class DenseQP:
+    """``min 1/2 x^T H x + g^T x  s.t.  l <= C x <= u`` for small dense problems, warm-started.
+
+    ``backend``: ``"daqp"`` (dual active set; exact, fastest at these sizes) or ``"proxsuite"``
+    (proximal ALM). See ``benchmarks/`` for the measurement behind the default.
+    """
+
+    def __init__(self, nx: int, nc: int, backend: str = "daqp"):
+        self.nx, self.nc, self.backend = nx, nc, backend
+        self._x_prev = np.zeros(nx)
+        self._lam_prev = None
+        if backend == "proxsuite":
+            self._qp = proxsuite.proxqp.dense.QP(nx, 0, nc)
+            self._qp.settings.eps_abs = 1e-9
+            self._qp.settings.verbose = False
+            self._initialized = False
+        elif backend == "daqp":
+            if _daqp is None:
+                raise ImportError("daqp is not installed; use backend='proxsuite'")
+        else:
+            raise ValueError(f"unknown QP backend {backend!r}")
+
+    def solve(self, H, g, C, l, u) -> tuple[np.ndarray, bool, int]:
+        if self.backend == "daqp":
+            sense = np.zeros(self.nc, dtype=np.int32)
+            x, _f, flag, info = _daqp.solve(
+                np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(C),
+                np.ascontiguousarray(u), np.ascontiguousarray(l), sense,
+                primal_start=self._x_prev,
+            )
+            ok = flag == 1 and np.all(np.isfinite(x))
+            it = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
+        else:
+            qp = self._qp
+            if not self._initialized:
+                qp.init(H, g, None, None, C, l, u)
+                qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                self._initialized = True
+            else:
+                qp.update(H=H, g=g, C=C, l=l, u=u)
+            qp.solve()
+            x = np.array(qp.results.x)
+            ok = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and np.all(np.isfinite(x))
+            it = int(qp.results.info.iter)
+        if ok:
+            self._x_prev = x.copy()
+        return x, bool(ok), it
+
+
+class ForceLimitQP:
+    """Interaction-force limitation of the post-grasp phase, eqs. (19) to (22)."""
+
+    def __init__(self, F_c_max: np.ndarray, model: str = "full", backend: str = "daqp"):
+        self.F_c_max = np.asarray(F_c_max, dtype=float)
+        if np.any(self.F_c_max <= 0):
+            raise ValueError("F_c,max must be positive")
+        if model not in ("full", "first-order"):
+            raise ValueError("force model must be 'full' or 'first-order'")
+        self.model = model
+        self.Q = np.diag(1.0 / self.F_c_max**2)
+        self._qp = DenseQP(6, 7, backend)
+        self.failures = 0
+        self.solves = 0
+
+    def solve(
+        self, F_e: np.ndarray, S: np.ndarray, f: np.ndarray, R_ee: np.ndarray, v_e: np.ndarray, stiffness_wrench: np.ndarray
+    ) -> QPResult:
+        """Return F_e* given the nominal F_e, the map ``F_c = S F'_e + f`` (world axes),
+        the end-effector rotation (limits apply in its axes), ``v_e`` and ``E K_Pe dx_e``."""
+        self.solves += 1
+        if self.model == "first-order":
+            S, f = -np.eye(6), np.zeros(6)
+        B = np.zeros((6, 6))
+        B[:3, :3] = R_ee.T
+        B[3:, 3:] = R_ee.T
+        C = np.empty((7, 6))
+        C[:6] = B @ S
+        C[6] = v_e
+        Bf = B @ f
+        l = np.concatenate([-self.F_c_max - Bf, [-INF]])
+        u = np.concatenate([self.F_c_max - Bf, [float(v_e @ stiffness_wrench)]])
+        H = self.Q
+        g = -self.Q @ F_e
+        x, ok, it = self._qp.solve(H, g, C, l, u)
+        if not ok:
+            self.failures += 1
+            return QPResult(F_e.copy(), False, False, it)
+        Fc = C[:6] @ x + Bf
+        active = bool(np.any(np.abs(Fc) >= self.F_c_max * (1 - 1e-6)))
+        return QPResult(x, True, active, it)
+
+
+class TorqueRedistributionQP:
+    """Thruster/wheel torque redistribution, eqs. (23) to (25), over the r wheel coordinates."""
+
+    def __init__(self, n: int, r: int, tau_b_max: np.ndarray, wheel_torque_max: np.ndarray | None = None, backend: str = "daqp"):
+        self.n, self.r = n, r
+        self.tau_b_max = np.asarray(tau_b_max, dtype=float)
+        wt = np.full(r, np.inf) if wheel_torque_max is None else np.asarray(wheel_torque_max, dtype=float)
+        self.wheel_rows = np.flatnonzero(np.isfinite(wt) & (wt < 1e8))
+        self.wheel_torque_max = wt
+        self._qp = DenseQP(r, 3 + len(self.wheel_rows), backend)
+        self.failures = 0
+        self.solves = 0
+
+    def solve(self, Gamma_bar: np.ndarray, Jbar_r: np.ndarray, Q_tau_b: float, Q_tau_r: float, F_r_nominal: np.ndarray) -> QPResult:
+        """F_r* for ``Gamma = Gamma_bar + Jbar_r^T F_r``."""
+        self.solves += 1
+        n, r = self.n, self.r
+        Bt = Jbar_r[:, 3:6].T  # d tau_b / d F_r  (3 x r)
+        Bw = Jbar_r[:, 6 + n :].T  # d tau_r / d F_r  (= I_r by eq. 23)
+        tb, tw = Gamma_bar[3:6], Gamma_bar[6 + n :]
+        H = Q_tau_b * Bt.T @ Bt + Q_tau_r * Bw.T @ Bw
+        H = H + 1e-9 * (1.0 + np.max(np.diag(H))) * np.eye(r)
+        g = Q_tau_b * Bt.T @ tb + Q_tau_r * Bw.T @ tw
+        rows = [Bt]
+        l = [-self.tau_b_max - tb]
+        u = [self.tau_b_max - tb]
+        if len(self.wheel_rows):
+            W = Bw[self.wheel_rows]
+            rows.append(W)
+            l.append(-self.wheel_torque_max[self.wheel_rows] - tw[self.wheel_rows])
+            u.append(self.wheel_torque_max[self.wheel_rows] - tw[self.wheel_rows])
+        C = np.vstack(rows)
+        l, u = np.concatenate(l), np.concatenate(u)
+        x, ok, it = self._qp.solve(H, g, C, l, u)
+        if not ok:
+            self.failures += 1
+            return QPResult(F_r_nominal.copy(), False, False, it)
+        tau_b = tb + Bt @ x
+        active = bool(np.any(np.abs(tau_b) >= self.tau_b_max * (1 - 1e-6)))
+        return QPResult(x, True, active, it)

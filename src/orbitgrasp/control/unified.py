@@ -1,0 +1,399 @@
+"""The unified controller: one step function for the approach and post-grasp phases (Algorithm).
+
+Public API (knows nothing of MuJoCo)::
+
+    ctrl = UnifiedController.from_scenario(scenario)        # or UnifiedController(servicer, client, config)
+    cmd = ctrl.step(measurement)                              # once per control period
+
+A :class:`Measurement` holds what a real servicer measures; a :class:`Command` is what its
+actuators take. Frames are stated in ``docs/conventions.md``.
+
+Each step runs the Algorithm of the paper:
+
+1. rigid-body terms of the phase's model (``M_s, C_s`` before grasp, ``M_sc, C_sc`` after, eq. 1/6),
+2. ``J_N`` (eq. 9), ``Lambda, mu`` (eq. 11), Coriolis decoupling (eq. 12), ``Lambda', mu'`` (eq. 14),
+3. nominal ``F'`` and ``Gamma`` (eqs. 15, 16),
+4. post-grasp: ``F_e*`` from the force-limit QP (eqs. 19 to 22),
+5. ``F_r*`` from the torque-redistribution QP (eqs. 23 to 25),
+6. ``Gamma = J_e^T F_e* + Jbar_n^T F'_n + Jbar_r^T F_r* + Gamma_mu``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ControllerInputError
+from ..model.description import ClientDescription, ServicerDescription
+from ..model.dynamics import ClientDynamics, ServicerDynamics, constraint_wrench, constraint_wrench_map
+from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model
+from ..reference import ApproachTrajectory, ClientMotionPredictor, JointTrajectory
+from ..spatial import rotation_angle, rotation_from_quat_xyzw
+from .coordinates import projected_coordinates
+from .decoupling import projected_dynamics
+from .law import TaskReference, actuation, double_diagonalization_damping, nominal_wrench, task_errors
+from .qp import ForceLimitQP, TorqueRedistributionQP
+
+log = logging.getLogger(__name__)
+
+APPROACH, POST_GRASP = "approach", "post-grasp"
+
+
+@dataclass
+class Measurement:
+    """What the servicer measures at one control instant (SI units).
+
+    Attributes:
+        t: time (s).
+        base_position: base origin in the world frame (m).
+        base_quaternion: base attitude, unit quaternion (x, y, z, w), base-to-world.
+        base_twist: ``[v; w]`` of the base origin in base axes (m/s, rad/s).
+        joint_positions, joint_velocities: arm joints (rad, rad/s), n each.
+        wheel_velocities: wheel rates relative to the base (rad/s), r.
+        client_position, client_quaternion: client CoM frame in the world (estimate).
+        client_twist: ``[v; w]`` of the client CoM in client axes (estimate).
+        wrist_wrench: ``[f; tau]`` the client exerts on the end effector, end-effector axes,
+            about its origin (N, Nm); zeros before grasp.
+        grasped: the grasp (latch) is closed.
+        wheel_positions: wheel angles (rad); they do not enter the dynamics.
+    """
+
+    t: float
+    base_position: np.ndarray
+    base_quaternion: np.ndarray
+    base_twist: np.ndarray
+    joint_positions: np.ndarray
+    joint_velocities: np.ndarray
+    wheel_velocities: np.ndarray
+    client_position: np.ndarray
+    client_quaternion: np.ndarray
+    client_twist: np.ndarray
+    wrist_wrench: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    grasped: bool = False
+    wheel_positions: np.ndarray | None = None
+
+
+@dataclass
+class Command:
+    """Actuator commands: base thruster force and torque (base axes, about the base origin),
+    arm joint torques and wheel motor torques (N, Nm)."""
+
+    base_force: np.ndarray
+    base_torque: np.ndarray
+    joint_torques: np.ndarray
+    wheel_torques: np.ndarray
+
+    def generalized(self) -> np.ndarray:
+        """``Gamma = [f_b; tau_b; tau_n; tau_r]`` of eq. (1)."""
+        return np.concatenate([self.base_force, self.base_torque, self.joint_torques, self.wheel_torques])
+
+    @staticmethod
+    def from_generalized(Gamma: np.ndarray, n: int) -> "Command":
+        return Command(Gamma[:3].copy(), Gamma[3:6].copy(), Gamma[6 : 6 + n].copy(), Gamma[6 + n :].copy())
+
+
+@dataclass(frozen=True)
+class PhaseGains:
+    """Gains of one phase (vectors are the diagonals of Table II's matrices).
+
+    ``K_Dn = None`` selects double-diagonalization damping with ``dd_ratio``, scaled per joint by
+    ``dd_scale`` as ``D = S^1/2 D_DD S^1/2`` (the paper's "DD scaled by diag(...)").
+    ``base_damping``: the optional damping of the base twist in the nullspace of the
+    end-effector task (paper, HIL post-grasp), ``N s/m`` and ``N m s/rad``.
+    """
+
+    K_Pe: np.ndarray
+    K_De: np.ndarray
+    K_Pn: np.ndarray
+    K_Dn: np.ndarray | None = None
+    dd_ratio: float = 0.7
+    dd_scale: np.ndarray | None = None
+    base_damping: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the controller needs besides the models."""
+
+    approach: PhaseGains
+    post_grasp: PhaseGains
+    approach_time: float
+    q_grasp: np.ndarray
+    F_c_max: np.ndarray
+    tau_b_max: np.ndarray
+    force_qp: bool = True
+    force_model: str = "full"
+    torque_qp: bool = True
+    Q_tau_b: tuple[float, float] = (1.0, 0.0)  # (approach, post-grasp)
+    Q_tau_r: tuple[float, float] = (0.0, 1.0)
+    qp_backend: str = "daqp"
+    prediction_horizon: float = 1000.0
+    wheel_torque_max: np.ndarray | None = None
+
+
+@dataclass
+class StepInfo:
+    """What one step computed, for logs and analysis (all SI, world axes unless noted)."""
+
+    phase: str = APPROACH
+    ee_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    ee_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    ref: TaskReference | None = None
+    position_error: float = 0.0
+    orientation_error: float = 0.0  # rad
+    joint_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    F_e_nominal: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    F_e: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    F_c_estimate: np.ndarray = field(default_factory=lambda: np.zeros(6))  # end-effector axes
+    force_qp_ok: bool = True
+    force_qp_active: bool = False
+    torque_qp_ok: bool = True
+    torque_qp_active: bool = False
+    fault: str = ""
+
+
+def _diag(x) -> np.ndarray:
+    return np.diag(np.asarray(x, dtype=float))
+
+
+class UnifiedController:
+    """The unified hierarchical controller of the paper (see the module docstring)."""
+
+    def __init__(self, servicer: ServicerDescription, client: ClientDescription, config: ControllerConfig):
+        self.servicer_desc = servicer
+        self.client_desc = client
+        self.config = config
+        self.model = build_servicer_model(servicer)
+        self.n, self.r = self.model.n, self.model.r
+        self._dyn_s = ServicerDynamics(self.model)
+        self._client_free = build_client_model(client)
+        self.force_qp = ForceLimitQP(config.F_c_max, config.force_model, config.qp_backend)
+        self.torque_qp = TorqueRedistributionQP(
+            self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
+        )
+        self.reset()
+
+    # ----------------------------------------------------------------------------------------
+    @classmethod
+    def from_scenario(cls, scenario, **overrides) -> "UnifiedController":
+        """Build from a :class:`orbitgrasp.scenario.Scenario`; ``overrides`` replace config fields."""
+        return cls(scenario.servicer, scenario.client, config_from_scenario(scenario, **overrides))
+
+    def reset(self) -> None:
+        """Forget the phase and the references (a new mission)."""
+        self.phase = APPROACH
+        self.t_grasp: float | None = None
+        self._ee_traj: ApproachTrajectory | None = None
+        self._q_traj: JointTrajectory | None = None
+        self._post_ref: TaskReference | None = None
+        self._dyn_sc: ServicerDynamics | None = None
+        self._client_dyn: ClientDynamics | None = None
+        self._ee_T_client: pin.SE3 | None = None
+        self.info = StepInfo(joint_error=np.zeros(self.n))
+        self.steps = 0
+
+    # ----------------------------------------------------------------------------------------
+    def state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        """Pinocchio's ``(q, v)`` of the servicer from a measurement (checked)."""
+        self._check(m)
+        wheel_q = np.zeros(self.r) if m.wheel_positions is None else np.asarray(m.wheel_positions, float)
+        q = np.concatenate([m.base_position, m.base_quaternion, m.joint_positions, wheel_q])
+        v = np.concatenate([m.base_twist, m.joint_velocities, m.wheel_velocities])
+        return q, v
+
+    def _check(self, m: Measurement) -> None:
+        n, r = self.n, self.r
+        sizes = {
+            "base_position": 3, "base_quaternion": 4, "base_twist": 6, "joint_positions": n,
+            "joint_velocities": n, "wheel_velocities": r, "client_position": 3,
+            "client_quaternion": 4, "client_twist": 6, "wrist_wrench": 6,
+        }
+        for name, size in sizes.items():
+            x = np.asarray(getattr(m, name), dtype=float)
+            if x.shape != (size,):
+                raise ControllerInputError(f"measurement.{name}: expected {size} values, got shape {x.shape}")
+            if not np.all(np.isfinite(x)):
+                raise ControllerInputError(f"measurement.{name}: contains NaN or inf")
+        for name in ("base_quaternion", "client_quaternion"):
+            nq = np.linalg.norm(getattr(m, name))
+            if abs(nq - 1.0) > 1e-6:
+                raise ControllerInputError(f"measurement.{name}: not a unit quaternion (norm {nq:.9f})")
+        if not np.isfinite(m.t):
+            raise ControllerInputError("measurement.t: not finite")
+
+    # ----------------------------------------------------------------------------------------
+    def _start_approach(self, m: Measurement, q: np.ndarray) -> None:
+        ee0 = self._dyn_s.ee_placement(q)
+        c = self.client_desc
+        pred = ClientMotionPredictor(
+            c.body.inertia, c.grasp_rotation, c.grasp_translation, m.t, m.client_position,
+            m.client_quaternion, m.client_twist, self.config.prediction_horizon,
+        )
+        self._ee_traj = ApproachTrajectory(pred, ee0.rotation, ee0.translation, self.config.approach_time)
+        self._q_traj = JointTrajectory(m.joint_positions, self.config.q_grasp, self.config.approach_time, m.t)
+
+    def _start_post_grasp(self, m: Measurement, q: np.ndarray) -> None:
+        """Switch to the post-grasp model (eq. 6), gains and regulation set-point."""
+        world_T_ee = self._dyn_s.ee_placement(q)
+        world_T_client = pin.SE3(rotation_from_quat_xyzw(m.client_quaternion), np.asarray(m.client_position, float))
+        self._ee_T_client = world_T_ee.inverse() * world_T_client
+        self._dyn_sc = ServicerDynamics(attach_client(self.model, self.client_desc, self._ee_T_client))
+        # Client model whose "grasp" frame is the end-effector frame as grasped: J_c maps to the
+        # same frame as J_e, so eq. (4) v_e = J_c v_c holds exactly.
+        client_T_ee = self._ee_T_client.inverse()
+        from ..model.description import ClientDescription as _CD
+
+        cd = _CD(self.client_desc.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation), self.client_desc.half_extents)
+        self._client_dyn = ClientDynamics(build_client_model(cd))
+        q_goal = self._q_traj.goal if self._q_traj is not None else np.asarray(self.config.q_grasp, float)
+        self._post_ref = TaskReference(
+            R_e=np.array(world_T_ee.rotation), p_e=np.array(world_T_ee.translation), v_e=np.zeros(6), a_e=np.zeros(6),
+            q_n=q_goal.copy(), dq_n=np.zeros(self.n), ddq_n=np.zeros(self.n),
+        )
+        self.phase = POST_GRASP
+        self.t_grasp = m.t
+        log.info("grasp closed at t = %.3f s: post-grasp phase", m.t)
+
+    def reference(self, t: float) -> TaskReference:
+        """Desired task state at time t (approach trajectory, or post-grasp set-point)."""
+        if self.phase == POST_GRASP:
+            return self._post_ref
+        f = self._ee_traj(t)
+        qd, dqd, ddqd = self._q_traj(t)
+        return TaskReference(f.R, f.p, f.v, f.a, qd, dqd, ddqd)
+
+    def client_state_from_servicer(self, q: np.ndarray, v: np.ndarray, t_s) -> tuple[np.ndarray, np.ndarray]:
+        """Post-grasp: client ``(q_c, v_c)`` from the servicer state, ``v_c = J_c^-1 J_e v_s`` (eq. 4)."""
+        world_T_ee = pin.SE3(t_s.ee_rotation, t_s.ee_position)
+        world_T_client = world_T_ee * self._ee_T_client
+        qc = np.concatenate([world_T_client.translation, pin.Quaternion(world_T_client.rotation).coeffs()])
+        # local twist of the client CoM from the end-effector twist (rigid attachment)
+        v_e = t_s.Je @ v
+        Rc = world_T_client.rotation
+        r = world_T_client.translation - world_T_ee.translation
+        w = v_e[3:]
+        vc_world = v_e[:3] + np.cross(w, r)
+        vc = np.concatenate([Rc.T @ vc_world, Rc.T @ w])
+        return qc, vc
+
+    # ----------------------------------------------------------------------------------------
+    def step(self, m: Measurement) -> Command:
+        """One control step: the Algorithm of the paper. Returns the actuator command."""
+        q, v = self.state(m)
+        cfg = self.config
+        if self._ee_traj is None and self.phase == APPROACH:
+            self._start_approach(m, q)
+        if m.grasped and self.phase == APPROACH:
+            self._start_post_grasp(m, q)
+        post = self.phase == POST_GRASP
+        gains = cfg.post_grasp if post else cfg.approach
+        k = 1 if post else 0
+        n, r = self.n, self.r
+
+        # Require: rigid-body terms of the phase's model (eq. 1 or eq. 6).
+        t_s = self._dyn_s.evaluate(q, v)
+        t_phase = self._dyn_sc.evaluate(q, v) if post else t_s
+        # Steps 1-3: coordinates, decoupling, task-coordinate dynamics (eqs. 9-14).
+        pc = projected_coordinates(t_phase, n, r)
+        pd = projected_dynamics(t_phase, pc, v)
+        # Step 4: nominal law (eq. 15).
+        ref = self.reference(m.t)
+        v_e = t_phase.Je @ v
+        err = task_errors(ref, t_phase.ee_rotation, t_phase.ee_position, v_e, m.joint_positions, m.joint_velocities)
+        K_Pn = _diag(gains.K_Pn)
+        if gains.K_Dn is None:
+            K_Dn = double_diagonalization_damping(pc.Lambda_n, K_Pn, gains.dd_ratio)
+            if gains.dd_scale is not None:
+                s = np.sqrt(np.asarray(gains.dd_scale, float))
+                K_Dn = s[:, None] * K_Dn * s[None, :]
+        else:
+            K_Dn = _diag(gains.K_Dn)
+        K_Pe = _diag(gains.K_Pe)
+        Fp = nominal_wrench(pd.Lambda_task, pd.mu_task, ref, err, K_Pe, _diag(gains.K_De), K_Pn, K_Dn, r)
+        F_e_nom = Fp[:6].copy()
+        Gamma_mu = pc.JN.T @ pd.F_mu
+        Gamma_T2 = pc.Jbar_n.T @ Fp[6 : 6 + n]
+        if gains.base_damping is not None and np.any(np.asarray(gains.base_damping) > 0):
+            # Damping of the base twist in the dynamically consistent nullspace of T1 (HIL).
+            Jpinv = pc.JN_inv[:, :6]
+            g = np.zeros(6 + n + r)
+            g[:6] = -np.asarray(gains.base_damping, float) * v[:6]
+            Gamma_T2 = Gamma_T2 + g - t_phase.Je.T @ (Jpinv.T @ g)
+
+        info = StepInfo(phase=self.phase, joint_error=err.dq_n.copy(), ref=ref)
+        # Step 5-7: interaction-force limitation (eqs. 19-22), post-grasp only.
+        F_e = F_e_nom
+        if post:
+            Gamma_other = Gamma_mu + Gamma_T2 + pc.Jbar_r.T @ Fp[6 + n :]
+            qc, vc = self.client_state_from_servicer(q, v, t_s)
+            t_c = self._client_dyn.evaluate(qc, vc)
+            S, f = constraint_wrench_map(t_s, t_c, Gamma_other, v, vc)
+            if cfg.force_qp:
+                res = self.force_qp.solve(F_e_nom, S, f, t_phase.ee_rotation, v_e, err.E @ (K_Pe @ err.dx_e))
+                F_e = res.x
+                info.force_qp_ok, info.force_qp_active = res.ok, res.active
+        # Step 8: torque redistribution (eqs. 23-25).
+        Gamma_bar = t_phase.Je.T @ F_e + Gamma_T2 + Gamma_mu
+        F_r = Fp[6 + n :]
+        if cfg.torque_qp and r > 0:
+            res = self.torque_qp.solve(Gamma_bar, pc.Jbar_r, cfg.Q_tau_b[k], cfg.Q_tau_r[k], F_r)
+            F_r = res.x
+            info.torque_qp_ok, info.torque_qp_active = res.ok, res.active
+        # Step 9: Gamma of eq. (16) with F_e*, F_r*.
+        Gamma = Gamma_bar + pc.Jbar_r.T @ F_r
+
+        if post:
+            qc, vc = self.client_state_from_servicer(q, v, t_s)
+            Fc = constraint_wrench(t_s, t_c, Gamma, v, vc)
+            R = t_s.ee_rotation
+            info.F_c_estimate = np.concatenate([R.T @ Fc[:3], R.T @ Fc[3:]])
+        info.ee_position = t_s.ee_position.copy()
+        info.ee_rotation = t_s.ee_rotation.copy()
+        info.position_error = float(np.linalg.norm(err.dx_e[:3]))
+        info.orientation_error = rotation_angle(ref.R_e @ t_s.ee_rotation.T)
+        info.F_e_nominal, info.F_e = F_e_nom, np.asarray(F_e).copy()
+        if not np.all(np.isfinite(Gamma)):
+            info.fault = "non-finite actuation"
+            Gamma = self.safe_actuation(v)
+        self.info = info
+        self.steps += 1
+        return Command.from_generalized(Gamma, n)
+
+    def safe_actuation(self, v: np.ndarray) -> np.ndarray:
+        """The documented safe command: thrusters and wheels off, joints damped (1 Nms/rad)."""
+        Gamma = np.zeros(6 + self.n + self.r)
+        Gamma[6 : 6 + self.n] = -1.0 * v[6 : 6 + self.n]
+        return Gamma
+
+
+def config_from_scenario(scenario, **overrides) -> ControllerConfig:
+    """The :class:`ControllerConfig` of a scenario (Table II), with field overrides."""
+    s = scenario.spec
+
+    def phase(g) -> PhaseGains:
+        return PhaseGains(
+            K_Pe=g.K_Pe, K_De=g.K_De, K_Pn=g.K_Pn, K_Dn=g.K_Dn, dd_ratio=g.dd_ratio,
+            dd_scale=g.dd_scale, base_damping=g.base_damping,
+        )
+
+    wt = np.array([w.torque_limit for w in scenario.servicer.wheels])
+    cfg = dict(
+        approach=phase(scenario.gains_approach),
+        post_grasp=phase(scenario.gains_post),
+        approach_time=scenario.approach_time,
+        q_grasp=scenario.q_grasp,
+        F_c_max=np.array(s.qp.F_c_max),
+        tau_b_max=np.array(s.qp.tau_b_max_Nm),
+        force_qp=s.qp.force,
+        force_model=s.qp.force_model,
+        torque_qp=s.qp.torque,
+        Q_tau_b=(s.qp.approach_Q_tau_b, s.qp.post_grasp_Q_tau_b),
+        Q_tau_r=(s.qp.approach_Q_tau_r, s.qp.post_grasp_Q_tau_r),
+        prediction_horizon=s.simulation.duration_s + 10.0,
+        wheel_torque_max=wt,
+    )
+    cfg.update(overrides)
+    return ControllerConfig(**cfg)

@@ -1,0 +1,242 @@
+"""The mission loop: plant and controller at the control rate, capture detection, logging.
+
+``run_mission(scenario)`` flies approach, grasp and post-grasp stabilization in MuJoCo through
+the controller's public API and returns a :class:`MissionResult` (time series and metrics).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .analysis.metrics import compute_metrics
+from .control.unified import POST_GRASP, UnifiedController
+from .plant import CaptureTolerance, MujocoPlant
+from .scenario import Scenario
+from .spatial import quat_xyzw_from_rotation
+
+log = logging.getLogger(__name__)
+
+
+def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
+    """The MuJoCo plant of a scenario, reset to its initial state.
+
+    ``client`` replaces the client description on the plant side only (parameter uncertainty:
+    the controller keeps the nominal client).
+    """
+    sim = scenario.spec.simulation
+    plant = MujocoPlant(
+        scenario.servicer,
+        client or scenario.client,
+        control_period=sim.control_period_s,
+        substeps=sim.physics_substeps,
+        integrator=sim.integrator,
+        thruster_force_limit=scenario.thruster_force_limit,
+        thruster_torque_limit=scenario.thruster_torque_limit,
+        weld_time_constant=sim.weld_time_constant_s,
+    )
+    plant.reset(
+        scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
+        scenario.client_rotation0, scenario.client_position0, scenario.client_twist0,
+    )
+    return plant
+
+
+def capture_tolerance(scenario: Scenario) -> CaptureTolerance:
+    c = scenario.spec.capture
+    return CaptureTolerance(
+        c.position_tolerance_m, np.radians(c.orientation_tolerance_deg), c.velocity_tolerance_m_s,
+        np.radians(c.angular_velocity_tolerance_deg_s),
+    )
+
+
+class Recorder:
+    """Time series in preallocated columns; rows every ``every`` control steps.
+
+    Columns named ``peak_*`` hold the maximum over all control steps since the previous row, so
+    peaks are exact at the control rate while the log stays at ``1/every`` of it.
+    """
+
+    PEAKS = ("peak_ee_position_error_m", "peak_ee_orientation_error_rad", "peak_joint_error_rad",
+             "peak_thruster_torque_Nm", "peak_force_ratio", "peak_torque_ratio")
+
+    def __init__(self, rows: int, every: int):
+        self.rows, self.every = rows, every
+        self.cols: dict[str, np.ndarray] = {}
+        self.k = 0
+        self._peak = dict.fromkeys(self.PEAKS, 0.0)
+
+    def peak(self, name: str, value: float) -> None:
+        if value > self._peak[name]:
+            self._peak[name] = value
+
+    def put(self, name: str, value) -> None:
+        value = np.asarray(value, dtype=float)
+        col = self.cols.get(name)
+        if col is None:
+            shape = (self.rows,) + value.shape
+            col = self.cols[name] = np.full(shape, np.nan)
+        col[self.k] = value
+
+    def commit(self) -> None:
+        for name in self.PEAKS:
+            self.put(name, self._peak[name])
+            self._peak[name] = 0.0
+        self.k += 1
+
+    def table(self) -> dict[str, np.ndarray]:
+        return {k: v[: self.k] for k, v in self.cols.items()}
+
+
+@dataclass
+class MissionResult:
+    scenario: Scenario
+    log: dict[str, np.ndarray]
+    metrics: dict
+    captured: bool
+    outcome: str
+    wall_time: float
+    snapshots: dict = field(default_factory=dict)  # instant name -> body poses
+
+
+def run_mission(
+    scenario: Scenario,
+    controller: UnifiedController | None = None,
+    plant: MujocoPlant | None = None,
+    duration: float | None = None,
+    progress=None,
+    record_poses: bool = False,
+) -> MissionResult:
+    """Fly the mission of ``scenario`` (see module docstring).
+
+    ``progress``: a callable ``progress(t, t_end)`` called about every simulated second.
+    ``record_poses``: also log every body's pose (for replays).
+    """
+    sim = scenario.spec.simulation
+    ctrl = controller or UnifiedController.from_scenario(scenario)
+    plant = plant or build_plant(scenario)
+    tol = capture_tolerance(scenario)
+    dt = sim.control_period_s
+    t_end = duration if duration is not None else sim.duration_s
+    steps = int(round(t_end / dt))
+    every = sim.log_every
+    rec = Recorder(steps // every + 2, every)
+    n = ctrl.n
+    F_max = ctrl.config.F_c_max
+    t_a = scenario.approach_time
+    deadline = t_a + scenario.spec.capture.window_s
+    outcome = "running"
+    capture = None
+    snapshots = {}
+    wall0 = time.perf_counter()
+    next_progress = 0.0
+    for k in range(steps + 1):
+        meas = plant.measure()
+        t = meas.t
+        if not plant.grasped and t >= t_a - 1e-12:
+            chk = plant.capture_check()
+            if chk.within(tol):
+                if record_poses:
+                    snapshots["grasp"] = plant.body_poses()
+                plant.close_grasp()
+                capture = (t, chk)
+                meas = plant.measure()
+            elif t > deadline:
+                outcome = "no capture"
+                log.warning("no capture: the end effector did not reach the grasp frame within tolerance by t = %.1f s", t)
+        if k == 0 and record_poses:
+            snapshots["start"] = plant.body_poses()
+        if outcome == "no capture" or k == steps:
+            break
+        cmd = ctrl.step(meas)
+        plant.apply(cmd)
+        info = ctrl.info
+        tau_b = plant.applied.base_torque
+        rec.peak("peak_ee_position_error_m", info.position_error)
+        rec.peak("peak_ee_orientation_error_rad", info.orientation_error)
+        rec.peak("peak_joint_error_rad", float(np.max(np.abs(info.joint_error))))
+        rec.peak("peak_thruster_torque_Nm", float(np.max(np.abs(tau_b))))
+        Fc = meas.wrist_wrench
+        rec.peak("peak_force_ratio", float(np.max(np.abs(Fc[:3]) / F_max[:3])))
+        rec.peak("peak_torque_ratio", float(np.max(np.abs(Fc[3:]) / F_max[3:])))
+        if k % every == 0:
+            _record(rec, plant, ctrl, meas, cmd, record_poses)
+        plant.step()
+        if progress is not None and t >= next_progress:
+            progress(t, t_end)
+            next_progress = t + 1.0
+    else:  # pragma: no cover - loop always breaks
+        pass
+    if outcome == "running":
+        outcome = "captured" if capture is not None else "ended before capture"
+    if record_poses:
+        snapshots["end"] = plant.body_poses()
+    wall = time.perf_counter() - wall0
+    table = rec.table()
+    metrics = compute_metrics(
+        table,
+        F_c_max=F_max,
+        captured=capture is not None,
+        capture_time=None if capture is None else capture[0],
+        capture_position_error=None if capture is None else capture[1].position_error,
+        capture_relative_speed=None if capture is None else capture[1].relative_speed,
+        wall_time=wall,
+    )
+    metrics["outcome"] = outcome
+    metrics["force_qp_failures"] = ctrl.force_qp.failures
+    metrics["torque_qp_failures"] = ctrl.torque_qp.failures
+    metrics["force_qp_solves"] = ctrl.force_qp.solves
+    metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    return MissionResult(scenario, table, metrics, capture is not None, outcome, wall, snapshots)
+
+
+def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cmd, record_poses: bool) -> None:
+    info = ctrl.info
+    ref = info.ref
+    rec.put("t", meas.t)
+    rec.put("post_grasp", 1.0 if ctrl.phase == POST_GRASP else 0.0)
+    rec.put("base_position", meas.base_position)
+    rec.put("base_quaternion", meas.base_quaternion)
+    rec.put("base_twist", meas.base_twist)
+    rec.put("q", meas.joint_positions)
+    rec.put("dq", meas.joint_velocities)
+    rec.put("q_des", ref.q_n)
+    rec.put("dq_des", ref.dq_n)
+    rec.put("wheel_speed", meas.wheel_velocities)
+    rec.put("ee_position", info.ee_position)
+    rec.put("ee_quaternion", quat_xyzw_from_rotation(info.ee_rotation))
+    rec.put("ee_position_des", ref.p_e)
+    rec.put("ee_quaternion_des", quat_xyzw_from_rotation(ref.R_e))
+    rec.put("ee_twist_des", ref.v_e)
+    rec.put("ee_position_error_m", info.position_error)
+    rec.put("ee_orientation_error_rad", info.orientation_error)
+    rec.put("client_position", meas.client_position)
+    rec.put("client_quaternion", meas.client_quaternion)
+    rec.put("client_twist", meas.client_twist)
+    rec.put("F_c", meas.wrist_wrench)
+    rec.put("F_c_estimate", info.F_c_estimate)
+    rec.put("F_e_nominal", info.F_e_nominal)
+    rec.put("F_e", info.F_e)
+    rec.put("cmd_base_force", cmd.base_force)
+    rec.put("cmd_base_torque", cmd.base_torque)
+    rec.put("base_force", plant.applied.base_force)
+    rec.put("base_torque", plant.applied.base_torque)
+    rec.put("joint_torque", plant.applied.joint_torques)
+    rec.put("wheel_torque", plant.applied.wheel_torques)
+    rec.put("force_qp_ok", float(info.force_qp_ok))
+    rec.put("force_qp_active", float(info.force_qp_active))
+    rec.put("torque_qp_ok", float(info.torque_qp_ok))
+    rec.put("torque_qp_active", float(info.torque_qp_active))
+    rec.put("fault", float(bool(info.fault)))
+    rec.put("saturated", float(plant.saturated))
+    mom = plant.momentum()
+    rec.put("momentum_linear", mom["linear"])
+    rec.put("momentum_angular", mom["angular"])
+    rec.put("momentum_wheels", mom["wheels"])
+    rec.put("momentum_client_linear", mom["client_linear"])
+    rec.put("momentum_client_angular", mom["client_angular"])
+    rec.put("base_client_distance_m", plant.base_client_distance())
+    rec.commit()

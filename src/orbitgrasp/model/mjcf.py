@@ -1,0 +1,140 @@
+"""The plant's MuJoCo scene, generated from the same description as the Pinocchio model.
+
+Body frames coincide with Pinocchio's joint frames (MuJoCo puts a body's joint at the body
+origin), inertias are written as ``fullinertia`` about the CoM in the body frame like
+``pin.Inertia``, so kinetic energy and end-effector pose agree to machine precision (tested).
+
+Zero gravity; contacts are disabled (the grasp is a weld equality switched on at capture); the
+joint order of the tree is the same as Pinocchio's: base free joint, arm joints, wheel joints,
+then the client's free joint.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
+from .description import ClientDescription, RigidBody, ServicerDescription
+
+
+def _f(x) -> str:
+    return " ".join(f"{float(v):.17g}" for v in np.ravel(x))
+
+
+def _quat(R) -> str:
+    return _f(quat_xyzw_to_wxyz(quat_xyzw_from_rotation(np.asarray(R))))
+
+
+def _inertial(parent: ET.Element, body: RigidBody) -> None:
+    I = body.inertia
+    ET.SubElement(
+        parent,
+        "inertial",
+        pos=_f(body.com),
+        mass=f"{body.mass:.17g}",
+        fullinertia=_f([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]),
+    )
+
+
+def _merge(a: RigidBody, b: RigidBody, R_ab: np.ndarray, p_ab: np.ndarray) -> RigidBody:
+    """Body a plus body b (b given in a frame placed at (R_ab, p_ab) in a)."""
+    m = a.mass + b.mass
+    cb = R_ab @ b.com + p_ab
+    c = (a.mass * a.com + b.mass * cb) / m
+
+    def shifted(I, mass, com):
+        d = com - c
+        return I + mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+
+    I = shifted(a.inertia, a.mass, a.com) + shifted(R_ab @ b.inertia @ R_ab.T, b.mass, cb)
+    return RigidBody(m, c, I)
+
+
+def build_mjcf(
+    servicer: ServicerDescription,
+    client: ClientDescription,
+    timestep: float = 1e-3,
+    integrator: str = "RK4",
+    weld_time_constant: float = 0.01,
+) -> str:
+    """MJCF text of the scene: servicer (base, arm, tool, wheels) + free client + grasp weld."""
+    root = ET.Element("mujoco", model=servicer.name or "orbitgrasp")
+    ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
+    opt = ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator=integrator, gravity="0 0 0")
+    ET.SubElement(opt, "flag", contact="disable")
+    visual = ET.SubElement(root, "visual")
+    ET.SubElement(visual, "global", offwidth="1280", offheight="960")
+    asset = ET.SubElement(root, "asset")
+    ET.SubElement(asset, "material", name="base", rgba="0.85 0.72 0.25 1")
+    ET.SubElement(asset, "material", name="arm", rgba="0.75 0.75 0.78 1")
+    ET.SubElement(asset, "material", name="tool", rgba="0.25 0.45 0.85 1")
+    ET.SubElement(asset, "material", name="client", rgba="0.55 0.6 0.7 1")
+    ET.SubElement(asset, "material", name="handle", rgba="0.9 0.3 0.2 1")
+    ET.SubElement(asset, "material", name="wheel", rgba="0.3 0.3 0.3 1")
+    world = ET.SubElement(root, "worldbody")
+    ET.SubElement(world, "light", pos="0 0 10", dir="0 0 -1", directional="true")
+
+    base = ET.SubElement(world, "body", name="base", pos="0 0 0")
+    ET.SubElement(base, "freejoint", name="base")
+    base_body = servicer.base.body
+    if servicer.arm.mount_body is not None:
+        base_body = _merge(base_body, servicer.arm.mount_body, servicer.mount_rotation, servicer.mount_translation)
+    _inertial(base, base_body)
+    common = dict(contype="0", conaffinity="0", group="1")
+    ET.SubElement(base, "geom", name="base", type="box", size=_f(servicer.base.half_extents), material="base", mass="0", **common)
+    ET.SubElement(base, "site", name="base", pos="0 0 0", size="0.02")
+
+    parent = base
+    link_scale = max(0.03, 0.04 * sum(np.linalg.norm(j.translation) for j in servicer.arm.joints))
+    for k, joint in enumerate(servicer.arm.joints):
+        R, p = joint.rotation, joint.translation
+        if k == 0:
+            p = servicer.mount_rotation @ p + servicer.mount_translation
+            R = servicer.mount_rotation @ R
+            # visual pedestal from the mount to joint 1
+            ET.SubElement(base, "geom", type="capsule", fromto=_f(np.concatenate([servicer.mount_translation, p])),
+                          size=f"{link_scale:.4g}", material="arm", mass="0", **common)
+        body = ET.SubElement(parent, "body", name=f"link{k + 1}", pos=_f(p), quat=_quat(R))
+        ET.SubElement(body, "joint", name=joint.name, type="hinge", axis=_f(joint.axis), damping="0", armature="0")
+        _inertial(body, joint.body)
+        nxt = servicer.arm.joints[k + 1].translation if k + 1 < servicer.n else servicer.arm.ee_translation
+        if np.linalg.norm(nxt) > 1e-6:
+            ET.SubElement(body, "geom", type="capsule", fromto=_f(np.concatenate([np.zeros(3), nxt])),
+                          size=f"{link_scale * (0.9 if k < servicer.n - 1 else 0.8):.4g}",
+                          material="tool" if k == servicer.n - 1 else "arm", mass="0", **common)
+        parent = body
+    ee = ET.SubElement(parent, "site", name="ee", pos=_f(servicer.arm.ee_translation), quat=_quat(servicer.arm.ee_rotation), size="0.02")
+    del ee
+    # gripper fingers at the end effector (visual only)
+    R_ee, p_ee = servicer.arm.ee_rotation, servicer.arm.ee_translation
+    for sgn in (-1, 1):
+        a = p_ee + R_ee @ np.array([sgn * link_scale * 1.5, 0, -link_scale])
+        b = p_ee + R_ee @ np.array([sgn * link_scale * 1.0, 0, 0.0])
+        ET.SubElement(parent, "geom", type="capsule", fromto=_f(np.concatenate([a, b])), size=f"{link_scale * 0.35:.4g}",
+                      material="tool", mass="0", **common)
+
+    for w in servicer.wheels:
+        body = ET.SubElement(base, "body", name=w.name, pos=_f(w.position), quat=_quat(w.joint_rotation()))
+        ET.SubElement(body, "joint", name=w.name, type="hinge", axis="0 0 1", damping="0", armature="0")
+        _inertial(body, w.rotor())
+        ET.SubElement(body, "geom", type="cylinder", size="0.12 0.03", material="wheel", mass="0", **common)
+
+    cbody = ET.SubElement(world, "body", name="client", pos="0 0 0")
+    ET.SubElement(cbody, "freejoint", name="client")
+    _inertial(cbody, client.body)
+    ET.SubElement(cbody, "geom", name="client", type="box", size=_f(client.half_extents), material="client", mass="0", **common)
+    g = client.grasp_translation
+    Rg = client.grasp_rotation
+    # handle: a bar from the client surface to the grasp point, along the grasp frame's z axis
+    z = Rg[:, 2]
+    start = g + z * max(0.0, np.linalg.norm(g) - np.max(client.half_extents)) if np.dot(z, -g) > 0 else g
+    ET.SubElement(cbody, "geom", name="handle", type="capsule", fromto=_f(np.concatenate([g, start])),
+                  size="0.03", material="handle", mass="0", **common)
+    ET.SubElement(cbody, "site", name="grasp", pos=_f(g), quat=_quat(Rg), size="0.02")
+
+    eq = ET.SubElement(root, "equality")
+    ET.SubElement(eq, "weld", name="grasp", body1=f"link{servicer.n}", body2="client", active="false",
+                  solref=f"{weld_time_constant:.6g} 1", solimp="0.99 0.999 0.001 0.5 2")
+    return ET.tostring(root, encoding="unicode")

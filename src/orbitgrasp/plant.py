@@ -1,0 +1,281 @@
+"""The plant: the servicer and the client in MuJoCo (zero gravity), driven through the public
+controller API (:class:`~orbitgrasp.control.unified.Measurement` in,
+:class:`~orbitgrasp.control.unified.Command` out).
+
+* The base is a free body actuated by a thruster wrench (force and torque in base axes, clipped
+  per axis to the thruster limits), applied through ``qfrc_applied`` on its free joint.
+* Arm joints and wheels take motor torques (clipped to their limits) on their hinge dofs; the
+  wheels' reaction on the base comes from MuJoCo's dynamics.
+* The grasp is a plastic contact: :meth:`MujocoPlant.close_grasp` switches on a weld between the
+  last arm link and the client at their current relative pose.
+* Ground truth: :meth:`MujocoPlant.interface_wrench` is the weld's constraint wrench, as the
+  client exerts it on the end effector (end-effector axes, about its origin).
+
+Conventions (see ``docs/conventions.md``): MuJoCo's free joint has ``qpos = [p, quat (w x y z)]``
+and ``qvel = [linear velocity of the body origin in world axes, angular velocity in body axes]``;
+Pinocchio's ``v = [linear, angular]`` are both in body axes, so ``v_lin = R^T qvel[0:3]`` and
+``qfrc_applied[0:3] = R f_local``, ``qfrc_applied[3:6] = tau_local``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .control.unified import Command, Measurement
+from .model.description import ClientDescription, ServicerDescription
+from .model.mjcf import build_mjcf
+from .spatial import quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle
+
+
+@dataclass
+class CaptureTolerance:
+    position: float = 0.005  # m
+    orientation: float = np.radians(1.0)  # rad
+    velocity: float = 0.005  # m/s
+    angular_velocity: float = np.radians(0.5)  # rad/s
+
+
+@dataclass
+class CaptureCheck:
+    """Relative state of end effector and grasp frame (ground truth)."""
+
+    position_error: float
+    orientation_error: float
+    relative_speed: float
+    relative_angular_speed: float
+
+    def within(self, tol: CaptureTolerance) -> bool:
+        return (
+            self.position_error <= tol.position
+            and self.orientation_error <= tol.orientation
+            and self.relative_speed <= tol.velocity
+            and self.relative_angular_speed <= tol.angular_velocity
+        )
+
+
+class MujocoPlant:
+    """MuJoCo simulation of servicer and client (see the module docstring)."""
+
+    def __init__(
+        self,
+        servicer: ServicerDescription,
+        client: ClientDescription,
+        control_period: float = 1e-3,
+        substeps: int = 1,
+        integrator: str = "RK4",
+        thruster_force_limit=(np.inf,) * 3,
+        thruster_torque_limit=(np.inf,) * 3,
+        weld_time_constant: float = 0.01,
+    ):
+        self.servicer_desc, self.client_desc = servicer, client
+        self.n, self.r = servicer.n, servicer.r
+        self.control_period = control_period
+        self.substeps = int(substeps)
+        self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant)
+        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        self.base_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self.client_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "client")
+        self.last_link_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"link{self.n}")
+        self.ee_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "ee")
+        self.grasp_site = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, "grasp")
+        self.weld_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, "grasp")
+        arm = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name) for j in servicer.arm.joints]
+        wheels = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, w.name) for w in servicer.wheels]
+        self.arm_qpos = np.array([m.jnt_qposadr[j] for j in arm], dtype=int)
+        self.arm_dof = np.array([m.jnt_dofadr[j] for j in arm], dtype=int)
+        self.wheel_qpos = np.array([m.jnt_qposadr[j] for j in wheels], dtype=int)
+        self.wheel_dof = np.array([m.jnt_dofadr[j] for j in wheels], dtype=int)
+        cj = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "client")
+        self.client_qpos = int(m.jnt_qposadr[cj])
+        self.client_dof = int(m.jnt_dofadr[cj])
+        assert m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "base")] == 0
+        self.force_limit = np.asarray(thruster_force_limit, dtype=float)
+        self.torque_limit = np.asarray(thruster_torque_limit, dtype=float)
+        self.joint_torque_limit = servicer.arm.effort_limit
+        self.wheel_torque_limit = np.array([w.torque_limit for w in servicer.wheels])
+        self.applied = Command(np.zeros(3), np.zeros(3), np.zeros(self.n), np.zeros(self.r))
+        self.grasped = False
+        self.saturated = False
+
+    # ----------------------------------------------------------------------------------------
+    def reset(self, base_rotation, base_position, q_arm, client_rotation, client_position, client_twist_local):
+        """Servicer at rest at the given pose and posture; client with the given local twist."""
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[0:3] = base_position
+        d.qpos[3:7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(base_rotation))
+        d.qpos[self.arm_qpos] = q_arm
+        c = self.client_qpos
+        d.qpos[c : c + 3] = client_position
+        d.qpos[c + 3 : c + 7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(client_rotation))
+        cd = self.client_dof
+        d.qvel[cd : cd + 3] = np.asarray(client_rotation) @ np.asarray(client_twist_local[:3])
+        d.qvel[cd + 3 : cd + 6] = client_twist_local[3:]
+        self.model.eq_active0[self.weld_id] = 0
+        d.eq_active[self.weld_id] = 0
+        self.grasped = False
+        mujoco.mj_forward(self.model, d)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    # ----------------------------------------------------------------------------------------
+    def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        d = self.data
+        return d.xmat[self.base_id].reshape(3, 3).copy(), d.xpos[self.base_id].copy()
+
+    def measure(self) -> Measurement:
+        """The measurement a real servicer would have (ground truth, no noise)."""
+        d = self.data
+        R = d.xmat[self.base_id].reshape(3, 3)
+        c, cd = self.client_qpos, self.client_dof
+        Rc = d.xmat[self.client_id].reshape(3, 3)
+        return Measurement(
+            t=float(d.time),
+            base_position=d.qpos[0:3].copy(),
+            base_quaternion=quat_wxyz_to_xyzw(d.qpos[3:7] / np.linalg.norm(d.qpos[3:7])),
+            base_twist=np.concatenate([R.T @ d.qvel[0:3], d.qvel[3:6]]),
+            joint_positions=d.qpos[self.arm_qpos].copy(),
+            joint_velocities=d.qvel[self.arm_dof].copy(),
+            wheel_velocities=d.qvel[self.wheel_dof].copy(),
+            wheel_positions=d.qpos[self.wheel_qpos].copy(),
+            client_position=d.qpos[c : c + 3].copy(),
+            client_quaternion=quat_wxyz_to_xyzw(d.qpos[c + 3 : c + 7] / np.linalg.norm(d.qpos[c + 3 : c + 7])),
+            client_twist=np.concatenate([Rc.T @ d.qvel[cd : cd + 3], d.qvel[cd + 3 : cd + 6]]),
+            wrist_wrench=self.interface_wrench() if self.grasped else np.zeros(6),
+            grasped=self.grasped,
+        )
+
+    def apply(self, cmd: Command) -> None:
+        """Hold the command for the next control period (zero-order hold), clipped to the limits."""
+        f = np.clip(cmd.base_force, -self.force_limit, self.force_limit)
+        tau = np.clip(cmd.base_torque, -self.torque_limit, self.torque_limit)
+        tn = np.clip(cmd.joint_torques, -self.joint_torque_limit, self.joint_torque_limit)
+        tr = np.clip(cmd.wheel_torques, -self.wheel_torque_limit, self.wheel_torque_limit)
+        self.saturated = bool(
+            np.any(f != cmd.base_force) or np.any(tau != cmd.base_torque) or np.any(tn != cmd.joint_torques)
+            or np.any(tr != cmd.wheel_torques)
+        )
+        self.applied = Command(f, tau, tn, tr)
+        d = self.data
+        R = d.xmat[self.base_id].reshape(3, 3)
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[0:3] = R @ f
+        d.qfrc_applied[3:6] = tau
+        d.qfrc_applied[self.arm_dof] = tn
+        d.qfrc_applied[self.wheel_dof] = tr
+
+    def step(self) -> None:
+        """Advance one control period."""
+        for _ in range(self.substeps):
+            mujoco.mj_step(self.model, self.data)
+        # Recompute the derived quantities (positions, constraint forces) at the new state,
+        # so that measure() and interface_wrench() read the state the controller acts on.
+        mujoco.mj_forward(self.model, self.data)
+
+    # ----------------------------------------------------------------------------------------
+    def capture_check(self) -> CaptureCheck:
+        """Pose and velocity of the end effector relative to the client's grasp frame."""
+        m, d = self.model, self.data
+        pe, pg = d.site_xpos[self.ee_site], d.site_xpos[self.grasp_site]
+        Re, Rg = d.site_xmat[self.ee_site].reshape(3, 3), d.site_xmat[self.grasp_site].reshape(3, 3)
+        ve, vg = np.zeros(6), np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, ve, 0)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.grasp_site, vg, 0)
+        # mj_objectVelocity returns [angular; linear]
+        return CaptureCheck(
+            position_error=float(np.linalg.norm(pe - pg)),
+            orientation_error=rotation_angle(Rg @ Re.T),
+            relative_speed=float(np.linalg.norm(ve[3:] - vg[3:])),
+            relative_angular_speed=float(np.linalg.norm(ve[:3] - vg[:3])),
+        )
+
+    def close_grasp(self) -> None:
+        """Weld the client to the last arm link at their current relative pose (plastic contact)."""
+        m, d = self.model, self.data
+        R1 = d.xmat[self.last_link_id].reshape(3, 3)
+        p1 = d.xpos[self.last_link_id]
+        R2 = d.xmat[self.client_id].reshape(3, 3)
+        p2 = d.xpos[self.client_id]
+        rel_p = R1.T @ (p2 - p1)
+        rel_R = R1.T @ R2
+        data = m.eq_data[self.weld_id]
+        data[0:3] = 0.0  # anchor at body2's origin
+        data[3:6] = rel_p
+        data[6:10] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(rel_R))
+        data[10] = 1.0  # torque scale
+        d.eq_active[self.weld_id] = 1
+        self.grasped = True
+        mujoco.mj_forward(m, d)
+
+    def weld_violation(self) -> tuple[float, float]:
+        """How far the welded pair is from the relative pose set at grasp (m, rad)."""
+        d = self.data
+        R1 = d.xmat[self.last_link_id].reshape(3, 3)
+        R2 = d.xmat[self.client_id].reshape(3, 3)
+        data = self.model.eq_data[self.weld_id]
+        p_err = d.xpos[self.client_id] - (d.xpos[self.last_link_id] + R1 @ data[3:6])
+        from .spatial import rotation_from_quat_xyzw
+
+        R_rel = rotation_from_quat_xyzw(quat_wxyz_to_xyzw(data[6:10]))
+        return float(np.linalg.norm(p_err)), rotation_angle((R1 @ R_rel).T @ R2)
+
+    def interface_wrench(self) -> np.ndarray:
+        """Ground-truth grasp wrench ``[f; tau]`` the client exerts on the end effector,
+        end-effector axes, about the end-effector origin (N, Nm). Zero before grasp."""
+        if not self.grasped:
+            return np.zeros(6)
+        d = self.data
+        cd = self.client_dof
+        f_client = d.qfrc_constraint[cd : cd + 3]  # world force on the client at its origin
+        Rc = d.xmat[self.client_id].reshape(3, 3)
+        tau_client = Rc @ d.qfrc_constraint[cd + 3 : cd + 6]  # world torque on the client
+        pe = d.site_xpos[self.ee_site]
+        pc = d.xpos[self.client_id]
+        # the same wrench about the end-effector point, then the reaction on the end effector
+        tau_at_ee = tau_client + np.cross(pc - pe, f_client)
+        Re = d.site_xmat[self.ee_site].reshape(3, 3)
+        return -np.concatenate([Re.T @ f_client, Re.T @ tau_at_ee])
+
+    # ----------------------------------------------------------------------------------------
+    def momentum(self) -> dict[str, np.ndarray]:
+        """Momenta in world axes: total linear (N s) and angular about the system CoM (N m s),
+        the part stored in the wheels (their spin relative to the base), and the client's."""
+        m, d = self.model, self.data
+        mujoco.mj_subtreeVel(m, d)
+        total_lin = d.subtree_linvel[0] * m.body_subtreemass[0]
+        total_ang = d.subtree_angmom[0].copy()
+        R = d.xmat[self.base_id].reshape(3, 3)
+        h_w = np.zeros(3)
+        for k, w in enumerate(self.servicer_desc.wheels):
+            h_w += w.axial_inertia * d.qvel[self.wheel_dof[k]] * (R @ np.asarray(w.axis))
+        c = self.client_id
+        cm = m.body_mass[c]
+        return {
+            "linear": total_lin,
+            "angular": total_ang,
+            "wheels": h_w,
+            "client_linear": cm * d.subtree_linvel[c],
+            "client_angular": d.subtree_angmom[c].copy(),
+        }
+
+    def body_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World poses ``(R, p)`` of every body, for replays."""
+        m, d = self.model, self.data
+        out = {}
+        for b in range(1, m.nbody):
+            out[mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)] = (d.xmat[b].reshape(3, 3).copy(), d.xpos[b].copy())
+        return out
+
+    def base_client_distance(self) -> float:
+        """Minimum distance between the base box and the client box (m; negative: overlap)."""
+        m, d = self.model, self.data
+        g1 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "base")
+        g2 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "client")
+        return float(mujoco.mj_geomDistance(m, d, g1, g2, 50.0, None))

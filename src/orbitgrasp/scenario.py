@@ -1,0 +1,494 @@
+"""Scenario files: TOML data validated into typed objects (paper Table II plus every assumption).
+
+A scenario holds the hardware (base, arm file and mount, wheels, thrusters, client), the initial
+state (Table II), the approach and capture settings, the gains of both phases, the QP settings
+and the simulation settings. Angles are in degrees in the file (names end in ``_deg``) and are
+converted to radians once, here; everything after :func:`load_scenario` is SI.
+
+Errors name the file, the field and what was expected (:class:`~orbitgrasp.errors.ScenarioError`);
+unknown keys are rejected, so a typo cannot silently fall back to a default.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+import pinocchio as pin
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import DescriptionError, ScenarioError
+from .model.description import (
+    ArmDescription,
+    BaseDescription,
+    ClientDescription,
+    RigidBody,
+    ServicerDescription,
+    WheelDescription,
+    check_inertia,
+    load_arm,
+    orthogonal_wheels,
+    pyramid_wheels,
+)
+from .spatial import rotation_from_euler_xyz_deg
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class BaseSpec(_Strict):
+    mass_kg: Positive
+    principal_moi_kg_m2: Vec3
+    half_extents_m: Vec3 = Field(description="box half-extents, for pictures and distances")
+
+
+class MountSpec(_Strict):
+    position_m: Vec3
+    euler_xyz_deg: Vec3 = [0.0, 0.0, 0.0]
+
+
+class ArmSpec(_Strict):
+    file: str = Field(description="URDF or MJCF file, relative to the scenario or to the package data")
+    ee_frame: str = "ee"
+    mount: MountSpec
+
+
+class WheelSpec(_Strict):
+    axis: Vec3
+    position_m: Vec3
+
+
+class WheelsSpec(_Strict):
+    layout: Literal["pyramid", "orthogonal", "custom"]
+    count: Annotated[int, Field(ge=0)] = 4
+    elevation_deg: float = 30.0
+    radius_m: NonNegative = 0.3
+    height_m: float = 0.0
+    offset_m: NonNegative = 0.3
+    mass_kg: Positive
+    axial_inertia_kg_m2: Positive
+    transverse_inertia_kg_m2: Positive
+    torque_limit_Nm: Positive = 1.0e9
+    speed_limit_rad_s: Positive = 1.0e9
+    wheel: list[WheelSpec] = []
+
+    @model_validator(mode="after")
+    def _custom_needs_wheels(self):
+        if self.layout == "custom" and not self.wheel:
+            raise ValueError("layout 'custom' needs [[servicer.wheels.wheel]] entries")
+        return self
+
+
+class ThrusterSpec(_Strict):
+    force_limit_N: Vec3
+    torque_limit_Nm: Vec3
+
+
+class ServicerSpec(_Strict):
+    base: BaseSpec
+    arm: ArmSpec
+    wheels: WheelsSpec
+    thrusters: ThrusterSpec
+
+
+class ClientSpec(_Strict):
+    mass_kg: Positive
+    principal_moi_kg_m2: Vec3
+    half_extents_m: Vec3
+    grasp_position_m: Vec3 = Field(description="grasp frame origin in the client CoM frame")
+    grasp_euler_xyz_deg: Vec3 = [0.0, 0.0, 0.0]
+
+
+class InitialSpec(_Strict):
+    joint_angles_deg: list[float]
+    ee_position_m: Vec3
+    ee_euler_xyz_deg: Vec3
+    client_grasp_position_m: Vec3
+    client_grasp_euler_xyz_deg: Vec3
+    client_spin_rate_deg_s: NonNegative
+    client_spin_axis: Vec3 = Field(description="client body axes")
+    client_velocity_m_s: Vec3 = [0.0, 0.0, 0.0]
+
+    @field_validator("client_spin_axis")
+    @classmethod
+    def _nonzero(cls, v):
+        if np.linalg.norm(v) == 0:
+            raise ValueError("the spin axis must not be the zero vector")
+        return v
+
+
+class ApproachSpec(_Strict):
+    duration_s: Positive
+    grasp_joint_angles_deg: list[float]
+
+
+class CaptureSpec(_Strict):
+    position_tolerance_m: Positive = 0.01
+    orientation_tolerance_deg: Positive = 2.0
+    velocity_tolerance_m_s: Positive = 0.01
+    angular_velocity_tolerance_deg_s: Positive = 1.0
+    window_s: Positive = Field(10.0, description="time after the approach ends to wait for capture")
+
+
+class DDDamping(_Strict):
+    damping_ratio: Positive = 0.7
+    scale: list[float] | None = None
+
+
+class PhaseGains(_Strict):
+    K_Pe: Vec6
+    K_De: Vec6
+    K_Pn: list[float]
+    K_Dn: list[float] | DDDamping
+    base_damping: Vec6 = [0.0] * 6
+
+
+class GainsSpec(_Strict):
+    approach: PhaseGains
+    post_grasp: PhaseGains
+
+
+class QPSpec(_Strict):
+    force: bool = True
+    force_model: Literal["full", "first-order"] = "full"
+    F_c_max: Vec6
+    torque: bool = True
+    tau_b_max_Nm: Vec3
+    approach_Q_tau_b: NonNegative = 1.0
+    approach_Q_tau_r: NonNegative = 0.0
+    post_grasp_Q_tau_b: NonNegative = 0.0
+    post_grasp_Q_tau_r: NonNegative = 1.0
+
+
+class SimulationSpec(_Strict):
+    duration_s: Positive
+    control_period_s: Positive = 0.001
+    physics_substeps: Annotated[int, Field(ge=1)] = 1
+    integrator: Literal["RK4", "implicitfast", "Euler"] = "RK4"
+    weld_time_constant_s: Positive = 0.01
+    log_every: Annotated[int, Field(ge=1)] = 10
+
+
+class ScenarioSpec(_Strict):
+    name: str
+    description: str = ""
+    servicer: ServicerSpec
+    client: ClientSpec
+    initial: InitialSpec
+    approach: ApproachSpec
+    capture: CaptureSpec = CaptureSpec()
+    gains: GainsSpec
+    qp: QPSpec
+    simulation: SimulationSpec
+
+
+# --------------------------------------------------------------------------------------------
+# Resolved, SI-unit scenario
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains of one phase in SI units (diagonal matrices kept as vectors)."""
+
+    K_Pe: np.ndarray
+    K_De: np.ndarray
+    K_Pn: np.ndarray
+    K_Dn: np.ndarray | None  # explicit diagonal, or None for double diagonalization
+    dd_ratio: float
+    dd_scale: np.ndarray  # per-joint scale of the DD damping (ones if not scaled)
+    base_damping: np.ndarray
+
+    def scaled(self, factor: float) -> "Gains":
+        """All gains times ``factor`` (the paper's gain-sensitivity study, Fig. 7)."""
+        return Gains(
+            self.K_Pe * factor,
+            self.K_De * factor,
+            self.K_Pn * factor,
+            None if self.K_Dn is None else self.K_Dn * factor,
+            self.dd_ratio,
+            self.dd_scale * factor,
+            self.base_damping * factor,
+        )
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario, SI units. Build the controller and plant from it."""
+
+    name: str
+    source: str
+    spec: ScenarioSpec
+    servicer: ServicerDescription
+    client: ClientDescription
+    thruster_force_limit: np.ndarray
+    thruster_torque_limit: np.ndarray
+    q0_arm: np.ndarray
+    base_rotation0: np.ndarray
+    base_position0: np.ndarray
+    client_rotation0: np.ndarray
+    client_position0: np.ndarray
+    client_twist0: np.ndarray  # local [v; w] of the client CoM frame
+    approach_time: float
+    q_grasp: np.ndarray
+    gains_approach: Gains
+    gains_post: Gains
+    spec_dir: Path
+
+    @property
+    def ee_pose0(self) -> pin.SE3:
+        s = self.spec.initial
+        return pin.SE3(rotation_from_euler_xyz_deg(s.ee_euler_xyz_deg), np.array(s.ee_position_m))
+
+
+def _fail(source: str, field: str, expected: str):
+    raise ScenarioError(source, field, expected)
+
+
+def _format_loc(loc) -> str:
+    return ".".join(str(x) for x in loc)
+
+
+def _resolve_file(name: str, spec_dir: Path) -> Path:
+    p = Path(name)
+    if p.is_absolute() and p.is_file():
+        return p
+    cand = spec_dir / p
+    if cand.is_file():
+        return cand
+    pkg = resources.files("orbitgrasp") / "data" / p
+    if pkg.is_file():
+        return Path(str(pkg))
+    return cand
+
+
+def bundled_scenario(name: str) -> Path | None:
+    """Path of a scenario shipped with the package (``sim``, ``hil``, ...), or None."""
+    p = resources.files("orbitgrasp") / "data" / "scenarios" / f"{name}.toml"
+    return Path(str(p)) if p.is_file() else None
+
+
+def _gains(g: PhaseGains, n: int, source: str, where: str) -> Gains:
+    for key in ("K_Pe", "K_De"):
+        vals = np.array(getattr(g, key), dtype=float)
+        if np.any(vals < 0):
+            _fail(source, f"{where}.{key}", "non-negative diagonal entries (a positive semi-definite gain)")
+    if len(g.K_Pn) != n:
+        _fail(source, f"{where}.K_Pn", f"{n} entries, one per arm joint (got {len(g.K_Pn)})")
+    if np.any(np.array(g.K_Pn) < 0):
+        _fail(source, f"{where}.K_Pn", "non-negative entries")
+    if np.any(np.array(g.base_damping) < 0):
+        _fail(source, f"{where}.base_damping", "non-negative entries")
+    if isinstance(g.K_Dn, DDDamping):
+        scale = np.ones(n) if g.K_Dn.scale is None else np.array(g.K_Dn.scale, dtype=float)
+        if scale.shape != (n,) or np.any(scale <= 0):
+            _fail(source, f"{where}.K_Dn.scale", f"{n} positive entries")
+        K_Dn, ratio = None, g.K_Dn.damping_ratio
+    else:
+        K_Dn = np.array(g.K_Dn, dtype=float)
+        if K_Dn.shape != (n,) or np.any(K_Dn < 0):
+            _fail(source, f"{where}.K_Dn", f"{n} non-negative entries or a table {{damping_ratio, scale}}")
+        ratio, scale = 0.7, np.ones(n)
+    return Gains(
+        np.array(g.K_Pe, dtype=float),
+        np.array(g.K_De, dtype=float),
+        np.array(g.K_Pn, dtype=float),
+        K_Dn,
+        float(ratio),
+        scale,
+        np.array(g.base_damping, dtype=float),
+    )
+
+
+def _wheels(w: WheelsSpec) -> tuple[WheelDescription, ...]:
+    common = dict(
+        mass=w.mass_kg,
+        axial_inertia=w.axial_inertia_kg_m2,
+        transverse_inertia=w.transverse_inertia_kg_m2,
+        torque_limit=w.torque_limit_Nm,
+        speed_limit=w.speed_limit_rad_s,
+    )
+    if w.layout == "pyramid":
+        return pyramid_wheels(w.count, math.radians(w.elevation_deg), w.radius_m, w.height_m, **common)
+    if w.layout == "orthogonal":
+        return orthogonal_wheels(w.offset_m, **common)
+    return tuple(
+        WheelDescription(f"wheel{i + 1}", np.array(s.position_m), np.array(s.axis) / np.linalg.norm(s.axis), **common)
+        for i, s in enumerate(w.wheel)
+    )
+
+
+def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None = None) -> Scenario:
+    """Turn a validated :class:`ScenarioSpec` into a :class:`Scenario` (SI units, descriptions)."""
+    spec_dir = Path(spec_dir or ".")
+    s = spec
+    # Bodies
+    try:
+        check_inertia("servicer.base", s.servicer.base.mass_kg, np.diag(s.servicer.base.principal_moi_kg_m2))
+    except DescriptionError as e:
+        _fail(source, "servicer.base.principal_moi_kg_m2", str(e).split(": ", 1)[-1])
+    try:
+        check_inertia("client", s.client.mass_kg, np.diag(s.client.principal_moi_kg_m2))
+    except DescriptionError as e:
+        _fail(source, "client.principal_moi_kg_m2", str(e).split(": ", 1)[-1])
+    try:
+        WheelDescription("w", np.zeros(3), np.array([0, 0, 1.0]), s.servicer.wheels.mass_kg,
+                         s.servicer.wheels.axial_inertia_kg_m2, s.servicer.wheels.transverse_inertia_kg_m2).rotor().check("wheel")
+    except DescriptionError as e:
+        _fail(source, "servicer.wheels", str(e).split(": ", 1)[-1])
+    for key in ("half_extents_m",):
+        if np.any(np.array(s.servicer.base.half_extents_m) <= 0):
+            _fail(source, "servicer.base.half_extents_m", "positive numbers")
+        if np.any(np.array(s.client.half_extents_m) <= 0):
+            _fail(source, "client.half_extents_m", "positive numbers")
+    arm_path = _resolve_file(s.servicer.arm.file, spec_dir)
+    try:
+        arm: ArmDescription = load_arm(arm_path, s.servicer.arm.ee_frame)
+    except DescriptionError as e:
+        _fail(source, "servicer.arm.file", str(e))
+    n = arm.n
+    base = BaseDescription(
+        RigidBody(s.servicer.base.mass_kg, np.zeros(3), np.diag(s.servicer.base.principal_moi_kg_m2)),
+        np.array(s.servicer.base.half_extents_m),
+    )
+    wheels = _wheels(s.servicer.wheels)
+    servicer = ServicerDescription(
+        base=base,
+        arm=arm,
+        mount_rotation=rotation_from_euler_xyz_deg(s.servicer.arm.mount.euler_xyz_deg),
+        mount_translation=np.array(s.servicer.arm.mount.position_m),
+        wheels=wheels,
+        name=s.name,
+    )
+    client = ClientDescription(
+        body=RigidBody(s.client.mass_kg, np.zeros(3), np.diag(s.client.principal_moi_kg_m2)),
+        grasp_rotation=rotation_from_euler_xyz_deg(s.client.grasp_euler_xyz_deg),
+        grasp_translation=np.array(s.client.grasp_position_m),
+        half_extents=np.array(s.client.half_extents_m),
+    )
+
+    # Initial state
+    init = s.initial
+    if len(init.joint_angles_deg) != n:
+        _fail(source, "initial.joint_angles_deg", f"{n} angles, one per arm joint (got {len(init.joint_angles_deg)})")
+    q0 = np.radians(init.joint_angles_deg)
+    for i, (lo, hi) in enumerate(zip(arm.lower, arm.upper)):
+        if not lo <= q0[i] <= hi:
+            _fail(source, f"initial.joint_angles_deg[{i}]",
+                  f"an angle within the joint limits [{math.degrees(lo):.1f}, {math.degrees(hi):.1f}] deg of {arm.joints[i].name}")
+    if len(s.approach.grasp_joint_angles_deg) != n:
+        _fail(source, "approach.grasp_joint_angles_deg", f"{n} angles (got {len(s.approach.grasp_joint_angles_deg)})")
+    q_grasp = np.radians(s.approach.grasp_joint_angles_deg)
+    for i, (lo, hi) in enumerate(zip(arm.lower, arm.upper)):
+        if not lo <= q_grasp[i] <= hi:
+            _fail(source, f"approach.grasp_joint_angles_deg[{i}]", "an angle within the joint limits")
+
+    # The base pose is not in the paper: place the base so that the initial joint angles put the
+    # end effector exactly on the paper's initial end-effector pose, given the assumed mount.
+    from .model.pinocchio_model import build_servicer_model  # local: heavy import
+
+    sm = build_servicer_model(servicer)
+    data = sm.model.createData()
+    qn = sm.configuration(np.zeros(3), np.array([0, 0, 0, 1.0]), q0)
+    pin.framesForwardKinematics(sm.model, data, qn)
+    base_T_ee = data.oMf[sm.ee_frame]
+    world_T_ee = pin.SE3(rotation_from_euler_xyz_deg(init.ee_euler_xyz_deg), np.array(init.ee_position_m))
+    world_T_base = world_T_ee * base_T_ee.inverse()
+
+    R_g0 = rotation_from_euler_xyz_deg(init.client_grasp_euler_xyz_deg)
+    world_T_grasp = pin.SE3(R_g0, np.array(init.client_grasp_position_m))
+    client_T_grasp = pin.SE3(client.grasp_rotation, client.grasp_translation)
+    world_T_client = world_T_grasp * client_T_grasp.inverse()
+    axis = np.array(init.client_spin_axis, dtype=float)
+    axis /= np.linalg.norm(axis)
+    w_local = math.radians(init.client_spin_rate_deg_s) * axis
+    v_local = world_T_client.rotation.T @ np.array(init.client_velocity_m_s)
+
+    reach = np.linalg.norm(world_T_grasp.translation - world_T_base.translation)
+    arm_len = sum(np.linalg.norm(j.translation) for j in arm.joints) + np.linalg.norm(arm.ee_translation)
+    if reach > 4.0 * arm_len + np.linalg.norm(s.servicer.base.half_extents_m):
+        _fail(source, "initial.client_grasp_position_m",
+              f"a grasp point the servicer can reach (it is {reach:.2f} m from the base, the arm is {arm_len:.2f} m long)")
+
+    g = s.gains
+    return Scenario(
+        name=s.name,
+        source=source,
+        spec=s,
+        servicer=servicer,
+        client=client,
+        thruster_force_limit=np.array(s.servicer.thrusters.force_limit_N),
+        thruster_torque_limit=np.array(s.servicer.thrusters.torque_limit_Nm),
+        q0_arm=q0,
+        base_rotation0=np.array(world_T_base.rotation),
+        base_position0=np.array(world_T_base.translation),
+        client_rotation0=np.array(world_T_client.rotation),
+        client_position0=np.array(world_T_client.translation),
+        client_twist0=np.concatenate([v_local, w_local]),
+        approach_time=s.approach.duration_s,
+        q_grasp=q_grasp,
+        gains_approach=_gains(g.approach, n, source, "gains.approach"),
+        gains_post=_gains(g.post_grasp, n, source, "gains.post_grasp"),
+        spec_dir=spec_dir,
+    )
+
+
+def parse_scenario(data: dict, source: str = "<string>", spec_dir: Path | None = None) -> Scenario:
+    """Validate a scenario given as a dict (e.g. parsed TOML)."""
+    try:
+        spec = ScenarioSpec.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        loc = _format_loc(err.get("loc", ()))
+        msg = err.get("msg", "invalid value")
+        if err.get("type") == "extra_forbidden":
+            msg = "unknown key (a typo?)"
+        elif err.get("type") == "missing":
+            msg = "required field is missing"
+        more = f" (and {len(exc.errors()) - 1} more problem(s))" if len(exc.errors()) > 1 else ""
+        raise ScenarioError(source, loc, msg + more) from None
+    return resolve(spec, source, spec_dir)
+
+
+def load_scenario(path_or_name: str | Path, overrides: dict | None = None) -> Scenario:
+    """Load a scenario file, or a bundled scenario by name (``"sim"``, ``"hil"``).
+
+    ``overrides`` is merged into the parsed TOML (nested dicts), e.g.
+    ``{"qp": {"force": False}}``.
+    """
+    p = Path(path_or_name)
+    if not p.is_file():
+        b = bundled_scenario(str(path_or_name))
+        if b is None:
+            raise ScenarioError(str(path_or_name), "", "no such scenario file, and no bundled scenario of that name (try 'sim' or 'hil')")
+        p = b
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(p), "", f"not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(p), "", f"cannot read the file: {exc}") from None
+    if overrides:
+        data = merge(data, overrides)
+    return parse_scenario(data, str(p), p.parent)
+
+
+def merge(base: dict, over: dict) -> dict:
+    """Recursive dict merge (``over`` wins)."""
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge(out[k], v)
+        else:
+            out[k] = v
+    return out

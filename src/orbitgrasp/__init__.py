@@ -1,0 +1,32 @@
+"""orbitgrasp: unified control of an orbital manipulator for the approach and grasping of a
+free-floating satellite (Vijayan, De Stefano, Dietrich, Ott).
+
+The public API::
+
+    from orbitgrasp import load_scenario, UnifiedController, Measurement, Command
+    scenario = load_scenario("sim")                 # or a path to a TOML file
+    ctrl = UnifiedController.from_scenario(scenario)
+    cmd = ctrl.step(measurement)                    # once per control period (1 kHz)
+
+``orbitgrasp.mission.run_mission(scenario)`` flies the mission in MuJoCo.
+"""
+
+from .control.unified import Command, ControllerConfig, Measurement, PhaseGains, UnifiedController
+from .errors import ControllerInputError, DescriptionError, OrbitgraspError, ScenarioError
+from .scenario import Scenario, load_scenario
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Command",
+    "ControllerConfig",
+    "ControllerInputError",
+    "DescriptionError",
+    "Measurement",
+    "OrbitgraspError",
+    "PhaseGains",
+    "Scenario",
+    "ScenarioError",
+    "UnifiedController",
+    "load_scenario",
+]

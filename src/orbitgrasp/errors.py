@@ -38,3 +38,8 @@ class ControllerInputError(OrbitgraspError):
 
 class OutputExistsError(OrbitgraspError):
     """An output folder exists and ``--force`` was not given."""
+
+
+class GainError(OrbitgraspError):
+    """Gains that cannot work, e.g. damping too stiff for the control period (see
+    :func:`orbitgrasp.control.unified.check_sampling_stability`)."""

@@ -37,6 +37,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         thruster_force_limit=scenario.thruster_force_limit,
         thruster_torque_limit=scenario.thruster_torque_limit,
         weld_time_constant=sim.weld_time_constant_s,
+        weld_damping_ratio=sim.weld_damping_ratio,
     )
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,

@@ -69,12 +69,13 @@ class MujocoPlant:
         thruster_force_limit=(np.inf,) * 3,
         thruster_torque_limit=(np.inf,) * 3,
         weld_time_constant: float = 0.01,
+        weld_damping_ratio: float = 1.0,
     ):
         self.servicer_desc, self.client_desc = servicer, client
         self.n, self.r = servicer.n, servicer.r
         self.control_period = control_period
         self.substeps = int(substeps)
-        self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant)
+        self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant, weld_damping_ratio)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         m = self.model

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .spatial import exp_so3, log_so3, rotation_from_quat_xyzw
+from .spatial import cross3, exp_so3, log_so3, rotation_from_quat_xyzw
 
 
 def quintic_blend(u: float) -> tuple[float, float, float]:
@@ -101,7 +101,7 @@ class ClientMotionPredictor:
         self.horizon = horizon
 
     def _euler(self, w: np.ndarray) -> np.ndarray:
-        return -self.I_inv @ np.cross(w, self.I @ w)
+        return -self.I_inv @ cross3(w, self.I @ w)
 
     def _rhs(self, _t, x):
         qx, qy, qz, qw = x[:4]
@@ -137,8 +137,8 @@ class ClientMotionPredictor:
         c = self.client(t)
         r = c.R @ self.p_cg
         w, dw = c.v[3:], c.a[3:]
-        v = c.v[:3] + np.cross(w, r)
-        a = c.a[:3] + np.cross(dw, r) + np.cross(w, np.cross(w, r))
+        v = c.v[:3] + cross3(w, r)
+        a = c.a[:3] + cross3(dw, r) + cross3(w, cross3(w, r))
         return FrameMotion(R=c.R @ self.R_cg, p=c.p + r, v=np.concatenate([v, w]), a=np.concatenate([a, dw]))
 
 
@@ -178,10 +178,10 @@ class ApproachTrajectory:
         r = g.R @ p_off
         dr_rel = g.R @ dp_off
         p = g.p + r
-        v = vA + np.cross(wA, r) + dr_rel
-        a = aA + np.cross(dwA, r) + np.cross(wA, np.cross(wA, r)) + 2 * np.cross(wA, dr_rel) + g.R @ ddp_off
+        v = vA + cross3(wA, r) + dr_rel
+        a = aA + cross3(dwA, r) + cross3(wA, cross3(wA, r)) + 2 * cross3(wA, dr_rel) + g.R @ ddp_off
         w = wA + g.R @ w_off
-        dw = dwA + np.cross(wA, g.R @ w_off) + g.R @ dw_off
+        dw = dwA + cross3(wA, g.R @ w_off) + g.R @ dw_off
         return FrameMotion(R=g.R @ R_off, p=p, v=np.concatenate([v, w]), a=np.concatenate([a, dw]))
 
 

@@ -176,7 +176,8 @@ class SimulationSpec(_Strict):
     control_period_s: Positive = 0.001
     physics_substeps: Annotated[int, Field(ge=1)] = 1
     integrator: Literal["RK4", "implicitfast", "Euler"] = "RK4"
-    weld_time_constant_s: Positive = 0.01
+    weld_time_constant_s: Positive = 0.02  # MuJoCo's default solref (0.02, 1)
+    weld_damping_ratio: Positive = 1.0
     log_every: Annotated[int, Field(ge=1)] = 10
 
 

@@ -14,12 +14,18 @@ See ``docs/conventions.md`` for the prose. In short:
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 
 def skew(w: np.ndarray) -> np.ndarray:
     """Cross-product matrix S(w) such that ``S(w) @ x == np.cross(w, x)``."""
     return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a x b`` for 3-vectors (``np.cross`` is an order of magnitude slower on tiny arrays)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def rotation_from_euler_xyz_deg(angles_deg) -> np.ndarray:
@@ -34,13 +40,14 @@ def euler_xyz_deg_from_rotation(R: np.ndarray) -> np.ndarray:
 
 def quat_xyzw_from_rotation(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix."""
-    q = Rotation.from_matrix(R).as_quat()
+    q = pin.Quaternion(np.asarray(R, dtype=float)).coeffs().copy()
     return q if q[3] >= 0.0 else -q
 
 
 def rotation_from_quat_xyzw(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion (x, y, z, w)."""
-    return Rotation.from_quat(np.asarray(q, dtype=float)).as_matrix()
+    q = np.asarray(q, dtype=float)
+    return pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix()
 
 
 def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:
@@ -72,12 +79,12 @@ def rotation_angle(R: np.ndarray) -> float:
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:
     """Rotation matrix exp(S(phi)) of a rotation vector phi (rad)."""
-    return Rotation.from_rotvec(phi).as_matrix()
+    return pin.exp3(np.asarray(phi, dtype=float))
 
 
 def log_so3(R: np.ndarray) -> np.ndarray:
     """Rotation vector (rad) of a rotation matrix."""
-    return Rotation.from_matrix(R).as_rotvec()
+    return pin.log3(np.asarray(R, dtype=float))
 
 
 def rotation_aligning_z(axis: np.ndarray) -> np.ndarray:

@@ -21,9 +21,14 @@
   only). ``Q_Gamma = diag(0_3, Q_tau_b I_3, 0_n, Q_tau_r I_r)``; a Tikhonov term
   ``1e-9 (1 + max diag H) I`` makes the minimizer unique when ``Q_tau_r = 0`` (approach).
 
-Fallback (documented in docs/theory.md): when a QP is infeasible or the solver fails, the
-nominal value (``F'_e`` resp. ``F'_r`` of eq. 15) is used, the step is counted in
-``failures`` and flagged in the log; no NaN ever leaves these classes.
+Fallbacks (documented in docs/theory.md); each one is counted in ``failures`` and flagged in
+the log, and no NaN ever leaves these classes:
+
+* force QP infeasible or failed: the nominal ``F'_e`` of eq. (15) (the stable nominal law);
+* torque QP infeasible (the base torque demand exceeds what the thrusters' limit and the wheels'
+  motor limits can give together): the best effort ``min |tau_b|^2`` subject to the wheel motor
+  limits only, i.e. the wheels take all they can and the thrusters the rest (the plant then
+  saturates them); if that fails too, the nominal ``F'_r``.
 """
 
 from __future__ import annotations
@@ -151,6 +156,7 @@ class TorqueRedistributionQP:
         self.wheel_rows = np.flatnonzero(np.isfinite(wt) & (wt < 1e8))
         self.wheel_torque_max = wt
         self._qp = DenseQP(r, 3 + len(self.wheel_rows), backend)
+        self._fallback: DenseQP | None = None
         self.failures = 0
         self.solves = 0
 
@@ -177,7 +183,23 @@ class TorqueRedistributionQP:
         x, ok, it = self._qp.solve(H, g, C, l, u)
         if not ok:
             self.failures += 1
-            return QPResult(F_r_nominal.copy(), False, False, it)
+            return QPResult(self._best_effort(Bt, tb, tw, F_r_nominal), False, True, it)
         tau_b = tb + Bt @ x
         active = bool(np.any(np.abs(tau_b) >= self.tau_b_max * (1 - 1e-6)))
         return QPResult(x, True, active, it)
+
+    def _best_effort(self, Bt, tb, tw, F_r_nominal) -> np.ndarray:
+        """Fallback: ``min |tau_b|^2`` within the wheel motor limits (always feasible)."""
+        r = self.r
+        H = Bt.T @ Bt
+        H = H + 1e-9 * (1.0 + np.max(np.diag(H))) * np.eye(r)
+        g = Bt.T @ tb
+        if not len(self.wheel_rows):
+            x = np.linalg.solve(H, -g)
+            return x if np.all(np.isfinite(x)) else F_r_nominal.copy()
+        if self._fallback is None:
+            self._fallback = DenseQP(r, len(self.wheel_rows), self._qp.backend)
+        C = np.eye(r)[self.wheel_rows]
+        lim = self.wheel_torque_max[self.wheel_rows]
+        x, ok, _ = self._fallback.solve(H, g, C, -lim - tw[self.wheel_rows], lim - tw[self.wheel_rows])
+        return x if ok else F_r_nominal.copy()

@@ -26,12 +26,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ControllerInputError
+from ..errors import ControllerInputError, GainError
 from ..model.description import ClientDescription, ServicerDescription
 from ..model.dynamics import ClientDynamics, ServicerDynamics, constraint_wrench, constraint_wrench_map
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model
 from ..reference import ApproachTrajectory, ClientMotionPredictor, JointTrajectory
-from ..spatial import rotation_angle, rotation_from_quat_xyzw
+from ..spatial import cross3, rotation_angle, rotation_from_quat_xyzw
 from .coordinates import projected_coordinates
 from .decoupling import projected_dynamics
 from .law import TaskReference, actuation, double_diagonalization_damping, nominal_wrench, task_errors
@@ -132,6 +132,7 @@ class ControllerConfig:
     qp_backend: str = "daqp"
     prediction_horizon: float = 1000.0
     wheel_torque_max: np.ndarray | None = None
+    control_period: float = 1e-3
 
 
 @dataclass
@@ -192,6 +193,7 @@ class UnifiedController:
         self._dyn_sc: ServicerDynamics | None = None
         self._client_dyn: ClientDynamics | None = None
         self._ee_T_client: pin.SE3 | None = None
+        self._user_reference = None
         self.info = StepInfo(joint_error=np.zeros(self.n))
         self.steps = 0
 
@@ -249,6 +251,8 @@ class UnifiedController:
         cd = _CD(self.client_desc.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation), self.client_desc.half_extents)
         self._client_dyn = ClientDynamics(build_client_model(cd))
         q_goal = self._q_traj.goal if self._q_traj is not None else np.asarray(self.config.q_grasp, float)
+        if self._user_reference is not None:
+            q_goal = np.asarray(self._user_reference(m.t).q_n, float)
         self._post_ref = TaskReference(
             R_e=np.array(world_T_ee.rotation), p_e=np.array(world_T_ee.translation), v_e=np.zeros(6), a_e=np.zeros(6),
             q_n=q_goal.copy(), dq_n=np.zeros(self.n), ddq_n=np.zeros(self.n),
@@ -257,10 +261,20 @@ class UnifiedController:
         self.t_grasp = m.t
         log.info("grasp closed at t = %.3f s: post-grasp phase", m.t)
 
+    def set_reference(self, reference) -> None:
+        """Replace the approach references by ``reference(t) -> TaskReference`` (world frame).
+
+        For users who plan their own end-effector and joint trajectories; the post-grasp
+        set-point is unchanged. Call after :meth:`reset`.
+        """
+        self._user_reference = reference
+
     def reference(self, t: float) -> TaskReference:
         """Desired task state at time t (approach trajectory, or post-grasp set-point)."""
         if self.phase == POST_GRASP:
             return self._post_ref
+        if self._user_reference is not None:
+            return self._user_reference(t)
         f = self._ee_traj(t)
         qd, dqd, ddqd = self._q_traj(t)
         return TaskReference(f.R, f.p, f.v, f.a, qd, dqd, ddqd)
@@ -275,7 +289,7 @@ class UnifiedController:
         Rc = world_T_client.rotation
         r = world_T_client.translation - world_T_ee.translation
         w = v_e[3:]
-        vc_world = v_e[:3] + np.cross(w, r)
+        vc_world = v_e[:3] + cross3(w, r)
         vc = np.concatenate([Rc.T @ vc_world, Rc.T @ w])
         return qc, vc
 
@@ -284,7 +298,9 @@ class UnifiedController:
         """One control step: the Algorithm of the paper. Returns the actuator command."""
         q, v = self.state(m)
         cfg = self.config
-        if self._ee_traj is None and self.phase == APPROACH:
+        if self.steps == 0:
+            check_sampling_stability(self._dyn_s.evaluate(q, v), cfg.approach.K_De, cfg.control_period, "approach")
+        if self._ee_traj is None and self.phase == APPROACH and self._user_reference is None:
             self._start_approach(m, q)
         if m.grasped and self.phase == APPROACH:
             self._start_post_grasp(m, q)
@@ -369,6 +385,29 @@ class UnifiedController:
         return Gamma
 
 
+def check_sampling_stability(terms, K_De, dt: float, phase: str) -> float:
+    """Check the end-effector damping against the sampling period; return ``rho``.
+
+    Under a zero-order hold, pure damping ``Lambda_ee dv/dt = -K_De v`` is stable only if every
+    eigenvalue of ``Lambda_ee^-1 K_De`` is below ``2 / dt``. With ``rho = dt lambda_max``:
+    ``rho >= 2`` raises :class:`~orbitgrasp.errors.GainError` (the loop would diverge within
+    milliseconds; give the end effector a tool of realistic inertia or lower K_De); ``rho > 1``
+    logs a warning (sign-alternating ringing).
+    """
+    MinvJT = np.linalg.solve(terms.M, terms.Je.T)
+    Lambda_inv = terms.Je @ MinvJT
+    lam = float(np.max(np.real(np.linalg.eigvals(Lambda_inv @ np.diag(np.asarray(K_De, float))))))
+    rho = lam * dt
+    if rho >= 2.0:
+        raise GainError(
+            f"{phase}: K_De is too stiff for the control period: dt * max eig(Lambda_ee^-1 K_De) = {rho:.2f} >= 2; "
+            "the end effector is too light (add a tool body) or K_De too large"
+        )
+    if rho > 1.0:
+        log.warning("%s: dt * max eig(Lambda_ee^-1 K_De) = %.2f > 1: the end-effector loop will ring", phase, rho)
+    return rho
+
+
 def config_from_scenario(scenario, **overrides) -> ControllerConfig:
     """The :class:`ControllerConfig` of a scenario (Table II), with field overrides."""
     s = scenario.spec
@@ -394,6 +433,7 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         Q_tau_r=(s.qp.approach_Q_tau_r, s.qp.post_grasp_Q_tau_r),
         prediction_horizon=s.simulation.duration_s + 10.0,
         wheel_torque_max=wt,
+        control_period=s.simulation.control_period_s,
     )
     cfg.update(overrides)
     return ControllerConfig(**cfg)

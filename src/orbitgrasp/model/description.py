@@ -66,6 +66,20 @@ class RigidBody:
         return RigidBody(float(inertia.mass), np.array(inertia.lever), np.array(inertia.inertia))
 
 
+def merge_bodies(a: "RigidBody", b: "RigidBody", R_ab: np.ndarray, p_ab: np.ndarray) -> "RigidBody":
+    """Body ``a`` plus body ``b`` rigidly attached to it, ``b``'s frame at ``(R_ab, p_ab)`` in
+    ``a``'s frame (parallel-axis theorem)."""
+    m = a.mass + b.mass
+    cb = R_ab @ b.com + p_ab
+    c = (a.mass * a.com + b.mass * cb) / m
+
+    def shifted(I, mass, com):
+        d = com - c
+        return I + mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
+
+    return RigidBody(m, c, shifted(a.inertia, a.mass, a.com) + shifted(R_ab @ b.inertia @ R_ab.T, b.mass, cb))
+
+
 @dataclass(frozen=True)
 class ArmJoint:
     """One revolute joint of a serial arm.

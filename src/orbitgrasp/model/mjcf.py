@@ -16,7 +16,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
-from .description import ClientDescription, RigidBody, ServicerDescription
+from .description import ClientDescription, RigidBody, ServicerDescription, merge_bodies
 
 
 def _f(x) -> str:
@@ -38,26 +38,13 @@ def _inertial(parent: ET.Element, body: RigidBody) -> None:
     )
 
 
-def _merge(a: RigidBody, b: RigidBody, R_ab: np.ndarray, p_ab: np.ndarray) -> RigidBody:
-    """Body a plus body b (b given in a frame placed at (R_ab, p_ab) in a)."""
-    m = a.mass + b.mass
-    cb = R_ab @ b.com + p_ab
-    c = (a.mass * a.com + b.mass * cb) / m
-
-    def shifted(I, mass, com):
-        d = com - c
-        return I + mass * (np.dot(d, d) * np.eye(3) - np.outer(d, d))
-
-    I = shifted(a.inertia, a.mass, a.com) + shifted(R_ab @ b.inertia @ R_ab.T, b.mass, cb)
-    return RigidBody(m, c, I)
-
-
 def build_mjcf(
     servicer: ServicerDescription,
     client: ClientDescription,
     timestep: float = 1e-3,
     integrator: str = "RK4",
     weld_time_constant: float = 0.01,
+    weld_damping_ratio: float = 1.0,
 ) -> str:
     """MJCF text of the scene: servicer (base, arm, tool, wheels) + free client + grasp weld."""
     root = ET.Element("mujoco", model=servicer.name or "orbitgrasp")
@@ -80,7 +67,7 @@ def build_mjcf(
     ET.SubElement(base, "freejoint", name="base")
     base_body = servicer.base.body
     if servicer.arm.mount_body is not None:
-        base_body = _merge(base_body, servicer.arm.mount_body, servicer.mount_rotation, servicer.mount_translation)
+        base_body = merge_bodies(base_body, servicer.arm.mount_body, servicer.mount_rotation, servicer.mount_translation)
     _inertial(base, base_body)
     common = dict(contype="0", conaffinity="0", group="1")
     ET.SubElement(base, "geom", name="base", type="box", size=_f(servicer.base.half_extents), material="base", mass="0", **common)
@@ -127,14 +114,15 @@ def build_mjcf(
     ET.SubElement(cbody, "geom", name="client", type="box", size=_f(client.half_extents), material="client", mass="0", **common)
     g = client.grasp_translation
     Rg = client.grasp_rotation
-    # handle: a bar from the client surface to the grasp point, along the grasp frame's z axis
-    z = Rg[:, 2]
-    start = g + z * max(0.0, np.linalg.norm(g) - np.max(client.half_extents)) if np.dot(z, -g) > 0 else g
+    # handle: a bar from the grasp point towards the CoM, ending on the client's box surface
+    u = -g / max(np.linalg.norm(g), 1e-9)
+    t_face = 1.0 / max(np.max(np.abs(u) / np.asarray(client.half_extents)), 1e-9)
+    start = g + u * max(0.0, np.linalg.norm(g) - t_face)
     ET.SubElement(cbody, "geom", name="handle", type="capsule", fromto=_f(np.concatenate([g, start])),
                   size="0.03", material="handle", mass="0", **common)
     ET.SubElement(cbody, "site", name="grasp", pos=_f(g), quat=_quat(Rg), size="0.02")
 
     eq = ET.SubElement(root, "equality")
     ET.SubElement(eq, "weld", name="grasp", body1=f"link{servicer.n}", body2="client", active="false",
-                  solref=f"{weld_time_constant:.6g} 1", solimp="0.99 0.999 0.001 0.5 2")
+                  solref=f"{weld_time_constant:.6g} {weld_damping_ratio:.6g}", solimp="0.99 0.999 0.001 0.5 2")
     return ET.tostring(root, encoding="unicode")

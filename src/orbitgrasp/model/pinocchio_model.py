@@ -73,6 +73,7 @@ def build_servicer_model(desc: ServicerDescription) -> ServicerModel:
     desc.check()
     model = pin.Model()
     model.name = desc.name
+    model.gravity = pin.Motion.Zero()  # free flight: no gravity in the body frame of the orbit
     base_id = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
     model.appendBodyToJoint(base_id, desc.base.body.to_pinocchio(), pin.SE3.Identity())
     base_frame = model.addFrame(pin.Frame("base", base_id, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
@@ -176,6 +177,7 @@ def build_client_model(client: ClientDescription) -> ClientModel:
     client.check()
     model = pin.Model()
     model.name = "client"
+    model.gravity = pin.Motion.Zero()
     jid = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "client")
     model.appendBodyToJoint(jid, client.body.to_pinocchio(), pin.SE3.Identity())
     model.addFrame(pin.Frame("client", jid, pin.SE3.Identity(), pin.FrameType.OP_FRAME))

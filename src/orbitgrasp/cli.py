@@ -1,0 +1,201 @@
+"""Command line: ``orbitgrasp run | report`` (see ``orbitgrasp --help``).
+
+User errors (bad scenario, existing output folder, ...) print one line and exit with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import shutil
+import sys
+from pathlib import Path
+
+from .errors import OrbitgraspError
+
+log = logging.getLogger("orbitgrasp")
+
+SUMMARY_ROWS = [
+    ("approach_max_ee_position_error_m", "max EE position error, approach", "m", 1.0),
+    ("approach_max_ee_orientation_error_deg", "max EE orientation error, approach", "deg", 1.0),
+    ("approach_max_joint_tracking_error_deg", "max joint tracking error, approach", "deg", 1.0),
+    ("post_grasp_settling_time_s", "settling time after grasp (<0.1 deg/s)", "s", 1.0),
+    ("approach_max_thruster_torque_Nm", "max thruster torque, approach", "Nm", 1.0),
+    ("post_grasp_max_thruster_torque_Nm", "max thruster torque, post-grasp", "Nm", 1.0),
+    ("post_grasp_max_force_ratio", "max |F_c,i|/F_c,max,i (force)", "-", 1.0),
+    ("post_grasp_max_torque_ratio", "max |F_c,i|/F_c,max,i (torque)", "-", 1.0),
+    ("capture_time_s", "capture time", "s", 1.0),
+    ("final_linear_momentum_Ns", "final linear momentum", "Ns", 1.0),
+    ("final_angular_momentum_Nms", "final angular momentum", "Nms", 1.0),
+    ("final_wheel_momentum_Nms", "final wheel momentum", "Nms", 1.0),
+    ("realtime_factor", "simulated s per wall s", "-", 1.0),
+]
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return "-"
+        return f"{v:.3g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"
+    return str(v)
+
+
+def summary_table(metrics: dict, scenario_name: str) -> str:
+    from .analysis.metrics import PAPER_TABLE_III
+
+    paper = PAPER_TABLE_III.get(scenario_name, {})
+    lines = [f"outcome: {metrics.get('outcome', '?')}   captured: {_fmt(metrics.get('captured'))}"]
+    w = max(len(r[1]) for r in SUMMARY_ROWS)
+    lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
+    for key, label, unit, _ in SUMMARY_ROWS:
+        lines.append(f"{label.ljust(w)}  {unit:>4}  {_fmt(metrics.get(key)):>10}  {_fmt(paper.get(key)):>8}")
+    return "\n".join(lines)
+
+
+def _progress_bar(enabled: bool, total: float):
+    if not enabled:
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(total), unit="sim s", file=sys.stderr, dynamic_ncols=True, leave=True)
+
+    def update(t, _t_end):
+        bar.n = min(round(t), bar.total)
+        bar.refresh()
+
+    return update, bar.close
+
+
+def cmd_run(args) -> int:
+    from .analysis.logio import write_log
+    from .control.unified import UnifiedController
+    from .mission import run_mission
+    from .runio import mark, new_run_dir, prepare_out_dir, write_json
+    from .scenario import load_scenario
+
+    overrides = {}
+    if args.no_force_qp:
+        overrides.setdefault("qp", {})["force"] = False
+    if args.no_torque_qp:
+        overrides.setdefault("qp", {})["torque"] = False
+    if args.duration is not None:
+        overrides.setdefault("simulation", {})["duration_s"] = args.duration
+    scenario = load_scenario(args.scenario, overrides)
+    out = Path(args.out) if args.out else new_run_dir(Path("runs"), scenario.name)
+    out = prepare_out_dir(out, args.force)
+    try:
+        src = Path(scenario.source)
+        if src.is_file():
+            shutil.copyfile(src, out / "scenario.toml")
+        write_json(out / "scenario.json", {"source": scenario.source, "overrides": overrides,
+                                            "spec": scenario.spec.model_dump(mode="json")})
+        ctrl = UnifiedController.from_scenario(scenario)
+        update, close = _progress_bar(not args.no_progress and sys.stderr.isatty() or args.progress,
+                                      scenario.spec.simulation.duration_s)
+        try:
+            res = run_mission(scenario, controller=ctrl, progress=update)
+        finally:
+            close()
+        meta = run_meta(scenario, res.metrics, variant=args.variant or _variant(args))
+        write_log(out / "log.parquet", res.log, meta)
+        write_json(out / "metrics.json", res.metrics)
+        if not args.no_figures:
+            from .analysis.figures import save_all
+
+            save_all(res.log, meta, out)
+    except KeyboardInterrupt:
+        mark(out, "incomplete: interrupted")
+        raise
+    except Exception as exc:
+        mark(out, f"incomplete: {type(exc).__name__}: {exc}")
+        raise
+    mark(out, "complete")
+    print(summary_table(res.metrics, scenario.name))
+    print(f"run folder: {out}")
+    return 0
+
+
+def _variant(args) -> str:
+    parts = []
+    if args.no_force_qp:
+        parts.append("no-force-qp")
+    if args.no_torque_qp:
+        parts.append("no-torque-qp")
+    return ",".join(parts) or "unified"
+
+
+def run_meta(scenario, metrics: dict, variant: str = "unified") -> dict:
+    s = scenario.spec
+    return {
+        "scenario": scenario.name,
+        "variant": variant,
+        "F_c_max": list(s.qp.F_c_max),
+        "tau_b_max_Nm": list(s.qp.tau_b_max_Nm),
+        "capture_time_s": metrics.get("capture_time_s"),
+        "n": scenario.servicer.n,
+        "r": scenario.servicer.r,
+    }
+
+
+def cmd_report(args) -> int:
+    from .analysis.figures import save_all
+    from .analysis.logio import read_log
+    from .runio import read_json, status
+
+    out = Path(args.dir)
+    if not (out / "log.parquet").is_file():
+        raise OrbitgraspError(f"{out}: not a run folder (no log.parquet); status: {status(out)}")
+    logd, meta = read_log(out / "log.parquet")
+    metrics = read_json(out / "metrics.json")
+    if not args.no_figures:
+        save_all(logd, meta, out)
+    print(summary_table(metrics, meta.get("scenario", "")))
+    print(f"status: {status(out)}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="orbitgrasp", description=__doc__.splitlines()[0])
+    p.add_argument("-v", "--verbose", action="store_true", help="log more")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="fly a mission (approach, grasp, stabilization) and write its run folder")
+    r.add_argument("scenario", help="'sim', 'hil' or a path to a scenario TOML file")
+    r.add_argument("--out", help="run folder (default: runs/<name>-<time>)")
+    r.add_argument("--force", action="store_true", help="overwrite an existing run folder")
+    r.add_argument("--no-force-qp", action="store_true", help="switch off the interaction-force QP (eqs. 19-22)")
+    r.add_argument("--no-torque-qp", action="store_true", help="switch off the torque-redistribution QP (eqs. 23-25)")
+    r.add_argument("--duration", type=float, help="simulated time (s), overrides the scenario")
+    r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
+    r.add_argument("--variant", help=argparse.SUPPRESS)
+    r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("report", help="re-print the summary and re-draw the figures of a saved run")
+    rp.add_argument("dir", help="a run folder written by 'orbitgrasp run'")
+    rp.add_argument("--no-figures", action="store_true")
+    rp.set_defaults(func=cmd_report)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except OrbitgraspError as exc:
+        print(f"orbitgrasp: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("orbitgrasp: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

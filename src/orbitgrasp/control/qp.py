@@ -90,11 +90,13 @@ class DenseQP:
             qp = self._qp
             if not self._initialized:
                 qp.init(H, g, None, None, C, l, u)
+                qp.solve()
+                # warm start only once a previous result exists (proxsuite 0.8 crashes otherwise)
                 qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
                 self._initialized = True
             else:
                 qp.update(H=H, g=g, C=C, l=l, u=u)
-            qp.solve()
+                qp.solve()
             x = np.array(qp.results.x)
             ok = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and np.all(np.isfinite(x))
             it = int(qp.results.info.iter)

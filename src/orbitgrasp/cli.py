@@ -98,11 +98,14 @@ def cmd_run(args) -> int:
         update, close = _progress_bar(not args.no_progress and sys.stderr.isatty() or args.progress,
                                       scenario.spec.simulation.duration_s)
         try:
-            res = run_mission(scenario, controller=ctrl, progress=update)
+            res = run_mission(scenario, controller=ctrl, progress=update, record_poses=True)
         finally:
             close()
         meta = run_meta(scenario, res.metrics, variant=args.variant or _variant(args))
         write_log(out / "log.parquet", res.log, meta)
+        write_log(out / "bodies.parquet", res.poses, {"scenario": scenario.name, "what": "world poses of every body"})
+        (out / "scene.xml").write_text(res.scene_xml)
+        write_json(out / "snapshots.json", res.snapshots)
         write_json(out / "metrics.json", res.metrics)
         if not args.no_figures:
             from .analysis.figures import save_all
@@ -159,6 +162,72 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_campaign(args) -> int:
+    from .analysis.fig7 import campaign_figures
+    from .campaign import cases, finished_rows, load_campaign, make_executor, run_campaign, summary
+
+    camp = load_campaign(args.file)
+    out = Path(args.out) if args.out else Path("runs") / f"campaign-{camp.name}"
+    all_cases = cases(camp)
+    done = finished_rows(out)
+    print(f"campaign '{camp.name}': {len(all_cases)} cases, {sum(p['id'] in done for p in all_cases)} already finished in {out}",
+          file=sys.stderr)
+    executor, close = make_executor(args.dask, args.workers)
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(all_cases) - sum(p["id"] in done for p in all_cases), unit="case", file=sys.stderr)
+
+    def progress(k, total, row):
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix_str(f"{row['id']}: {row['status']}")
+
+    try:
+        table = run_campaign(camp, out, executor=executor, progress=progress, retry_failed=args.retry_failed)
+    finally:
+        if bar is not None:
+            bar.close()
+        close()
+    figs = campaign_figures(table, out)
+    print(summary(table))
+    failed = [r for r in table if r.get("status") != "ok"]
+    print(f"{len(table) - len(failed)} ok, {len(failed)} failed; table: {out / 'cases.csv'}, {out / 'cases.parquet'}")
+    for f in figs:
+        print(f"figure: {f}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from .analysis.figures import fig_comparison
+    from .analysis.logio import read_log
+    from .runio import read_json
+
+    logs, meta, rows = {}, None, []
+    for d in args.dirs:
+        d = Path(d)
+        if not (d / "log.parquet").is_file():
+            raise OrbitgraspError(f"{d}: not a run folder (no log.parquet)")
+        log_d, meta_d = read_log(d / "log.parquet")
+        name = meta_d.get("variant") or d.name
+        if name in logs:
+            name = d.name
+        logs[name] = log_d
+        meta = meta or meta_d
+        rows.append((name, read_json(d / "metrics.json")))
+    out = Path(args.out)
+    fig_comparison(logs, meta, out)
+    keys = ["post_grasp_max_force_ratio", "post_grasp_max_torque_ratio", "approach_max_thruster_torque_Nm",
+            "post_grasp_max_thruster_torque_Nm", "post_grasp_settling_time_s", "approach_max_ee_position_error_m"]
+    w = max(len(r[0]) for r in rows)
+    print("variant".ljust(w) + "".join(f"  {k:>34}" for k in keys))
+    for name, m in rows:
+        print(name.ljust(w) + "".join(f"  {_fmt(m.get(k)):>34}" for k in keys))
+    print(f"figure: {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="orbitgrasp", description=__doc__.splitlines()[0])
     p.add_argument("-v", "--verbose", action="store_true", help="log more")
@@ -181,6 +250,20 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("dir", help="a run folder written by 'orbitgrasp run'")
     rp.add_argument("--no-figures", action="store_true")
     rp.set_defaults(func=cmd_report)
+
+    ca = sub.add_parser("campaign", help="run a campaign file (gains, client uncertainty, variants) on a pool or Dask")
+    ca.add_argument("file", help="campaign TOML file (see campaigns/)")
+    ca.add_argument("--out", help="campaign folder (default: runs/campaign-<name>); re-running resumes")
+    ca.add_argument("--dask", help="Dask scheduler address, or 'local' to start a local cluster")
+    ca.add_argument("--workers", type=int, help="worker processes (default: all cores)")
+    ca.add_argument("--retry-failed", action="store_true", help="run failed cases again")
+    ca.add_argument("--no-progress", action="store_true")
+    ca.set_defaults(func=cmd_campaign)
+
+    cp = sub.add_parser("compare", help="compare saved runs (e.g. with and without the QPs): table and figure")
+    cp.add_argument("dirs", nargs="+", help="run folders")
+    cp.add_argument("--out", default="comparison.png", help="figure file (PNG)")
+    cp.set_defaults(func=cmd_compare)
     return p
 
 

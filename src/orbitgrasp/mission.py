@@ -101,6 +101,8 @@ class MissionResult:
     outcome: str
     wall_time: float
     snapshots: dict = field(default_factory=dict)  # instant name -> body poses
+    poses: dict[str, np.ndarray] = field(default_factory=dict)  # replay frames (see record_poses)
+    scene_xml: str = ""
 
 
 def run_mission(
@@ -110,11 +112,14 @@ def run_mission(
     duration: float | None = None,
     progress=None,
     record_poses: bool = False,
+    pose_period: float = 0.05,
 ) -> MissionResult:
     """Fly the mission of ``scenario`` (see module docstring).
 
     ``progress``: a callable ``progress(t, t_end)`` called about every simulated second.
-    ``record_poses``: also log every body's pose (for replays).
+    ``record_poses``: also record every body's world pose every ``pose_period`` seconds into
+    ``MissionResult.poses`` (columns ``t``, ``<body>.p`` (F, 3), ``<body>.q`` (F, 4), x y z w) and
+    the poses at the start, grasp and end instants into ``snapshots`` (for replays and stills).
     """
     sim = scenario.spec.simulation
     ctrl = controller or UnifiedController.from_scenario(scenario)
@@ -132,6 +137,8 @@ def run_mission(
     outcome = "running"
     capture = None
     snapshots = {}
+    pose_every = max(1, int(round(pose_period / dt)))
+    poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     wall0 = time.perf_counter()
     next_progress = 0.0
     for k in range(steps + 1):
@@ -164,7 +171,9 @@ def run_mission(
         rec.peak("peak_force_ratio", float(np.max(np.abs(Fc[:3]) / F_max[:3])))
         rec.peak("peak_torque_ratio", float(np.max(np.abs(Fc[3:]) / F_max[3:])))
         if k % every == 0:
-            _record(rec, plant, ctrl, meas, cmd, record_poses)
+            _record(rec, plant, ctrl, meas, cmd)
+        if poses is not None and k % pose_every == 0:
+            _record_poses(poses, plant, t)
         plant.step()
         if progress is not None and t >= next_progress:
             progress(t, t_end)
@@ -175,6 +184,7 @@ def run_mission(
         outcome = "captured" if capture is not None else "ended before capture"
     if record_poses:
         snapshots["end"] = plant.body_poses()
+        _record_poses(poses, plant, plant.time)
     wall = time.perf_counter() - wall0
     table = rec.table()
     metrics = compute_metrics(
@@ -191,10 +201,22 @@ def run_mission(
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures
     metrics["force_qp_solves"] = ctrl.force_qp.solves
     metrics["torque_qp_solves"] = ctrl.torque_qp.solves
-    return MissionResult(scenario, table, metrics, capture is not None, outcome, wall, snapshots)
+    return MissionResult(
+        scenario, table, metrics, capture is not None, outcome, wall, snapshots,
+        poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
+        scene_xml=plant.xml,
+    )
 
 
-def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cmd, record_poses: bool) -> None:
+def _record_poses(rec: Recorder, plant: MujocoPlant, t: float) -> None:
+    rec.put("t", t)
+    for name, (R, p) in plant.body_poses().items():
+        rec.put(f"{name}.p", p)
+        rec.put(f"{name}.q", quat_xyzw_from_rotation(R))
+    rec.commit()
+
+
+def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cmd) -> None:
     info = ctrl.info
     ref = info.ref
     rec.put("t", meas.t)
@@ -240,4 +262,5 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
     rec.put("momentum_client_linear", mom["client_linear"])
     rec.put("momentum_client_angular", mom["client_angular"])
     rec.put("base_client_distance_m", plant.base_client_distance())
+    rec.put("manipulability", info.manipulability)
     rec.commit()

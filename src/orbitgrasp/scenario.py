@@ -211,14 +211,18 @@ class Gains:
     base_damping: np.ndarray
 
     def scaled(self, factor: float) -> "Gains":
-        """All gains times ``factor`` (the paper's gain-sensitivity study, Fig. 7)."""
+        """Every stiffness and damping times ``factor`` (the paper's gain sensitivity, Fig. 7).
+
+        Double-diagonalization damping grows with ``sqrt(K)``; its scale is multiplied by
+        ``sqrt(factor)`` so that the damping, too, is ``factor`` times the nominal one.
+        """
         return Gains(
             self.K_Pe * factor,
             self.K_De * factor,
             self.K_Pn * factor,
             None if self.K_Dn is None else self.K_Dn * factor,
             self.dd_ratio,
-            self.dd_scale * factor,
+            self.dd_scale * math.sqrt(factor),
             self.base_damping * factor,
         )
 
@@ -449,15 +453,22 @@ def parse_scenario(data: dict, source: str = "<string>", spec_dir: Path | None =
     try:
         spec = ScenarioSpec.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors()[0]
-        loc = _format_loc(err.get("loc", ()))
-        msg = err.get("msg", "invalid value")
-        if err.get("type") == "extra_forbidden":
-            msg = "unknown key (a typo?)"
-        elif err.get("type") == "missing":
-            msg = "required field is missing"
-        more = f" (and {len(exc.errors()) - 1} more problem(s))" if len(exc.errors()) > 1 else ""
-        raise ScenarioError(source, loc, msg + more) from None
+        problems = []
+        for err in exc.errors():
+            msg = err.get("msg", "invalid value")
+            if err.get("type") == "extra_forbidden":
+                msg = "unknown key (a typo?)"
+            elif err.get("type") == "missing":
+                msg = "required field is missing"
+            problems.append((_format_loc(err.get("loc", ())), msg))
+        # value errors first: they are what the user wrote wrong; missing fields follow
+        problems.sort(key=lambda p: p[1] == "required field is missing")
+        field, msg = problems[0]
+        if len(problems) > 1:
+            rest = "; ".join(f"{f}: {m}" for f, m in problems[1:4])
+            more = f" (and {len(problems) - 4} more)" if len(problems) > 4 else ""
+            msg = f"{msg}; also {rest}{more}"
+        raise ScenarioError(source, field, msg) from None
     return resolve(spec, source, spec_dir)
 
 

@@ -108,6 +108,9 @@ def compute_metrics(
     m["final_linear_momentum_Ns"] = float(np.linalg.norm(log["momentum_linear"][-1]))
     m["final_angular_momentum_Nms"] = float(np.linalg.norm(log["momentum_angular"][-1]))
     m["final_wheel_momentum_Nms"] = float(np.linalg.norm(log["momentum_wheels"][-1]))
+    if "manipulability" in log and appr.any():
+        m["approach_min_manipulability"] = float(np.min(log["manipulability"][appr]))
+        m["approach_final_manipulability"] = float(log["manipulability"][appr][-1])
     m["min_base_client_distance_m"] = float(np.min(log["base_client_distance_m"])) if "base_client_distance_m" in log else None
     m["sim_time_s"] = float(t[-1]) if len(t) else 0.0
     m["wall_time_s"] = float(wall_time)

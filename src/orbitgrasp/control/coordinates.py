@@ -154,8 +154,11 @@ def projected_coordinates(t: RigidBodyTerms, n: int, r: int) -> ProjectedCoordin
 
     # eq. (23): Jbar_r = (N_en^T M N_en)^-1 N_en^T M = M_rr^-1 M[r, :].
     Mrr = M[sr, sr]
-    Jbar_r = np.linalg.solve(Mrr, M[sr])
-    dJbar_r = np.linalg.solve(Mrr, Mdot[sr] - Mdot[sr, sr] @ Jbar_r)
+    if r:
+        Jbar_r = np.linalg.solve(Mrr, M[sr])
+        dJbar_r = np.linalg.solve(Mrr, Mdot[sr] - Mdot[sr, sr] @ Jbar_r)
+    else:  # no wheels (or wheels locked): T3 is empty
+        Jbar_r = dJbar_r = np.zeros((0, N))
 
     # Dynamically consistent inverses (eq. 10) in the structured form of the module docstring.
     Mchol = cho_factor(M)

@@ -36,6 +36,7 @@ from .coordinates import projected_coordinates
 from .decoupling import projected_dynamics
 from .law import TaskReference, actuation, double_diagonalization_damping, nominal_wrench, task_errors
 from .qp import ForceLimitQP, TorqueRedistributionQP
+from .variants import free_floating_torques, manipulability
 
 log = logging.getLogger(__name__)
 
@@ -133,6 +134,7 @@ class ControllerConfig:
     prediction_horizon: float = 1000.0
     wheel_torque_max: np.ndarray | None = None
     control_period: float = 1e-3
+    variant: str = "unified"  # or "free-floating", "parallel-posture" (see control/variants.py)
 
 
 @dataclass
@@ -153,6 +155,7 @@ class StepInfo:
     force_qp_active: bool = False
     torque_qp_ok: bool = True
     torque_qp_active: bool = False
+    manipulability: float = 0.0
     fault: str = ""
 
 
@@ -331,7 +334,11 @@ class UnifiedController:
         Fp = nominal_wrench(pd.Lambda_task, pd.mu_task, ref, err, K_Pe, _diag(gains.K_De), K_Pn, K_Dn, r)
         F_e_nom = Fp[:6].copy()
         Gamma_mu = pc.JN.T @ pd.F_mu
-        Gamma_T2 = pc.Jbar_n.T @ Fp[6 : 6 + n]
+        if cfg.variant == "parallel-posture":  # joint PD in parallel with T1, not projected
+            Gamma_T2 = np.zeros(6 + n + r)
+            Gamma_T2[6 : 6 + n] = K_Pn @ err.dq_n + K_Dn @ err.ddq_n
+        else:
+            Gamma_T2 = pc.Jbar_n.T @ Fp[6 : 6 + n]
         if gains.base_damping is not None and np.any(np.asarray(gains.base_damping) > 0):
             # Damping of the base twist in the dynamically consistent nullspace of T1 (HIL).
             Jpinv = pc.JN_inv[:, :6]
@@ -360,12 +367,15 @@ class UnifiedController:
             info.torque_qp_ok, info.torque_qp_active = res.ok, res.active
         # Step 9: Gamma of eq. (16) with F_e*, F_r*.
         Gamma = Gamma_bar + pc.Jbar_r.T @ F_r
+        if cfg.variant == "free-floating" and not post:
+            Gamma = free_floating_torques(t_s, n, ref, err, v)
 
         if post:
             qc, vc = self.client_state_from_servicer(q, v, t_s)
             Fc = constraint_wrench(t_s, t_c, Gamma, v, vc)
             R = t_s.ee_rotation
             info.F_c_estimate = np.concatenate([R.T @ Fc[:3], R.T @ Fc[3:]])
+        info.manipulability = manipulability(t_s.Je, n)
         info.ee_position = t_s.ee_position.copy()
         info.ee_rotation = t_s.ee_rotation.copy()
         info.position_error = float(np.linalg.norm(err.dx_e[:3]))

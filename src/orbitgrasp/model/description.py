@@ -332,6 +332,16 @@ class ServicerDescription:
     def r(self) -> int:
         return len(self.wheels)
 
+    def with_wheels_locked(self) -> "ServicerDescription":
+        """The same servicer with its wheels welded to the base (their rotors merged into the
+        base body): r = 0, the thrusters-only strategy."""
+        body = self.base.body
+        for w in self.wheels:
+            body = merge_bodies(body, w.rotor(), w.joint_rotation(), np.asarray(w.position, dtype=float))
+        from dataclasses import replace
+
+        return replace(self, base=replace(self.base, body=body), wheels=())
+
     def check(self) -> None:
         self.base.body.check("base")
         self.arm.check()

@@ -1,0 +1,355 @@
+"""Campaigns: many missions that differ in gains, client parameters, spin or controller variant
+(paper Sec. IV-C, Figs. 2 and 7), run on a local process pool or a Dask cluster.
+
+A campaign file (TOML)::
+
+    name = "uncertainty"
+    scenario = "sim"                  # bundled name, or a path relative to this file
+    duration_s = 130.0                # optional: overrides the scenario's simulation length
+    [vary]
+    variant = ["unified"]             # controller variants (orbitgrasp.control.variants.VARIANTS)
+    gain_scale = [0.3, 0.6, 1.0]      # all gains of both phases times this factor
+    client_spin_rate_deg_s = [2.865]
+    client_spin_axis = [[0, 1, 0]]    # client body axes
+    [vary.client_uncertainty]         # plant-side client errors; the controller keeps the nominal
+    samples = 30
+    max_relative = 0.2                # mass, principal moments and CoM (relative to the grasp lever)
+    seed = 1
+    [overrides]                       # merged into the scenario before anything varies
+    simulation = { log_every = 20 }
+
+Cases are the Cartesian product of the listed axes and the uncertainty samples. Each finished
+case is written at once to ``DIR/cases/<id>.json`` (atomic rename), so an interrupted campaign
+loses nothing and running it again skips the finished cases. ``DIR/cases.csv`` and
+``DIR/cases.parquet`` hold one row per case: its parameters, status, error (if any), and the
+metrics under the names of ``metrics.json``.
+
+Execution uses a :class:`concurrent.futures.Executor`: a local ``ProcessPoolExecutor`` by
+default, or a Dask cluster's executor (``Client.get_executor()``) with ``--dask ADDRESS`` /
+``--dask local``: the same code path either way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import os
+import tomllib
+import traceback
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from .control.variants import VARIANTS
+from .errors import ScenarioError
+
+Positive = Annotated[float, Field(gt=0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class Uncertainty(_Strict):
+    samples: Annotated[int, Field(ge=1, le=100000)]
+    max_relative: Annotated[float, Field(ge=0, lt=0.9)] = 0.2
+    seed: int = 0
+
+
+class Vary(_Strict):
+    variant: list[Literal[VARIANTS]] = ["unified"]  # type: ignore[valid-type]
+    gain_scale: list[Positive] = [1.0]
+    client_spin_rate_deg_s: list[Annotated[float, Field(ge=0)]] | None = None
+    client_spin_axis: list[Annotated[list[float], Field(min_length=3, max_length=3)]] | None = None
+    client_uncertainty: Uncertainty | None = None
+
+
+class CampaignSpec(_Strict):
+    name: str
+    scenario: str
+    description: str = ""
+    duration_s: Positive | None = None
+    vary: Vary = Vary()
+    overrides: dict = {}
+
+
+@dataclasses.dataclass(frozen=True)
+class Campaign:
+    spec: CampaignSpec
+    source: Path
+    scenario_path: str
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Read and validate a campaign file (errors name the file and the field)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ScenarioError(str(path), "", "no such campaign file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(str(path), "", f"not valid TOML: {exc}") from None
+    try:
+        spec = CampaignSpec.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        msg = "unknown key (a typo?)" if err.get("type") == "extra_forbidden" else err.get("msg", "invalid")
+        raise ScenarioError(str(path), ".".join(str(x) for x in err.get("loc", ())), msg) from None
+    scen = spec.scenario
+    cand = path.parent / scen
+    scenario_path = str(cand) if cand.is_file() else scen
+    camp = Campaign(spec, path, scenario_path)
+    # fail early, before any worker starts, if the base scenario does not load
+    from .scenario import load_scenario
+
+    load_scenario(scenario_path, _base_overrides(camp))
+    return camp
+
+
+def _base_overrides(c: Campaign) -> dict:
+    over = json.loads(json.dumps(c.spec.overrides))
+    if c.spec.duration_s is not None:
+        over.setdefault("simulation", {})["duration_s"] = c.spec.duration_s
+    return over
+
+
+def cases(c: Campaign) -> list[dict]:
+    """Every case of a campaign: a dict of its parameters with a stable ``id``."""
+    v = c.spec.vary
+    rates = v.client_spin_rate_deg_s or [None]
+    axes = v.client_spin_axis or [None]
+    unc = v.client_uncertainty
+    samples: list[dict | None] = [None]
+    if unc is not None:
+        rng = np.random.default_rng(unc.seed)
+        a = unc.max_relative
+        samples = []
+        for k in range(unc.samples):
+            d = rng.uniform(-a, a, size=7)
+            samples.append({"sample": k, "mass_rel": float(d[0]), "inertia_rel": [float(x) for x in d[1:4]],
+                            "com_rel": [float(x) for x in d[4:7]]})
+    out = []
+    for variant, scale, rate, axis, smp in itertools.product(v.variant, v.gain_scale, rates, axes, samples):
+        p = {"variant": variant, "gain_scale": float(scale)}
+        if rate is not None:
+            p["client_spin_rate_deg_s"] = float(rate)
+        if axis is not None:
+            p["client_spin_axis"] = [float(x) for x in axis]
+        if smp is not None:
+            p.update(smp)
+        p["id"] = case_id(p)
+        out.append(p)
+    return out
+
+
+def case_id(params: dict) -> str:
+    key = json.dumps({k: v for k, v in params.items() if k != "id"}, sort_keys=True)
+    h = hashlib.sha1(key.encode()).hexdigest()[:10]
+    label = f"{params['variant']}-g{params['gain_scale']:.2f}"
+    if "sample" in params:
+        label += f"-s{params['sample']:03d}"
+    return f"{label}-{h}"
+
+
+def perturbed_client(client, params: dict):
+    """The plant's client with the sample's relative errors (mass, principal moments, CoM)."""
+    from .model.description import RigidBody
+
+    if "mass_rel" not in params:
+        return client
+    body = client.body
+    lever = max(float(np.linalg.norm(client.grasp_translation)), 1e-3)
+    new = RigidBody(
+        body.mass * (1 + params["mass_rel"]),
+        body.com + np.asarray(params["com_rel"]) * lever,
+        body.inertia * np.sqrt(np.outer(1 + np.asarray(params["inertia_rel"]), 1 + np.asarray(params["inertia_rel"]))),
+    )
+    return dataclasses.replace(client, body=new)
+
+
+def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
+    """Run one case in this process; never raises: failures come back as a row with the error."""
+    import time
+
+    t0 = time.perf_counter()
+    row = {k: (json.dumps(v) if isinstance(v, list) else v) for k, v in params.items()}
+    try:
+        from .control.unified import UnifiedController
+        from .mission import build_plant, run_mission
+        from .scenario import load_scenario, merge
+
+        over = dict(base_overrides)
+        init = {}
+        if "client_spin_rate_deg_s" in params:
+            init["client_spin_rate_deg_s"] = params["client_spin_rate_deg_s"]
+        if "client_spin_axis" in params:
+            init["client_spin_axis"] = params["client_spin_axis"]
+        variant = params["variant"]
+        if variant == "no-force-qp":
+            over = merge(over, {"qp": {"force": False}})
+        if variant == "no-torque-qp":
+            over = merge(over, {"qp": {"torque": False}})
+        if init:
+            over = merge(over, {"initial": init})
+        sc = load_scenario(scenario_path, over)
+        scale = params["gain_scale"]
+        if scale != 1.0:
+            sc = dataclasses.replace(sc, gains_approach=sc.gains_approach.scaled(scale), gains_post=sc.gains_post.scaled(scale))
+        if variant == "thrusters-only":
+            sc = dataclasses.replace(sc, servicer=sc.servicer.with_wheels_locked())
+        cfg_variant = variant if variant in ("free-floating", "parallel-posture") else "unified"
+        ctrl = UnifiedController.from_scenario(sc, variant=cfg_variant)
+        plant = build_plant(sc, client=perturbed_client(sc.client, params))
+        res = run_mission(sc, controller=ctrl, plant=plant)
+        row.update({k: v for k, v in res.metrics.items() if not isinstance(v, (dict, list))})
+        row["status"] = "ok"
+        row["error"] = ""
+    except Exception as exc:  # a failed case records its error; the campaign goes on
+        row["status"] = "failed"
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["traceback"] = traceback.format_exc(limit=5)
+    row["case_wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def _write_row(out: Path, row: dict) -> None:
+    d = out / "cases"
+    d.mkdir(parents=True, exist_ok=True)
+    tmp = d / f".{row['id']}.json.tmp"
+    tmp.write_text(json.dumps(row, default=_json_default, indent=1))
+    tmp.replace(d / f"{row['id']}.json")
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.bool_):
+        return bool(x)
+    raise TypeError(type(x))
+
+
+def finished_rows(out: Path) -> dict[str, dict]:
+    d = Path(out) / "cases"
+    rows = {}
+    if d.is_dir():
+        for f in sorted(d.glob("*.json")):
+            try:
+                r = json.loads(f.read_text())
+            except (OSError, json.JSONDecodeError):
+                continue  # a torn file: the case runs again
+            rows[r["id"]] = r
+    return rows
+
+
+def write_tables(out: Path, order: list[str] | None = None) -> list[dict]:
+    """Rebuild ``cases.csv`` and ``cases.parquet`` from the per-case files."""
+    import csv
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = finished_rows(out)
+    ids = [i for i in (order or sorted(rows)) if i in rows]
+    table = [rows[i] for i in ids]
+    for r in table:
+        r.pop("traceback", None)
+    keys: list[str] = []
+    for r in table:
+        for k in r:
+            if k not in keys:
+                keys.append(k)
+    with open(Path(out) / "cases.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        for r in table:
+            w.writerow({k: r.get(k) for k in keys})
+    cols = {}
+    for k in keys:
+        vals = [r.get(k) for r in table]
+        if all(v is None or isinstance(v, bool) for v in vals):
+            cols[k] = pa.array(vals, type=pa.bool_())
+        elif all(v is None or isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
+            cols[k] = pa.array([None if v is None else float(v) for v in vals], type=pa.float64())
+        else:
+            cols[k] = pa.array([None if v is None else str(v) for v in vals], type=pa.string())
+    pq.write_table(pa.table(cols), Path(out) / "cases.parquet")
+    return table
+
+
+def make_executor(dask: str | None, workers: int | None):
+    """(executor, closer): a process pool, or a Dask cluster's concurrent.futures executor."""
+    if dask is None:
+        ex = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+        return ex, ex.shutdown
+    from dask.distributed import Client, LocalCluster
+
+    if dask == "local":
+        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+
+        def close():
+            client.close()
+            cluster.close()
+    else:
+        client = Client(dask)
+        close = client.close
+    return client.get_executor(pure=False), close
+
+
+def run_campaign(c: Campaign, out: str | Path, executor: Executor | None = None, progress=None,
+                 retry_failed: bool = False) -> list[dict]:
+    """Run every unfinished case of ``c``; return the table (one dict per case, in case order)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "campaign.toml").write_text(c.source.read_text())
+    all_cases = cases(c)
+    done = finished_rows(out)
+    todo = [p for p in all_cases if p["id"] not in done or (retry_failed and done[p["id"]].get("status") != "ok")]
+    own = executor is None
+    if own:
+        executor, close = make_executor(None, None)
+    base = _base_overrides(c)
+    try:
+        futures = {executor.submit(run_case, c.scenario_path, base, p): p for p in todo}
+        for k, fut in enumerate(as_completed(futures), 1):
+            p = futures[fut]
+            try:
+                row = fut.result()
+            except Exception as exc:  # the worker itself died
+                row = {**p, "status": "failed", "error": f"{type(exc).__name__}: {exc}"}
+            _write_row(out, row)
+            if progress is not None:
+                progress(k, len(todo), row)
+    finally:
+        if own:
+            close()
+    return write_tables(out, [p["id"] for p in all_cases])
+
+
+def summary(table: list[dict], keys=None) -> str:
+    keys = keys or ["variant", "gain_scale", "sample", "status", "captured", "approach_max_ee_position_error_m",
+                    "approach_max_ee_orientation_error_deg", "post_grasp_settling_time_s",
+                    "post_grasp_max_force_ratio", "post_grasp_max_torque_ratio"]
+    keys = [k for k in keys if any(k in r for r in table)]
+
+    def fmt(v):
+        if isinstance(v, float):
+            return "-" if not math.isfinite(v) else f"{v:.3g}"
+        return "-" if v is None else str(v)
+
+    w = {k: max(len(k), *(len(fmt(r.get(k))) for r in table)) for k in keys}
+    lines = ["  ".join(k.ljust(w[k]) for k in keys)]
+    for r in table:
+        lines.append("  ".join(fmt(r.get(k)).ljust(w[k]) for k in keys))
+    return "\n".join(lines)

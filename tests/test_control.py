@@ -108,7 +108,7 @@ def test_bad_measurements_are_rejected(sim):
     from orbitgrasp.mission import build_plant
 
     plant = build_plant(sim)
-    ctrl = UnifiedController.from_scenario(sim)
+    ctrl = UnifiedController.from_scenario(sim, strict=True)
     m = plant.measure()
     m.base_twist = m.base_twist.copy()
     m.base_twist[2] = np.nan
@@ -122,6 +122,30 @@ def test_bad_measurements_are_rejected(sim):
     m.joint_positions = m.joint_positions[:5]
     with pytest.raises(ControllerInputError, match="joint_positions"):
         ctrl.step(m)
+
+
+def test_guard_holds_the_safe_command_and_reports_the_fault(sim):
+    from orbitgrasp.mission import build_plant
+
+    plant = build_plant(sim)
+    ctrl = UnifiedController.from_scenario(sim)  # not strict: never raises on bad input
+    good = ctrl.step(plant.measure())
+    assert ctrl.faults == 0 and np.all(np.isfinite(good.generalized()))
+    m = plant.measure()
+    m.joint_velocities = np.full(7, 0.1)
+    m.base_position = np.array([np.nan, 0.0, 0.0])
+    cmd = ctrl.step(m)
+    assert ctrl.faults == 1 and "base_position" in ctrl.info.fault
+    np.testing.assert_array_equal(cmd.base_force, 0.0)
+    np.testing.assert_array_equal(cmd.base_torque, 0.0)
+    np.testing.assert_array_equal(cmd.wheel_torques, 0.0)
+    np.testing.assert_allclose(cmd.joint_torques, -0.1)  # joints damped
+    m = plant.measure()
+    m.client_quaternion = np.array([0.0, 0.0, 0.0, 2.0])
+    ctrl.step(m)
+    assert ctrl.faults == 2 and "unit quaternion" in ctrl.info.fault
+    ctrl.step(plant.measure())  # good again: back to the controller
+    assert ctrl.faults == 2 and ctrl.info.fault == ""
 
 
 def test_controller_runs_on_six_joints_three_wheels(hil):

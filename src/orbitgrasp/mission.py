@@ -16,6 +16,7 @@ from .analysis.metrics import compute_metrics
 from .control.unified import POST_GRASP, UnifiedController
 from .plant import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
+from .sensors import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
 log = logging.getLogger(__name__)
@@ -137,6 +138,24 @@ def run_mission(
     outcome = "running"
     capture = None
     snapshots = {}
+    sensors = SensorModel(scenario.spec.sensors)
+    faults = scenario.spec.faults
+    thruster_failed = False
+
+    def fail_thruster():
+        ax = faults.thruster_torque_axis_failed
+        lim = plant.torque_limit.copy()
+        lim[ax] = 0.0
+        plant.torque_limit = lim
+        if faults.controller_knows_failure:
+            tq = ctrl.torque_qp.tau_b_max.copy()
+            tq[ax] = 0.0
+            ctrl.set_thruster_torque_limits(tq)
+        log.info("thruster torque axis %d failed at t = %.3f s", ax, plant.time)
+
+    if faults.thruster_torque_axis_failed >= 0 and faults.thruster_failure == "start":
+        fail_thruster()
+        thruster_failed = True
     pose_every = max(1, int(round(pose_period / dt)))
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     wall0 = time.perf_counter()
@@ -152,6 +171,9 @@ def run_mission(
                 plant.close_grasp()
                 capture = (t, chk)
                 meas = plant.measure()
+                if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
+                    fail_thruster()
+                    thruster_failed = True
             elif t > deadline:
                 outcome = "no capture"
                 log.warning("no capture: the end effector did not reach the grasp frame within tolerance by t = %.1f s", t)
@@ -159,7 +181,7 @@ def run_mission(
             snapshots["start"] = plant.body_poses()
         if outcome == "no capture" or k == steps:
             break
-        cmd = ctrl.step(meas)
+        cmd = ctrl.step(sensors.apply(meas))
         plant.apply(cmd)
         info = ctrl.info
         tau_b = plant.applied.base_torque
@@ -197,6 +219,7 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    metrics["controller_faults"] = ctrl.faults
     metrics["force_qp_failures"] = ctrl.force_qp.failures
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures
     metrics["force_qp_solves"] = ctrl.force_qp.solves

@@ -99,6 +99,7 @@ class MujocoPlant:
         self.torque_limit = np.asarray(thruster_torque_limit, dtype=float)
         self.joint_torque_limit = servicer.arm.effort_limit
         self.wheel_torque_limit = np.array([w.torque_limit for w in servicer.wheels])
+        self.wheel_speed_limit = np.array([w.speed_limit for w in servicer.wheels])
         self.applied = Command(np.zeros(3), np.zeros(3), np.zeros(self.n), np.zeros(self.r))
         self.grasped = False
         self.saturated = False
@@ -159,6 +160,9 @@ class MujocoPlant:
         tau = np.clip(cmd.base_torque, -self.torque_limit, self.torque_limit)
         tn = np.clip(cmd.joint_torques, -self.joint_torque_limit, self.joint_torque_limit)
         tr = np.clip(cmd.wheel_torques, -self.wheel_torque_limit, self.wheel_torque_limit)
+        # a wheel motor at its speed limit cannot accelerate the rotor further (back EMF)
+        w = self.data.qvel[self.wheel_dof]
+        tr = np.where((np.abs(w) >= self.wheel_speed_limit) & (np.sign(tr) == np.sign(w)), 0.0, tr)
         self.saturated = bool(
             np.any(f != cmd.base_force) or np.any(tau != cmd.base_torque) or np.any(tn != cmd.joint_torques)
             or np.any(tr != cmd.wheel_torques)

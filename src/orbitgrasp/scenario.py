@@ -169,6 +169,8 @@ class QPSpec(_Strict):
     approach_Q_tau_r: NonNegative = 0.0
     post_grasp_Q_tau_b: NonNegative = 0.0
     post_grasp_Q_tau_r: NonNegative = 1.0
+    wheel_speed_constraint: bool = False  # add the wheel-speed rows to the torque QP
+    wheel_speed_horizon_s: Positive = 0.2
 
 
 class SimulationSpec(_Strict):
@@ -179,6 +181,34 @@ class SimulationSpec(_Strict):
     weld_time_constant_s: Positive = 0.02  # MuJoCo's default solref (0.02, 1)
     weld_damping_ratio: Positive = 1.0
     log_every: Annotated[int, Field(ge=1)] = 10
+
+
+class SensorSpec(_Strict):
+    """Measurement errors: white Gaussian noise (1 sigma) and a delay of whole control steps."""
+
+    delay_steps: Annotated[int, Field(ge=0, le=100)] = 0
+    base_position_noise_m: NonNegative = 0.0
+    base_attitude_noise_deg: NonNegative = 0.0
+    base_velocity_noise_m_s: NonNegative = 0.0
+    base_rate_noise_deg_s: NonNegative = 0.0
+    joint_position_noise_deg: NonNegative = 0.0
+    joint_velocity_noise_deg_s: NonNegative = 0.0
+    wheel_velocity_noise_rad_s: NonNegative = 0.0
+    client_position_noise_m: NonNegative = 0.0
+    client_attitude_noise_deg: NonNegative = 0.0
+    client_velocity_noise_m_s: NonNegative = 0.0
+    client_rate_noise_deg_s: NonNegative = 0.0
+    force_noise_N: NonNegative = 0.0
+    torque_noise_Nm: NonNegative = 0.0
+    seed: int = 0
+
+
+class FaultSpec(_Strict):
+    """Injected faults."""
+
+    thruster_torque_axis_failed: Literal[-1, 0, 1, 2] = -1  # base axis whose thruster torque is lost
+    thruster_failure: Literal["post-grasp", "start"] = "post-grasp"
+    controller_knows_failure: bool = True  # the torque QP gets tau_b,max = 0 on that axis
 
 
 class ScenarioSpec(_Strict):
@@ -192,6 +222,8 @@ class ScenarioSpec(_Strict):
     gains: GainsSpec
     qp: QPSpec
     simulation: SimulationSpec
+    sensors: SensorSpec = SensorSpec()
+    faults: FaultSpec = FaultSpec()
 
 
 # --------------------------------------------------------------------------------------------

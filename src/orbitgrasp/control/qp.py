@@ -16,6 +16,11 @@
       min_{F'_r}  1/2 (Gbar + Jbar_r^T F'_r)^T Q_Gamma (Gbar + Jbar_r^T F'_r)     (24)
       s.t.        |tau_b,i| <= tau_b,max,i                                         (25)
                   |tau_r,j| <= tau_r,max,j   (wheel motor limits, where finite)
+                  |qdot_r + h (a0 + M_rr^-1 F'_r)| <= w_max   (wheel speed limits, optional)
+
+  The speed rows use ``M^-1 Jbar_r^T = N_en M_rr^-1`` (the wheel acceleration that F'_r causes is
+  exactly ``M_rr^-1 F'_r``) and look ``h`` seconds ahead; near the limit they stop the wheels
+  from taking more momentum, so the thrusters take over (desaturation).
 
   Only r variables (eq. 23: ``Jbar_r^T F'_r`` touches the base torque and the wheel torques
   only). ``Q_Gamma = diag(0_3, Q_tau_b I_3, 0_n, Q_tau_r I_r)``; a Tikhonov term
@@ -159,11 +164,16 @@ class TorqueRedistributionQP:
         self.wheel_torque_max = wt
         self._qp = DenseQP(r, 3 + len(self.wheel_rows), backend)
         self._fallback: DenseQP | None = None
+        self._qp_speed: DenseQP | None = None
         self.failures = 0
         self.solves = 0
 
-    def solve(self, Gamma_bar: np.ndarray, Jbar_r: np.ndarray, Q_tau_b: float, Q_tau_r: float, F_r_nominal: np.ndarray) -> QPResult:
-        """F_r* for ``Gamma = Gamma_bar + Jbar_r^T F_r``."""
+    def solve(self, Gamma_bar: np.ndarray, Jbar_r: np.ndarray, Q_tau_b: float, Q_tau_r: float, F_r_nominal: np.ndarray,
+              speed=None) -> QPResult:
+        """F_r* for ``Gamma = Gamma_bar + Jbar_r^T F_r``.
+
+        ``speed``: optional ``(qdot_r, a0, M_rr, w_max, h)`` for the wheel-speed rows.
+        """
         self.solves += 1
         n, r = self.n, self.r
         Bt = Jbar_r[:, 3:6].T  # d tau_b / d F_r  (3 x r)
@@ -180,9 +190,17 @@ class TorqueRedistributionQP:
             rows.append(W)
             l.append(-self.wheel_torque_max[self.wheel_rows] - tw[self.wheel_rows])
             u.append(self.wheel_torque_max[self.wheel_rows] - tw[self.wheel_rows])
+        if speed is not None:
+            wr, a0, Mrr, wmax, h = speed
+            rows.append(np.linalg.inv(Mrr))
+            l.append((-wmax - wr) / h - a0)
+            u.append((wmax - wr) / h - a0)
         C = np.vstack(rows)
         l, u = np.concatenate(l), np.concatenate(u)
-        x, ok, it = self._qp.solve(H, g, C, l, u)
+        if speed is not None and (self._qp_speed is None or self._qp_speed.nc != C.shape[0]):
+            self._qp_speed = DenseQP(r, C.shape[0], self._qp.backend)
+        qp = self._qp_speed if speed is not None else self._qp
+        x, ok, it = qp.solve(H, g, C, l, u)
         if not ok:
             self.failures += 1
             return QPResult(self._best_effort(Bt, tb, tw, F_r_nominal), False, True, it)

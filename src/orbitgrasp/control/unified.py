@@ -135,6 +135,11 @@ class ControllerConfig:
     wheel_torque_max: np.ndarray | None = None
     control_period: float = 1e-3
     variant: str = "unified"  # or "free-floating", "parallel-posture" (see control/variants.py)
+    strict: bool = False  # raise ControllerInputError on a bad measurement instead of the safe command
+    wheel_speed_max: np.ndarray | None = None  # rad/s; adds a wheel-speed constraint to the torque QP
+    wheel_speed_horizon: float = 0.2  # s: the constraint looks this far ahead
+    max_generalized_force: float = 1e5  # N or Nm: a larger command is treated as a fault
+    safe_joint_damping: float = 1.0  # Nms/rad, the safe command's joint damping
 
 
 @dataclass
@@ -199,6 +204,8 @@ class UnifiedController:
         self._user_reference = None
         self.info = StepInfo(joint_error=np.zeros(self.n))
         self.steps = 0
+        self.faults = 0
+        self._last_good: Measurement | None = None
 
     # ----------------------------------------------------------------------------------------
     def state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
@@ -226,6 +233,8 @@ class UnifiedController:
             nq = np.linalg.norm(getattr(m, name))
             if abs(nq - 1.0) > 1e-6:
                 raise ControllerInputError(f"measurement.{name}: not a unit quaternion (norm {nq:.9f})")
+        if m.wheel_positions is not None and np.asarray(m.wheel_positions).shape != (r,):
+            raise ControllerInputError(f"measurement.wheel_positions: expected {r} values")
         if not np.isfinite(m.t):
             raise ControllerInputError("measurement.t: not finite")
 
@@ -298,7 +307,48 @@ class UnifiedController:
 
     # ----------------------------------------------------------------------------------------
     def step(self, m: Measurement) -> Command:
-        """One control step: the Algorithm of the paper. Returns the actuator command."""
+        """One control step: the Algorithm of the paper. Returns the actuator command.
+
+        Guard: a measurement with the wrong sizes, NaN or inf, or a non-unit quaternion, and a
+        command that is not finite or exceeds ``max_generalized_force``, give the *safe command*
+        (:meth:`safe_actuation`: thrusters and wheels off, joints damped) instead; the fault is
+        named in ``info.fault`` and counted in ``faults``. With ``strict=True`` a bad
+        measurement raises :class:`~orbitgrasp.errors.ControllerInputError` instead.
+        """
+        try:
+            self._check(m)
+        except ControllerInputError as exc:
+            if self.config.strict:
+                raise
+            return self._fault(m, f"bad measurement: {exc}")
+        try:
+            cmd = self._step(m)
+        except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
+            return self._fault(m, f"controller error: {type(exc).__name__}: {exc}")
+        G = cmd.generalized()
+        if not np.all(np.isfinite(G)) or np.max(np.abs(G)) > self.config.max_generalized_force:
+            return self._fault(m, "unbounded actuation")
+        self._last_good = m
+        return cmd
+
+    def _fault(self, m: Measurement, why: str) -> Command:
+        self.faults += 1
+        if self.faults <= 5 or self.faults % 1000 == 0:
+            log.warning("controller fault #%d at t = %s: %s; safe command", self.faults, getattr(m, "t", "?"), why)
+        info = StepInfo(phase=self.phase, joint_error=np.zeros(self.n), fault=why, ref=self.info.ref)
+        info.ee_position, info.ee_rotation = self.info.ee_position, self.info.ee_rotation
+        self.info = info
+        dq = np.asarray(getattr(m, "joint_velocities", np.zeros(self.n)), dtype=float)
+        v = np.zeros(6 + self.n + self.r)
+        if dq.shape == (self.n,):
+            v[6 : 6 + self.n] = np.where(np.isfinite(dq), dq, 0.0)
+        return Command.from_generalized(self.safe_actuation(v), self.n)
+
+    def set_thruster_torque_limits(self, tau_b_max) -> None:
+        """Change tau_b,max of eq. (25) at run time (e.g. a failed thruster axis: limit 0)."""
+        self.torque_qp.tau_b_max = np.asarray(tau_b_max, dtype=float)
+
+    def _step(self, m: Measurement) -> Command:
         q, v = self.state(m)
         cfg = self.config
         if self.steps == 0:
@@ -362,7 +412,12 @@ class UnifiedController:
         Gamma_bar = t_phase.Je.T @ F_e + Gamma_T2 + Gamma_mu
         F_r = Fp[6 + n :]
         if cfg.torque_qp and r > 0:
-            res = self.torque_qp.solve(Gamma_bar, pc.Jbar_r, cfg.Q_tau_b[k], cfg.Q_tau_r[k], F_r)
+            speed = None
+            if cfg.wheel_speed_max is not None:
+                # wheel acceleration without F_r: [M^-1 (Gamma_bar - C v)]_r; F_r adds M_rr^-1 F_r
+                a0 = np.linalg.solve(t_phase.M, Gamma_bar - t_phase.C @ v)[6 + n :]
+                speed = (m.wheel_velocities, a0, pc.Lambda_r, np.asarray(cfg.wheel_speed_max, float), cfg.wheel_speed_horizon)
+            res = self.torque_qp.solve(Gamma_bar, pc.Jbar_r, cfg.Q_tau_b[k], cfg.Q_tau_r[k], F_r, speed=speed)
             F_r = res.x
             info.torque_qp_ok, info.torque_qp_active = res.ok, res.active
         # Step 9: Gamma of eq. (16) with F_e*, F_r*.
@@ -444,6 +499,8 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         prediction_horizon=s.simulation.duration_s + 10.0,
         wheel_torque_max=wt,
         control_period=s.simulation.control_period_s,
+        wheel_speed_max=np.array([w.speed_limit for w in scenario.servicer.wheels]) if s.qp.wheel_speed_constraint else None,
+        wheel_speed_horizon=s.qp.wheel_speed_horizon_s,
     )
     cfg.update(overrides)
     return ControllerConfig(**cfg)

@@ -32,10 +32,10 @@ from .spatial import quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wx
 
 @dataclass
 class CaptureTolerance:
-    position: float = 0.005  # m
-    orientation: float = np.radians(1.0)  # rad
-    velocity: float = 0.005  # m/s
-    angular_velocity: float = np.radians(0.5)  # rad/s
+    position: float = 0.01  # m   (the defaults of the scenario's [capture] table)
+    orientation: float = np.radians(2.0)  # rad
+    velocity: float = 0.01  # m/s
+    angular_velocity: float = np.radians(1.0)  # rad/s
 
 
 @dataclass
@@ -68,8 +68,8 @@ class MujocoPlant:
         integrator: str = "RK4",
         thruster_force_limit=(np.inf,) * 3,
         thruster_torque_limit=(np.inf,) * 3,
-        weld_time_constant: float = 0.01,
-        weld_damping_ratio: float = 1.0,
+        weld_time_constant: float = 0.003,
+        weld_damping_ratio: float = 5.0,
     ):
         self.servicer_desc, self.client_desc = servicer, client
         self.n, self.r = servicer.n, servicer.r

@@ -178,8 +178,9 @@ class SimulationSpec(_Strict):
     control_period_s: Positive = 0.001
     physics_substeps: Annotated[int, Field(ge=1)] = 1
     integrator: Literal["RK4", "implicitfast", "Euler"] = "RK4"
-    weld_time_constant_s: Positive = 0.02  # MuJoCo's default solref (0.02, 1)
-    weld_damping_ratio: Positive = 1.0
+    # the grasp interface: a stiff, overdamped weld (plastic contact); see docs/assumptions.md
+    weld_time_constant_s: Positive = 0.003
+    weld_damping_ratio: Positive = 5.0
     log_every: Annotated[int, Field(ge=1)] = 10
 
 
@@ -213,6 +214,7 @@ class FaultSpec(_Strict):
 
 class ScenarioSpec(_Strict):
     name: str
+    extends: str | None = None
     description: str = ""
     servicer: ServicerSpec
     client: ClientSpec
@@ -516,15 +518,47 @@ def load_scenario(path_or_name: str | Path, overrides: dict | None = None) -> Sc
         if b is None:
             raise ScenarioError(str(path_or_name), "", "no such scenario file, and no bundled scenario of that name (try 'sim' or 'hil')")
         p = b
+    data = _read_toml(p)
+    data = _extend(data, p, depth=0)
+    if overrides:
+        data = merge(data, overrides)
+    return parse_scenario(data, str(p), p.parent)
+
+
+def _read_toml(p: Path) -> dict:
     try:
-        data = tomllib.loads(p.read_text())
+        return tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(str(p), "", f"not valid TOML: {exc}") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(str(p), "", f"cannot read the file: {exc}") from None
-    if overrides:
-        data = merge(data, overrides)
-    return parse_scenario(data, str(p), p.parent)
+
+
+def _extend(data: dict, p: Path, depth: int) -> dict:
+    """``extends = "sim"`` (a bundled name or a path relative to the file): the file's tables are
+    merged over the base scenario's, so a variant states only what differs."""
+    base_name = data.get("extends")
+    if base_name is None:
+        return data
+    if not isinstance(base_name, str):
+        raise ScenarioError(str(p), "extends", "the name of a bundled scenario or a path to a scenario file")
+    if depth > 8:
+        raise ScenarioError(str(p), "extends", "a chain of at most 8 base scenarios (is there a cycle?)")
+    cand = p.parent / base_name
+    base_path = cand if cand.is_file() else bundled_scenario(base_name)
+    if base_path is None or not Path(base_path).is_file():
+        raise ScenarioError(str(p), "extends", f"a bundled scenario or an existing file (got {base_name!r})")
+    base = _extend(_read_toml(Path(base_path)), Path(base_path), depth + 1)
+    base.pop("extends", None)
+    # relative files of the base (the arm) stay relative to the base's folder
+    arm = base.get("servicer", {}).get("arm", {})
+    if isinstance(arm.get("file"), str) and not Path(arm["file"]).is_absolute():
+        f = _resolve_file(arm["file"], Path(base_path).parent)
+        if f.is_file():
+            arm["file"] = str(f)
+    out = merge(base, {k: v for k, v in data.items()})
+    out["extends"] = base_name
+    return out
 
 
 def merge(base: dict, over: dict) -> dict:

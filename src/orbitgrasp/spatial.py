@@ -38,6 +38,11 @@ def euler_xyz_deg_from_rotation(R: np.ndarray) -> np.ndarray:
     return Rotation.from_matrix(R).as_euler("XYZ", degrees=True)
 
 
+def euler_xyz_deg_from_quats(q_xyzw: np.ndarray) -> np.ndarray:
+    """Intrinsic XYZ Euler angles in degrees of an array of quaternions (x, y, z, w), (T, 4)."""
+    return Rotation.from_quat(np.asarray(q_xyzw, dtype=float)).as_euler("XYZ", degrees=True)
+
+
 def quat_xyzw_from_rotation(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (x, y, z, w), w >= 0, of a rotation matrix."""
     q = pin.Quaternion(np.asarray(R, dtype=float)).coeffs().copy()

@@ -38,7 +38,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
-from scipy.spatial.transform import Rotation
+from orbitgrasp.spatial import euler_xyz_deg_from_quats
 
 from orbitgrasp.analysis.metrics import PAPER_TABLE_III
 
@@ -144,7 +144,7 @@ def _euler_deg(quat_xyzw: np.ndarray) -> np.ndarray:
     if np.any(ok):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # gimbal-lock warning near theta = +-90 deg
-            e = Rotation.from_quat(q[ok]).as_euler("XYZ", degrees=False)
+            e = np.radians(euler_xyz_deg_from_quats(q[ok]))
         out[ok] = np.degrees(np.unwrap(e, axis=0))
     return out
 

@@ -4,10 +4,12 @@
 the servicer base (translucent: the reaction wheels are inside it), the arm links, the tool and
 gripper, the four wheels, the client with its grasp handle, the desired end-effector frame
 E_d (an RGB = x y z triad), the grasp frame G and, after the grasp, the interaction force
-``F_c`` (that the client exerts on the end effector) as an arrow at the end effector, 2 cm per
-N, with its value. A timeline slider, play/pause, speed, the current time and the mission
+``F_c`` (that the client exerts on the end effector) as an arrow at the end effector with its
+value (scale from :func:`arrow_scale`, 5 cm per N for the SIM run, given in the legend). A
+timeline slider with the grasp marked, play/pause, speed, the current time and the mission
 phase; drag to orbit, wheel to zoom, shift- or right-drag to pan; keys: space, arrows, Home,
-End; ``replay.html#t=20.5`` opens at t = 20.5 s (``#t=20&play`` plays from there). Inertial (world) axes; equal scales on all axes (a camera, not a plot).
+End; ``replay.html#t=20.5`` opens at t = 20.5 s (``#t=20&play`` plays from there). Inertial
+(world) axes; equal scales on all axes (a camera, not a plot).
 
 Why a hand-written Canvas-2D renderer and not plotly (or WebGL):
 
@@ -47,9 +49,20 @@ import numpy as np
 from .logio import read_log
 from .scene3d import SceneMesh, default_camera, load_scene_mesh, world_vertices
 
-FORCE_SCALE_M_PER_N = 0.02
+FORCE_SCALE_M_PER_N = 0.02  # arrow scale when the run has no force (no grasp)
 TORQUE_SCALE_M_PER_NM = 0.02
+ARROW_MAX_LENGTH_M = 0.6  # the arrow scale is the nicest one that keeps the run's peak below this
+_NICE_SCALES = (0.001, 0.002, 0.005, 0.01, 0.02, 0.03, 0.05, 0.1, 0.2, 0.5, 1.0)
 TRIAD_LENGTH_M = 0.15
+
+
+def arrow_scale(peak: float, default: float) -> float:
+    """Metres per unit for an arrow whose largest value over the run is ``peak``: the largest
+    of 1, 2, 3, 5 x 10^k mm that keeps it at most :data:`ARROW_MAX_LENGTH_M` long."""
+    if not (peak > 0 and math.isfinite(peak)):
+        return default
+    ok = [s for s in _NICE_SCALES if s * peak <= ARROW_MAX_LENGTH_M]
+    return ok[-1] if ok else _NICE_SCALES[0]
 
 
 def _b64(a: np.ndarray, dtype) -> str:
@@ -252,8 +265,9 @@ def replay_payload(run_dir: str | Path) -> dict:
         "mesh": _mesh_payload(mesh),
         "legend": _legend(mesh),
         "camera": {**_camera(mesh, fr, capture), "target": centre, "radius": radius},
-        "force_scale": FORCE_SCALE_M_PER_N,
-        "torque_scale": TORQUE_SCALE_M_PER_NM,
+        "force_scale": arrow_scale(float(np.max(np.linalg.norm(fr["force_world"], axis=1), initial=0.0)), FORCE_SCALE_M_PER_N),
+        "torque_scale": arrow_scale(float(np.max(np.linalg.norm(fr["torque_world"], axis=1), initial=0.0)),
+                                    TORQUE_SCALE_M_PER_NM),
         "triad_length": TRIAD_LENGTH_M,
     }
 
@@ -403,6 +417,7 @@ _TEMPLATE = r"""<!DOCTYPE html>
       <label><input type="checkbox" id="showTorque"> torque arrow</label>
       <label><input type="checkbox" id="showTrail" checked> EE path</label>
       <label><input type="checkbox" id="loop"> loop</label>
+      <button id="closeup" title="centre on the end effector and zoom in">gripper close-up</button>
       <button id="reset" title="reset the camera">reset view</button>
     </div>
   </div>
@@ -456,7 +471,8 @@ _SCRIPT = r"""
     legend.appendChild(d);
     const e = document.createElement("div");
     e.innerHTML = '<i style="background:#ff8c00"></i>F_c: force of the client on the end effector, ' +
-      (D.force_scale * 100).toFixed(0) + ' cm per N';
+      +(D.force_scale * 100).toPrecision(2) + ' cm per N' + (D.torque_scale ? '; torque (optional) ' +
+      +(D.torque_scale * 100).toPrecision(2) + ' cm per N m' : '');
     legend.appendChild(e); }
   const T0 = F ? T[0] : 0, T1 = F ? T[F - 1] : 0;
   if (D.capture_time != null && F > 1 && T1 > T0) {
@@ -738,6 +754,8 @@ _SCRIPT = r"""
   slider.addEventListener("input", () => { frame = parseInt(slider.value, 10) || 0; simT = T[frame]; redraw(); });
   ["follow", "persp", "showDes", "showG", "showForce", "showTorque", "showTrail"].forEach(id => $(id).addEventListener("change", redraw));
   $("reset").addEventListener("click", () => { resetCam(); $("follow").value = "scene"; redraw(); });
+  $("closeup").addEventListener("click", () => { $("follow").value = "ee"; cam.pan = [0, 0, 0];
+    cam.zoom = Math.max(1, cam0.radius / 0.45); redraw(); });
   window.addEventListener("resize", redraw);
   document.addEventListener("keydown", ev => {
     if (ev.target && ev.target.tagName === "SELECT") return;

@@ -174,7 +174,8 @@ def render_snapshot(mesh: SceneMesh, poses: dict, out: Path, title: str, centre:
                  "E (end effector), G (grasp): RGB = x y z", fontsize=7.5, ha="center", va="top")
         fig.add_artist(_inset_box(fig, INSET_RECT))
     with np.errstate(over="ignore"):  # matplotlib pads ragged polygons with huge values
-        fig.savefig(out, dpi=DPI, facecolor="white")
+        fig.savefig(out, dpi=DPI, facecolor="white",
+                    metadata={"Title": title, "Description": f"orbitgrasp snapshot; camera elev {elev} deg, azim {azim} deg"})
     return Path(out)
 
 
@@ -189,7 +190,8 @@ def render_placeholder(out: Path, title: str, text: str) -> Path:
     FigureCanvasAgg(fig)
     fig.suptitle(title, fontsize=11, y=0.975)
     fig.text(0.5, 0.5, text, ha="center", va="center", fontsize=22, color="0.35")
-    fig.savefig(out, dpi=DPI, facecolor="white")
+    fig.savefig(out, dpi=DPI, facecolor="white",
+                metadata={"Title": title, "Description": f"orbitgrasp snapshot placeholder: {text}"})
     return Path(out)
 
 

@@ -155,7 +155,7 @@ def sampling_ratio(Lambda: np.ndarray, D: np.ndarray, dt: float) -> float:
 def _time_grid(A: np.ndarray, duration: float, samples: int) -> np.ndarray:
     """Uniform grid on [0, duration] merged with a geometric grid that resolves the fastest pole."""
     w_max = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 1.0
-    t0 = min(duration * 1e-4, 0.05 / max(w_max, 1e-9))
+    t0 = min(duration * 1e-4, 0.05 / max(w_max, 1e-9), 1e-3)
     t = np.concatenate([np.linspace(0.0, duration, samples), np.geomspace(t0, duration, samples // 2)])
     return np.unique(t)
 
@@ -478,14 +478,14 @@ def _f(x: float, width: int = 8, prec: int = 3) -> str:
 
 def _mode_cells(md: Mode | None) -> str:
     if md is None:
-        return " " * 40
+        return " " * 46
     if md.overdamped:
-        flag = "~" if md.shape_match < SHAPE_MATCH_OK else " "
-        poles = f"real{flag}{md.poles[0].real:.3g}, {md.poles[1].real:.3g}"
+        flag = " ~" if md.shape_match < SHAPE_MATCH_OK else ""
+        poles = f"real {md.poles[0].real:.3g}, {md.poles[1].real:.3g}{flag}"
     else:
         p = md.poles[0]
         poles = f"{p.real:.3g} +- {abs(p.imag):.3g}j"
-    return f"{_f(md.w_n)} {_f(md.zeta, 7, 3)}  {poles:<22}"
+    return f"{_f(md.w_n, 10)} {_f(md.zeta, 8, 3)}  {poles:<25}"
 
 
 def _task_title(ta: TaskAnalysis) -> str:
@@ -501,7 +501,7 @@ def _format_task(ta: TaskAnalysis, dt: float) -> list[str]:
     m = len(ta.labels)
     if ta.step is not None:
         s = ta.step
-        out.append(f"    {'mode':>4} {'w_n[rad/s]':>8} {'zeta':>7}  {'poles [1/s]':<22}| {'step':<5}"
+        out.append(f"    {'mode':>4} {'w_n[rad/s]':>10} {'zeta':>8}  {'poles [1/s]':<25}| {'step':<5}"
                    f"{'rise[s]':>8} {'OS[%]':>7} {'set2%[s]':>9} {'cross':>7}")
         for i in range(m):
             md = ta.modes[i] if i < len(ta.modes) else None
@@ -511,7 +511,7 @@ def _format_task(ta: TaskAnalysis, dt: float) -> list[str]:
                    f" '>T' = not reached in the horizon; cross = largest same-unit off-axis response per unit step)")
     if ta.impulse is not None:
         r = ta.impulse
-        out.append(f"    {'mode':>4} {'w_n[rad/s]':>8} {'zeta':>7}  {'poles [1/s]':<22}| {'v0':<5}"
+        out.append(f"    {'mode':>4} {'w_n[rad/s]':>10} {'zeta':>8}  {'poles [1/s]':<25}| {'v0':<5}"
                    f"{'x_pk':>8} {'t_pk[s]':>8} {'F_pk':>8} {'set2%[s]':>9}")
         for i in range(m):
             md = ta.modes[i] if i < len(ta.modes) else None
@@ -535,7 +535,7 @@ def format_report(report: TuneReport) -> str:
         f" linearized at rest, footnote 3)",
         "Modes of (s^2 Lambda + s D + K) x = 0, sorted by w_n; over-damped modes are two real poles,"
         " w_n = sqrt(s1 s2), zeta = -(s1+s2)/(2 w_n).",
-        "'real~': the two real poles have different mode shapes (non-proportional damping): w_n, zeta of"
+        "'~': the two real poles have different mode shapes (non-proportional damping): w_n, zeta of"
         " that pair are indicative only, the poles are exact.",
     ]
     for phase in PHASES:

@@ -2,8 +2,10 @@
 
 eq. (15)::
 
-    F' = Lambda' [dv_e^d; ddq_n^d; 0] + mu' [v_e^d; dq_n^d; 0]
-         + [E K_Pe dx_e + K_De dv_e;  K_Pn dq_n + K_Dn ddq_n;  0]
+    F' = Lambda' [dv_e^d/dt; ddq_n^d; 0] + mu' [v_e^d; dq_n^d; 0]
+         + [E K_Pe Dx_e + K_De Dv_e;  K_Pn Dq_n + K_Dn Ddq_n;  0]
+
+(``D`` = desired minus actual; in code ``TaskErrors.dx_e, dv_e, q_err, dq_err``.)
 
 eq. (16)::
 
@@ -71,12 +73,13 @@ class TaskReference:
 
 @dataclass
 class TaskErrors:
-    """Errors of T1 and T2 at one step (desired minus actual)."""
+    """Errors of T1 and T2 at one step (desired minus actual): pose ``dx_e`` [m; quaternion vector
+    part], twist ``dv_e``, joint positions ``q_err`` (rad) and joint speeds ``dq_err`` (rad/s)."""
 
-    dx_e: np.ndarray  # [m; quaternion vector part]
+    dx_e: np.ndarray
     dv_e: np.ndarray
-    dq_n: np.ndarray
-    ddq_n: np.ndarray
+    q_err: np.ndarray
+    dq_err: np.ndarray
     E: np.ndarray
 
 
@@ -100,7 +103,7 @@ def nominal_wrench(
     zr = np.zeros(r)
     a_T = np.concatenate([ref.a_e, ref.ddq_n, zr])
     v_T = np.concatenate([ref.v_e, ref.dq_n, zr])
-    fb = np.concatenate([err.E @ (K_Pe @ err.dx_e) + K_De @ err.dv_e, K_Pn @ err.dq_n + K_Dn @ err.ddq_n, zr])
+    fb = np.concatenate([err.E @ (K_Pe @ err.dx_e) + K_De @ err.dv_e, K_Pn @ err.q_err + K_Dn @ err.dq_err, zr])
     return Lambda_task @ a_T + mu_task @ v_T + fb
 
 

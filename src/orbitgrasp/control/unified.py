@@ -269,6 +269,8 @@ class UnifiedController:
             R_e=np.array(world_T_ee.rotation), p_e=np.array(world_T_ee.translation), v_e=np.zeros(6), a_e=np.zeros(6),
             q_n=q_goal.copy(), dq_n=np.zeros(self.n), ddq_n=np.zeros(self.n),
         )
+        check_sampling_stability(self._dyn_sc.evaluate(q, np.zeros(6 + self.n + self.r)), self.config.post_grasp.K_De,
+                                 self.config.control_period, "post-grasp", hard=False)
         self.phase = POST_GRASP
         self.t_grasp = m.t
         log.info("grasp closed at t = %.3f s: post-grasp phase", m.t)
@@ -386,7 +388,7 @@ class UnifiedController:
         Gamma_mu = pc.JN.T @ pd.F_mu
         if cfg.variant == "parallel-posture":  # joint PD in parallel with T1, not projected
             Gamma_T2 = np.zeros(6 + n + r)
-            Gamma_T2[6 : 6 + n] = K_Pn @ err.dq_n + K_Dn @ err.ddq_n
+            Gamma_T2[6 : 6 + n] = K_Pn @ err.q_err + K_Dn @ err.dq_err
         else:
             Gamma_T2 = pc.Jbar_n.T @ Fp[6 : 6 + n]
         if gains.base_damping is not None and np.any(np.asarray(gains.base_damping) > 0):
@@ -396,7 +398,7 @@ class UnifiedController:
             g[:6] = -np.asarray(gains.base_damping, float) * v[:6]
             Gamma_T2 = Gamma_T2 + g - t_phase.Je.T @ (Jpinv.T @ g)
 
-        info = StepInfo(phase=self.phase, joint_error=err.dq_n.copy(), ref=ref)
+        info = StepInfo(phase=self.phase, joint_error=err.q_err.copy(), ref=ref)
         # Step 5-7: interaction-force limitation (eqs. 19-22), post-grasp only.
         F_e = F_e_nom
         if post:
@@ -444,13 +446,14 @@ class UnifiedController:
         return Command.from_generalized(Gamma, n)
 
     def safe_actuation(self, v: np.ndarray) -> np.ndarray:
-        """The documented safe command: thrusters and wheels off, joints damped (1 Nms/rad)."""
+        """The documented safe command: thrusters and wheels off, joints damped
+        (``safe_joint_damping``, 1 Nms/rad by default)."""
         Gamma = np.zeros(6 + self.n + self.r)
-        Gamma[6 : 6 + self.n] = -1.0 * v[6 : 6 + self.n]
+        Gamma[6 : 6 + self.n] = -self.config.safe_joint_damping * v[6 : 6 + self.n]
         return Gamma
 
 
-def check_sampling_stability(terms, K_De, dt: float, phase: str) -> float:
+def check_sampling_stability(terms, K_De, dt: float, phase: str, hard: bool = True) -> float:
     """Check the end-effector damping against the sampling period; return ``rho``.
 
     Under a zero-order hold, pure damping ``Lambda_ee dv/dt = -K_De v`` is stable only if every
@@ -463,7 +466,9 @@ def check_sampling_stability(terms, K_De, dt: float, phase: str) -> float:
     Lambda_inv = terms.Je @ MinvJT
     lam = float(np.max(np.real(np.linalg.eigvals(Lambda_inv @ np.diag(np.asarray(K_De, float))))))
     rho = lam * dt
-    if rho >= 2.0:
+    if rho >= 2.0 and not hard:
+        log.error("%s: dt * max eig(Lambda_ee^-1 K_De) = %.2f >= 2: the end-effector loop may diverge", phase, rho)
+    elif rho >= 2.0:
         raise GainError(
             f"{phase}: K_De is too stiff for the control period: dt * max eig(Lambda_ee^-1 K_De) = {rho:.2f} >= 2; "
             "the end effector is too light (add a tool body) or K_De too large"

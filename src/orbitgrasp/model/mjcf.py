@@ -43,8 +43,8 @@ def build_mjcf(
     client: ClientDescription,
     timestep: float = 1e-3,
     integrator: str = "RK4",
-    weld_time_constant: float = 0.01,
-    weld_damping_ratio: float = 1.0,
+    weld_time_constant: float = 0.003,
+    weld_damping_ratio: float = 5.0,
 ) -> str:
     """MJCF text of the scene: servicer (base, arm, tool, wheels) + free client + grasp weld."""
     root = ET.Element("mujoco", model=servicer.name or "orbitgrasp")

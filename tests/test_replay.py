@@ -155,12 +155,12 @@ def test_grasp_snapshot_is_rendered_when_there_is_a_grasp(run_dir, tmp_path):
     snaps["grasp"] = snaps["end"]
     (d / "snapshots.json").write_text(json.dumps(snaps))
     out = write_snapshots(d)
-    w, h, text = png_info(out[1])
+    text = png_info(out[1])[2]
     assert "placeholder" not in text["Description"] and out[1].stat().st_size > 30_000
     # the end-effector site used for the close-up inset is on link7, at the tool tip
     mesh = load_scene_mesh(d)
-    R, p = site_pose(mesh, poses_from_snapshot(snaps["grasp"]), "ee")
-    R7, p7 = poses_from_snapshot(snaps["grasp"])["link7"]
+    _, p = site_pose(mesh, poses_from_snapshot(snaps["grasp"]), "ee")
+    _, p7 = poses_from_snapshot(snaps["grasp"])["link7"]
     assert np.linalg.norm(p - p7) == pytest.approx(0.2, abs=1e-6)
 
 

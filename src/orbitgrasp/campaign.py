@@ -174,6 +174,7 @@ def perturbed_client(client, params: dict):
         body.com + np.asarray(params["com_rel"]) * lever,
         body.inertia * np.sqrt(np.outer(1 + np.asarray(params["inertia_rel"]), 1 + np.asarray(params["inertia_rel"]))),
     )
+    new.check("perturbed client (an inertia sample that no rigid body has)")  # DescriptionError
     return dataclasses.replace(client, body=new)
 
 

@@ -111,6 +111,8 @@ def cmd_run(args) -> int:
             from .analysis.figures import save_all
 
             save_all(res.log, meta, out)
+        if not args.no_replay:
+            write_visuals(out)
     except KeyboardInterrupt:
         mark(out, "incomplete: interrupted")
         raise
@@ -120,6 +122,29 @@ def cmd_run(args) -> int:
     mark(out, "complete")
     print(summary_table(res.metrics, scenario.name))
     print(f"run folder: {out}")
+    return 0
+
+
+def write_visuals(out: Path) -> list[Path]:
+    """Replay (replay.html), the three stills and the one-page report (report.html)."""
+    from .analysis.replay import write_replay
+    from .analysis.report import write_report
+    from .analysis.snapshots import write_snapshots
+
+    paths = [write_replay(out)]
+    paths += write_snapshots(out)
+    paths.append(write_report(out))
+    return paths
+
+
+def cmd_replay(args) -> int:
+    from .runio import status
+
+    out = Path(args.dir)
+    if not (out / "bodies.parquet").is_file() or not (out / "scene.xml").is_file():
+        raise OrbitgraspError(f"{out}: no bodies.parquet / scene.xml (a run folder written by 'orbitgrasp run'); status: {status(out)}")
+    for p in write_visuals(out):
+        print(f"{p}  ({p.stat().st_size / 1e6:.2f} MB)")
     return 0
 
 
@@ -157,6 +182,9 @@ def cmd_report(args) -> int:
     metrics = read_json(out / "metrics.json")
     if not args.no_figures:
         save_all(logd, meta, out)
+        from .analysis.report import write_report
+
+        print(f"report: {write_report(out)}")
     print(summary_table(metrics, meta.get("scenario", "")))
     print(f"status: {status(out)}")
     return 0
@@ -241,6 +269,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-torque-qp", action="store_true", help="switch off the torque-redistribution QP (eqs. 23-25)")
     r.add_argument("--duration", type=float, help="simulated time (s), overrides the scenario")
     r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    r.add_argument("--no-replay", action="store_true", help="no 3-D replay, stills or report.html")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
     r.add_argument("--variant", help=argparse.SUPPRESS)
@@ -259,6 +288,10 @@ def build_parser() -> argparse.ArgumentParser:
     ca.add_argument("--retry-failed", action="store_true", help="run failed cases again")
     ca.add_argument("--no-progress", action="store_true")
     ca.set_defaults(func=cmd_campaign)
+
+    rr = sub.add_parser("replay", help="(re)write the 3-D replay, the stills and report.html of a run folder")
+    rr.add_argument("dir", help="a run folder written by 'orbitgrasp run'")
+    rr.set_defaults(func=cmd_replay)
 
     cp = sub.add_parser("compare", help="compare saved runs (e.g. with and without the QPs): table and figure")
     cp.add_argument("dirs", nargs="+", help="run folders")

@@ -201,6 +201,7 @@ class SensorSpec(_Strict):
     client_rate_noise_deg_s: NonNegative = 0.0
     force_noise_N: NonNegative = 0.0
     torque_noise_Nm: NonNegative = 0.0
+    client_rate_scale: Positive = 1.0  # a biased client rate estimate (1 = unbiased)
     seed: int = 0
 
 

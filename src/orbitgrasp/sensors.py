@@ -21,8 +21,8 @@ class SensorModel:
         self.rng = np.random.default_rng(spec.seed)
         self.buffer: collections.deque = collections.deque(maxlen=spec.delay_steps + 1)
         s = spec
-        noise = {k: v for k, v in s.model_dump().items() if k not in ("delay_steps", "seed")}
-        self.active = s.delay_steps > 0 or any(v > 0 for v in noise.values())
+        noise = {k: v for k, v in s.model_dump().items() if k not in ("delay_steps", "seed", "client_rate_scale")}
+        self.active = s.delay_steps > 0 or any(v > 0 for v in noise.values()) or s.client_rate_scale != 1.0
 
     def _n(self, sigma, size):
         return self.rng.normal(0.0, sigma, size) if sigma > 0 else np.zeros(size)
@@ -48,7 +48,8 @@ class SensorModel:
             wheel_velocities=m.wheel_velocities + self._n(s.wheel_velocity_noise_rad_s, len(m.wheel_velocities)),
             client_position=m.client_position + self._n(s.client_position_noise_m, 3),
             client_quaternion=self._quat(m.client_quaternion, s.client_attitude_noise_deg),
-            client_twist=m.client_twist + np.concatenate([self._n(s.client_velocity_noise_m_s, 3), self._n(d2r(s.client_rate_noise_deg_s), 3)]),
+            client_twist=np.concatenate([m.client_twist[:3] + self._n(s.client_velocity_noise_m_s, 3),
+                                         s.client_rate_scale * m.client_twist[3:] + self._n(d2r(s.client_rate_noise_deg_s), 3)]),
             wrist_wrench=m.wrist_wrench + np.concatenate([self._n(s.force_noise_N, 3), self._n(s.torque_noise_Nm, 3)]) if m.grasped else m.wrist_wrench,
         )
         self.buffer.append(noisy)

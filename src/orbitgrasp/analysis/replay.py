@@ -8,7 +8,8 @@ E_d (an RGB = x y z triad), the grasp frame G and, after the grasp, the interact
 value (scale from :func:`arrow_scale`, 5 cm per N for the SIM run, given in the legend). A
 timeline slider with the grasp marked, play/pause, speed, the current time and the mission
 phase; drag to orbit, wheel to zoom, shift- or right-drag to pan; keys: space, arrows, Home,
-End; ``replay.html#t=20.5`` opens at t = 20.5 s (``#t=20&play`` plays from there). Inertial
+End; ``replay.html#t=20.5`` opens at t = 20.5 s (``#t=20&play`` plays from there,
+``#t=20.1&closeup`` centres on the gripper). Inertial
 (world) axes; equal scales on all axes (a camera, not a plot).
 
 Why a hand-written Canvas-2D renderer and not plotly (or WebGL):
@@ -362,12 +363,13 @@ _TEMPLATE = r"""<!DOCTYPE html>
   #view { position: relative; flex: 1; min-height: 200px; }
   #cv { position: absolute; inset: 0; width: 100%; height: 100%; cursor: grab; touch-action: none; }
   #cv.drag { cursor: grabbing; }
-  #hud { position: absolute; left: 12px; top: 10px; pointer-events: none; font-variant-numeric: tabular-nums; color: #1b2230; }
+  #hud { position: absolute; left: 10px; top: 8px; pointer-events: none; font-variant-numeric: tabular-nums; color: #1b2230;
+    background: rgba(255,255,255,.72); border-radius: 6px; padding: 4px 10px 6px; }
   #hud .time { font-size: 22px; font-weight: 600; }
   #phase { display: inline-block; padding: 2px 9px; border-radius: 10px; font-size: 13px; font-weight: 600; margin-top: 3px; color: #fff; }
   #phase.approach { background: #2b5aa8; } #phase.post { background: #b5542b; }
   #hud .force { margin-top: 6px; font-size: 13px; color: #8a4a00; white-space: pre; font-weight: 600; }
-  #legend { position: absolute; right: 12px; top: 10px; background: rgba(255,255,255,.78); color: #1b2230; padding: 7px 10px;
+  #legend { position: absolute; right: 12px; bottom: 30px; background: rgba(255,255,255,.78); color: #1b2230; padding: 7px 10px;
     border-radius: 6px; font-size: 12px; border: 1px solid #c3cad6; }
   #legend div { display: flex; align-items: center; gap: 7px; margin: 2px 0; }
   #legend i { width: 13px; height: 13px; border-radius: 3px; display: inline-block; border: 1px solid #0008; }
@@ -467,12 +469,13 @@ _SCRIPT = r"""
   (D.legend || []).forEach(it => chip(it.rgba, it.label));
   { const d = document.createElement("div");
     d.innerHTML = '<i class="tri" style="color:#d62728">x</i><i class="tri" style="color:#23a023">y</i>' +
-      '<i class="tri" style="color:#1f5fd6">z</i> frames: E_d desired end effector, G grasp, W world';
+      '<i class="tri" style="color:#1f5fd6">z</i> frames: E_d desired EE, G grasp, W world';
     legend.appendChild(d);
     const e = document.createElement("div");
-    e.innerHTML = '<i style="background:#ff8c00"></i>F_c: force of the client on the end effector, ' +
-      +(D.force_scale * 100).toPrecision(2) + ' cm per N' + (D.torque_scale ? '; torque (optional) ' +
-      +(D.torque_scale * 100).toPrecision(2) + ' cm per N m' : '');
+    e.innerHTML = '<i style="background:#ff8c00"></i>F_c (client on EE): ' + +(D.force_scale * 100).toPrecision(2) +
+      ' cm/N';
+    e.title = "force the client exerts on the end effector, world axes; the torque arrow (optional, purple) is " +
+      +(D.torque_scale * 100).toPrecision(2) + " cm per N m";
     legend.appendChild(e); }
   const T0 = F ? T[0] : 0, T1 = F ? T[F - 1] : 0;
   if (D.capture_time != null && F > 1 && T1 > T0) {
@@ -520,7 +523,7 @@ _SCRIPT = r"""
   const cam0 = D.camera || { elev: 22, azim: -60, target: [0, 0, 0], radius: 3 };
   const cam = {};
   function resetCam() { cam.elev = cam0.elev; cam.azim = cam0.azim; cam.target = cam0.target.slice();
-    cam.pan = [0, 0, 0]; cam.dist = cam0.radius / Math.tan(0.5 * FOV) * 0.8; cam.zoom = 1; }
+    cam.pan = [0, 0, 0]; cam.dist = cam0.radius / Math.tan(0.5 * FOV) * 0.68; cam.zoom = 1; }
   const FOV = 30 * Math.PI / 180;
   resetCam();
   const V = { eye: [0, 0, 0], r: [0, 0, 0], u: [0, 0, 0], f: [0, 0, 0], c: [0, 0, 0], persp: true, scale: 1, cx: 0, cy: 0 };
@@ -582,8 +585,15 @@ _SCRIPT = r"""
       ctx.lineTo(b[0] - ux * h + uy * h * 0.45, b[1] - uy * h - ux * h * 0.45); ctx.closePath(); ctx.fill();
     }
     if (label) {
-      ctx.font = "600 " + (13 * DPR) + "px system-ui, sans-serif"; ctx.lineWidth = 3.5 * DPR; ctx.strokeStyle = "rgba(255,255,255,.9)";
-      const tx = b[0] + 8 * DPR, ty = b[1] - 6 * DPR;
+      ctx.font = "600 " + (13 * DPR) + "px system-ui, sans-serif";
+      // at the tip, but at least 45 px right of and 30 px above the base (clear of the gripper
+      // and of the E_d label), with a leader line when moved
+      let tx = Math.max(b[0] + 8 * DPR, a[0] + 45 * DPR), ty = Math.min(b[1] - 6 * DPR, a[1] - 30 * DPR);
+      if (tx !== b[0] + 8 * DPR || ty !== b[1] - 6 * DPR) {
+        ctx.lineWidth = 1 * DPR; ctx.strokeStyle = color; ctx.beginPath();
+        ctx.moveTo(b[0], b[1]); ctx.lineTo(tx - 3 * DPR, ty + 3 * DPR); ctx.stroke();
+      }
+      ctx.lineWidth = 3.5 * DPR; ctx.strokeStyle = "rgba(255,255,255,.9)";
       ctx.strokeText(label, tx, ty); ctx.fillStyle = color; ctx.fillText(label, tx, ty);
     }
   }
@@ -593,8 +603,9 @@ _SCRIPT = r"""
     if (label) {
       const a = new Float64Array(3); proj(p[0], p[1], p[2], a, 0);
       if (a[2] > 0) { ctx.font = "600 " + (12 * DPR) + "px system-ui, sans-serif"; ctx.lineWidth = 3 * DPR;
-        ctx.strokeStyle = "rgba(255,255,255,.9)"; ctx.strokeText(label, a[0] - 24 * DPR, a[1] + 18 * DPR);
-        ctx.fillStyle = "#1b2230"; ctx.fillText(label, a[0] - 24 * DPR, a[1] + 18 * DPR); }
+        const lx = a[0] - 44 * DPR, ly = a[1] + 26 * DPR;
+        ctx.strokeStyle = "rgba(255,255,255,.9)"; ctx.strokeText(label, lx, ly);
+        ctx.fillStyle = "#1b2230"; ctx.fillText(label, lx, ly); }
     }
   }
   function gizmo() {  // world axes in the lower-left corner
@@ -620,6 +631,7 @@ _SCRIPT = r"""
   }
   let frame = 0;
   function render() {
+    const t0 = performance.now();
     resize();
     ctx.setTransform(1, 0, 0, 1, 0, 0);
     const g = ctx.createLinearGradient(0, 0, 0, cv.height);
@@ -731,6 +743,7 @@ _SCRIPT = r"""
     slider.value = frame;
     document.body.dataset.ready = "1";
     document.body.dataset.frame = String(frame);
+    document.body.dataset.renderMs = (performance.now() - t0).toFixed(1);
   }
   let pending = false;
   function redraw() { if (!pending) { pending = true; requestAnimationFrame(() => { pending = false; render(); }); } }
@@ -754,8 +767,8 @@ _SCRIPT = r"""
   slider.addEventListener("input", () => { frame = parseInt(slider.value, 10) || 0; simT = T[frame]; redraw(); });
   ["follow", "persp", "showDes", "showG", "showForce", "showTorque", "showTrail"].forEach(id => $(id).addEventListener("change", redraw));
   $("reset").addEventListener("click", () => { resetCam(); $("follow").value = "scene"; redraw(); });
-  $("closeup").addEventListener("click", () => { $("follow").value = "ee"; cam.pan = [0, 0, 0];
-    cam.zoom = Math.max(1, cam0.radius / 0.45); redraw(); });
+  function closeup() { $("follow").value = "ee"; cam.pan = [0, 0, 0]; cam.zoom = Math.max(1, cam0.radius / 0.8); redraw(); }
+  $("closeup").addEventListener("click", closeup);
   window.addEventListener("resize", redraw);
   document.addEventListener("keydown", ev => {
     if (ev.target && ev.target.tagName === "SELECT") return;
@@ -787,6 +800,7 @@ _SCRIPT = r"""
   function fromHash() {
     const h = (location.hash || "").replace(/^#/, ""), m = /(?:^|&)t=([-+0-9.eE]+)/.exec(h);
     if (m && F) { frame = findFrame(parseFloat(m[1])); simT = T[frame]; }
+    if (/(?:^|&)closeup(?:&|$)/.test(h)) closeup();
     if (/(?:^|&)play(?:&|$)/.test(h)) setPlaying(true);
     redraw();
   }

@@ -348,6 +348,10 @@ def report_html(run_dir: str | Path) -> str:
     scen_html, name = _scenario_section(run_dir, scen, scen_err, problems)
     if m_err and m_err != "missing":
         problems.append(f"metrics.json {m_err}")
+    st = run_dir / "STATUS"
+    status = st.read_text().strip() if st.is_file() else None
+    if status is not None and status != "complete":
+        problems.append(f"run status: {status}")
     notice = ""
     if missing or problems:
         items = "".join(f"<li>{html.escape(x)}</li>" for x in problems)

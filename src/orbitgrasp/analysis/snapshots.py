@@ -16,7 +16,8 @@ grasp instant, else of the start: the replay's default view too; orthographic, e
 scales) and one set of axis limits, which contains every body
 at the three instants, so the motion between them can be compared by eye. Each still has an
 inset: a close-up of the end effector (gripper) with the client's grasp handle, drawn with the
-same camera, with the end-effector frame E and the grasp frame G as RGB (= x y z) triads. At
+same camera, with the end-effector frame E and the grasp frame G as RGB (= x y z) triads; the
+main axes are the inertial frame W. At
 the grasp instant (the poses are recorded just before the grasp weld closes) the inset shows
 the gripper on the handle: E on G.
 
@@ -136,7 +137,7 @@ def render_snapshot(mesh: SceneMesh, poses: dict, out: Path, title: str, centre:
     FigureCanvasAgg(fig)
     ax = fig.add_axes(MAIN_RECT, projection="3d")
     _setup_axes(ax, centre, half, elev, azim)
-    coll = Poly3DCollection(polys, facecolors=fc, edgecolors=ec, linewidths=0.4, zsort="average")
+    coll = Poly3DCollection(polys, facecolors=fc, edgecolors=ec, linewidths=0.7, zsort="average")
     coll.set_zorder(1)
     ax.add_collection3d(coll)
     outline = _outlines(mesh, poses)
@@ -147,10 +148,7 @@ def render_snapshot(mesh: SceneMesh, poses: dict, out: Path, title: str, centre:
         frames.append(site_pose(mesh, poses, "ee"))
     if "grasp" in mesh.sites:
         frames.append(site_pose(mesh, poses, "grasp"))
-    # world frame W at the origin if it is in view, else at the corner of the box
-    o = np.zeros(3) if np.all(np.abs(centre) < half) else centre - 0.85 * half * np.ones(3)
-    _triads(ax, [(np.eye(3), o)], 0.4, 3)
-    ax.text(*(o + np.array([0.0, 0.0, 0.45])), "W", fontsize=8, zorder=4)
+    # the axes are the world (inertial) frame W
     ax.set_xlabel("x (m)", fontsize=8, labelpad=-8)
     ax.set_ylabel("y (m)", fontsize=8, labelpad=-8)
     ax.set_zlabel("z (m)", fontsize=8, labelpad=-8)
@@ -195,7 +193,7 @@ def render_placeholder(out: Path, title: str, text: str) -> Path:
     return Path(out)
 
 
-def _times(run_dir: Path, snaps: dict) -> dict:
+def _times(run_dir: Path) -> dict:
     """Time of each instant, from bodies.parquet / metrics.json when available."""
     t = {"start": 0.0}
     mpath = run_dir / "metrics.json"
@@ -212,6 +210,15 @@ def _times(run_dir: Path, snaps: dict) -> dict:
     elif m.get("sim_time_s") is not None:
         t["end"] = float(m["sim_time_s"])
     return t
+
+
+def _scenario_label(run_dir: Path) -> str:
+    """``"SIM: "`` from scenario.json (empty if unknown)."""
+    try:
+        name = json.loads((run_dir / "scenario.json").read_text())["spec"]["name"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    return f"{str(name).upper()}: "
 
 
 def scene_bounds(mesh: SceneMesh, pose_sets: list[dict], margin: float = 0.15):
@@ -237,17 +244,18 @@ def write_snapshots(run_dir: str | Path) -> list[Path]:
     mesh = load_scene_mesh(run_dir)
     snaps = json.loads((run_dir / "snapshots.json").read_text())
     poses = {k: poses_from_snapshot(v) for k, v in snaps.items() if k in INSTANTS and v}
-    times = _times(run_dir, snaps)
+    times = _times(run_dir)
+    label = _scenario_label(run_dir)
     centre, half = scene_bounds(mesh, list(poses.values()))
     camera = default_camera(mesh, poses.get("grasp") or poses.get("start") or next(iter(poses.values()), {}))
     out = []
     for k in INSTANTS:
         path = run_dir / f"snapshot_{k}.png"
         tt = times.get(k)
-        title = f"{TITLES[k]}" + (f",  t = {tt:.2f} s" if tt is not None else "")
+        title = f"{label}{TITLES[k]}" + (f",  t = {tt:.2f} s" if tt is not None else "")
         if k in poses:
             render_snapshot(mesh, poses[k], path, title, centre, half, camera)
         else:
-            render_placeholder(path, TITLES[k], "no capture" if k == "grasp" else f"no '{k}' poses")
+            render_placeholder(path, label + TITLES[k], "no capture" if k == "grasp" else f"no '{k}' poses")
         out.append(path)
     return out

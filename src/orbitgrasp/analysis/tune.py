@@ -30,7 +30,8 @@ Discrete-time check: a zero-order hold at period ``dt`` keeps the pure damping
 ``Lambda x'' = -D x'`` stable only if ``rho = dt max eig(Lambda^-1 D) < 2`` (``> 1``: it rings).
 
 Responses are exact for the linear system: ``z(t) = expm(A t) z(0)`` on a time grid (no
-integration error), with ``A = [[0, I], [-Lambda^-1 K, -Lambda^-1 D]]``.
+integration error), with ``A = [[0, I], [-Lambda^-1 K, -Lambda^-1 D]]``; the grid's step doubles
+every octave of time, so that poles from ~0.001 to ~1000 1/s are all resolved.
 
 Public API: :func:`analyse` (-> :class:`TuneReport`), :func:`quadratic_modes`,
 :func:`sampling_ratio`, :func:`step_response`, :func:`impulse_response`, :func:`format_report`,
@@ -152,17 +153,33 @@ def sampling_ratio(Lambda: np.ndarray, D: np.ndarray, dt: float) -> float:
 # Time responses (exact for the linear system)
 
 
-def _time_grid(A: np.ndarray, duration: float, samples: int) -> np.ndarray:
-    """Uniform grid on [0, duration] merged with a geometric grid that resolves the fastest pole."""
+def _simulate(A: np.ndarray, Z0: np.ndarray, duration: float, samples: int) -> tuple[np.ndarray, np.ndarray]:
+    """Exact free response ``Z(t) = expm(A t) Z0`` on a grid that resolves fast and slow poles.
+
+    The grid is uniform within octaves ``[0, t0]``, ``[t0, 2 t0]``, ..., ``[duration / 2, duration]``
+    (``t0 <= 1 ms`` and ``<= 0.05 / max |s|``) with about ``samples / octaves`` points each, so its
+    step doubles from one octave to the next: one ``expm(A h)`` per octave, then
+    ``z_{k+1} = expm(A h) z_k`` (exact up to rounding). Returns ``t`` and ``Z`` (``len(t), 2m, k``).
+    """
     w_max = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 1.0
     t0 = min(duration * 1e-4, 0.05 / max(w_max, 1e-9), 1e-3)
-    t = np.concatenate([np.linspace(0.0, duration, samples), np.geomspace(t0, duration, samples // 2)])
-    return np.unique(t)
-
-
-def _propagate(A: np.ndarray, Z0: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """``expm(A t_k) Z0`` for every ``t_k``: shape ``(len(t), 2m, k)``."""
-    return sl.expm(A[None, :, :] * t[:, None, None]) @ Z0
+    n_oct = max(1, math.ceil(math.log2(duration / t0)))
+    t0 = duration / 2.0**n_oct
+    per = max(32, math.ceil(samples / (n_oct + 1)))
+    t = [np.zeros(1)]
+    Z = [Z0[None]]
+    z = Z0
+    for j in range(n_oct + 1):
+        start = 0.0 if j == 0 else t0 * 2.0 ** (j - 1)
+        h = (t0 if j == 0 else start) / per
+        Phi = sl.expm(A * h)
+        seg = np.empty((per,) + Z0.shape)
+        for i in range(per):
+            z = Phi @ z
+            seg[i] = z
+        t.append(start + h * np.arange(1, per + 1))
+        Z.append(seg)
+    return np.concatenate(t), np.concatenate(Z)
 
 
 def auto_duration(Lambda, D, K, minimum: float = 10.0, factor: float = 8.0, cap: float = 3600.0) -> float:
@@ -186,14 +203,17 @@ def _first_crossing(t: np.ndarray, y: np.ndarray, level: float) -> float:
 
 
 def _settling_time(t: np.ndarray, dev: np.ndarray, band: float) -> float:
-    """Time after which ``|dev| <= band`` for good; NaN if not settled at the end of ``t``."""
-    out = np.flatnonzero(np.abs(dev) > band)
+    """Time after which ``|dev| <= band`` for good (crossing interpolated linearly); NaN if not
+    settled at the end of ``t``."""
+    a = np.abs(dev)
+    out = np.flatnonzero(a > band)
     if out.size == 0:
         return float(t[0])
     k = int(out[-1])
     if k == len(t) - 1:
         return math.nan
-    return float(t[k + 1])
+    a0, a1 = a[k], a[k + 1]
+    return float(t[k] + (a0 - band) / (a0 - a1) * (t[k + 1] - t[k]))
 
 
 @dataclass
@@ -258,9 +278,8 @@ def step_response(Lambda, D, K, duration: float | None = 10.0, samples: int = 20
     if duration is None:
         duration = auto_duration(Lambda, D, K)
     A = state_matrix(Lambda, D, K)
-    t = _time_grid(A, duration, samples)
-    Z0 = np.vstack([np.eye(m), np.zeros((m, m))])
-    e = _propagate(A, Z0, t)[:, :m, :]
+    t, Z = _simulate(A, np.vstack([np.eye(m), np.zeros((m, m))]), duration, samples)
+    e = Z[:, :m, :]
     x = np.eye(m)[None] - e
     rise = np.full(m, math.nan)
     over = np.zeros(m)
@@ -289,9 +308,7 @@ def impulse_response(Lambda, D, K, duration: float | None = None, samples: int =
     if duration is None:
         duration = auto_duration(Lambda, D, K)
     A = state_matrix(Lambda, D, K)
-    t = _time_grid(A, duration, samples)
-    Z0 = np.vstack([np.zeros((m, m)), np.eye(m)])
-    Z = _propagate(A, Z0, t)
+    t, Z = _simulate(A, np.vstack([np.zeros((m, m)), np.eye(m)]), duration, samples)
     x, v = Z[:, :m, :], Z[:, m:, :]
     F = D[None] @ v + K[None] @ x
     peak = np.zeros(m)
@@ -318,7 +335,7 @@ class TaskAnalysis:
     ``Lambda, D, K`` in SI units (T1: m, rad, world axes; T2: rad), ``labels``/``units`` per
     coordinate, ``modes`` (:func:`quadratic_modes`), ``rho`` (:func:`sampling_ratio`).
     ``step`` is set for the approach phase (tracking), ``impulse`` for the post-grasp phase
-    (compliance).
+    (compliance). ``damping_law`` says how ``D`` was made (see :func:`damping_law`).
     """
 
     phase: str
@@ -333,6 +350,7 @@ class TaskAnalysis:
     rho: float
     step: StepResponse | None = None
     impulse: ImpulseResponse | None = None
+    damping_law: str = ""
 
 
 @dataclass
@@ -379,6 +397,22 @@ def t2_damping(gains, Lambda_nn: np.ndarray, P_base: np.ndarray | None = None) -
     if P_base is not None and B is not None and np.any(np.asarray(B) > 0):
         Dn = Dn + P_base.T @ (np.asarray(B, dtype=float)[:, None] * P_base)
     return 0.5 * (Dn + Dn.T)
+
+
+def damping_law(gains, task: str) -> str:
+    """How the task's damping matrix is made, in words (for the report)."""
+    if task == "T1":
+        return "D = diag(K_De)"
+    if gains.K_Dn is None:
+        law = f"D = K_Dn = DD(zeta = {gains.dd_ratio:g})"
+        if gains.dd_scale is not None and np.any(np.asarray(gains.dd_scale) != 1.0):
+            law = f"D = K_Dn = S^1/2 DD(zeta = {gains.dd_ratio:g}) S^1/2, S = diag({', '.join(f'{x:g}' for x in gains.dd_scale)})"
+    else:
+        law = "D = K_Dn = diag(" + ", ".join(f"{x:g}" for x in gains.K_Dn) + ")"
+    B = getattr(gains, "base_damping", None)
+    if B is not None and np.any(np.asarray(B) > 0):
+        law += " + P^T B P (base damping B in the nullspace of T1)"
+    return law
 
 
 def _models(scenario, lock_wheels: bool) -> tuple[ServicerModel, ServicerModel]:
@@ -441,7 +475,7 @@ def analyse(scenario, *, step_duration: float | None = None, impulse_duration: f
                 ("T2", Ln, D2, K2, joint_labels, ("rad",) * n),
             ):
                 ta = TaskAnalysis(phase, cfg, task, labels, units, L, D, K, quadratic_modes(L, D, K),
-                                  sampling_ratio(L, D, dt))
+                                  sampling_ratio(L, D, dt), damping_law=damping_law(gains, task))
                 if phase == "approach":
                     ta.step = step_response(L, D, K, step_duration, samples, units)
                 else:
@@ -490,8 +524,9 @@ def _mode_cells(md: Mode | None) -> str:
 
 def _task_title(ta: TaskAnalysis) -> str:
     if ta.task == "T1":
-        return "T1 end effector: Lambda_ee (6x6), K = diag(K_Pe_lin, K_Pe_rot/2), D = diag(K_De)"
-    return f"T2 joints: Lambda_nn ({len(ta.labels)}x{len(ta.labels)}), K = diag(K_Pn), D = K_Dn"
+        return f"T1 end effector: Lambda_ee (6x6), K = diag(K_Pe_lin, K_Pe_rot/2), {ta.damping_law or 'D = diag(K_De)'}"
+    m = len(ta.labels)
+    return f"T2 joints: Lambda_nn ({m}x{m}), K = diag(K_Pn), {ta.damping_law or 'D = K_Dn'}"
 
 
 def _format_task(ta: TaskAnalysis, dt: float) -> list[str]:
@@ -515,7 +550,6 @@ def _format_task(ta: TaskAnalysis, dt: float) -> list[str]:
                    f"{'x_pk':>8} {'t_pk[s]':>8} {'F_pk':>8} {'set2%[s]':>9}")
         for i in range(m):
             md = ta.modes[i] if i < len(ta.modes) else None
-            u = ta.units[i]
             out.append(f"    {i + 1:>4} {_mode_cells(md)}| {ta.labels[i]:<5}{_f(r.peak_displacement[i])} "
                        f"{_f(r.peak_time[i], 8, 2)} {_f(r.peak_force[i], 8, 1)} {_f(r.settling_time[i], 9, 1)}")
         if ta.task == "T1":
@@ -537,6 +571,8 @@ def format_report(report: TuneReport) -> str:
         " w_n = sqrt(s1 s2), zeta = -(s1+s2)/(2 w_n).",
         "'~': the two real poles have different mode shapes (non-proportional damping): w_n, zeta of"
         " that pair are indicative only, the poles are exact.",
+        "Left of '|': the modes; right of '|': the response to a step (impulse) in each axis; a row's"
+        " mode and axis are unrelated.",
     ]
     for phase in PHASES:
         gains_txt = "approach gains, servicer model M_s, step responses" if phase == "approach" else \
@@ -558,8 +594,19 @@ def format_report(report: TuneReport) -> str:
     slow = min(((ta.modes[0].w_n, k) for k, ta in rp.tasks.items() if ta.modes), default=None)
     if slow is not None:
         (w, (ph, cfg, task)) = slow
-        lines.append(f"  slowest mode: {w:.3g} rad/s (period {2 * math.pi / w:.0f} s), {ph} {cfg} {task}"
+        lines.append(f"  slowest mode: w_n = {w:.3g} rad/s (period {2 * math.pi / w:.0f} s), {ph} {cfg} {task}"
                      if w > 0 else f"  rigid mode (w_n = 0) in {ph} {cfg} {task}")
+    for phase in PHASES:
+        decay = [(md.decay_rate, k) for k, ta in rp.tasks.items() if k[0] == phase for md in ta.modes]
+        if decay:
+            sig, (ph, cfg, task) = min(decay)
+            tau = f"time constant {1 / sig:.0f} s" if sig > 0 else "no decay"
+            lines.append(f"  slowest pole, {phase}: -{sig:.3g} 1/s ({tau}), {cfg} {task}")
+    for k, ta in rp.tasks.items():
+        r = ta.step if ta.step is not None else ta.impulse
+        bad = [ta.labels[i] for i in range(len(ta.labels)) if math.isnan(r.settling_time[i])]
+        if bad:
+            lines.append(f"  not settled to 2 % within {r.t[-1]:.0f} s: {', '.join(bad)} ({k[0]} {k[1]} {k[2]})")
     for note in rp.notes:
         lines.append(f"  NOTE: {note}")
     return "\n".join(lines) + "\n"

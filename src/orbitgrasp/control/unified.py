@@ -30,8 +30,8 @@ from ..errors import ControllerInputError, GainError
 from ..model.description import ClientDescription, ServicerDescription
 from ..model.dynamics import ClientDynamics, ServicerDynamics, constraint_wrench, constraint_wrench_map
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model
-from ..reference import ApproachTrajectory, ClientMotionPredictor, JointTrajectory
-from ..spatial import cross3, rotation_angle, rotation_from_quat_xyzw
+from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
+from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
 from .coordinates import projected_coordinates
 from .decoupling import projected_dynamics
 from .law import TaskReference, actuation, double_diagonalization_damping, nominal_wrench, task_errors
@@ -140,6 +140,7 @@ class ControllerConfig:
     wheel_speed_horizon: float = 0.2  # s: the constraint looks this far ahead
     max_generalized_force: float = 1e5  # N or Nm: a larger command is treated as a fault
     safe_joint_damping: float = 1.0  # Nms/rad, the safe command's joint damping
+    handover_time: float = 2.0  # s after the approach: prediction -> measured grasp frame (0: off)
 
 
 @dataclass
@@ -283,15 +284,55 @@ class UnifiedController:
         """
         self._user_reference = reference
 
-    def reference(self, t: float) -> TaskReference:
-        """Desired task state at time t (approach trajectory, or post-grasp set-point)."""
+    def reference(self, t: float, m: Measurement | None = None) -> TaskReference:
+        """Desired task state at time t (approach trajectory, or post-grasp set-point).
+
+        After the approach time the end effector follows the *measured* grasp frame (the
+        predicted one drifts when the client's parameters are off): over ``handover_time`` the
+        reference blends from the prediction to the measurement with the quintic ``s``
+        (positions, rotation vector and velocities blended, with the blend's own rates), then it
+        is the measured grasp frame, its measured twist and the
+        acceleration of torque-free motion with the nominal inertia.
+        """
         if self.phase == POST_GRASP:
             return self._post_ref
         if self._user_reference is not None:
             return self._user_reference(t)
         f = self._ee_traj(t)
         qd, dqd, ddqd = self._q_traj(t)
+        T = self.config.handover_time
+        if m is not None and T > 0 and t > self._ee_traj.t0 + self._ee_traj.t_a:
+            g = self._measured_grasp(m)
+            s, ds, dds = quintic_blend((t - self._ee_traj.t0 - self._ee_traj.t_a) / T)
+            ds, dds = ds / T, dds / T**2
+            dp = g.p - f.p
+            dv = g.v - f.v
+            p = f.p + s * dp
+            v = f.v + s * dv
+            v[:3] += ds * dp
+            a = f.a + s * (g.a - f.a)
+            a[:3] += 2 * ds * dv[:3] + dds * dp
+            phi = f.R @ log_so3(f.R.T @ g.R)  # rotation vector prediction -> measurement, world
+            v[3:] += ds * phi
+            a[3:] += 2 * ds * dv[3:] + dds * phi
+            R = exp_so3(s * phi) @ f.R
+            f = FrameMotion(R, p, v, a)
         return TaskReference(f.R, f.p, f.v, f.a, qd, dqd, ddqd)
+
+    def _measured_grasp(self, m: Measurement) -> FrameMotion:
+        """Grasp frame from the client estimate: pose, twist, torque-free acceleration."""
+        c = self.client_desc
+        Rc = rotation_from_quat_xyzw(m.client_quaternion)
+        w_b = np.asarray(m.client_twist[3:], float)
+        I = c.body.inertia
+        dw_b = -np.linalg.solve(I, cross3(w_b, I @ w_b))
+        w, dw = Rc @ w_b, Rc @ dw_b
+        r = Rc @ c.grasp_translation
+        v_c = Rc @ np.asarray(m.client_twist[:3], float)
+        v = v_c + cross3(w, r)
+        a = cross3(dw, r) + cross3(w, cross3(w, r))
+        return FrameMotion(Rc @ c.grasp_rotation, np.asarray(m.client_position, float) + r,
+                           np.concatenate([v, w]), np.concatenate([a, dw]))
 
     def client_state_from_servicer(self, q: np.ndarray, v: np.ndarray, t_s) -> tuple[np.ndarray, np.ndarray]:
         """Post-grasp: client ``(q_c, v_c)`` from the servicer state, ``v_c = J_c^-1 J_e v_s`` (eq. 4)."""
@@ -371,7 +412,7 @@ class UnifiedController:
         pc = projected_coordinates(t_phase, n, r)
         pd = projected_dynamics(t_phase, pc, v)
         # Step 4: nominal law (eq. 15).
-        ref = self.reference(m.t)
+        ref = self.reference(m.t, m)
         v_e = t_phase.Je @ v
         err = task_errors(ref, t_phase.ee_rotation, t_phase.ee_position, v_e, m.joint_positions, m.joint_velocities)
         K_Pn = _diag(gains.K_Pn)
@@ -386,7 +427,7 @@ class UnifiedController:
         Fp = nominal_wrench(pd.Lambda_task, pd.mu_task, ref, err, K_Pe, _diag(gains.K_De), K_Pn, K_Dn, r)
         F_e_nom = Fp[:6].copy()
         Gamma_mu = pc.JN.T @ pd.F_mu
-        if cfg.variant == "parallel-posture":  # joint PD in parallel with T1, not projected
+        if cfg.variant == "parallel-posture" and post:  # joint PD in parallel with T1, not projected
             Gamma_T2 = np.zeros(6 + n + r)
             Gamma_T2[6 : 6 + n] = K_Pn @ err.q_err + K_Dn @ err.dq_err
         else:

@@ -12,9 +12,11 @@
 
   with acceleration-level gains ``K_p = w^2``, ``K_d = 2 w`` (``w = 2 rad/s``), damped least
   squares ``lambda = 1e-3`` and a nullspace joint damping ``D = 5 Nms/rad``.
-* ``parallel-posture``: the joint task as a plain joint-space PD applied *in parallel* with the
-  end-effector task, ``Gamma_T2 = J_n^T (K_Pn dq + K_Dn ddq)``, instead of in its dynamically
-  consistent nullspace; it loads the grasp interface (Sec. II).
+* ``parallel-posture``: after the grasp, the joint task as a plain joint-space PD applied *in
+  parallel* with the end-effector task, ``Gamma_T2 = J_n^T (K_Pn dq + K_Dn ddq)``, instead of in
+  its dynamically consistent nullspace; it loads the grasp interface (Sec. II, Fig. 2 right).
+  (Applied during the approach too, it spoils the end-effector tracking, 1.2 cm and 8 deg on SIM,
+  and the grasp is missed.)
 * ``thrusters-only``: wheels locked (see
   :meth:`orbitgrasp.model.description.ServicerDescription.with_wheels_locked`).
 

@@ -1,0 +1,316 @@
+"""Benchmarks of orbitgrasp (issue 6): times measured in one process, reported as ratios.
+
+    python benchmarks/run.py --json results.json [--quick]
+
+Keys of the JSON file:
+  dynamics_eval_us            {approach, post_grasp}: the Pinocchio terms one step needs (M, C,
+                              J_e, dJ_e/dt; post-grasp also the servicer-only and client terms)
+  controller_step_us          {approach, post_grasp}: {median, p99, max} over >= 10,000 steps
+                              along a real SIM trajectory (post-grasp: states where both QPs bind)
+  controller_to_dynamics_ratio{approach, post_grasp}: median step / median dynamics evaluation
+  qp_force_us, qp_torque_us   {median, max}: each QP alone, on the inputs of those steps
+  mujoco_step_us              one plant step (mj_step + mj_forward) of the same system
+  mission_realtime_factor     simulated s per wall s for the SIM mission (130 s; --quick: 30 s)
+  campaign_speedup_2_workers  campaign throughput with 2 workers over 1
+  scaling                     controller step (median us) for n in (6, 7, 10), r in (3, 4), and
+                              the fitted exponent p of step ~ (6 + n + r)^p
+  machine                     cpu count, platform, python, numpy, pinocchio, mujoco versions
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _stats(samples_s) -> dict:
+    us = np.asarray(samples_s) * 1e6
+    return {"median": float(np.median(us)), "p99": float(np.percentile(us, 99)), "max": float(us.max()), "n": int(len(us))}
+
+
+def _time(fn, repeat: int) -> list[float]:
+    out = []
+    pc = time.perf_counter
+    for _ in range(repeat):
+        t0 = pc()
+        fn()
+        out.append(pc() - t0)
+    return out
+
+
+def record_states(scenario, t_approach: float, n_post: int):
+    """Fly the mission; keep approach measurements for t < t_approach and the first n_post
+    post-grasp measurements (the capture transient, where both QPs bind)."""
+    from orbitgrasp.control.unified import UnifiedController
+    from orbitgrasp.mission import build_plant, capture_tolerance
+
+    plant = build_plant(scenario)
+    ctrl = UnifiedController.from_scenario(scenario)
+    tol = capture_tolerance(scenario)
+    appr, post = [], []
+    qp_inputs = {"force": [], "torque": []}
+    # wrap the QPs to record their inputs
+    fsolve, tsolve = ctrl.force_qp.solve, ctrl.torque_qp.solve
+
+    def frec(*a, **k):
+        qp_inputs["force"].append((a, k))
+        return fsolve(*a, **k)
+
+    def trec(*a, **k):
+        if ctrl.phase != "approach":
+            qp_inputs["torque"].append((a, k))
+        return tsolve(*a, **k)
+
+    ctrl.force_qp.solve, ctrl.torque_qp.solve = frec, trec
+    dt = scenario.spec.simulation.control_period_s
+    while len(post) < n_post:
+        m = plant.measure()
+        if not plant.grasped and m.t >= scenario.approach_time - 1e-12 and plant.capture_check().within(tol):
+            plant.close_grasp()
+            m = plant.measure()
+        if m.grasped:
+            post.append(m)
+        elif m.t < t_approach:
+            appr.append(m)
+        cmd = ctrl.step(m)
+        plant.apply(cmd)
+        plant.step()
+        if m.t > scenario.approach_time + 30:
+            raise RuntimeError("no capture while recording")
+    return appr, post, qp_inputs, ctrl
+
+
+def bench_controller(scenario, appr, post, steps: int):
+    """Controller step timings (approach, post-grasp) and the dynamics they need."""
+    from orbitgrasp.control.unified import UnifiedController
+    from orbitgrasp.model.dynamics import ClientDynamics, ServicerDynamics
+
+    res = {}
+    ctrl = UnifiedController.from_scenario(scenario)
+    for m in appr[:50]:
+        ctrl.step(m)
+    seq = [appr[k % len(appr)] for k in range(steps)]
+    t = []
+    pc = time.perf_counter
+    for m in seq:
+        t0 = pc()
+        ctrl.step(m)
+        t.append(pc() - t0)
+    res["approach"] = _stats(t)
+    dyn = ServicerDynamics(ctrl.model)
+    qs = [ctrl.state(m) for m in seq[:2000]]
+    t = []
+    for q, v in qs:
+        t0 = pc()
+        dyn.evaluate(q, v)
+        t.append(pc() - t0)
+    dyn_appr = _stats(t)
+    # post-grasp: switch the same controller (capture at post[0]) and replay the transient
+    ctrl.step(post[0])
+    seq = [post[k % len(post)] for k in range(steps)]
+    t = []
+    for m in seq:
+        t0 = pc()
+        ctrl.step(m)
+        t.append(pc() - t0)
+    res["post_grasp"] = _stats(t)
+    dsc, cd = ctrl._dyn_sc, ctrl._client_dyn
+    t = []
+    for m in seq[:2000]:
+        q, v = ctrl.state(m)
+        t0 = pc()
+        ts = dyn.evaluate(q, v)
+        dsc.evaluate(q, v)
+        qc, vc = ctrl.client_state_from_servicer(q, v, ts)
+        cd.evaluate(qc, vc)
+        t.append(pc() - t0)
+    dyn_post = _stats(t)
+    return res, {"approach": dyn_appr, "post_grasp": dyn_post}
+
+
+def bench_qps(qp_inputs, ctrl):
+    out = {}
+    for key, qp in (("force", ctrl.force_qp), ("torque", ctrl.torque_qp)):
+        inputs = qp_inputs[key]
+        if not inputs:
+            out[key] = None
+            continue
+        fn = qp.solve.__wrapped__ if hasattr(qp.solve, "__wrapped__") else None
+        solver = type(qp).solve
+        t = []
+        pc = time.perf_counter
+        for k in range(max(2000, len(inputs))):
+            a, kw = inputs[k % len(inputs)]
+            t0 = pc()
+            solver(qp, *a, **kw)
+            t.append(pc() - t0)
+        s = _stats(t)
+        out[key] = {"median": s["median"], "max": s["max"], "p99": s["p99"]}
+    return out
+
+
+def bench_mujoco(scenario, steps=5000):
+    from orbitgrasp.mission import build_plant
+
+    plant = build_plant(scenario)
+    for _ in range(100):
+        plant.step()
+    return _stats(_time(plant.step, steps))
+
+
+def bench_mission(scenario, duration):
+    from orbitgrasp.mission import run_mission
+
+    t0 = time.perf_counter()
+    r = run_mission(scenario, duration=duration)
+    wall = time.perf_counter() - t0
+    return {"sim_s": r.metrics["sim_time_s"], "wall_s": wall, "realtime_factor": r.metrics["sim_time_s"] / wall,
+            "captured": r.captured}
+
+
+def bench_campaign(tmp: Path):
+    from concurrent.futures import ProcessPoolExecutor
+
+    from orbitgrasp.campaign import load_campaign, run_campaign
+
+    text = 'name = "bench"\nscenario = "sim"\nduration_s = 3.0\n[vary]\ngain_scale = [0.8, 0.9, 1.0, 1.1]\n'
+    out = {}
+    for w in (1, 2):
+        p = tmp / f"c{w}.toml"
+        p.write_text(text)
+        with ProcessPoolExecutor(w) as ex:
+            ex.submit(int).result()  # start the workers before timing
+            t0 = time.perf_counter()
+            run_campaign(load_campaign(p), tmp / f"o{w}", executor=ex)
+            out[w] = time.perf_counter() - t0
+    return {"wall_1_worker_s": out[1], "wall_2_workers_s": out[2], "speedup": out[1] / out[2]}
+
+
+def scaled_scenario(base, n: int, r: int):
+    """The SIM scenario with an n-joint arm (LWR-like links repeated) and r wheels."""
+    from orbitgrasp.model.description import ArmDescription, orthogonal_wheels, pyramid_wheels
+
+    arm = base.servicer.arm
+    joints = list(arm.joints)
+    while len(joints) < n:
+        extra = joints[len(joints) % 7]
+        joints.append(dataclasses.replace(extra, name=f"joint{len(joints) + 1}"))
+    joints = joints[:n]
+    new_arm = ArmDescription(tuple(joints), arm.mount_body, arm.ee_rotation, arm.ee_translation, "scaled")
+    w = base.servicer.wheels[0]
+    wheels = (pyramid_wheels(4, np.radians(30), 0.35, -0.3, w.mass, w.axial_inertia, w.transverse_inertia)
+              if r == 4 else orthogonal_wheels(0.35, w.mass, w.axial_inertia, w.transverse_inertia))
+    serv = dataclasses.replace(base.servicer, arm=new_arm, wheels=wheels)
+    q0 = np.resize(base.q0_arm, n)
+    K = np.resize(base.gains_approach.K_Pn, n)
+    ga = dataclasses.replace(base.gains_approach, K_Pn=K, dd_scale=np.ones(n))
+    gp = dataclasses.replace(base.gains_post, K_Pn=K, dd_scale=np.resize(base.gains_post.dd_scale, n))
+    return dataclasses.replace(base, servicer=serv, q0_arm=q0, q_grasp=q0, gains_approach=ga, gains_post=gp)
+
+
+def bench_scaling(base, steps=2000):
+    from orbitgrasp.control.unified import Measurement, UnifiedController
+
+    rows = []
+    for n in (6, 7, 10):
+        for r in (3, 4):
+            sc = scaled_scenario(base, n, r)
+            ctrl = UnifiedController.from_scenario(sc)
+            rng = np.random.default_rng(0)
+            m = Measurement(t=0.0, base_position=np.zeros(3), base_quaternion=np.array([0, 0, 0, 1.0]),
+                            base_twist=rng.normal(size=6) * 0.01, joint_positions=q0 if (q0 := sc.q0_arm) is not None else None,
+                            joint_velocities=rng.normal(size=n) * 0.01, wheel_velocities=rng.normal(size=r),
+                            client_position=sc.client_position0, client_quaternion=np.array([0, 0, 0, 1.0]),
+                            client_twist=sc.client_twist0)
+            for _ in range(20):
+                ctrl.step(m)
+            t = []
+            pc = time.perf_counter
+            for k in range(steps):
+                m.t = k * 1e-3
+                t0 = pc()
+                ctrl.step(m)
+                t.append(pc() - t0)
+            rows.append({"n": n, "r": r, "N": 6 + n + r, "median_us": float(np.median(t) * 1e6)})
+    N = np.array([x["N"] for x in rows], dtype=float)
+    T = np.array([x["median_us"] for x in rows])
+    p = float(np.polyfit(np.log(N), np.log(T), 1)[0])
+    return {"rows": rows, "exponent": p}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", required=True, help="write the results here")
+    ap.add_argument("--quick", action="store_true", help="30 s mission instead of 130 s")
+    ap.add_argument("--steps", type=int, default=10000)
+    args = ap.parse_args(argv)
+
+    import mujoco
+    import pinocchio
+
+    from orbitgrasp.scenario import load_scenario
+
+    sc = load_scenario("sim")
+    out = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
+                       "numpy": np.__version__, "pinocchio": pinocchio.__version__, "mujoco": mujoco.__version__}}
+    print("recording a SIM trajectory ...", file=sys.stderr)
+    appr, post, qp_inputs, rec_ctrl = record_states(sc, t_approach=10.0, n_post=300)
+    print("controller step ...", file=sys.stderr)
+    steps, dyn = bench_controller(sc, appr, post, args.steps)
+    out["dynamics_eval_us"] = dyn
+    out["controller_step_us"] = steps
+    out["controller_to_dynamics_ratio"] = {k: steps[k]["median"] / dyn[k]["median"] for k in steps}
+    out["controller_p99_to_median"] = {k: steps[k]["p99"] / steps[k]["median"] for k in steps}
+    qps = bench_qps(qp_inputs, rec_ctrl)
+    out["qp_force_us"] = qps["force"]
+    out["qp_torque_us"] = qps["torque"]
+    out["mujoco_step_us"] = bench_mujoco(sc)
+    print("scaling ...", file=sys.stderr)
+    out["scaling"] = bench_scaling(sc)
+    print("campaign ...", file=sys.stderr)
+    with tempfile.TemporaryDirectory() as tmp:
+        camp = bench_campaign(Path(tmp))
+    out["campaign_speedup_2_workers"] = camp["speedup"]
+    out["campaign"] = camp
+    print("mission ...", file=sys.stderr)
+    mission = bench_mission(sc, 30.0 if args.quick else None)
+    out["mission_realtime_factor"] = mission["realtime_factor"]
+    out["mission"] = mission
+    Path(args.json).write_text(json.dumps(out, indent=2))
+    print_table(out)
+    return 0
+
+
+def print_table(o: dict) -> None:
+    d, c = o["dynamics_eval_us"], o["controller_step_us"]
+    rows = [
+        ("dynamics_eval_us (approach / post-grasp)", f"{d['approach']['median']:.1f} / {d['post_grasp']['median']:.1f}"),
+        ("controller_step_us approach (median / p99)", f"{c['approach']['median']:.1f} / {c['approach']['p99']:.1f}"),
+        ("controller_step_us post-grasp (median / p99)", f"{c['post_grasp']['median']:.1f} / {c['post_grasp']['p99']:.1f}"),
+        ("step / dynamics (approach / post-grasp)", " / ".join(f"{v:.2f}" for v in o["controller_to_dynamics_ratio"].values())),
+        ("p99 / median (approach / post-grasp)", " / ".join(f"{v:.2f}" for v in o["controller_p99_to_median"].values())),
+        ("qp_force_us (median / max)", f"{o['qp_force_us']['median']:.1f} / {o['qp_force_us']['max']:.1f}" if o["qp_force_us"] else "-"),
+        ("qp_torque_us (median / max)", f"{o['qp_torque_us']['median']:.1f} / {o['qp_torque_us']['max']:.1f}" if o["qp_torque_us"] else "-"),
+        ("mujoco_step_us (median)", f"{o['mujoco_step_us']['median']:.1f}"),
+        ("mission_realtime_factor", f"{o['mission_realtime_factor']:.2f}"),
+        ("campaign_speedup_2_workers", f"{o['campaign_speedup_2_workers']:.2f}"),
+        ("scaling exponent p (step ~ N^p)", f"{o['scaling']['exponent']:.2f}"),
+    ]
+    w = max(len(r[0]) for r in rows)
+    for k, v in rows:
+        print(f"{k.ljust(w)}  {v}")
+    print("scaling: " + ", ".join(f"n={x['n']} r={x['r']}: {x['median_us']:.0f} us" for x in o["scaling"]["rows"]))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

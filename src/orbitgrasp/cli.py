@@ -227,6 +227,22 @@ def cmd_campaign(args) -> int:
     return 0
 
 
+def cmd_tune(args) -> int:
+    from .analysis.tune import analyse, fig_tune, format_report
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    report = analyse(scenario)
+    text = format_report(report)
+    print(text)
+    out = Path(args.out) if args.out else Path("runs") / f"tune-{scenario.name}"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tune.txt").write_text(text + "\n")
+    fig = fig_tune(report, out / "tune.png")
+    print(f"table: {out / 'tune.txt'}\nfigure: {fig}")
+    return 0
+
+
 def cmd_compare(args) -> int:
     from .analysis.figures import fig_comparison
     from .analysis.logio import read_log
@@ -292,6 +308,11 @@ def build_parser() -> argparse.ArgumentParser:
     rr = sub.add_parser("replay", help="(re)write the 3-D replay, the stills and report.html of a run folder")
     rr.add_argument("dir", help="a run folder written by 'orbitgrasp run'")
     rr.set_defaults(func=cmd_replay)
+
+    tu = sub.add_parser("tune", help="gain design: linearized T1/T2 closed loop, modes, step and impulse responses")
+    tu.add_argument("scenario", help="'sim', 'hil' or a scenario file")
+    tu.add_argument("--out", help="folder for tune.txt and tune.png (default: runs/tune-<name>)")
+    tu.set_defaults(func=cmd_tune)
 
     cp = sub.add_parser("compare", help="compare saved runs (e.g. with and without the QPs): table and figure")
     cp.add_argument("dirs", nargs="+", help="run folders")

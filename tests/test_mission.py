@@ -18,6 +18,7 @@ from orbitgrasp.scenario import load_scenario
 COARSE = {
     "initial": {"client_spin_rate_deg_s": 0.5},
     "approach": {"duration_s": 5.0},
+    "capture": {"position_tolerance_m": 0.005, "orientation_tolerance_deg": 1.0, "velocity_tolerance_m_s": 0.005, "angular_velocity_tolerance_deg_s": 0.5},
     "simulation": {"duration_s": 7.0, "log_every": 5},
 }
 

@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
 
 from ..model.dynamics import RigidBodyTerms
 
@@ -145,7 +144,7 @@ def projected_coordinates(t: RigidBodyTerms, n: int, r: int) -> ProjectedCoordin
     # eq. (9) with eq. (10): Jbar_n = [I 0] G^-1 N_e^T M, G = N_e^T M N_e.
     MNe = M @ Ne
     G = Ne.T @ MNe
-    G_inv = cho_solve(cho_factor(G), np.eye(n + r))
+    G_inv = np.linalg.inv(G)
     G_inv = 0.5 * (G_inv + G_inv.T)
     Jbar_n = G_inv[:n] @ MNe.T
     dG = dNe.T @ MNe + Ne.T @ Mdot @ Ne + MNe.T @ dNe
@@ -161,8 +160,7 @@ def projected_coordinates(t: RigidBodyTerms, n: int, r: int) -> ProjectedCoordin
         Jbar_r = dJbar_r = np.zeros((0, N))
 
     # Dynamically consistent inverses (eq. 10) in the structured form of the module docstring.
-    Mchol = cho_factor(M)
-    MinvJeT = cho_solve(Mchol, Je.T)
+    MinvJeT = np.linalg.solve(M, Je.T)
     Lambda_e = np.linalg.inv(Je @ MinvJeT)
     Lambda_e = 0.5 * (Lambda_e + Lambda_e.T)
     Lambda_n = np.linalg.inv(G_inv[:n, :n])

@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from ..spatial import quaternion_error, skew
 
@@ -42,15 +43,15 @@ def double_diagonalization_damping(Lambda: np.ndarray, K: np.ndarray, zeta) -> n
 
     Find ``Q`` with ``Lambda = Q^T Q`` and ``K = Q^T K0 Q`` (``K0`` diagonal), then
     ``D = Q^T diag(2 zeta_i sqrt(K0_i)) Q``: every modal coordinate of ``Lambda x'' + D x' + K x``
-    gets the damping ratio ``zeta``. With the Cholesky factor ``Lambda = L L^T`` and
-    ``L^-1 K L^-T = U diag(k0) U^T`` this is ``D = L U diag(2 zeta sqrt(k0)) U^T L^T``.
+    gets the damping ratio ``zeta``. With the generalized eigenvectors ``K Phi = Lambda Phi
+    diag(k0)``, ``Phi^T Lambda Phi = I``: ``Q = Phi^T Lambda`` and
+    ``D = Lambda Phi diag(2 zeta sqrt(k0)) Phi^T Lambda``.
     """
-    L = np.linalg.cholesky(Lambda)
-    Linv = np.linalg.inv(L)
-    A = Linv @ K @ Linv.T
-    k0, U = np.linalg.eigh(0.5 * (A + A.T))
+    # generalized symmetric eigenproblem K phi = k0 Lambda phi, Phi^T Lambda Phi = I:
+    # Q = Phi^-1 = Phi^T Lambda, so D = Lambda Phi diag(d0) Phi^T Lambda.
+    k0, Phi = scipy.linalg.eigh(K, Lambda, check_finite=False)
     d0 = 2.0 * np.asarray(zeta) * np.sqrt(np.clip(k0, 0.0, None))
-    B = L @ U
+    B = Lambda @ Phi
     return (B * d0) @ B.T
 
 

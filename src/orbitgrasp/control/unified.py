@@ -217,27 +217,30 @@ class UnifiedController:
         v = np.concatenate([m.base_twist, m.joint_velocities, m.wheel_velocities])
         return q, v
 
+    _FIELDS = ("base_position", "base_quaternion", "base_twist", "joint_positions", "joint_velocities",
+               "wheel_velocities", "client_position", "client_quaternion", "client_twist", "wrist_wrench")
+
     def _check(self, m: Measurement) -> None:
         n, r = self.n, self.r
-        sizes = {
-            "base_position": 3, "base_quaternion": 4, "base_twist": 6, "joint_positions": n,
-            "joint_velocities": n, "wheel_velocities": r, "client_position": 3,
-            "client_quaternion": 4, "client_twist": 6, "wrist_wrench": 6,
-        }
-        for name, size in sizes.items():
-            x = np.asarray(getattr(m, name), dtype=float)
+        sizes = (3, 4, 6, n, n, r, 3, 4, 6, 6)
+        try:
+            parts = [np.asarray(getattr(m, f), dtype=float) for f in self._FIELDS]
+        except (TypeError, ValueError) as exc:
+            raise ControllerInputError(f"measurement: not numeric ({exc})") from None
+        for name, x, size in zip(self._FIELDS, parts, sizes):
             if x.shape != (size,):
                 raise ControllerInputError(f"measurement.{name}: expected {size} values, got shape {x.shape}")
-            if not np.all(np.isfinite(x)):
-                raise ControllerInputError(f"measurement.{name}: contains NaN or inf")
-        for name in ("base_quaternion", "client_quaternion"):
-            nq = np.linalg.norm(getattr(m, name))
+        if not np.isfinite(np.concatenate(parts)).all() or not np.isfinite(m.t):
+            for name, x in zip(self._FIELDS, parts):
+                if not np.all(np.isfinite(x)):
+                    raise ControllerInputError(f"measurement.{name}: contains NaN or inf")
+            raise ControllerInputError("measurement.t: not finite")
+        for name, x in ((self._FIELDS[1], parts[1]), (self._FIELDS[7], parts[7])):
+            nq = float(np.sqrt(x @ x))
             if abs(nq - 1.0) > 1e-6:
                 raise ControllerInputError(f"measurement.{name}: not a unit quaternion (norm {nq:.9f})")
         if m.wheel_positions is not None and np.asarray(m.wheel_positions).shape != (r,):
             raise ControllerInputError(f"measurement.wheel_positions: expected {r} values")
-        if not np.isfinite(m.t):
-            raise ControllerInputError("measurement.t: not finite")
 
     # ----------------------------------------------------------------------------------------
     def _start_approach(self, m: Measurement, q: np.ndarray) -> None:

@@ -267,17 +267,21 @@ def _same_unit(units, m):
     return np.array([[u[i] == u[j] and i != j for i in range(m)] for j in range(m)])
 
 
+def _linear_system(Lambda, D, K, duration):
+    """Matrices as 2-D float arrays, their size, the state matrix and the horizon."""
+    Lambda, D, K = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Lambda, D, K))
+    if duration is None:
+        duration = auto_duration(Lambda, D, K)
+    return Lambda, D, K, Lambda.shape[0], state_matrix(Lambda, D, K), duration
+
+
 def step_response(Lambda, D, K, duration: float | None = 10.0, samples: int = 2001,
                   units: tuple[str, ...] = ()) -> StepResponse:
     """Exact unit-step responses of ``Lambda e'' + D e' + K e = 0`` (``e = step - x``), every axis.
 
     ``duration=None`` picks :func:`auto_duration`.
     """
-    Lambda, D, K = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Lambda, D, K))
-    m = Lambda.shape[0]
-    if duration is None:
-        duration = auto_duration(Lambda, D, K)
-    A = state_matrix(Lambda, D, K)
+    Lambda, D, K, m, A, duration = _linear_system(Lambda, D, K, duration)
     t, Z = _simulate(A, np.vstack([np.eye(m), np.zeros((m, m))]), duration, samples)
     e = Z[:, :m, :]
     x = np.eye(m)[None] - e
@@ -303,11 +307,7 @@ def impulse_response(Lambda, D, K, duration: float | None = None, samples: int =
 
     ``duration=None`` picks :func:`auto_duration`.
     """
-    Lambda, D, K = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (Lambda, D, K))
-    m = Lambda.shape[0]
-    if duration is None:
-        duration = auto_duration(Lambda, D, K)
-    A = state_matrix(Lambda, D, K)
+    Lambda, D, K, m, A, duration = _linear_system(Lambda, D, K, duration)
     t, Z = _simulate(A, np.vstack([np.zeros((m, m)), np.eye(m)]), duration, samples)
     x, v = Z[:, :m, :], Z[:, m:, :]
     F = D[None] @ v + K[None] @ x

@@ -332,6 +332,11 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("orbitgrasp: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug or a broken installation: one line, details with -v
+        if args.verbose:
+            raise
+        print(f"orbitgrasp: internal error: {type(exc).__name__}: {exc} (run with -v for the traceback)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

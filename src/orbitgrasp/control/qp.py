@@ -203,23 +203,32 @@ class TorqueRedistributionQP:
         x, ok, it = qp.solve(H, g, C, l, u)
         if not ok:
             self.failures += 1
-            return QPResult(self._best_effort(Bt, tb, tw, F_r_nominal), False, True, it)
+            return QPResult(self._best_effort(Bt, tb, tw, F_r_nominal, C[3:], l[3:], u[3:]), False, True, it)
         tau_b = tb + Bt @ x
         active = bool(np.any(np.abs(tau_b) >= self.tau_b_max * (1 - 1e-6)))
         return QPResult(x, True, active, it)
 
-    def _best_effort(self, Bt, tb, tw, F_r_nominal) -> np.ndarray:
-        """Fallback: ``min |tau_b|^2`` within the wheel motor limits (always feasible)."""
+    def _best_effort(self, Bt, tb, tw, F_r_nominal, C_w, l_w, u_w) -> np.ndarray:
+        """Fallback: ``min |tau_b|^2`` within the wheels' limits (motor torque, and speed where
+        given: rows ``C_w, l_w, u_w``), i.e. the wheels take what they can and the thrusters the
+        rest; without the speed rows if even those conflict; nominal F_r if all fails."""
         r = self.r
         H = Bt.T @ Bt
         H = H + 1e-9 * (1.0 + np.max(np.diag(H))) * np.eye(r)
         g = Bt.T @ tb
-        if not len(self.wheel_rows):
+        if not len(C_w):
             x = np.linalg.solve(H, -g)
             return x if np.all(np.isfinite(x)) else F_r_nominal.copy()
-        if self._fallback is None:
-            self._fallback = DenseQP(r, len(self.wheel_rows), self._qp.backend)
-        C = np.eye(r)[self.wheel_rows]
-        lim = self.wheel_torque_max[self.wheel_rows]
-        x, ok, _ = self._fallback.solve(H, g, C, -lim - tw[self.wheel_rows], lim - tw[self.wheel_rows])
-        return x if ok else F_r_nominal.copy()
+        key = C_w.shape[0]
+        if self._fallback is None or self._fallback.nc != key:
+            self._fallback = DenseQP(r, key, self._qp.backend)
+        x, ok, _ = self._fallback.solve(H, g, C_w, l_w, u_w)
+        if ok:
+            return x
+        nw = len(self.wheel_rows)
+        if nw and nw < key:  # the speed rows conflict with the motor limits: keep the latter
+            fb = DenseQP(r, nw, self._qp.backend)
+            x, ok, _ = fb.solve(H, g, C_w[:nw], l_w[:nw], u_w[:nw])
+            if ok:
+                return x
+        return F_r_nominal.copy()

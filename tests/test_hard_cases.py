@@ -59,7 +59,9 @@ def test_wheel_speed_limit_respected_and_thrusters_desaturate():
     r = run_mission(sc, duration=30.0)
     L, m = r.log, r.metrics
     limit = sc.servicer.wheels[0].speed_limit
-    assert np.abs(L["wheel_speed"]).max() <= limit * 1.01
+    # within 2 %: a rotor whose motor gives no torque still changes its speed relative to an
+    # accelerating base
+    assert np.abs(L["wheel_speed"]).max() <= limit * 1.02
     assert m["approach_max_thruster_torque_Nm"] > 0.1  # thrusters took over from the saturated wheels
     assert m["captured"]
 

@@ -152,3 +152,38 @@ def test_torque_qp_infeasible_best_effort():
     assert np.all(np.abs(Gamma[6 + n :]) <= 1.0 + 1e-6)  # wheels within their motor limits
     assert Gamma[3] < 100.0 - 2.0  # and they took what they could
     assert np.all(np.isfinite(res.x))
+
+
+def test_t2_and_t3_do_not_change_the_interaction_force(sim_models, sim):
+    """Eq. (5) with Gamma and with Gamma + Jbar_n^T F_n + Jbar_r^T F_r: the same F_c (dynamic
+    consistency, Sec. III-C1), so the QP of eqs. (19)-(22) needs only F'_e."""
+    import pinocchio as pin
+
+    from conftest import random_state
+    from orbitgrasp.control.coordinates import projected_coordinates
+    from orbitgrasp.model.description import ClientDescription
+    from orbitgrasp.model.dynamics import ClientDynamics, ServicerDynamics, constraint_wrench
+    from orbitgrasp.model.pinocchio_model import build_client_model
+
+    sm, sc, ee_T_client = sim_models
+    client_T_ee = ee_T_client.inverse()
+    cm = build_client_model(ClientDescription(sim.client.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation)))
+    rng = np.random.default_rng(21)
+    for _ in range(5):
+        q, v = random_state(sm, rng)
+        ts = ServicerDynamics(sm).evaluate(q, v)
+        pc = projected_coordinates(ServicerDynamics(sc).evaluate(q, v), sm.n, sm.r)  # post-grasp rows
+        wTc = pin.SE3(ts.ee_rotation, ts.ee_position) * ee_T_client
+        v_e = ts.Je @ v
+        r = wTc.translation - ts.ee_position
+        Rc = wTc.rotation
+        vc = np.concatenate([Rc.T @ (v_e[:3] + np.cross(v_e[3:], r)), Rc.T @ v_e[3:]])
+        tc = ClientDynamics(cm).evaluate(np.concatenate([wTc.translation, pin.Quaternion(Rc).coeffs()]), vc)
+        Gamma = rng.normal(size=sm.nv) * 20
+        F0 = constraint_wrench(ts, tc, Gamma, v, vc)
+        G23 = pc.Jbar_n.T @ (rng.normal(size=sm.n) * 50) + pc.Jbar_r.T @ (rng.normal(size=sm.r) * 50)
+        F1 = constraint_wrench(ts, tc, Gamma + G23, v, vc)
+        assert np.abs(F1 - F0).max() < 1e-9 * np.abs(F0).max()
+        # while the same amount of end-effector wrench does change it
+        F2 = constraint_wrench(ts, tc, Gamma + ts.Je.T @ (rng.normal(size=6) * 50), v, vc)
+        assert np.abs(F2 - F0).max() > 1e-3 * np.abs(F0).max()

@@ -7,7 +7,8 @@ A campaign file (TOML)::
     scenario = "sim"                  # bundled name, or a path relative to this file
     duration_s = 130.0                # optional: overrides the scenario's simulation length
     [vary]
-    variant = ["unified"]             # controller variants (orbitgrasp.control.variants.VARIANTS)
+    variant = ["unified"]             # controller variants (orbitgrasp.control.variants.VARIANTS),
+                                      # combinable with '+', e.g. "parallel-posture+no-force-qp"
     gain_scale = [0.3, 0.6, 1.0]      # all gains of both phases times this factor
     client_spin_rate_deg_s = [2.865]
     client_spin_axis = [[0, 1, 0]]    # client body axes
@@ -41,10 +42,10 @@ import tomllib
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from .control.variants import VARIANTS
 from .errors import ScenarioError
@@ -62,8 +63,19 @@ class Uncertainty(_Strict):
     seed: int = 0
 
 
+def _check_variant(v: str) -> str:
+    parts = v.split("+")
+    bad = [p for p in parts if p not in VARIANTS]
+    if bad:
+        raise ValueError(f"unknown variant {bad[0]!r}: one of {', '.join(VARIANTS)}, or several joined by '+'")
+    return v
+
+
+Variant = Annotated[str, AfterValidator(_check_variant)]
+
+
 class Vary(_Strict):
-    variant: list[Literal[VARIANTS]] = ["unified"]  # type: ignore[valid-type]
+    variant: list[Variant] = ["unified"]
     gain_scale: list[Positive] = [1.0]
     client_spin_rate_deg_s: list[Annotated[float, Field(ge=0)]] | None = None
     client_spin_axis: list[Annotated[list[float], Field(min_length=3, max_length=3)]] | None = None
@@ -196,9 +208,10 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
         if "client_spin_axis" in params:
             init["client_spin_axis"] = params["client_spin_axis"]
         variant = params["variant"]
-        if variant == "no-force-qp":
+        parts = set(variant.split("+"))  # e.g. "parallel-posture+no-force-qp"
+        if "no-force-qp" in parts:
             over = merge(over, {"qp": {"force": False}})
-        if variant == "no-torque-qp":
+        if "no-torque-qp" in parts:
             over = merge(over, {"qp": {"torque": False}})
         if init:
             over = merge(over, {"initial": init})
@@ -206,9 +219,12 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
         scale = params["gain_scale"]
         if scale != 1.0:
             sc = dataclasses.replace(sc, gains_approach=sc.gains_approach.scaled(scale), gains_post=sc.gains_post.scaled(scale))
-        if variant == "thrusters-only":
+        if "thrusters-only" in parts:
             sc = dataclasses.replace(sc, servicer=sc.servicer.with_wheels_locked())
-        cfg_variant = variant if variant in ("free-floating", "parallel-posture") else "unified"
+        laws = parts & {"free-floating", "parallel-posture"}
+        if len(laws) > 1:
+            raise ValueError("free-floating and parallel-posture cannot be combined")
+        cfg_variant = laws.pop() if laws else "unified"
         ctrl = UnifiedController.from_scenario(sc, variant=cfg_variant)
         plant = build_plant(sc, client=perturbed_client(sc.client, params))
         res = run_mission(sc, controller=ctrl, plant=plant)

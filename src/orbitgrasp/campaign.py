@@ -151,6 +151,7 @@ def cases(c: Campaign) -> list[dict]:
             samples.append({"sample": k, "mass_rel": float(d[0]), "inertia_rel": [float(x) for x in d[1:4]],
                             "com_rel": [float(x) for x in d[4:7]]})
     out = []
+    base = json.dumps({"scenario": c.spec.scenario, "overrides": _base_overrides(c)}, sort_keys=True)
     for variant, scale, rate, axis, smp in itertools.product(v.variant, v.gain_scale, rates, axes, samples):
         p = {"variant": variant, "gain_scale": float(scale)}
         if rate is not None:
@@ -159,13 +160,15 @@ def cases(c: Campaign) -> list[dict]:
             p["client_spin_axis"] = [float(x) for x in axis]
         if smp is not None:
             p.update(smp)
-        p["id"] = case_id(p)
+        p["id"] = case_id(p, base)
         out.append(p)
     return out
 
 
-def case_id(params: dict) -> str:
-    key = json.dumps({k: v for k, v in params.items() if k != "id"}, sort_keys=True)
+def case_id(params: dict, base: str = "") -> str:
+    """Stable id of a case: its parameters and the campaign's base (scenario, overrides,
+    duration), so that editing the campaign file never resumes into stale results."""
+    key = base + json.dumps({k: v for k, v in params.items() if k != "id"}, sort_keys=True)
     h = hashlib.sha1(key.encode()).hexdigest()[:10]
     label = f"{params['variant']}-g{params['gain_scale']:.2f}"
     if "sample" in params:

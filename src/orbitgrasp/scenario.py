@@ -131,6 +131,8 @@ class InitialSpec(_Strict):
 class ApproachSpec(_Strict):
     duration_s: Positive
     grasp_joint_angles_deg: list[float]
+    # post-grasp T2 goal, the "safe configuration" of Table I (default: keep the grasp posture)
+    safe_joint_angles_deg: list[float] | None = None
 
 
 class CaptureSpec(_Strict):
@@ -281,6 +283,7 @@ class Scenario:
     client_twist0: np.ndarray  # local [v; w] of the client CoM frame
     approach_time: float
     q_grasp: np.ndarray
+    q_safe: np.ndarray | None
     gains_approach: Gains
     gains_post: Gains
     spec_dir: Path
@@ -429,6 +432,14 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
     if len(s.approach.grasp_joint_angles_deg) != n:
         _fail(source, "approach.grasp_joint_angles_deg", f"{n} angles (got {len(s.approach.grasp_joint_angles_deg)})")
     q_grasp = np.radians(s.approach.grasp_joint_angles_deg)
+    q_safe = None
+    if s.approach.safe_joint_angles_deg is not None:
+        if len(s.approach.safe_joint_angles_deg) != n:
+            _fail(source, "approach.safe_joint_angles_deg", f"{n} angles (got {len(s.approach.safe_joint_angles_deg)})")
+        q_safe = np.radians(s.approach.safe_joint_angles_deg)
+        for i, (lo, hi) in enumerate(zip(arm.lower, arm.upper)):
+            if not lo <= q_safe[i] <= hi:
+                _fail(source, f"approach.safe_joint_angles_deg[{i}]", "an angle within the joint limits")
     for i, (lo, hi) in enumerate(zip(arm.lower, arm.upper)):
         if not lo <= q_grasp[i] <= hi:
             _fail(source, f"approach.grasp_joint_angles_deg[{i}]", "an angle within the joint limits")
@@ -477,6 +488,7 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
         client_twist0=np.concatenate([v_local, w_local]),
         approach_time=s.approach.duration_s,
         q_grasp=q_grasp,
+        q_safe=q_safe,
         gains_approach=_gains(g.approach, n, source, "gains.approach"),
         gains_post=_gains(g.post_grasp, n, source, "gains.post_grasp"),
         spec_dir=spec_dir,

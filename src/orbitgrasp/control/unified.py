@@ -126,6 +126,7 @@ class ControllerConfig:
     F_c_max: np.ndarray
     tau_b_max: np.ndarray
     force_qp: bool = True
+    q_safe: np.ndarray | None = None  # post-grasp joint goal (Table I, T2); None: the grasp posture
     force_model: str = "full"
     torque_qp: bool = True
     Q_tau_b: tuple[float, float] = (1.0, 0.0)  # (approach, post-grasp)
@@ -269,6 +270,8 @@ class UnifiedController:
         q_goal = self._q_traj.goal if self._q_traj is not None else np.asarray(self.config.q_grasp, float)
         if self._user_reference is not None:
             q_goal = np.asarray(self._user_reference(m.t).q_n, float)
+        if self.config.q_safe is not None:  # a post-grasp "safe configuration" (Table I, T2)
+            q_goal = np.asarray(self.config.q_safe, float)
         self._post_ref = TaskReference(
             R_e=np.array(world_T_ee.rotation), p_e=np.array(world_T_ee.translation), v_e=np.zeros(6), a_e=np.zeros(6),
             q_n=q_goal.copy(), dq_n=np.zeros(self.n), ddq_n=np.zeros(self.n),
@@ -538,6 +541,7 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         post_grasp=phase(scenario.gains_post),
         approach_time=scenario.approach_time,
         q_grasp=scenario.q_grasp,
+        q_safe=scenario.q_safe,
         F_c_max=np.array(s.qp.F_c_max),
         tau_b_max=np.array(s.qp.tau_b_max_Nm),
         force_qp=s.qp.force,

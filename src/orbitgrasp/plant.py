@@ -27,7 +27,7 @@ import numpy as np
 from .control.unified import Command, Measurement
 from .model.description import ClientDescription, ServicerDescription
 from .model.mjcf import build_mjcf
-from .spatial import quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle
+from .spatial import quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
 
 
 @dataclass
@@ -226,8 +226,6 @@ class MujocoPlant:
         R2 = d.xmat[self.client_id].reshape(3, 3)
         data = self.model.eq_data[self.weld_id]
         p_err = d.xpos[self.client_id] - (d.xpos[self.last_link_id] + R1 @ data[3:6])
-        from .spatial import rotation_from_quat_xyzw
-
         R_rel = rotation_from_quat_xyzw(quat_wxyz_to_xyzw(data[6:10]))
         return float(np.linalg.norm(p_err)), rotation_angle((R1 @ R_rel).T @ R2)
 

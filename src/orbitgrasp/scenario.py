@@ -35,6 +35,7 @@ from .model.description import (
     orthogonal_wheels,
     pyramid_wheels,
 )
+from .model.pinocchio_model import build_servicer_model
 from .spatial import rotation_from_euler_xyz_deg
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
@@ -389,11 +390,10 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
                          s.servicer.wheels.axial_inertia_kg_m2, s.servicer.wheels.transverse_inertia_kg_m2).rotor().check("wheel")
     except DescriptionError as e:
         _fail(source, "servicer.wheels", str(e).split(": ", 1)[-1])
-    for key in ("half_extents_m",):
-        if np.any(np.array(s.servicer.base.half_extents_m) <= 0):
-            _fail(source, "servicer.base.half_extents_m", "positive numbers")
-        if np.any(np.array(s.client.half_extents_m) <= 0):
-            _fail(source, "client.half_extents_m", "positive numbers")
+    if np.any(np.array(s.servicer.base.half_extents_m) <= 0):
+        _fail(source, "servicer.base.half_extents_m", "positive numbers")
+    if np.any(np.array(s.client.half_extents_m) <= 0):
+        _fail(source, "client.half_extents_m", "positive numbers")
     arm_path = _resolve_file(s.servicer.arm.file, spec_dir)
     try:
         arm: ArmDescription = load_arm(arm_path, s.servicer.arm.ee_frame)
@@ -446,8 +446,6 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
 
     # The base pose is not in the paper: place the base so that the initial joint angles put the
     # end effector exactly on the paper's initial end-effector pose, given the assumed mount.
-    from .model.pinocchio_model import build_servicer_model  # local: heavy import
-
     sm = build_servicer_model(servicer)
     data = sm.model.createData()
     qn = sm.configuration(np.zeros(3), np.array([0, 0, 0, 1.0]), q0)

@@ -263,9 +263,8 @@ class UnifiedController:
         # Client model whose "grasp" frame is the end-effector frame as grasped: J_c maps to the
         # same frame as J_e, so eq. (4) v_e = J_c v_c holds exactly.
         client_T_ee = self._ee_T_client.inverse()
-        from ..model.description import ClientDescription as _CD
-
-        cd = _CD(self.client_desc.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation), self.client_desc.half_extents)
+        cd = ClientDescription(self.client_desc.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation),
+                               self.client_desc.half_extents)
         self._client_dyn = ClientDynamics(build_client_model(cd))
         q_goal = self._q_traj.goal if self._q_traj is not None else np.asarray(self.config.q_grasp, float)
         if self._user_reference is not None:

@@ -201,11 +201,9 @@ def scaled_scenario(base, n: int, r: int):
     from orbitgrasp.model.description import ArmDescription, orthogonal_wheels, pyramid_wheels
 
     arm = base.servicer.arm
-    joints = list(arm.joints)
-    while len(joints) < n:
-        extra = joints[len(joints) % 7]
-        joints.append(dataclasses.replace(extra, name=f"joint{len(joints) + 1}"))
-    joints = joints[:n]
+    first, last = list(arm.joints[:-1]), arm.joints[-1]  # the last joint carries the tool: keep it last
+    middle = [dataclasses.replace(first[k % len(first)], name=f"extra{k + 1}") for k in range(max(0, n - 1 - len(first)))]
+    joints = (first + middle)[: n - 1] + [last]
     new_arm = ArmDescription(tuple(joints), arm.mount_body, arm.ee_rotation, arm.ee_translation, "scaled")
     w = base.servicer.wheels[0]
     wheels = (pyramid_wheels(4, np.radians(30), 0.35, -0.3, w.mass, w.axial_inertia, w.transverse_inertia)

@@ -187,3 +187,15 @@ def test_t2_and_t3_do_not_change_the_interaction_force(sim_models, sim):
         # while the same amount of end-effector wrench does change it
         F2 = constraint_wrench(ts, tc, Gamma + ts.Je.T @ (rng.normal(size=6) * 50), v, vc)
         assert np.abs(F2 - F0).max() > 1e-3 * np.abs(F0).max()
+
+
+def test_robust_force_model_meets_both_boxes():
+    rng = np.random.default_rng(9)
+    qp = ForceLimitQP(F_MAX, "robust")
+    for _ in range(30):
+        F_nom, S, f, R, v_e, Kdx = _force_problem(rng, 20.0)
+        S = S * 0.6  # a client that takes only part of the wrench: the two models differ
+        res = qp.solve(F_nom, S, f * 0.1, R, v_e, Kdx)
+        assert res.ok
+        assert np.all(np.abs(_Fc_ee(res.x, S, f * 0.1, R)) <= F_MAX * (1 + 1e-6) + 1e-7)  # full model
+        assert np.all(np.abs(_Fc_ee(res.x, -np.eye(6), np.zeros(6), R)) <= F_MAX * (1 + 1e-6) + 1e-7)  # first order

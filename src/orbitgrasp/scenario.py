@@ -164,7 +164,7 @@ class GainsSpec(_Strict):
 
 class QPSpec(_Strict):
     force: bool = True
-    force_model: Literal["full", "first-order"] = "full"
+    force_model: Literal["full", "first-order", "robust"] = "full"
     F_c_max: Vec6
     torque: bool = True
     tau_b_max_Nm: Vec3

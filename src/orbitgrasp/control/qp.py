@@ -9,6 +9,8 @@
   ``F_c`` is limited component-wise in the end-effector (interface) axes. ``S, f`` come from
   eq. (5) (:func:`orbitgrasp.model.dynamics.constraint_wrench_map`, the default "full" model) or
   from the first-order approximation ``F_c ~ -F'_e`` (``S = -I, f = 0``, the paper's HIL choice).
+  ``"robust"`` imposes both boxes at once: the full model where it is right, the first-order one
+  (which does not depend on the client's parameters) as a guard against client model errors.
   The strict inequality of (22) is imposed as ``<= 0``, which the nominal damping satisfies.
 
 * :class:`TorqueRedistributionQP`, both phases, eqs. (23) to (25)::
@@ -117,11 +119,11 @@ class ForceLimitQP:
         self.F_c_max = np.asarray(F_c_max, dtype=float)
         if np.any(self.F_c_max <= 0):
             raise ValueError("F_c,max must be positive")
-        if model not in ("full", "first-order"):
-            raise ValueError("force model must be 'full' or 'first-order'")
+        if model not in ("full", "first-order", "robust"):
+            raise ValueError("force model must be 'full', 'first-order' or 'robust'")
         self.model = model
         self.Q = np.diag(1.0 / self.F_c_max**2)
-        self._qp = DenseQP(6, 7, backend)
+        self._qp = DenseQP(6, 13 if model == "robust" else 7, backend)
         self.failures = 0
         self.solves = 0
 
@@ -142,6 +144,10 @@ class ForceLimitQP:
         Bf = B @ f
         l = np.concatenate([-self.F_c_max - Bf, [-INF]])
         u = np.concatenate([self.F_c_max - Bf, [float(v_e @ stiffness_wrench)]])
+        if self.model == "robust":  # add the first-order box |B F'_e| <= F_c,max
+            C = np.vstack([C, -B])
+            l = np.concatenate([l, -self.F_c_max])
+            u = np.concatenate([u, self.F_c_max])
         H = self.Q
         g = -self.Q @ F_e
         x, ok, it = self._qp.solve(H, g, C, l, u)

@@ -473,8 +473,7 @@ class UnifiedController:
         if cfg.variant == "free-floating" and not post:
             Gamma = free_floating_torques(t_s, n, ref, err, v)
 
-        if post:
-            qc, vc = self.client_state_from_servicer(q, v, t_s)
+        if post:  # the controller's own estimate of the interface wrench, eq. (5)
             Fc = constraint_wrench(t_s, t_c, Gamma, v, vc)
             R = t_s.ee_rotation
             info.F_c_estimate = np.concatenate([R.T @ Fc[:3], R.T @ Fc[3:]])
@@ -484,10 +483,7 @@ class UnifiedController:
         info.position_error = float(np.linalg.norm(err.dx_e[:3]))
         info.orientation_error = rotation_angle(ref.R_e @ t_s.ee_rotation.T)
         info.F_e_nominal, info.F_e = F_e_nom, np.asarray(F_e).copy()
-        if not np.all(np.isfinite(Gamma)):
-            info.fault = "non-finite actuation"
-            Gamma = self.safe_actuation(v)
-        self.info = info
+        self.info = info  # (step() checks Gamma before it leaves the controller)
         self.steps += 1
         return Command.from_generalized(Gamma, n)
 

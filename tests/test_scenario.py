@@ -78,3 +78,8 @@ def test_not_toml_and_missing_file(tmp_path):
         load_scenario(p)
     with pytest.raises(ScenarioError, match="no such scenario"):
         load_scenario(tmp_path / "nope.toml")
+
+
+def test_absurd_sizes_are_rejected_before_building_anything():
+    """Found by the fuzzer: 200,000 wheels crashed the process while building the model."""
+    bad({"servicer": {"wheels": {"count": 200000}}}, "servicer.wheels.count", "less than or equal to 64")

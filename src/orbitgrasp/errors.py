@@ -21,11 +21,16 @@ class ScenarioError(OrbitgraspError):
     """
 
     def __init__(self, source: str, field: str, expected: str):
-        self.source = str(source)
-        self.field = field
-        self.expected = expected
-        where = f"{self.source}: {field}" if field else self.source
-        super().__init__(f"{where}: {expected}")
+        self.source = _printable(str(source))
+        self.field = _printable(field)
+        self.expected = _printable(expected)
+        where = f"{self.source}: {self.field}" if self.field else self.source
+        super().__init__(f"{where}: {self.expected}")
+
+
+def _printable(text: str) -> str:
+    """One line: control characters (a newline in a key, say) shown escaped."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 class DescriptionError(OrbitgraspError):

@@ -56,7 +56,8 @@ def capture_tolerance(scenario: Scenario) -> CaptureTolerance:
 
 
 class Recorder:
-    """Time series in preallocated columns; rows every ``every`` control steps.
+    """Time series in columns that grow in chunks (no up-front allocation for long missions);
+    rows every ``every`` control steps.
 
     Columns named ``peak_*`` hold the maximum over all control steps since the previous row, so
     peaks are exact at the control rate while the log stays at ``1/every`` of it.
@@ -66,7 +67,7 @@ class Recorder:
              "peak_thruster_torque_Nm", "peak_force_ratio", "peak_torque_ratio")
 
     def __init__(self, rows: int, every: int):
-        self.rows, self.every = rows, every
+        self.rows, self.every = min(int(rows), 4096), every  # capacity, doubled when full
         self.cols: dict[str, np.ndarray] = {}
         self.k = 0
         self._peak = dict.fromkeys(self.PEAKS, 0.0)
@@ -81,6 +82,11 @@ class Recorder:
         if col is None:
             shape = (self.rows,) + value.shape
             col = self.cols[name] = np.full(shape, np.nan)
+        elif self.k >= col.shape[0]:
+            self.rows = max(self.rows, 2 * col.shape[0])
+            grown = np.full((self.rows,) + col.shape[1:], np.nan)
+            grown[: col.shape[0]] = col
+            col = self.cols[name] = grown
         col[self.k] = value
 
     def commit(self) -> None:

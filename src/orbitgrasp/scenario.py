@@ -72,7 +72,7 @@ class WheelSpec(_Strict):
 
 class WheelsSpec(_Strict):
     layout: Literal["pyramid", "orthogonal", "custom"]
-    count: Annotated[int, Field(ge=0)] = 4
+    count: Annotated[int, Field(ge=0, le=64)] = 4
     elevation_deg: float = 30.0
     radius_m: NonNegative = 0.3
     height_m: float = 0.0
@@ -82,7 +82,7 @@ class WheelsSpec(_Strict):
     transverse_inertia_kg_m2: Positive
     torque_limit_Nm: Positive = 1.0e9
     speed_limit_rad_s: Positive = 1.0e9
-    wheel: list[WheelSpec] = []
+    wheel: Annotated[list[WheelSpec], Field(max_length=64)] = []
 
     @model_validator(mode="after")
     def _custom_needs_wheels(self):
@@ -177,14 +177,14 @@ class QPSpec(_Strict):
 
 
 class SimulationSpec(_Strict):
-    duration_s: Positive
-    control_period_s: Positive = 0.001
-    physics_substeps: Annotated[int, Field(ge=1)] = 1
+    duration_s: Annotated[float, Field(gt=0, le=1e6)]
+    control_period_s: Annotated[float, Field(ge=1e-5, le=0.1)] = 0.001
+    physics_substeps: Annotated[int, Field(ge=1, le=100)] = 1
     integrator: Literal["RK4", "implicitfast", "Euler"] = "RK4"
     # the grasp interface: a stiff, overdamped weld (plastic contact); see docs/assumptions.md
     weld_time_constant_s: Positive = 0.003
     weld_damping_ratio: Positive = 5.0
-    log_every: Annotated[int, Field(ge=1)] = 10
+    log_every: Annotated[int, Field(ge=1, le=1_000_000)] = 10
 
 
 class SensorSpec(_Strict):

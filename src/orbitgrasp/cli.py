@@ -1,4 +1,6 @@
-"""Command line: ``orbitgrasp run | report`` (see ``orbitgrasp --help``).
+"""orbitgrasp: fly, inspect, stress and tune the unified controller of an orbital manipulator.
+
+Subcommands: run, report, replay, compare, campaign, tune (``orbitgrasp SUBCOMMAND --help``).
 
 User errors (bad scenario, existing output folder, ...) print one line and exit with status 2.
 """

@@ -24,7 +24,6 @@ import dataclasses
 import json
 import os
 import platform
-import statistics
 import sys
 import tempfile
 import time
@@ -72,7 +71,6 @@ def record_states(scenario, t_approach: float, n_post: int):
         return tsolve(*a, **k)
 
     ctrl.force_qp.solve, ctrl.torque_qp.solve = frec, trec
-    dt = scenario.spec.simulation.control_period_s
     while len(post) < n_post:
         m = plant.measure()
         if not plant.grasped and m.t >= scenario.approach_time - 1e-12 and plant.capture_check().within(tol):
@@ -93,7 +91,7 @@ def record_states(scenario, t_approach: float, n_post: int):
 def bench_controller(scenario, appr, post, steps: int):
     """Controller step timings (approach, post-grasp) and the dynamics they need."""
     from orbitgrasp.control.unified import UnifiedController
-    from orbitgrasp.model.dynamics import ClientDynamics, ServicerDynamics
+    from orbitgrasp.model.dynamics import ServicerDynamics
 
     res = {}
     ctrl = UnifiedController.from_scenario(scenario)
@@ -145,7 +143,6 @@ def bench_qps(qp_inputs, ctrl):
         if not inputs:
             out[key] = None
             continue
-        fn = qp.solve.__wrapped__ if hasattr(qp.solve, "__wrapped__") else None
         solver = type(qp).solve
         t = []
         pc = time.perf_counter

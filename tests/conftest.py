@@ -10,8 +10,8 @@ import pytest
 
 from orbitgrasp.model import build_servicer_model
 from orbitgrasp.model.description import ArmDescription, RigidBody, ServicerDescription, merge_bodies, orthogonal_wheels
-from orbitgrasp.model.dynamics import ClientDynamics, ServicerDynamics
-from orbitgrasp.model.pinocchio_model import attach_client, build_client_model
+from orbitgrasp.model.dynamics import ServicerDynamics
+from orbitgrasp.model.pinocchio_model import attach_client
 from orbitgrasp.scenario import load_scenario
 
 

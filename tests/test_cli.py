@@ -7,7 +7,6 @@ import subprocess
 import sys
 
 import numpy as np
-import pytest
 
 from orbitgrasp.analysis.logio import read_log
 from orbitgrasp.cli import main

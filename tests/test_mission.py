@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from orbitgrasp.analysis.metrics import compute_metrics, settling_time
-from orbitgrasp.control.unified import POST_GRASP, UnifiedController
 from orbitgrasp.mission import build_plant, run_mission
 from orbitgrasp.plant import CaptureTolerance
 from orbitgrasp.scenario import load_scenario

@@ -14,10 +14,12 @@ from orbitgrasp.model.description import RigidBody, check_inertia
 from orbitgrasp.model.dynamics import (
     ClientDynamics,
     ServicerDynamics,
+    client_state_from_ee,
     combined_inertia_eq6,
     constraint_wrench,
 )
-from orbitgrasp.model.pinocchio_model import build_client_model
+from orbitgrasp.model.pinocchio_model import grasped_client_model
+from orbitgrasp.scenario import load_scenario
 from orbitgrasp.control.unified import UnifiedController
 
 from conftest import random_state, six_joint_servicer
@@ -93,21 +95,13 @@ def test_mdot_and_jacobian_derivatives_match_finite_differences(sim):
 
 def test_combined_inertia_eq6_matches_the_combined_tree(sim_models):
     sm, sc, ee_T_client = sim_models
-    cm_desc = build_client_model(
-        type(sc.description)  # noqa: just to keep the import list short
-        and __import__("orbitgrasp").model.description.ClientDescription(
-            body=__import__("orbitgrasp").scenario.load_scenario("sim").client.body,
-            grasp_rotation=np.array(ee_T_client.inverse().rotation),
-            grasp_translation=np.array(ee_T_client.inverse().translation),
-        )
-    )
+    cm = grasped_client_model(load_scenario("sim").client, ee_T_client)
     rng = np.random.default_rng(3)
     q, v = random_state(sm, rng)
     ts = ServicerDynamics(sm).evaluate(q, v)
     tsc = ServicerDynamics(sc).evaluate(q, v)
-    world_T_client = pin.SE3(ts.ee_rotation, ts.ee_position) * ee_T_client
-    qc = np.concatenate([world_T_client.translation, pin.Quaternion(world_T_client.rotation).coeffs()])
-    tc = ClientDynamics(cm_desc).evaluate(qc, np.zeros(6))
+    qc, _ = client_state_from_ee(pin.SE3(ts.ee_rotation, ts.ee_position), np.zeros(6), ee_T_client)
+    tc = ClientDynamics(cm).evaluate(qc, np.zeros(6))
     np.testing.assert_allclose(tc.grasp_position, ts.ee_position, atol=1e-12)
     Msc = combined_inertia_eq6(ts, tc)
     assert np.abs(Msc - tsc.M).max() <= 1e-9 * np.abs(tsc.M).max()
@@ -115,11 +109,8 @@ def test_combined_inertia_eq6_matches_the_combined_tree(sim_models):
 
 def test_constraint_wrench_eq5_matches_combined_dynamics(sim_models, sim):
     """F_c of eq. (5) equals the wrench that makes the free servicer move like the combined tree."""
-    from orbitgrasp.model.description import ClientDescription
-
     sm, sc, ee_T_client = sim_models
-    client_T_ee = ee_T_client.inverse()
-    cmodel = build_client_model(ClientDescription(sim.client.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation)))
+    cmodel = grasped_client_model(sim.client, ee_T_client)
     rng = np.random.default_rng(4)
     q, v = random_state(sm, rng)
     Gamma = rng.normal(size=sm.nv) * 10
@@ -131,13 +122,8 @@ def test_constraint_wrench_eq5_matches_combined_dynamics(sim_models, sim):
     F_ref, *_ = np.linalg.lstsq(ts.Je.T, rhs, rcond=None)
     assert np.abs(ts.Je.T @ F_ref - rhs).max() < 1e-8 * np.abs(rhs).max()
     # eq. (5) with the separate client
-    world_T_client = pin.SE3(ts.ee_rotation, ts.ee_position) * ee_T_client
     v_e = ts.Je @ v
-    r = world_T_client.translation - ts.ee_position
-    vc_w = v_e[:3] + np.cross(v_e[3:], r)
-    Rc = world_T_client.rotation
-    vc = np.concatenate([Rc.T @ vc_w, Rc.T @ v_e[3:]])
-    qc = np.concatenate([world_T_client.translation, pin.Quaternion(Rc).coeffs()])
+    qc, vc = client_state_from_ee(pin.SE3(ts.ee_rotation, ts.ee_position), v_e, ee_T_client)
     tc = ClientDynamics(cmodel).evaluate(qc, vc)
     np.testing.assert_allclose(tc.Jc @ vc, v_e, atol=1e-12)  # eq. (4)
     F_c = constraint_wrench(ts, tc, Gamma, v, vc)

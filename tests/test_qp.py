@@ -161,24 +161,18 @@ def test_t2_and_t3_do_not_change_the_interaction_force(sim_models, sim):
 
     from conftest import random_state
     from orbitgrasp.control.coordinates import projected_coordinates
-    from orbitgrasp.model.description import ClientDescription
-    from orbitgrasp.model.dynamics import ClientDynamics, ServicerDynamics, constraint_wrench
-    from orbitgrasp.model.pinocchio_model import build_client_model
+    from orbitgrasp.model.dynamics import ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench
+    from orbitgrasp.model.pinocchio_model import grasped_client_model
 
     sm, sc, ee_T_client = sim_models
-    client_T_ee = ee_T_client.inverse()
-    cm = build_client_model(ClientDescription(sim.client.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation)))
+    cm = grasped_client_model(sim.client, ee_T_client)
     rng = np.random.default_rng(21)
     for _ in range(5):
         q, v = random_state(sm, rng)
         ts = ServicerDynamics(sm).evaluate(q, v)
         pc = projected_coordinates(ServicerDynamics(sc).evaluate(q, v), sm.n, sm.r)  # post-grasp rows
-        wTc = pin.SE3(ts.ee_rotation, ts.ee_position) * ee_T_client
-        v_e = ts.Je @ v
-        r = wTc.translation - ts.ee_position
-        Rc = wTc.rotation
-        vc = np.concatenate([Rc.T @ (v_e[:3] + np.cross(v_e[3:], r)), Rc.T @ v_e[3:]])
-        tc = ClientDynamics(cm).evaluate(np.concatenate([wTc.translation, pin.Quaternion(Rc).coeffs()]), vc)
+        qc, vc = client_state_from_ee(pin.SE3(ts.ee_rotation, ts.ee_position), ts.Je @ v, ee_T_client)
+        tc = ClientDynamics(cm).evaluate(qc, vc)
         Gamma = rng.normal(size=sm.nv) * 20
         F0 = constraint_wrench(ts, tc, Gamma, v, vc)
         G23 = pc.Jbar_n.T @ (rng.normal(size=sm.n) * 50) + pc.Jbar_r.T @ (rng.normal(size=sm.r) * 50)

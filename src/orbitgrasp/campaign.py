@@ -243,11 +243,11 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
 
 
 def _write_row(out: Path, row: dict) -> None:
+    from .runio import write_text
+
     d = out / "cases"
     d.mkdir(parents=True, exist_ok=True)
-    tmp = d / f".{row['id']}.json.tmp"
-    tmp.write_text(json.dumps(row, default=_json_default, indent=1))
-    tmp.replace(d / f"{row['id']}.json")
+    write_text(d / f"{row['id']}.json", json.dumps(row, default=_json_default, indent=1))
 
 
 def _json_default(x):

@@ -137,7 +137,6 @@ def run_mission(
     steps = int(round(t_end / dt))
     every = sim.log_every
     rec = Recorder(steps // every + 2, every)
-    n = ctrl.n
     F_max = ctrl.config.F_c_max
     t_a = scenario.approach_time
     deadline = t_a + scenario.spec.capture.window_s
@@ -206,8 +205,6 @@ def run_mission(
         if progress is not None and t >= next_progress:
             progress(t, t_end)
             next_progress = t + 1.0
-    else:  # pragma: no cover - loop always breaks
-        pass
     if outcome == "running":
         outcome = "captured" if capture is not None else "ended before capture"
     if record_poses:

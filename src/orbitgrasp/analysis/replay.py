@@ -47,6 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..runio import write_text
 from .logio import read_log
 from .scene3d import SceneMesh, default_camera, load_scene_mesh, world_vertices
 
@@ -340,11 +341,7 @@ def write_replay(run_dir: str | Path) -> Path:
     for f in ("scene.xml", "bodies.parquet"):
         if not (run_dir / f).is_file():
             raise FileNotFoundError(f"{run_dir / f}: missing (a run folder written by 'orbitgrasp run')")
-    out = run_dir / "replay.html"
-    tmp = run_dir / "replay.html.tmp"
-    tmp.write_text(replay_html(run_dir), encoding="utf-8")
-    tmp.replace(out)
-    return out
+    return write_text(run_dir / "replay.html", replay_html(run_dir))
 
 
 _TEMPLATE = r"""<!DOCTYPE html>

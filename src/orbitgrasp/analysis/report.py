@@ -32,6 +32,7 @@ import math
 import time
 from pathlib import Path
 
+from ..runio import write_text
 from .metrics import PAPER_TABLE_III
 
 EMBED_REPLAY_MAX_BYTES = 25_000_000
@@ -433,8 +434,4 @@ def write_report(run_dir: str | Path) -> Path:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise FileNotFoundError(f"{run_dir}: not a folder")
-    out = run_dir / "report.html"
-    tmp = run_dir / "report.html.tmp"
-    tmp.write_text(report_html(run_dir), encoding="utf-8")
-    tmp.replace(out)
-    return out
+    return write_text(run_dir / "report.html", report_html(run_dir))

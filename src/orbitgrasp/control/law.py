@@ -7,11 +7,9 @@ eq. (15)::
 
 (``D`` = desired minus actual; in code ``TaskErrors.dx_e, dv_e, q_err, dq_err``.)
 
-eq. (16)::
-
-    Gamma = J_e^T F'_e + Jbar_n^T F'_n + Jbar_r^T F'_r + Gamma_mu,   Gamma_mu = J_N^T (mu - mu_bar) v_N
-
-(the paper writes ``J_n^T`` and ``J_r^T``; the rows of ``J_N`` are meant.)
+Eq. (16), ``Gamma = J_N^T (F' + (mu - mu_bar) v_N)``, is assembled term by term in
+:meth:`orbitgrasp.control.unified.UnifiedController.step`, where the QPs replace ``F'_e`` and
+``F'_r``.
 """
 
 from __future__ import annotations
@@ -107,7 +105,3 @@ def nominal_wrench(
     fb = np.concatenate([err.E @ (K_Pe @ err.dx_e) + K_De @ err.dv_e, K_Pn @ err.q_err + K_Dn @ err.dq_err, zr])
     return Lambda_task @ a_T + mu_task @ v_T + fb
 
-
-def actuation(JN: np.ndarray, F_prime: np.ndarray, F_mu: np.ndarray) -> np.ndarray:
-    """Gamma of eq. (16): ``J_N^T (F' + (mu - mu_bar) v_N)``."""
-    return JN.T @ (F_prime + F_mu)

@@ -28,13 +28,13 @@ import pinocchio as pin
 
 from ..errors import ControllerInputError, GainError
 from ..model.description import ClientDescription, ServicerDescription
-from ..model.dynamics import ClientDynamics, ServicerDynamics, constraint_wrench, constraint_wrench_map
-from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model
+from ..model.dynamics import ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench, constraint_wrench_map
+from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
 from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
 from .coordinates import projected_coordinates
 from .decoupling import projected_dynamics
-from .law import TaskReference, actuation, double_diagonalization_damping, nominal_wrench, task_errors
+from .law import TaskReference, double_diagonalization_damping, nominal_wrench, task_errors
 from .qp import ForceLimitQP, TorqueRedistributionQP
 from .variants import free_floating_torques, manipulability
 
@@ -260,12 +260,7 @@ class UnifiedController:
         world_T_client = pin.SE3(rotation_from_quat_xyzw(m.client_quaternion), np.asarray(m.client_position, float))
         self._ee_T_client = world_T_ee.inverse() * world_T_client
         self._dyn_sc = ServicerDynamics(attach_client(self.model, self.client_desc, self._ee_T_client))
-        # Client model whose "grasp" frame is the end-effector frame as grasped: J_c maps to the
-        # same frame as J_e, so eq. (4) v_e = J_c v_c holds exactly.
-        client_T_ee = self._ee_T_client.inverse()
-        cd = ClientDescription(self.client_desc.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation),
-                               self.client_desc.half_extents)
-        self._client_dyn = ClientDynamics(build_client_model(cd))
+        self._client_dyn = ClientDynamics(grasped_client_model(self.client_desc, self._ee_T_client))
         q_goal = self._q_traj.goal if self._q_traj is not None else np.asarray(self.config.q_grasp, float)
         if self._user_reference is not None:
             q_goal = np.asarray(self._user_reference(m.t).q_n, float)
@@ -341,17 +336,7 @@ class UnifiedController:
 
     def client_state_from_servicer(self, q: np.ndarray, v: np.ndarray, t_s) -> tuple[np.ndarray, np.ndarray]:
         """Post-grasp: client ``(q_c, v_c)`` from the servicer state, ``v_c = J_c^-1 J_e v_s`` (eq. 4)."""
-        world_T_ee = pin.SE3(t_s.ee_rotation, t_s.ee_position)
-        world_T_client = world_T_ee * self._ee_T_client
-        qc = np.concatenate([world_T_client.translation, pin.Quaternion(world_T_client.rotation).coeffs()])
-        # local twist of the client CoM from the end-effector twist (rigid attachment)
-        v_e = t_s.Je @ v
-        Rc = world_T_client.rotation
-        r = world_T_client.translation - world_T_ee.translation
-        w = v_e[3:]
-        vc_world = v_e[:3] + cross3(w, r)
-        vc = np.concatenate([Rc.T @ vc_world, Rc.T @ w])
-        return qc, vc
+        return client_state_from_ee(pin.SE3(t_s.ee_rotation, t_s.ee_position), t_s.Je @ v, self._ee_T_client)
 
     # ----------------------------------------------------------------------------------------
     def step(self, m: Measurement) -> Command:

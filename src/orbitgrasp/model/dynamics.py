@@ -122,6 +122,19 @@ class ClientDynamics:
         return ClientTerms(M, C, Jc, dJc, np.array(oMg.rotation), np.array(oMg.translation))
 
 
+def client_state_from_ee(world_T_ee: pin.SE3, v_e: np.ndarray, ee_T_client: pin.SE3) -> tuple[np.ndarray, np.ndarray]:
+    """Client ``(q_c, v_c)`` rigidly attached to the end effector (eq. 4, ``v_c = J_c^-1 v_e``):
+    pose from ``ee_T_client``, local twist of the client CoM from the end-effector twist ``v_e``
+    (world axes)."""
+    world_T_client = world_T_ee * ee_T_client
+    Rc = world_T_client.rotation
+    r = world_T_client.translation - world_T_ee.translation
+    w = v_e[3:]
+    qc = np.concatenate([world_T_client.translation, pin.Quaternion(Rc).coeffs()])
+    vc = np.concatenate([Rc.T @ (v_e[:3] + np.cross(w, r)), Rc.T @ w])
+    return qc, vc
+
+
 def constraint_wrench(
     s: RigidBodyTerms, c: ClientTerms, Gamma: np.ndarray, v_s: np.ndarray, v_c: np.ndarray
 ) -> np.ndarray:

@@ -173,6 +173,16 @@ class ClientModel:
     description: ClientDescription
 
 
+def grasped_client_model(client: ClientDescription, ee_T_client: pin.SE3) -> ClientModel:
+    """The client model whose "grasp" frame is the end-effector frame as grasped (the client's CoM
+    frame at ``ee_T_client`` in it), so ``J_c`` maps to the same frame as ``J_e`` and eq. (4)
+    ``v_e = J_c v_c`` holds exactly."""
+    client_T_ee = ee_T_client.inverse()
+    return build_client_model(
+        ClientDescription(client.body, np.array(client_T_ee.rotation), np.array(client_T_ee.translation), client.half_extents)
+    )
+
+
 def build_client_model(client: ClientDescription) -> ClientModel:
     client.check()
     model = pin.Model()

@@ -7,7 +7,10 @@ Keys of the JSON file:
                               J_e, dJ_e/dt; post-grasp also the servicer-only and client terms)
   controller_step_us          {approach, post_grasp}: {median, p99, max} over >= 10,000 steps
                               along a real SIM trajectory (post-grasp: states where both QPs bind)
+  controller_step_reference_us the same for the numpy reference path (core="reference")
+  dynamics_eval_compiled_us   the same rigid-body terms evaluated inside the compiled core
   controller_to_dynamics_ratio{approach, post_grasp}: median step / median dynamics evaluation
+  reference_to_compiled_ratio speed-up of the compiled path over the numpy one
   qp_force_us, qp_torque_us   {median, max}: each QP alone, on the inputs of those steps
   mujoco_step_us              one plant step (mj_step + mj_forward) of the same system
   mission_realtime_factor     simulated s per wall s for the SIM mission (130 s; --quick: 30 s)
@@ -59,7 +62,7 @@ def record_states(scenario, t_approach: float, n_post: int):
     appr, post = [], []
     qp_inputs = {"force": [], "torque": []}
     # wrap the QPs to record their inputs
-    fsolve, tsolve = ctrl.force_qp.solve, ctrl.torque_qp.solve
+    fsolve, tsolve = ctrl.force_qp.solve_problem, ctrl.torque_qp.solve_problem
 
     def frec(*a, **k):
         qp_inputs["force"].append((a, k))
@@ -70,7 +73,7 @@ def record_states(scenario, t_approach: float, n_post: int):
             qp_inputs["torque"].append((a, k))
         return tsolve(*a, **k)
 
-    ctrl.force_qp.solve, ctrl.torque_qp.solve = frec, trec
+    ctrl.force_qp.solve_problem, ctrl.torque_qp.solve_problem = frec, trec
     while len(post) < n_post:
         m = plant.measure()
         if not plant.grasped and m.t >= scenario.approach_time - 1e-12 and plant.capture_check().within(tol):
@@ -88,13 +91,14 @@ def record_states(scenario, t_approach: float, n_post: int):
     return appr, post, qp_inputs, ctrl
 
 
-def bench_controller(scenario, appr, post, steps: int):
-    """Controller step timings (approach, post-grasp) and the dynamics they need."""
+def bench_controller(scenario, appr, post, steps: int, core: str = "compiled"):
+    """Controller step timings (approach, post-grasp) and the dynamics they need (Pinocchio's
+    Python API, and the same algorithms called from the compiled core)."""
     from orbitgrasp.control.unified import UnifiedController
     from orbitgrasp.model.dynamics import ServicerDynamics
 
     res = {}
-    ctrl = UnifiedController.from_scenario(scenario)
+    ctrl = UnifiedController.from_scenario(scenario, core=core)
     for m in appr[:50]:
         ctrl.step(m)
     seq = [appr[k % len(appr)] for k in range(steps)]
@@ -133,7 +137,18 @@ def bench_controller(scenario, appr, post, steps: int):
         cd.evaluate(qc, vc)
         t.append(pc() - t0)
     dyn_post = _stats(t)
-    return res, {"approach": dyn_appr, "post_grasp": dyn_post}
+    dyn = {"approach": dyn_appr, "post_grasp": dyn_post}
+    if ctrl._core is not None:  # the floor inside the compiled core (C++ Pinocchio, one call)
+        core = ctrl._core
+        for key, post_flag, states in (("approach_compiled", False, qs), ("post_grasp_compiled", True, None)):
+            states = states or [ctrl.state(m) for m in seq[:2000]]
+            t = []
+            for q, v in states:
+                t0 = pc()
+                core.dynamics(q, v, post_flag)
+                t.append(pc() - t0)
+            dyn[key] = _stats(t)
+    return res, dyn
 
 
 def bench_qps(qp_inputs, ctrl):
@@ -143,11 +158,12 @@ def bench_qps(qp_inputs, ctrl):
         if not inputs:
             out[key] = None
             continue
-        solver = type(qp).solve
+        solver = type(qp).solve_problem
         t = []
         pc = time.perf_counter
         for k in range(max(2000, len(inputs))):
             a, kw = inputs[k % len(inputs)]
+            a = [np.array(x) if isinstance(x, np.ndarray) else x for x in a]
             t0 = pc()
             solver(qp, *a, **kw)
             t.append(pc() - t0)
@@ -262,10 +278,15 @@ def main(argv=None) -> int:
     appr, post, qp_inputs, rec_ctrl = record_states(sc, t_approach=10.0, n_post=300)
     print("controller step ...", file=sys.stderr)
     steps, dyn = bench_controller(sc, appr, post, args.steps)
-    out["dynamics_eval_us"] = dyn
+    print("controller step, numpy reference path ...", file=sys.stderr)
+    steps_ref, _ = bench_controller(sc, appr, post, max(2000, args.steps // 5), core="reference")
+    out["dynamics_eval_us"] = {k: dyn[k] for k in ("approach", "post_grasp")}
+    out["dynamics_eval_compiled_us"] = {k: dyn[f"{k}_compiled"] for k in ("approach", "post_grasp") if f"{k}_compiled" in dyn}
     out["controller_step_us"] = steps
+    out["controller_step_reference_us"] = steps_ref
     out["controller_to_dynamics_ratio"] = {k: steps[k]["median"] / dyn[k]["median"] for k in steps}
     out["controller_p99_to_median"] = {k: steps[k]["p99"] / steps[k]["median"] for k in steps}
+    out["reference_to_compiled_ratio"] = {k: steps_ref[k]["median"] / steps[k]["median"] for k in steps}
     qps = bench_qps(qp_inputs, rec_ctrl)
     out["qp_force_us"] = qps["force"]
     out["qp_torque_us"] = qps["torque"]
@@ -288,8 +309,11 @@ def main(argv=None) -> int:
 
 def print_table(o: dict) -> None:
     d, c = o["dynamics_eval_us"], o["controller_step_us"]
+    cr, dc = o["controller_step_reference_us"], o.get("dynamics_eval_compiled_us") or {}
     rows = [
         ("dynamics_eval_us (approach / post-grasp)", f"{d['approach']['median']:.1f} / {d['post_grasp']['median']:.1f}"),
+        ("  same terms inside the compiled core", " / ".join(f"{dc[k]['median']:.1f}" for k in dc) or "-"),
+        ("controller_step_reference_us numpy (median)", f"{cr['approach']['median']:.1f} / {cr['post_grasp']['median']:.1f}"),
         ("controller_step_us approach (median / p99)", f"{c['approach']['median']:.1f} / {c['approach']['p99']:.1f}"),
         ("controller_step_us post-grasp (median / p99)", f"{c['post_grasp']['median']:.1f} / {c['post_grasp']['p99']:.1f}"),
         ("step / dynamics (approach / post-grasp)", " / ".join(f"{v:.2f}" for v in o["controller_to_dynamics_ratio"].values())),

@@ -26,7 +26,9 @@
 
   Only r variables (eq. 23: ``Jbar_r^T F'_r`` touches the base torque and the wheel torques
   only). ``Q_Gamma = diag(0_3, Q_tau_b I_3, 0_n, Q_tau_r I_r)``; a Tikhonov term
-  ``1e-9 (1 + max diag H) I`` makes the minimizer unique when ``Q_tau_r = 0`` (approach).
+  ``1e-9 (1 + max diag H) I`` makes the minimizer unique when ``Q_tau_r = 0`` (approach): the
+  minimum-norm wheel torques. The QP is posed in the rotated variables of the SVD of ``B_t``
+  (see :meth:`TorqueRedistributionQP.solve`), where that small term is not lost to rounding.
 
 Fallbacks (documented in docs/theory.md); each one is counted in ``failures`` and flagged in
 the log, and no NaN ever leaves these classes:
@@ -51,6 +53,7 @@ except ImportError:  # pragma: no cover - optional backend
 import proxsuite
 
 INF = 1e20
+_DAQP_LAYOUT = ("C", "W")
 
 
 @dataclass
@@ -71,7 +74,7 @@ class DenseQP:
     def __init__(self, nx: int, nc: int, backend: str = "daqp"):
         self.nx, self.nc, self.backend = nx, nc, backend
         self._x_prev = np.zeros(nx)
-        self._lam_prev = None
+        self._sense = np.zeros(nc, dtype=np.int32)
         if backend == "proxsuite":
             self._qp = proxsuite.proxqp.dense.QP(nx, 0, nc)
             self._qp.settings.eps_abs = 1e-9
@@ -85,10 +88,10 @@ class DenseQP:
 
     def solve(self, H, g, C, l, u) -> tuple[np.ndarray, bool, int]:
         if self.backend == "daqp":
-            sense = np.zeros(self.nc, dtype=np.int32)
+            req = _DAQP_LAYOUT  # daqp takes C-ordered, writable buffers (copies only if needed)
             x, _f, flag, info = _daqp.solve(
-                np.ascontiguousarray(H), np.ascontiguousarray(g), np.ascontiguousarray(C),
-                np.ascontiguousarray(u), np.ascontiguousarray(l), sense,
+                np.require(H, float, req), np.require(g, float, req), np.require(C, float, req),
+                np.require(u, float, req), np.require(l, float, req), self._sense,
                 primal_start=self._x_prev,
             )
             ok = flag == 1 and np.all(np.isfinite(x))
@@ -132,7 +135,6 @@ class ForceLimitQP:
     ) -> QPResult:
         """Return F_e* given the nominal F_e, the map ``F_c = S F'_e + f`` (world axes),
         the end-effector rotation (limits apply in its axes), ``v_e`` and ``E K_Pe dx_e``."""
-        self.solves += 1
         if self.model == "first-order":
             S, f = -np.eye(6), np.zeros(6)
         B = np.zeros((6, 6))
@@ -148,8 +150,12 @@ class ForceLimitQP:
             C = np.vstack([C, -B])
             l = np.concatenate([l, -self.F_c_max])
             u = np.concatenate([u, self.F_c_max])
-        H = self.Q
-        g = -self.Q @ F_e
+        return self.solve_problem(F_e, self.Q, -self.Q @ F_e, C, l, u, Bf)
+
+    def solve_problem(self, F_e, H, g, C, l, u, Bf) -> QPResult:
+        """Solve the assembled problem ``min 1/2 x^T H x + g^T x, l <= C x <= u`` (rows 0-5:
+        ``B F_c = C[:6] x + Bf``) and apply the fallback; shared by both controller paths."""
+        self.solves += 1
         x, ok, it = self._qp.solve(H, g, C, l, u)
         if not ok:
             self.failures += 1
@@ -162,6 +168,8 @@ class ForceLimitQP:
 class TorqueRedistributionQP:
     """Thruster/wheel torque redistribution, eqs. (23) to (25), over the r wheel coordinates."""
 
+    TIKHONOV = 1e-9  # relative weight of |F'_r|^2: makes the minimizer unique when Q_tau_r = 0
+
     def __init__(self, n: int, r: int, tau_b_max: np.ndarray, wheel_torque_max: np.ndarray | None = None, backend: str = "daqp"):
         self.n, self.r = n, r
         self.tau_b_max = np.asarray(tau_b_max, dtype=float)
@@ -170,7 +178,7 @@ class TorqueRedistributionQP:
         self.wheel_torque_max = wt
         self._qp = DenseQP(r, 3 + len(self.wheel_rows), backend)
         self._fallback: DenseQP | None = None
-        self._qp_speed: DenseQP | None = None
+        self._qps: dict[int, DenseQP] = {}  # by row count (the wheel-speed rows add r)
         self.failures = 0
         self.solves = 0
 
@@ -179,48 +187,65 @@ class TorqueRedistributionQP:
         """F_r* for ``Gamma = Gamma_bar + Jbar_r^T F_r``.
 
         ``speed``: optional ``(qdot_r, a0, M_rr, w_max, h)`` for the wheel-speed rows.
+
+        The QP is solved in the rotated variables ``y = V^T F'_r`` of the SVD
+        ``B_t = U [Sigma 0] V^T`` (same minimizer, ``V`` is orthogonal): there ``B_t V = U [Sigma 0]``
+        is built exactly, so with ``Q_tau_r = 0`` the Hessian is diagonal and its Tikhonov part is
+        not drowned by the rounding of ``B_t^T B_t`` (which moved F'_r by 1e-7 relative).
         """
-        self.solves += 1
         n, r = self.n, self.r
         Bt = Jbar_r[:, 3:6].T  # d tau_b / d F_r  (3 x r)
         Bw = Jbar_r[:, 6 + n :].T  # d tau_r / d F_r  (= I_r by eq. 23)
         tb, tw = Gamma_bar[3:6], Gamma_bar[6 + n :]
-        H = Q_tau_b * Bt.T @ Bt + Q_tau_r * Bw.T @ Bw
-        H = H + 1e-9 * (1.0 + np.max(np.diag(H))) * np.eye(r)
-        g = Q_tau_b * Bt.T @ tb + Q_tau_r * Bw.T @ tw
-        rows = [Bt]
+        U, sv, Vt = np.linalg.svd(Bt)
+        V = Vt.T
+        BtV = np.zeros((3, r))
+        k = len(sv)
+        BtV[:, :k] = U[:, :k] * sv
+        BwV = Bw @ V
+        H = Q_tau_b * BtV.T @ BtV + Q_tau_r * BwV.T @ BwV
+        H = H + self.TIKHONOV * (1.0 + np.max(np.diag(H))) * np.eye(r)
+        g = Q_tau_b * BtV.T @ tb + Q_tau_r * BwV.T @ tw
+        rows = [BtV]
         l = [-self.tau_b_max - tb]
         u = [self.tau_b_max - tb]
         if len(self.wheel_rows):
-            W = Bw[self.wheel_rows]
-            rows.append(W)
+            rows.append(BwV[self.wheel_rows])
             l.append(-self.wheel_torque_max[self.wheel_rows] - tw[self.wheel_rows])
             u.append(self.wheel_torque_max[self.wheel_rows] - tw[self.wheel_rows])
         if speed is not None:
             wr, a0, Mrr, wmax, h = speed
-            rows.append(np.linalg.inv(Mrr))
+            rows.append(np.linalg.inv(Mrr) @ V)
             l.append((-wmax - wr) / h - a0)
             u.append((wmax - wr) / h - a0)
-        C = np.vstack(rows)
-        l, u = np.concatenate(l), np.concatenate(u)
-        if speed is not None and (self._qp_speed is None or self._qp_speed.nc != C.shape[0]):
-            self._qp_speed = DenseQP(r, C.shape[0], self._qp.backend)
-        qp = self._qp_speed if speed is not None else self._qp
-        x, ok, it = qp.solve(H, g, C, l, u)
+        return self.solve_problem(H, g, np.vstack(rows), np.concatenate(l), np.concatenate(u), BtV, tb, tw, F_r_nominal, V)
+
+    def solve_problem(self, H, g, C, l, u, Bt, tb, tw, F_r_nominal, V) -> QPResult:
+        """Solve the assembled problem in ``y`` (rows 0-2: the thruster torques
+        ``tau_b = tb + Bt y``, then the wheel rows), apply the fallback and return
+        ``F'_r = V y``; shared by both controller paths."""
+        self.solves += 1
+        nc = C.shape[0]
+        qp = self._qp if nc == self._qp.nc else self._qps.get(nc)
+        if qp is None:
+            qp = self._qps[nc] = DenseQP(self.r, nc, self._qp.backend)
+        y, ok, it = qp.solve(H, g, C, l, u)
         if not ok:
             self.failures += 1
-            return QPResult(self._best_effort(Bt, tb, tw, F_r_nominal, C[3:], l[3:], u[3:]), False, True, it)
-        tau_b = tb + Bt @ x
+            y = self._best_effort(Bt, tb, tw, V.T @ F_r_nominal, C[3:], l[3:], u[3:])
+            return QPResult(V @ y, False, True, it)
+        tau_b = tb + Bt @ y
         active = bool(np.any(np.abs(tau_b) >= self.tau_b_max * (1 - 1e-6)))
-        return QPResult(x, True, active, it)
+        return QPResult(V @ y, True, active, it)
 
     def _best_effort(self, Bt, tb, tw, F_r_nominal, C_w, l_w, u_w) -> np.ndarray:
         """Fallback: ``min |tau_b|^2`` within the wheels' limits (motor torque, and speed where
         given: rows ``C_w, l_w, u_w``), i.e. the wheels take what they can and the thrusters the
-        rest; without the speed rows if even those conflict; nominal F_r if all fails."""
+        rest; without the speed rows if even those conflict; nominal F_r if all fails. In the
+        variables of :meth:`solve_problem` (``Bt`` and the rows as given there)."""
         r = self.r
         H = Bt.T @ Bt
-        H = H + 1e-9 * (1.0 + np.max(np.diag(H))) * np.eye(r)
+        H = H + self.TIKHONOV * (1.0 + np.max(np.diag(H))) * np.eye(r)
         g = Bt.T @ tb
         if not len(C_w):
             x = np.linalg.solve(H, -g)

@@ -21,6 +21,7 @@ Each step runs the Algorithm of the paper:
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,7 @@ from ..model.dynamics import ClientDynamics, ServicerDynamics, client_state_from
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
 from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
+from . import compiled
 from .coordinates import projected_coordinates
 from .decoupling import projected_dynamics
 from .law import TaskReference, double_diagonalization_damping, nominal_wrench, task_errors
@@ -41,6 +43,7 @@ from .variants import free_floating_torques, manipulability
 log = logging.getLogger(__name__)
 
 APPROACH, POST_GRASP = "approach", "post-grasp"
+_FORCE_MODELS = {"full": 0, "first-order": 1, "robust": 2}  # codes of the compiled core
 
 
 @dataclass
@@ -142,6 +145,7 @@ class ControllerConfig:
     max_generalized_force: float = 1e5  # N or Nm: a larger command is treated as a fault
     safe_joint_damping: float = 1.0  # Nms/rad, the safe command's joint damping
     handover_time: float = 2.0  # s after the approach: prediction -> measured grasp frame (0: off)
+    core: str = "auto"  # "compiled" (C++ core), "reference" (numpy), "auto" (compiled if built)
 
 
 @dataclass
@@ -185,7 +189,28 @@ class UnifiedController:
         self.torque_qp = TorqueRedistributionQP(
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
+        self._core = self._make_core(config.core)
+        self._core_gain_cache: dict[str, tuple] = {}
+        self._wheel_rows = [int(j) for j in self.torque_qp.wheel_rows]
+        wmax = config.wheel_speed_max
+        self._wheel_speed_max = np.zeros(self.r) if wmax is None else np.asarray(wmax, float)
         self.reset()
+
+    def _make_core(self, which: str):
+        """The compiled core (see :mod:`orbitgrasp.control.compiled`), or None for numpy."""
+        if which not in ("auto", "compiled", "reference"):
+            raise ValueError(f"core must be 'auto', 'compiled' or 'reference', not {which!r}")
+        if which == "reference" or self.config.variant == "free-floating":
+            return None
+        if which == "auto" and not compiled.available():
+            log.warning("orbitgrasp._core is not built: the controller runs its numpy reference path (slower)")
+            return None
+        return compiled.new_core(self.model.model, self.model.ee_frame, self.n, self.r)
+
+    @property
+    def core(self) -> str:
+        """Which path computes the steps: "compiled" or "reference"."""
+        return "reference" if self._core is None else "compiled"
 
     # ----------------------------------------------------------------------------------------
     @classmethod
@@ -213,6 +238,9 @@ class UnifiedController:
     def state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio's ``(q, v)`` of the servicer from a measurement (checked)."""
         self._check(m)
+        return self._state(m)
+
+    def _state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
         wheel_q = np.zeros(self.r) if m.wheel_positions is None else np.asarray(m.wheel_positions, float)
         q = np.concatenate([m.base_position, m.base_quaternion, m.joint_positions, wheel_q])
         v = np.concatenate([m.base_twist, m.joint_velocities, m.wheel_velocities])
@@ -261,6 +289,9 @@ class UnifiedController:
         self._ee_T_client = world_T_ee.inverse() * world_T_client
         self._dyn_sc = ServicerDynamics(attach_client(self.model, self.client_desc, self._ee_T_client))
         self._client_dyn = ClientDynamics(grasped_client_model(self.client_desc, self._ee_T_client))
+        if self._core is not None:
+            compiled.set_post_grasp(self._core, self._dyn_sc.servicer.model, self._dyn_sc.servicer.ee_frame,
+                                    self._client_dyn.client.model, self._client_dyn.client.grasp_frame, self._ee_T_client)
         q_goal = self._q_traj.goal if self._q_traj is not None else np.asarray(self.config.q_grasp, float)
         if self._user_reference is not None:
             q_goal = np.asarray(self._user_reference(m.t).q_n, float)
@@ -382,7 +413,7 @@ class UnifiedController:
         self.torque_qp.tau_b_max = np.asarray(tau_b_max, dtype=float)
 
     def _step(self, m: Measurement) -> Command:
-        q, v = self.state(m)
+        q, v = self._state(m)  # (checked by step())
         cfg = self.config
         if self.steps == 0:
             check_sampling_stability(self._dyn_s.evaluate(q, v), cfg.approach.K_De, cfg.control_period, "approach")
@@ -394,6 +425,9 @@ class UnifiedController:
         gains = cfg.post_grasp if post else cfg.approach
         k = 1 if post else 0
         n, r = self.n, self.r
+        ref = self.reference(m.t, m)
+        if self._core is not None:
+            return self._step_compiled(q, v, m, post, k, ref)
 
         # Require: rigid-body terms of the phase's model (eq. 1 or eq. 6).
         t_s = self._dyn_s.evaluate(q, v)
@@ -402,7 +436,6 @@ class UnifiedController:
         pc = projected_coordinates(t_phase, n, r)
         pd = projected_dynamics(t_phase, pc, v)
         # Step 4: nominal law (eq. 15).
-        ref = self.reference(m.t, m)
         v_e = t_phase.Je @ v
         err = task_errors(ref, t_phase.ee_rotation, t_phase.ee_position, v_e, m.joint_positions, m.joint_velocities)
         K_Pn = _diag(gains.K_Pn)
@@ -471,6 +504,61 @@ class UnifiedController:
         self.info = info  # (step() checks Gamma before it leaves the controller)
         self.steps += 1
         return Command.from_generalized(Gamma, n)
+
+    def _core_gains(self, post: bool) -> tuple:
+        """The phase's gains as the core takes them (cached: gains are frozen)."""
+        key = "post" if post else "approach"
+        cached = self._core_gain_cache.get(key)
+        if cached is None:
+            g = self.config.post_grasp if post else self.config.approach
+            n = self.n
+            cached = self._core_gain_cache[key] = (
+                np.asarray(g.K_Pe, float), np.asarray(g.K_De, float), np.asarray(g.K_Pn, float),
+                np.zeros((0, 0)) if g.K_Dn is None else _diag(g.K_Dn), float(g.dd_ratio),
+                np.zeros(0) if g.dd_scale is None else np.asarray(g.dd_scale, float),
+                np.zeros(6) if g.base_damping is None else np.asarray(g.base_damping, float),
+                self.config.variant == "parallel-posture",
+            )
+            if cached[2].shape != (n,):
+                raise GainError(f"K_Pn: expected {n} values")
+        return cached
+
+    def _step_compiled(self, q, v, m: Measurement, post: bool, k: int, ref: TaskReference) -> Command:
+        """Steps 1-9 on the compiled core (same equations as the reference path of :meth:`_step`;
+        the QPs and their fallbacks are the same objects)."""
+        cfg, core, n, r = self.config, self._core, self.n, self.r
+        core.nominal(q, v, post, ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n, *self._core_gains(post))
+        F_e_nom = core.F_e_nom.copy()
+        info = StepInfo(phase=self.phase, joint_error=core.q_err.copy(), ref=ref)
+        F_e = F_e_nom
+        if post and cfg.force_qp:  # steps 5-7, eqs. (19) to (22)
+            core.force_problem(self.force_qp.F_c_max, _FORCE_MODELS[self.force_qp.model])
+            res = self.force_qp.solve_problem(F_e_nom, core.fH, core.fg, core.fC, core.fl, core.fu, core.Bf)
+            F_e = res.x
+            info.force_qp_ok, info.force_qp_active = res.ok, res.active
+        F_r = core.Fp[6 + n :].copy()
+        tq = self.torque_qp
+        speed = cfg.wheel_speed_max is not None
+        core.torque_problem(F_e, cfg.Q_tau_b[k], cfg.Q_tau_r[k], tq.tau_b_max, tq.wheel_torque_max,
+                            self._wheel_rows, speed, self._wheel_speed_max, cfg.wheel_speed_horizon, tq.TIKHONOV)
+        if cfg.torque_qp and r > 0:  # step 8, eqs. (23) to (25)
+            G = core.Gamma_bar
+            res = tq.solve_problem(core.tH, core.tg, core.tC, core.tl, core.tu, core.Bt, G[3:6], G[6 + n :], F_r, core.tV)
+            F_r = res.x
+            info.torque_qp_ok, info.torque_qp_active = res.ok, res.active
+        core.finish(F_r)  # step 9, eq. (16)
+        if post:
+            info.F_c_estimate = core.F_c_est.copy()
+        info.manipulability = core.manipulability()
+        info.ee_position = core.ee_position.copy()
+        info.ee_rotation = core.ee_rotation.copy()
+        dx = core.dx_e
+        info.position_error = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
+        info.orientation_error = core.orientation_error(ref.R_e)
+        info.F_e_nominal, info.F_e = F_e_nom, np.array(F_e, dtype=float)
+        self.info = info
+        self.steps += 1
+        return Command.from_generalized(core.Gamma, n)
 
     def safe_actuation(self, v: np.ndarray) -> np.ndarray:
         """The documented safe command: thrusters and wheels off, joints damped

@@ -1,0 +1,506 @@
+// orbitgrasp._core: the compiled path of the unified controller (issue 6).
+//
+// The same mathematics as the numpy reference path in src/orbitgrasp/control/ (coordinates.py:
+// eqs. 7-10, 23; decoupling.py: eqs. 11-14; law.py: eq. 15; model/dynamics.py: eqs. 4, 5, 19;
+// qp.py: the problem data of eqs. 19-25), evaluated on preallocated Eigen workspaces. The
+// rigid-body terms come from Pinocchio's own algorithms (header-only use of the same library the
+// Python path calls), on a copy of the Python model made joint by joint (see
+// orbitgrasp/control/compiled.py). The QPs themselves are solved by daqp on the Python side.
+//
+// Conventions (docs/conventions.md): twists [linear; angular], world axes for the end effector
+// (LOCAL_WORLD_ALIGNED), v_s = [v_b (base axes), qdot_n, qdot_r], quaternions (x, y, z, w).
+// Everything is SI.
+
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+
+namespace py = pybind11;
+namespace pin = pinocchio;
+
+using Eigen::Index;
+using Eigen::Matrix3d;
+using Eigen::MatrixXd;
+using Eigen::Vector3d;
+using Eigen::VectorXd;
+using Mat6 = Eigen::Matrix<double, 6, 6>;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+using Mat6X = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+template <class T>
+using CRef = Eigen::Ref<const T>;
+
+namespace {
+
+Matrix3d skew(const Vector3d& w) {
+  Matrix3d S;
+  S << 0.0, -w(2), w(1), w(2), 0.0, -w(0), -w(1), w(0), 0.0;
+  return S;
+}
+
+MatrixXd sym(const MatrixXd& A) { return 0.5 * (A + A.transpose()); }
+
+// ------------------------------------------------------------------------------------------
+// Rigid-body terms of one Pinocchio model at (q, v): M, C, dM/dt = C + C^T, J and dJ/dt of one
+// frame (LOCAL_WORLD_ALIGNED), its pose. Mirrors orbitgrasp.model.dynamics.ServicerDynamics.
+struct Terms {
+  pin::Model model;
+  pin::Data data;
+  pin::FrameIndex frame = 0;
+  MatrixXd M, C, Mdot;
+  Mat6X J, dJ;
+  Matrix3d R;
+  Vector3d p;
+
+  Terms() : data(pin::Model()) {}
+
+  // joints: (kind, parent, axis, R, p, mass, lever, inertia) per joint after the universe;
+  // kind 0 = free flyer, 1 = revolute about `axis`, 2 = revolute about z.
+  void build(const py::list& joints, int frame_parent, const Matrix3d& frame_R, const Vector3d& frame_p) {
+    model = pin::Model();
+    for (const auto& item : joints) {
+      auto t = item.cast<py::tuple>();
+      int kind = t[0].cast<int>();
+      int parent = t[1].cast<int>();
+      Vector3d axis = t[2].cast<Vector3d>();
+      pin::SE3 placement(t[3].cast<Matrix3d>(), t[4].cast<Vector3d>());
+      pin::Inertia I(t[5].cast<double>(), t[6].cast<Vector3d>(), t[7].cast<Matrix3d>());
+      std::string name = "j" + std::to_string(model.njoints);
+      pin::JointIndex id;
+      if (kind == 0)
+        id = model.addJoint(parent, pin::JointModelFreeFlyer(), placement, name);
+      else if (kind == 1)
+        id = model.addJoint(parent, pin::JointModelRevoluteUnaligned(axis), placement, name);
+      else if (kind == 2)
+        id = model.addJoint(parent, pin::JointModelRZ(), placement, name);
+      else
+        throw std::invalid_argument("unsupported joint kind " + std::to_string(kind));
+      model.appendBodyToJoint(id, I, pin::SE3::Identity());
+    }
+    frame = model.addFrame(pin::Frame("frame", frame_parent, pin::SE3(frame_R, frame_p), pin::OP_FRAME));
+    data = pin::Data(model);
+    const Index nv = model.nv;
+    M.setZero(nv, nv);
+    C.setZero(nv, nv);
+    Mdot.setZero(nv, nv);
+    J.setZero(6, nv);
+    dJ.setZero(6, nv);
+  }
+
+  void evaluate(const VectorXd& q, const VectorXd& v) {
+    pin::crba(model, data, q);
+    M = data.M;
+    M.triangularView<Eigen::StrictlyLower>() = M.transpose().triangularView<Eigen::StrictlyLower>();
+    C = pin::computeCoriolisMatrix(model, data, q, v);
+    Mdot = C + C.transpose();
+    pin::computeJointJacobiansTimeVariation(model, data, q, v);
+    pin::updateFramePlacement(model, data, frame);
+    J.setZero();
+    dJ.setZero();
+    pin::getFrameJacobian(model, data, frame, pin::LOCAL_WORLD_ALIGNED, J);
+    pin::getFrameJacobianTimeVariation(model, data, frame, pin::LOCAL_WORLD_ALIGNED, dJ);
+    R = data.oMf[frame].rotation();
+    p = data.oMf[frame].translation();
+  }
+};
+
+// ------------------------------------------------------------------------------------------
+class Core {
+ public:
+  Core(int n, int r) : n_(n), r_(r), N_(6 + n + r) {
+    if (n < 1 || r < 0) throw std::invalid_argument("need n >= 1 and r >= 0");
+    const Index N = N_, m = n + r;
+    Ne.setZero(N, m);
+    dNe.setZero(N, m);
+    Ne.bottomRows(m).setIdentity();
+    JN.setZero(N, N);
+    JN_inv.setZero(N, N);
+    dJN.setZero(N, N);
+    JT_inv.setIdentity(N, N);
+    Lambda.setZero(N, N);
+    Gamma_mu.setZero(N);
+    Gamma_T2.setZero(N);
+    Gamma_bar.setZero(N);
+    Gamma.setZero(N);
+    Fp.setZero(N);
+  }
+
+  void set_servicer(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos) {
+    check_nv(joints, fp, fR, fpos, ts_);
+  }
+  void set_combined(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos) {
+    check_nv(joints, fp, fR, fpos, tsc_);
+    has_post_ = true;
+  }
+  void set_client(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, const Matrix3d& eeR_c,
+                  const Vector3d& eep_c) {
+    tc_.build(joints, fp, fR, fpos);
+    if (tc_.model.nv != 6) throw std::invalid_argument("the client model must be one free body (nv = 6)");
+    ee_T_client_ = pin::SE3(eeR_c, eep_c);
+  }
+
+  // Steps 1-4 of the Algorithm: terms, coordinates (7-10, 23), decoupling (11-14), eq. (15),
+  // Gamma_mu and Gamma_T2; post-grasp also eqs. (4), (5), (19) and the force-QP data.
+  // gains: K_Pe (6), K_De (6), K_Pn (n), K_Dn (n x n, or 0 x 0 for double diagonalization with
+  // dd_ratio and dd_scale (n or empty)), base_damping (6, zeros for none).
+  void nominal(const VectorXd& q, const VectorXd& v, bool post, const Matrix3d& R_d, const Vector3d& p_d,
+               const Vec6& v_d, const Vec6& a_d, const VectorXd& qn_d, const VectorXd& dqn_d, const VectorXd& ddqn_d,
+               const Vec6& K_Pe, const Vec6& K_De, const VectorXd& K_Pn, const MatrixXd& K_Dn_in, double dd_ratio,
+               const VectorXd& dd_scale, const Vec6& base_damping, bool parallel_posture) {
+    const Index n = n_, r = r_, N = N_;
+    if (q.size() != 7 + n + r || v.size() != N) throw std::invalid_argument("q or v has the wrong size");
+    if (post && !has_post_) throw std::logic_error("post-grasp models not set");
+    post_ = post;
+    v_ = v;
+    ts_.evaluate(q, v);
+    if (post) tsc_.evaluate(q, v);
+    const Terms& t = post ? tsc_ : ts_;
+    coordinates(t);
+    decoupling(t, v);
+
+    // eq. (15): pose error with E, feedback, feedforward.
+    Matrix3d Rerr = R_d * t.R.transpose();
+    Eigen::Quaterniond qe(Rerr);
+    Eigen::Vector4d c = qe.coeffs();  // x y z w
+    if (c(3) < 0) c = -c;
+    const double eta = c(3);
+    const Vector3d eps = c.head<3>();
+    dx_e << p_d - t.p, eps;
+    E.setIdentity();
+    E.bottomRightCorner<3, 3>() = eta * Matrix3d::Identity() + skew(eps);
+    v_e = t.J * v;
+    dv_e = v_d - v_e;
+    q_err = qn_d - q.segment(7, n);
+    dq_err = dqn_d - v.segment(6, n);
+    K_Dn = K_Dn_in;
+    if (K_Dn_in.size() == 0) {
+      K_Dn = double_diagonalization(Lambda_n, K_Pn, dd_ratio);
+      if (dd_scale.size() == n) {
+        VectorXd s = dd_scale.cwiseSqrt();
+        K_Dn = s.asDiagonal() * K_Dn * s.asDiagonal();
+      }
+    }
+    a_T.setZero(N);
+    v_T.setZero(N);
+    a_T << a_d, ddqn_d, VectorXd::Zero(r);
+    v_T << v_d, dqn_d, VectorXd::Zero(r);
+    stiff_e = E * K_Pe.cwiseProduct(dx_e);
+    Fp = Lambda * (P * a_T) + mu_bar_P_v(v_T) + Lambda * (dP * v_T);
+    Fp.head<6>() += stiff_e + K_De.cwiseProduct(dv_e);
+    Fp.segment(6, n) += K_Pn.cwiseProduct(q_err) + K_Dn * dq_err;
+    F_e_nom = Fp.head<6>();
+
+    Gamma_mu = JN.transpose() * F_mu;
+    if (parallel_posture && post) {
+      Gamma_T2.setZero();
+      Gamma_T2.segment(6, n) = K_Pn.cwiseProduct(q_err) + K_Dn * dq_err;
+    } else {
+      Gamma_T2 = JN.middleRows(6, n).transpose() * Fp.segment(6, n);
+    }
+    if ((base_damping.array() > 0).any()) {  // base-twist damping in the nullspace of T1
+      VectorXd g = VectorXd::Zero(N);
+      g.head<6>() = -base_damping.cwiseProduct(v.head<6>());
+      Gamma_T2 += g - t.J.transpose() * (JN_inv.leftCols(6).transpose() * g);
+    }
+    if (post) force_map();
+  }
+
+  // Force-QP data (eqs. 19-22) for the end-effector wrench: min 1/2 x'Hx + g'x, l <= C x <= u.
+  // model: 0 full, 1 first-order, 2 robust. Returns nothing; read H, g, C, l, u, Bf.
+  void force_problem(const Vec6& F_c_max, int model) {
+    Mat6 S = model == 1 ? Mat6(-Mat6::Identity()) : S_;
+    Vec6 f = model == 1 ? Vec6::Zero() : f_;
+    Mat6 B = Mat6::Zero();
+    B.topLeftCorner<3, 3>() = tsc_.R.transpose();
+    B.bottomRightCorner<3, 3>() = tsc_.R.transpose();
+    const int nc = model == 2 ? 13 : 7;
+    fC.setZero(nc, 6);
+    fl.setZero(nc);
+    fu.setZero(nc);
+    fC.topRows(6) = B * S;
+    fC.row(6) = v_e.transpose();
+    Bf = B * f;
+    fl.head(6) = -F_c_max - Bf;
+    fu.head(6) = F_c_max - Bf;
+    fl(6) = -1e20;
+    fu(6) = v_e.dot(stiff_e);
+    if (model == 2) {
+      fC.bottomRows(6) = -B;
+      fl.tail(6) = -F_c_max;
+      fu.tail(6) = F_c_max;
+    }
+    fH = F_c_max.array().square().inverse().matrix().asDiagonal();
+    fg = -(fH * F_e_nom);
+  }
+
+  // Torque-QP data (eqs. 23-25) given the end-effector wrench F_e* of step 7.
+  // wheel_rows: indices of the wheels with a finite motor limit; speed: (w_max, h) if rows wanted.
+  void torque_problem(const Vec6& F_e, double Q_tau_b, double Q_tau_r, const Eigen::Vector3d& tau_b_max,
+                      const VectorXd& wheel_torque_max, const std::vector<int>& wheel_rows, bool speed,
+                      const VectorXd& w_max, double h, double tikhonov) {
+    const Index r = r_;
+    const Terms& t = post_ ? tsc_ : ts_;
+    Gamma_bar = t.J.transpose() * F_e + Gamma_T2 + Gamma_mu;
+    F_e_star = F_e;
+    if (r == 0) return;
+    const auto Jbar_r = JN.bottomRows(r);
+    // QP in y = V^T F'_r, B_t = U [Sigma 0] V^T, B_t V built exactly (qp.TorqueRedistributionQP.solve)
+    MatrixXd Bt_x = Jbar_r.middleCols(3, 3).transpose();  // 3 x r
+    Eigen::JacobiSVD<MatrixXd> svd(Bt_x, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    tV = svd.matrixV();
+    const Index k = svd.singularValues().size();
+    Bt.setZero(3, r);
+    Bt.leftCols(k) = svd.matrixU().leftCols(k) * svd.singularValues().asDiagonal();
+    MatrixXd BwV = Jbar_r.rightCols(r).transpose() * tV;
+    Vector3d tb = Gamma_bar.segment<3>(3);
+    VectorXd tw = Gamma_bar.tail(r);
+    tH = Q_tau_b * Bt.transpose() * Bt + Q_tau_r * BwV.transpose() * BwV;
+    tH.diagonal().array() += tikhonov * (1.0 + tH.diagonal().maxCoeff());
+    tg = Q_tau_b * Bt.transpose() * tb + Q_tau_r * BwV.transpose() * tw;
+    const Index nw = static_cast<Index>(wheel_rows.size());
+    const Index nc = 3 + nw + (speed ? r : 0);
+    tC.setZero(nc, r);
+    tl.setZero(nc);
+    tu.setZero(nc);
+    tC.topRows(3) = Bt;
+    tl.head(3) = -tau_b_max - tb;
+    tu.head(3) = tau_b_max - tb;
+    for (Index j = 0; j < nw; ++j) {
+      const int w = wheel_rows[j];
+      tC.row(3 + j) = BwV.row(w);
+      tl(3 + j) = -wheel_torque_max(w) - tw(w);
+      tu(3 + j) = wheel_torque_max(w) - tw(w);
+    }
+    if (speed) {  // wheel acceleration without F_r: [M^-1 (Gamma_bar - C v)]_r; F_r adds M_rr^-1 F_r
+      VectorXd a0 = Mlu_.solve(Gamma_bar - t.C * v_).tail(r);
+      VectorXd wr = v_.tail(r);
+      tC.bottomRows(r) = Lambda.bottomRightCorner(r, r).inverse() * tV;
+      tl.tail(r) = (-w_max - wr) / h - a0;
+      tu.tail(r) = (w_max - wr) / h - a0;
+    }
+  }
+
+  // Step 9: Gamma of eq. (16) with F_r*; post-grasp also the eq. (5) interface-wrench estimate.
+  void finish(const VectorXd& F_r) {
+    const Index r = r_;
+    Gamma = Gamma_bar;
+    if (r) Gamma += JN.bottomRows(r).transpose() * F_r;
+    if (post_) {
+      Vec6 Fc = constraint_wrench(Gamma);
+      const Matrix3d& R = ts_.R;
+      F_c_est << R.transpose() * Fc.head<3>(), R.transpose() * Fc.tail<3>();
+    }
+  }
+
+  // The rigid-body terms alone (what nominal() evaluates first): for benchmarks of the floor.
+  void dynamics(const VectorXd& q, const VectorXd& v, bool post) {
+    ts_.evaluate(q, v);
+    if (post) {
+      tsc_.evaluate(q, v);
+      v_ = v;
+      client_terms();
+    }
+  }
+
+  // info scalars
+  double manipulability() const {
+    const auto Jm = ts_.J.middleCols(6, n_);
+    Mat6 A = Jm * Jm.transpose();
+    return std::sqrt(std::max(A.determinant(), 0.0));
+  }
+  double orientation_error(const Matrix3d& R_d) const {
+    Matrix3d A = R_d * ts_.R.transpose();
+    double c = 0.5 * (A.trace() - 1.0);
+    return std::acos(std::min(1.0, std::max(-1.0, c)));
+  }
+
+  // outputs (read-only views)
+  int n_, r_, N_;
+  Terms ts_, tsc_, tc_;
+  MatrixXd Ne, dNe, JN, JN_inv, dJN, JT_inv, Lambda, Lambda_n, K_Dn, P, dP;
+  VectorXd Gamma_mu, Gamma_T2, Gamma_bar, Gamma, Fp, F_mu, v_N, a_T, v_T, q_err, dq_err;
+  Vec6 dx_e, v_e, dv_e, stiff_e, F_e_nom, F_e_star, Bf, F_c_est = Vec6::Zero();
+  Mat6 E;
+  Mat6 S_ = Mat6::Zero();
+  Vec6 f_ = Vec6::Zero();
+  MatrixXd fH, fC, tH, tC, Bt, tV;
+  VectorXd fg, fl, fu, tg, tl, tu;
+  VectorXd qc, vc;
+
+ private:
+  bool post_ = false, has_post_ = false;
+  VectorXd v_;
+  pin::SE3 ee_T_client_ = pin::SE3::Identity();
+  Eigen::PartialPivLU<MatrixXd> Mlu_;   // of the phase's M
+  Eigen::PartialPivLU<MatrixXd> Mslu_;  // of the servicer-only M_s (post-grasp, eq. 5)
+  Eigen::PartialPivLU<Mat6> Mclu_;
+  MatrixXd G_inv_, mu_blocks_;  // mu_bar stored as the block diagonal of mu
+  MatrixXd Lambda_e_;
+
+  void check_nv(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, Terms& t) {
+    t.build(joints, fp, fR, fpos);
+    if (t.model.nv != N_) throw std::invalid_argument("model nv does not match 6 + n + r");
+  }
+
+  // eqs. (7)-(10), (23) with their analytic time derivatives: coordinates.projected_coordinates.
+  void coordinates(const Terms& t) {
+    const Index n = n_, r = r_;
+    const MatrixXd& M = t.M;
+    const MatrixXd& Mdot = t.Mdot;
+    Mat6 Jb_inv = t.J.leftCols<6>().inverse();
+    MatrixXd N_top = -Jb_inv * t.J.middleCols(6, n);
+    Ne.topLeftCorner(6, n) = N_top;
+    dNe.topLeftCorner(6, n) = -Jb_inv * (t.dJ.middleCols(6, n) + t.dJ.leftCols<6>() * N_top);
+    // G = N_e^T M N_e, using the identity blocks of N_e
+    MatrixXd MNe = M * Ne;
+    MatrixXd G = Ne.transpose() * MNe;
+    G_inv_ = sym(G.inverse());
+    MatrixXd Gn = G_inv_.topRows(n);  // n x m
+    JN.middleRows(6, n).noalias() = Gn * MNe.transpose();
+    MatrixXd NeT_Mdot = Ne.transpose() * Mdot;
+    MatrixXd dG = dNe.transpose() * MNe + NeT_Mdot * Ne + MNe.transpose() * dNe;
+    MatrixXd dG_inv = -G_inv_ * dG * G_inv_;
+    dJN.middleRows(6, n).noalias() = dG_inv.topRows(n) * MNe.transpose() + Gn * (dNe.transpose() * M + NeT_Mdot);
+    // eq. (23)
+    if (r) {
+      MatrixXd Mrr = M.bottomRightCorner(r, r);
+      Eigen::PartialPivLU<MatrixXd> lu(Mrr);
+      JN.bottomRows(r) = lu.solve(M.bottomRows(r));
+      dJN.bottomRows(r) = lu.solve(Mdot.bottomRows(r) - Mdot.bottomRightCorner(r, r) * JN.bottomRows(r));
+    }
+    JN.topRows(6) = t.J;
+    dJN.topRows(6) = t.dJ;
+    // dynamically consistent inverses (eq. 10), structured form
+    Mlu_.compute(M);
+    MatrixXd MinvJeT = Mlu_.solve(t.J.transpose());
+    Mat6 Le = (t.J * MinvJeT).inverse();
+    Lambda_e_ = sym(Le);
+    Lambda_n = sym(MatrixXd(G_inv_.topLeftCorner(n, n)).inverse());
+    JN_inv.leftCols(6) = MinvJeT * Lambda_e_;
+    JN_inv.middleCols(6, n) = Ne * G_inv_.leftCols(n) * Lambda_n;
+    JN_inv.rightCols(r) = Ne.rightCols(r);
+    Lambda.setZero();
+    Lambda.topLeftCorner(6, 6) = Lambda_e_;
+    Lambda.block(6, 6, n, n) = Lambda_n;
+    if (r) Lambda.bottomRightCorner(r, r) = sym(M.bottomRightCorner(r, r));
+    JT_inv.setIdentity();
+    JT_inv.topLeftCorner<6, 6>() = Jb_inv;
+    JT_inv.block(0, 6, 6, n) = N_top;
+  }
+
+  // eqs. (11), (12), (14): only what F' and Gamma need. mu is never formed in full: its
+  // block diagonal mu_bar (blocks e, n, r) and the products with vectors are enough.
+  void decoupling(const Terms& t, const VectorXd& v) {
+    const Index n = n_, r = r_, N = N_;
+    // dJN_inv = -JN_inv dJN JN_inv, mu = JN_inv^T (M dJN_inv + C JN_inv)
+    MatrixXd X = t.M * (JN_inv * (dJN * JN_inv));  // = -M dJN_inv
+    MatrixXd Y = t.C * JN_inv - X;                  // = M dJN_inv + C JN_inv
+    mu_blocks_.setZero(N, N);
+    const Index starts[3] = {0, 6, 6 + n}, sizes[3] = {6, n, r};
+    for (int b = 0; b < 3; ++b) {
+      const Index s = starts[b], k = sizes[b];
+      if (!k) continue;
+      mu_blocks_.block(s, s, k, k).noalias() = JN_inv.middleCols(s, k).transpose() * Y.middleCols(s, k);
+    }
+    v_N = JN * v;
+    // (mu - mu_bar) v_N with mu v_N = JN_inv^T (M dJN_inv v_N + C JN_inv v_N)
+    VectorXd mu_vN = JN_inv.transpose() * (Y * v_N);
+    F_mu = mu_vN - mu_blocks_ * v_N;
+    // task coordinates (eq. 14): P = JN JT_inv, dP = dJN JT_inv + JN dJT_inv, dJT_inv = -JT_inv dJT JT_inv
+    P = JN * JT_inv;
+    MatrixXd dJT = MatrixXd::Zero(N, N);
+    dJT.topRows(6) = t.dJ;
+    dP = dJN * JT_inv - JN * (JT_inv * (dJT * JT_inv));
+  }
+
+  VectorXd mu_bar_P_v(const VectorXd& x) const { return mu_blocks_ * (P * x); }
+
+  // eq. (15)'s double-diagonalization damping (law.double_diagonalization_damping).
+  static MatrixXd double_diagonalization(const MatrixXd& Lam, const VectorXd& Kp, double zeta) {
+    MatrixXd K = Kp.asDiagonal();
+    Eigen::GeneralizedSelfAdjointEigenSolver<MatrixXd> es(K, Lam);
+    VectorXd d0 = (2.0 * zeta) * es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
+    MatrixXd B = Lam * es.eigenvectors();
+    return B * d0.asDiagonal() * B.transpose();
+  }
+
+  // eq. (4) and client terms, then eq. (19)'s map F_c = S F'_e + f (dynamics.constraint_wrench_map).
+  void force_map() {
+    const Index r = r_;
+    client_terms();
+    Mslu_.compute(ts_.M);
+    Mclu_.compute(Mat6(tc_.M));
+    Mat6 Lee_inv = ts_.J * Mslu_.solve(ts_.J.transpose());
+    Mat6 Lcc_inv = tc_.J * Mclu_.solve(Mat6(tc_.J.transpose()));
+    S_ = -(Lee_inv + Lcc_inv).partialPivLu().solve(Lee_inv);
+    VectorXd Gamma_other = Gamma_mu + Gamma_T2;
+    if (r) Gamma_other += JN.bottomRows(r).transpose() * Fp.tail(r);
+    f_ = constraint_wrench(Gamma_other);
+  }
+
+  // eq. (4): the client's state rigidly attached to the end effector (v_c = J_c^-1 J_e v_s,
+  // dynamics.client_state_from_ee), and its terms.
+  void client_terms() {
+    const pin::SE3 world_T_ee(ts_.R, ts_.p);
+    const pin::SE3 wTc = world_T_ee * ee_T_client_;
+    const Matrix3d Rc = wTc.rotation();
+    const Vector3d rr = wTc.translation() - world_T_ee.translation();
+    const Vec6 ve = ts_.J * v_;
+    const Vector3d w = ve.tail<3>();
+    Eigen::Quaterniond quat(Rc);
+    qc.resize(7);
+    qc << wTc.translation(), quat.coeffs();
+    vc.resize(6);
+    vc << Rc.transpose() * (ve.head<3>() + w.cross(rr)), Rc.transpose() * w;
+    tc_.evaluate(qc, vc);
+  }
+
+  // eq. (5) with the servicer-only and client terms (dynamics.constraint_wrench).
+  Vec6 constraint_wrench(const VectorXd& G) {
+    Mat6 AMA = ts_.J * Mslu_.solve(ts_.J.transpose()) + tc_.J * Mclu_.solve(Mat6(tc_.J.transpose()));
+    VectorXd b_s = Mslu_.solve(G - ts_.C * v_);
+    Vec6 b_c = Mclu_.solve(Vec6(-(tc_.C * vc)));
+    Vec6 rhs = -(ts_.J * b_s) + tc_.J * b_c - ts_.dJ * v_ + tc_.dJ * vc;
+    return AMA.partialPivLu().solve(rhs);
+  }
+};
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "Compiled path of the unified controller (see csrc/core.cpp and orbitgrasp.control.compiled)";
+  using RP = py::return_value_policy;
+  py::class_<Core>(m, "Core")
+      .def(py::init<int, int>(), py::arg("n"), py::arg("r"))
+      .def("set_servicer", &Core::set_servicer)
+      .def("set_combined", &Core::set_combined)
+      .def("set_client", &Core::set_client)
+      .def("nominal", &Core::nominal)
+      .def("force_problem", &Core::force_problem)
+      .def("torque_problem", &Core::torque_problem)
+      .def("finish", &Core::finish)
+      .def("dynamics", &Core::dynamics)
+      .def("manipulability", &Core::manipulability)
+      .def("orientation_error", &Core::orientation_error)
+#define RO(name) .def_readonly(#name, &Core::name, RP::reference_internal)
+      RO(JN) RO(JN_inv) RO(dJN) RO(JT_inv) RO(Lambda) RO(Lambda_n) RO(K_Dn) RO(P) RO(dP) RO(Ne) RO(dNe)
+      RO(Gamma_mu) RO(Gamma_T2) RO(Gamma_bar) RO(Gamma) RO(Fp) RO(F_mu) RO(v_N) RO(q_err) RO(dq_err)
+      RO(dx_e) RO(v_e) RO(dv_e) RO(stiff_e) RO(F_e_nom) RO(F_c_est) RO(E) RO(S_) RO(f_) RO(Bf)
+      RO(fH) RO(fg) RO(fC) RO(fl) RO(fu) RO(tH) RO(tg) RO(tC) RO(tl) RO(tu) RO(Bt) RO(tV) RO(qc) RO(vc)
+#undef RO
+      .def_property_readonly("M", [](const Core& c) { return c.ts_.M; })
+      .def_property_readonly("ee_rotation", [](const Core& c) { return c.ts_.R; })
+      .def_property_readonly("ee_position", [](const Core& c) { return c.ts_.p; });
+}

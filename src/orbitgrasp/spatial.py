@@ -13,6 +13,8 @@ See ``docs/conventions.md`` for the prose. In short:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
@@ -53,6 +55,25 @@ def rotation_from_quat_xyzw(q: np.ndarray) -> np.ndarray:
     """Rotation matrix of a unit quaternion (x, y, z, w)."""
     q = np.asarray(q, dtype=float)
     return pin.Quaternion(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix()
+
+
+def rotation_tuple_from_quat_xyzw(x: float, y: float, z: float, w: float) -> tuple[float, ...]:
+    """Rotation matrix of the quaternion (x, y, z, w), normalized here, as a row-major 9-tuple.
+
+    The matrix of :func:`rotation_from_quat_xyzw` (to rounding) in plain floats: for per-step
+    code, where building arrays would cost more than the arithmetic.
+    """
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
+    twx, twy, twz = tx * w, ty * w, tz * w
+    txx, txy, txz = tx * x, ty * x, tz * x
+    tyy, tyz, tzz = ty * y, tz * y, tz * z
+    return (
+        1.0 - (tyy + tzz), txy - twz, txz + twy,
+        txy + twz, 1.0 - (txx + tzz), tyz - twx,
+        txz - twy, tyz + twx, 1.0 - (txx + tyy),
+    )
 
 
 def quat_wxyz_to_xyzw(q: np.ndarray) -> np.ndarray:

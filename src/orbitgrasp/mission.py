@@ -73,27 +73,30 @@ class Recorder:
         self._peak = dict.fromkeys(self.PEAKS, 0.0)
 
     def peak(self, name: str, value: float) -> None:
+        """Raise the running peak of column ``name`` (one of ``PEAKS``) to ``value`` if larger."""
         if value > self._peak[name]:
             self._peak[name] = value
 
     def put(self, name: str, value) -> None:
+        """Set column ``name`` of the current row (a number, or an array of one shape for all rows)."""
         value = np.asarray(value, dtype=float)
         col = self.cols.get(name)
         if col is None:
-            shape = (self.rows,) + value.shape
-            col = self.cols[name] = np.full(shape, np.nan)
-        elif self.k >= col.shape[0]:
-            self.rows = max(self.rows, 2 * col.shape[0])
-            grown = np.full((self.rows,) + col.shape[1:], np.nan)
-            grown[: col.shape[0]] = col
-            col = self.cols[name] = grown
+            col = self.cols[name] = np.full((self.rows,) + value.shape, np.nan)
         col[self.k] = value
 
     def commit(self) -> None:
+        """End the current row (with the peaks since the previous one); double the capacity of
+        every column when it is full."""
         for name in self.PEAKS:
             self.put(name, self._peak[name])
             self._peak[name] = 0.0
         self.k += 1
+        if self.k == self.rows:
+            self.rows *= 2
+            for name, col in self.cols.items():
+                grown = self.cols[name] = np.full((self.rows,) + col.shape[1:], np.nan)
+                grown[: self.k] = col
 
     def table(self) -> dict[str, np.ndarray]:
         return {k: v[: self.k] for k, v in self.cols.items()}
@@ -163,12 +166,13 @@ def run_mission(
         thruster_failed = True
     pose_every = max(1, int(round(pose_period / dt)))
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
+    t_check = t_a - 1e-12  # capture checks from the approach time on
     wall0 = time.perf_counter()
     next_progress = 0.0
     for k in range(steps + 1):
         meas = plant.measure()
         t = meas.t
-        if not plant.grasped and t >= t_a - 1e-12:
+        if not plant.grasped and t >= t_check:
             chk = plant.capture_check()
             if chk.within(tol):
                 if record_poses:
@@ -189,14 +193,14 @@ def run_mission(
         cmd = ctrl.step(sensors.apply(meas))
         plant.apply(cmd)
         info = ctrl.info
-        tau_b = plant.applied.base_torque
         rec.peak("peak_ee_position_error_m", info.position_error)
         rec.peak("peak_ee_orientation_error_rad", info.orientation_error)
-        rec.peak("peak_joint_error_rad", float(np.max(np.abs(info.joint_error))))
-        rec.peak("peak_thruster_torque_Nm", float(np.max(np.abs(tau_b))))
-        Fc = meas.wrist_wrench
-        rec.peak("peak_force_ratio", float(np.max(np.abs(Fc[:3]) / F_max[:3])))
-        rec.peak("peak_torque_ratio", float(np.max(np.abs(Fc[3:]) / F_max[3:])))
+        rec.peak("peak_joint_error_rad", np.abs(info.joint_error).max())
+        rec.peak("peak_thruster_torque_Nm", np.abs(plant.applied.base_torque).max())
+        if meas.grasped:  # before the grasp F_c = 0: the ratios are 0, no peak
+            ratio = np.abs(meas.wrist_wrench) / F_max
+            rec.peak("peak_force_ratio", ratio[:3].max())
+            rec.peak("peak_torque_ratio", ratio[3:].max())
         if k % every == 0:
             _record(rec, plant, ctrl, meas, cmd)
         if poses is not None and k % pose_every == 0:

@@ -19,6 +19,7 @@ Pinocchio's ``v = [linear, angular]`` are both in body axes, so ``v_lin = R^T qv
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -27,7 +28,7 @@ import numpy as np
 from .control.unified import Command, Measurement
 from .model.description import ClientDescription, ServicerDescription
 from .model.mjcf import build_mjcf
-from .spatial import quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
+from .spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
 
 
 @dataclass
@@ -54,6 +55,14 @@ class CaptureCheck:
             and self.relative_speed <= tol.velocity
             and self.relative_angular_speed <= tol.angular_velocity
         )
+
+
+def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
+    """``idx`` as a slice if it is a run of consecutive indices (indexing is then a view, not a
+    gather), else ``idx`` itself."""
+    if len(idx) > 0 and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 class MujocoPlant:
@@ -103,6 +112,26 @@ class MujocoPlant:
         self.applied = Command(np.zeros(3), np.zeros(3), np.zeros(self.n), np.zeros(self.r))
         self.grasped = False
         self.saturated = False
+        # For the per-step methods: index sets (slices where they are contiguous), ...
+        self._arm_q, self._arm_v = _as_slice(self.arm_qpos), _as_slice(self.arm_dof)
+        self._wheel_q, self._wheel_v = _as_slice(self.wheel_qpos), _as_slice(self.wheel_dof)
+        tau_dof = np.concatenate([np.arange(3, 6), self.arm_dof, self.wheel_dof])
+        self._tau_dof = _as_slice(tau_dof)  # the dofs of [tau_b; tau_n; tau_r]
+        xyzw = np.array([1, 2, 3, 0])  # x y z w in MuJoCo's quaternion (w x y z)
+        self._base_quat_xyzw, self._client_quat_xyzw = 3 + xyzw, self.client_qpos + 3 + xyzw  # in qpos
+        # ... views into MjData's arrays (allocated once with the MjData: a view always shows the
+        # current state; on them ``R.dot(v)`` is ``R @ v`` at half the cost) ...
+        d = self.data
+        self._qpos, self._qvel = d.qpos, d.qvel
+        self._qfrc_applied, self._qfrc_constraint = d.qfrc_applied, d.qfrc_constraint
+        self._R_base = d.xmat[self.base_id].reshape(3, 3)
+        self._R_client, self._p_client = d.xmat[self.client_id].reshape(3, 3), d.xpos[self.client_id]
+        self._R_ee, self._p_ee = d.site_xmat[self.ee_site].reshape(3, 3), d.site_xpos[self.ee_site]
+        self._R_grasp, self._p_grasp = d.site_xmat[self.grasp_site].reshape(3, 3), d.site_xpos[self.grasp_site]
+        # ... and the rest
+        self._v_ee, self._v_grasp = np.zeros(6), np.zeros(6)  # mj_objectVelocity outputs
+        self._wheel_h = [(w.axial_inertia, np.asarray(w.axis)) for w in servicer.wheels]  # kg m^2, unit axis
+        self._geoms = tuple(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("base", "client"))
 
     # ----------------------------------------------------------------------------------------
     def reset(self, base_rotation, base_position, q_arm, client_rotation, client_position, client_twist_local):
@@ -133,72 +162,71 @@ class MujocoPlant:
         return d.xmat[self.base_id].reshape(3, 3).copy(), d.xpos[self.base_id].copy()
 
     def measure(self) -> Measurement:
-        """The measurement a real servicer would have (ground truth, no noise)."""
-        d = self.data
-        R = d.xmat[self.base_id].reshape(3, 3)
+        """The measurement a real servicer would have (ground truth, no noise; SI units, see
+        :class:`~orbitgrasp.control.unified.Measurement`). Every array is new."""
+        qpos, qvel = self._qpos, self._qvel
         c, cd = self.client_qpos, self.client_dof
-        Rc = d.xmat[self.client_id].reshape(3, 3)
+        qb, qc = qpos[3:7], qpos[c + 3 : c + 7]  # w x y z, normalized below (integration drift)
         return Measurement(
-            t=float(d.time),
-            base_position=d.qpos[0:3].copy(),
-            base_quaternion=quat_wxyz_to_xyzw(d.qpos[3:7] / np.linalg.norm(d.qpos[3:7])),
-            base_twist=np.concatenate([R.T @ d.qvel[0:3], d.qvel[3:6]]),
-            joint_positions=d.qpos[self.arm_qpos].copy(),
-            joint_velocities=d.qvel[self.arm_dof].copy(),
-            wheel_velocities=d.qvel[self.wheel_dof].copy(),
-            wheel_positions=d.qpos[self.wheel_qpos].copy(),
-            client_position=d.qpos[c : c + 3].copy(),
-            client_quaternion=quat_wxyz_to_xyzw(d.qpos[c + 3 : c + 7] / np.linalg.norm(d.qpos[c + 3 : c + 7])),
-            client_twist=np.concatenate([Rc.T @ d.qvel[cd : cd + 3], d.qvel[cd + 3 : cd + 6]]),
+            t=float(self.data.time),
+            base_position=qpos[0:3].copy(),
+            base_quaternion=qpos[self._base_quat_xyzw] / math.sqrt(qb.dot(qb)),
+            base_twist=np.concatenate([self._R_base.T.dot(qvel[0:3]), qvel[3:6]]),
+            joint_positions=qpos[self._arm_q].copy(),
+            joint_velocities=qvel[self._arm_v].copy(),
+            wheel_velocities=qvel[self._wheel_v].copy(),
+            wheel_positions=qpos[self._wheel_q].copy(),
+            client_position=qpos[c : c + 3].copy(),
+            client_quaternion=qpos[self._client_quat_xyzw] / math.sqrt(qc.dot(qc)),
+            client_twist=np.concatenate([self._R_client.T.dot(qvel[cd : cd + 3]), qvel[cd + 3 : cd + 6]]),
             wrist_wrench=self.interface_wrench() if self.grasped else np.zeros(6),
             grasped=self.grasped,
         )
 
     def apply(self, cmd: Command) -> None:
-        """Hold the command for the next control period (zero-order hold), clipped to the limits."""
-        f = np.clip(cmd.base_force, -self.force_limit, self.force_limit)
-        tau = np.clip(cmd.base_torque, -self.torque_limit, self.torque_limit)
-        tn = np.clip(cmd.joint_torques, -self.joint_torque_limit, self.joint_torque_limit)
-        tr = np.clip(cmd.wheel_torques, -self.wheel_torque_limit, self.wheel_torque_limit)
+        """Hold the command for the next control period (zero-order hold), clipped to the limits
+        (N, Nm); ``applied`` is what acts, ``saturated`` tells whether it differs from ``cmd``."""
+        n = self.n
+        G = cmd.generalized()  # [f_b; tau_b; tau_n; tau_r]
+        limit = np.concatenate([self.force_limit, self.torque_limit, self.joint_torque_limit, self.wheel_torque_limit])
+        a = np.minimum(np.maximum(G, -limit), limit)  # np.clip, at a third of its cost
         # a wheel motor at its speed limit cannot accelerate the rotor further (back EMF)
-        w = self.data.qvel[self.wheel_dof]
-        tr = np.where((np.abs(w) >= self.wheel_speed_limit) & (np.sign(tr) == np.sign(w)), 0.0, tr)
-        self.saturated = bool(
-            np.any(f != cmd.base_force) or np.any(tau != cmd.base_torque) or np.any(tn != cmd.joint_torques)
-            or np.any(tr != cmd.wheel_torques)
-        )
-        self.applied = Command(f, tau, tn, tr)
-        d = self.data
-        R = d.xmat[self.base_id].reshape(3, 3)
-        d.qfrc_applied[:] = 0.0
-        d.qfrc_applied[0:3] = R @ f
-        d.qfrc_applied[3:6] = tau
-        d.qfrc_applied[self.arm_dof] = tn
-        d.qfrc_applied[self.wheel_dof] = tr
+        w = self._qvel[self._wheel_v]
+        at_limit = np.abs(w) >= self.wheel_speed_limit
+        if np.count_nonzero(at_limit):
+            tr = a[6 + n :]
+            tr[at_limit & (np.sign(tr) == np.sign(w))] = 0.0
+        self.saturated = np.count_nonzero(a != G) > 0
+        self.applied = Command(a[0:3], a[3:6], a[6 : 6 + n], a[6 + n :])
+        qfrc = self._qfrc_applied
+        qfrc[:] = 0.0
+        qfrc[0:3] = self._R_base.dot(a[0:3])
+        qfrc[self._tau_dof] = a[3:]
 
     def step(self) -> None:
         """Advance one control period."""
+        m, d = self.model, self.data
         for _ in range(self.substeps):
-            mujoco.mj_step(self.model, self.data)
+            mujoco.mj_step(m, d)
         # Recompute the derived quantities (positions, constraint forces) at the new state,
         # so that measure() and interface_wrench() read the state the controller acts on.
-        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_forward(m, d)
 
     # ----------------------------------------------------------------------------------------
     def capture_check(self) -> CaptureCheck:
-        """Pose and velocity of the end effector relative to the client's grasp frame."""
+        """Pose and velocity of the end effector relative to the client's grasp frame (m, rad,
+        m/s, rad/s; world axes)."""
         m, d = self.model, self.data
-        pe, pg = d.site_xpos[self.ee_site], d.site_xpos[self.grasp_site]
-        Re, Rg = d.site_xmat[self.ee_site].reshape(3, 3), d.site_xmat[self.grasp_site].reshape(3, 3)
-        ve, vg = np.zeros(6), np.zeros(6)
+        ve, vg = self._v_ee, self._v_grasp
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.ee_site, ve, 0)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.grasp_site, vg, 0)
         # mj_objectVelocity returns [angular; linear]
+        dp, dv, dw = self._p_ee - self._p_grasp, ve[3:] - vg[3:], ve[:3] - vg[:3]
         return CaptureCheck(
-            position_error=float(np.linalg.norm(pe - pg)),
-            orientation_error=rotation_angle(Rg @ Re.T),
-            relative_speed=float(np.linalg.norm(ve[3:] - vg[3:])),
-            relative_angular_speed=float(np.linalg.norm(ve[:3] - vg[:3])),
+            position_error=math.sqrt(dp.dot(dp)),
+            orientation_error=rotation_angle(self._R_grasp @ self._R_ee.T),
+            relative_speed=math.sqrt(dv.dot(dv)),
+            relative_angular_speed=math.sqrt(dw.dot(dw)),
         )
 
     def close_grasp(self) -> None:
@@ -234,17 +262,13 @@ class MujocoPlant:
         end-effector axes, about the end-effector origin (N, Nm). Zero before grasp."""
         if not self.grasped:
             return np.zeros(6)
-        d = self.data
         cd = self.client_dof
-        f_client = d.qfrc_constraint[cd : cd + 3]  # world force on the client at its origin
-        Rc = d.xmat[self.client_id].reshape(3, 3)
-        tau_client = Rc @ d.qfrc_constraint[cd + 3 : cd + 6]  # world torque on the client
-        pe = d.site_xpos[self.ee_site]
-        pc = d.xpos[self.client_id]
+        f_client = self._qfrc_constraint[cd : cd + 3]  # world force on the client at its origin
+        tau_client = self._R_client.dot(self._qfrc_constraint[cd + 3 : cd + 6])  # world torque on the client
         # the same wrench about the end-effector point, then the reaction on the end effector
-        tau_at_ee = tau_client + np.cross(pc - pe, f_client)
-        Re = d.site_xmat[self.ee_site].reshape(3, 3)
-        return -np.concatenate([Re.T @ f_client, Re.T @ tau_at_ee])
+        tau_at_ee = tau_client + cross3(self._p_client - self._p_ee, f_client)
+        Re_T = self._R_ee.T
+        return -np.concatenate([Re_T.dot(f_client), Re_T.dot(tau_at_ee)])
 
     # ----------------------------------------------------------------------------------------
     def momentum(self) -> dict[str, np.ndarray]:
@@ -254,10 +278,10 @@ class MujocoPlant:
         mujoco.mj_subtreeVel(m, d)
         total_lin = d.subtree_linvel[0] * m.body_subtreemass[0]
         total_ang = d.subtree_angmom[0].copy()
-        R = d.xmat[self.base_id].reshape(3, 3)
+        R = self._R_base
         h_w = np.zeros(3)
-        for k, w in enumerate(self.servicer_desc.wheels):
-            h_w += w.axial_inertia * d.qvel[self.wheel_dof[k]] * (R @ np.asarray(w.axis))
+        for (inertia, axis), speed in zip(self._wheel_h, self._qvel[self._wheel_v]):
+            h_w += inertia * speed * R.dot(axis)
         c = self.client_id
         cm = m.body_mass[c]
         return {
@@ -278,7 +302,4 @@ class MujocoPlant:
 
     def base_client_distance(self) -> float:
         """Minimum distance between the base box and the client box (m; negative: overlap)."""
-        m, d = self.model, self.data
-        g1 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "base")
-        g2 = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "client")
-        return float(mujoco.mj_geomDistance(m, d, g1, g2, 50.0, None))
+        return float(mujoco.mj_geomDistance(self.model, self.data, *self._geoms, 50.0, None))

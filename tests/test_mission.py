@@ -142,3 +142,39 @@ def test_sim_mission_momentum_and_redistribution(sim_run):
     w_base = L["base_twist"][~post][-1, 3:]
     w_client = L["client_twist"][~post][-1, 3:]
     assert np.linalg.norm(w_base) > 0.8 * np.linalg.norm(w_client)
+
+
+def test_plant_step_equals_mj_step_and_divergence_is_an_error(sim):
+    """plant.step() skips mj_step's redundant first stages: same state bit for bit; a state that
+    is no longer finite raises instead of MuJoCo's silent reset."""
+    import mujoco
+
+    from orbitgrasp.errors import PlantDivergedError
+
+    a, b = build_plant(sim), build_plant(sim)
+    rng = np.random.default_rng(1)
+    for k in range(200):
+        if k == 100:
+            a.close_grasp(), b.close_grasp()
+        f = rng.normal(size=a.model.nv)
+        a.data.qfrc_applied[:] = f
+        b.data.qfrc_applied[:] = f
+        a.step()
+        mujoco.mj_step(b.model, b.data)
+        mujoco.mj_forward(b.model, b.data)
+        assert np.array_equal(a.data.qpos, b.data.qpos) and np.array_equal(a.data.qvel, b.data.qvel)
+    a.data.qvel[0] = np.nan
+    with pytest.raises(PlantDivergedError, match="not finite"):
+        a.step()
+
+
+def test_a_diverged_plant_ends_the_mission_and_keeps_the_log(sim):
+    plant = build_plant(sim)
+
+    def poison(t, t_end):
+        if t >= 1.0:
+            plant.data.qvel[0] = np.nan
+
+    r = run_mission(sim, plant=plant, duration=2.0, progress=poison)
+    assert r.outcome == "plant diverged"
+    assert 0.9 <= r.log["t"][-1] <= 1.0 + 1e-9 and np.all(np.isfinite(r.log["base_position"]))

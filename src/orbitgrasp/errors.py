@@ -48,3 +48,7 @@ class OutputExistsError(OrbitgraspError):
 class GainError(OrbitgraspError):
     """Gains that cannot work, e.g. damping too stiff for the control period (see
     :func:`orbitgrasp.control.unified.check_sampling_stability`)."""
+
+
+class PlantDivergedError(OrbitgraspError):
+    """The simulated plant's state is no longer finite (a command or time step it cannot take)."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from .analysis.metrics import compute_metrics
 from .control.unified import POST_GRASP, UnifiedController
+from .errors import PlantDivergedError
 from .plant import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
 from .sensors import SensorModel
@@ -205,7 +206,12 @@ def run_mission(
             _record(rec, plant, ctrl, meas, cmd)
         if poses is not None and k % pose_every == 0:
             _record_poses(poses, plant, t)
-        plant.step()
+        try:
+            plant.step()
+        except PlantDivergedError as exc:  # keep what was logged; the outcome says why it ended
+            outcome = "plant diverged"
+            log.error("%s: the mission ends here", exc)
+            break
         if progress is not None and t >= next_progress:
             progress(t, t_end)
             next_progress = t + 1.0

@@ -25,7 +25,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+_STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
+
 from .control.unified import Command, Measurement
+from .errors import PlantDivergedError
 from .model.description import ClientDescription, ServicerDescription
 from .model.mjcf import build_mjcf
 from .spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
@@ -84,6 +87,7 @@ class MujocoPlant:
         self.n, self.r = servicer.n, servicer.r
         self.control_period = control_period
         self.substeps = int(substeps)
+        self._rk4 = integrator == "RK4"
         self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant, weld_damping_ratio)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
@@ -204,13 +208,26 @@ class MujocoPlant:
         qfrc[self._tau_dof] = a[3:]
 
     def step(self) -> None:
-        """Advance one control period."""
+        """Advance one control period.
+
+        With RK4, the same as ``mj_step`` (bit for bit) without its redundant first stages: the positions
+        and velocities are already evaluated at this state (by the previous call's
+        ``mj_forward``), so only the acceleration stage is recomputed with the new command
+        before the RK4 stages. ``mj_step``'s silent reset of a diverged state is replaced by
+        :class:`~orbitgrasp.errors.PlantDivergedError`.
+        """
         m, d = self.model, self.data
         for _ in range(self.substeps):
-            mujoco.mj_step(m, d)
-        # Recompute the derived quantities (positions, constraint forces) at the new state,
-        # so that measure() and interface_wrench() read the state the controller acts on.
-        mujoco.mj_forward(m, d)
+            if self._rk4:
+                mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 1)
+                mujoco.mj_RungeKutta(m, d, 4)
+            else:  # Euler, implicitfast: MuJoCo's own step
+                mujoco.mj_step(m, d)
+            # Recompute the derived quantities (positions, constraint forces) at the new state,
+            # so that measure() and interface_wrench() read the state the controller acts on.
+            mujoco.mj_forward(m, d)
+        if not (math.isfinite(float(self._qpos.sum())) and math.isfinite(float(self._qvel.sum()))):
+            raise PlantDivergedError(f"the plant state is not finite at t = {d.time:.6f} s")
 
     # ----------------------------------------------------------------------------------------
     def capture_check(self) -> CaptureCheck:

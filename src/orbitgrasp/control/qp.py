@@ -42,6 +42,7 @@ the log, and no NaN ever leaves these classes:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -88,13 +89,16 @@ class DenseQP:
 
     def solve(self, H, g, C, l, u) -> tuple[np.ndarray, bool, int]:
         if self.backend == "daqp":
-            req = _DAQP_LAYOUT  # daqp takes C-ordered, writable buffers (copies only if needed)
-            x, _f, flag, info = _daqp.solve(
-                np.require(H, float, req), np.require(g, float, req), np.require(C, float, req),
-                np.require(u, float, req), np.require(l, float, req), self._sense,
-                primal_start=self._x_prev,
-            )
-            ok = flag == 1 and np.all(np.isfinite(x))
+            try:  # daqp takes C-ordered, writable float64 buffers (it does not write them)
+                x, _f, flag, info = _daqp.solve(H, g, C, u, l, self._sense, primal_start=self._x_prev)
+            except ValueError:  # another layout: copy into one daqp takes
+                req = _DAQP_LAYOUT
+                x, _f, flag, info = _daqp.solve(
+                    np.require(H, float, req), np.require(g, float, req), np.require(C, float, req),
+                    np.require(u, float, req), np.require(l, float, req), self._sense,
+                    primal_start=self._x_prev,
+                )
+            ok = flag == 1 and math.isfinite(x.sum())
             it = int(info.get("iterations", 0)) if isinstance(info, dict) else 0
         else:
             qp = self._qp
@@ -111,7 +115,7 @@ class DenseQP:
             ok = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and np.all(np.isfinite(x))
             it = int(qp.results.info.iter)
         if ok:
-            self._x_prev = x.copy()
+            self._x_prev = x  # (a new array each solve)
         return x, bool(ok), it
 
 
@@ -235,7 +239,7 @@ class TorqueRedistributionQP:
             y = self._best_effort(Bt, tb, tw, V.T @ F_r_nominal, C[3:], l[3:], u[3:])
             return QPResult(V @ y, False, True, it)
         tau_b = tb + Bt @ y
-        active = bool(np.any(np.abs(tau_b) >= self.tau_b_max * (1 - 1e-6)))
+        active = bool((np.abs(tau_b) >= self.tau_b_max * (1 - 1e-6)).any())
         return QPResult(V @ y, True, active, it)
 
     def _best_effort(self, Bt, tb, tw, F_r_nominal, C_w, l_w, u_w) -> np.ndarray:

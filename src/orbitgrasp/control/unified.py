@@ -44,6 +44,8 @@ log = logging.getLogger(__name__)
 
 APPROACH, POST_GRASP = "approach", "post-grasp"
 _FORCE_MODELS = {"full": 0, "first-order": 1, "robust": 2}  # codes of the compiled core
+_ZERO6 = np.zeros(6)
+_ZERO6.flags.writeable = False  # shared default of StepInfo.F_c_estimate before the grasp
 
 
 @dataclass
@@ -390,7 +392,7 @@ class UnifiedController:
         except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
             return self._fault(m, f"controller error: {type(exc).__name__}: {exc}")
         G = cmd.generalized()
-        if not np.all(np.isfinite(G)) or np.max(np.abs(G)) > self.config.max_generalized_force:
+        if not np.abs(G).max() <= self.config.max_generalized_force:  # (False for NaN too)
             return self._fault(m, "unbounded actuation")
         self._last_good = m
         return cmd
@@ -529,7 +531,8 @@ class UnifiedController:
         cfg, core, n, r = self.config, self._core, self.n, self.r
         core.nominal(q, v, post, ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n, *self._core_gains(post))
         F_e_nom = core.F_e_nom.copy()
-        info = StepInfo(phase=self.phase, joint_error=core.q_err.copy(), ref=ref)
+        info = StepInfo(self.phase, core.ee_position.copy(), core.ee_rotation.copy(), ref,
+                        joint_error=core.q_err.copy(), F_e_nominal=F_e_nom, F_c_estimate=_ZERO6)
         F_e = F_e_nom
         if post and cfg.force_qp:  # steps 5-7, eqs. (19) to (22)
             core.force_problem(self.force_qp.F_c_max, _FORCE_MODELS[self.force_qp.model])
@@ -550,12 +553,10 @@ class UnifiedController:
         if post:
             info.F_c_estimate = core.F_c_est.copy()
         info.manipulability = core.manipulability()
-        info.ee_position = core.ee_position.copy()
-        info.ee_rotation = core.ee_rotation.copy()
         dx = core.dx_e
         info.position_error = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
         info.orientation_error = core.orientation_error(ref.R_e)
-        info.F_e_nominal, info.F_e = F_e_nom, np.array(F_e, dtype=float)
+        info.F_e = np.array(F_e, dtype=float)
         self.info = info
         self.steps += 1
         return Command.from_generalized(core.Gamma, n)

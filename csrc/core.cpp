@@ -128,7 +128,6 @@ class Core {
     JN.setZero(N, N);
     JN_inv.setZero(N, N);
     dJN.setZero(N, N);
-    JT_inv.setIdentity(N, N);
     Lambda.setZero(N, N);
     Gamma_mu.setZero(N);
     Gamma_T2.setZero(N);
@@ -197,7 +196,8 @@ class Core {
     a_T << a_d, ddqn_d, VectorXd::Zero(r);
     v_T << v_d, dqn_d, VectorXd::Zero(r);
     stiff_e = E * K_Pe.cwiseProduct(dx_e);
-    Fp = Lambda * (P * a_T) + mu_bar_P_v(v_T) + Lambda * (dP * v_T);
+    // Lambda' a_T + mu' v_T with Lambda' = Lambda P, mu' = mu_bar P + Lambda dP/dt (eq. 14)
+    Fp = Lambda * (P_times(a_T) + dP_times(v_T, t)) + mu_blocks * P_times(v_T);
     Fp.head<6>() += stiff_e + K_De.cwiseProduct(dv_e);
     Fp.segment(6, n) += K_Pn.cwiseProduct(q_err) + K_Dn * dq_err;
     F_e_nom = Fp.head<6>();
@@ -329,15 +329,17 @@ class Core {
   // outputs (read-only views)
   int n_, r_, N_;
   Terms ts_, tsc_, tc_;
-  MatrixXd Ne, dNe, JN, JN_inv, dJN, JT_inv, Lambda, Lambda_n, K_Dn, P, dP;
+  MatrixXd Ne, dNe, JN, JN_inv, dJN, Lambda, Lambda_n, K_Dn;
   VectorXd Gamma_mu, Gamma_T2, Gamma_bar, Gamma, Fp, F_mu, v_N, a_T, v_T, q_err, dq_err;
   Vec6 dx_e, v_e, dv_e, stiff_e, F_e_nom, F_e_star, Bf, F_c_est = Vec6::Zero();
   Mat6 E;
   Mat6 S_ = Mat6::Zero();
   Vec6 f_ = Vec6::Zero();
-  MatrixXd fH, fC, tH, tC, Bt, tV;
+  RowMat fH, fC, tH, tC;  // QP data: row-major, so numpy gets C-ordered buffers (daqp's layout)
+  MatrixXd Bt, tV;
   VectorXd fg, fl, fu, tg, tl, tu;
   VectorXd qc, vc;
+  MatrixXd mu_blocks;  // mu_bar of eq. (12)
 
  private:
   bool post_ = false, has_post_ = false;
@@ -346,7 +348,9 @@ class Core {
   Eigen::PartialPivLU<MatrixXd> Mlu_;   // of the phase's M
   Eigen::PartialPivLU<MatrixXd> Mslu_;  // of the servicer-only M_s (post-grasp, eq. 5)
   Eigen::PartialPivLU<Mat6> Mclu_;
-  MatrixXd G_inv_, mu_blocks_;  // mu_bar stored as the block diagonal of mu
+  MatrixXd G_inv_;  // mu_bar stored as the block diagonal of mu
+  Mat6 Jb_inv_;
+  MatrixXd N_top_;
   MatrixXd Lambda_e_;
 
   void check_nv(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, Terms& t) {
@@ -356,27 +360,41 @@ class Core {
 
   // eqs. (7)-(10), (23) with their analytic time derivatives: coordinates.projected_coordinates.
   void coordinates(const Terms& t) {
-    const Index n = n_, r = r_;
+    const Index n = n_, r = r_, m = n_ + r_;
     const MatrixXd& M = t.M;
     const MatrixXd& Mdot = t.Mdot;
-    Mat6 Jb_inv = t.J.leftCols<6>().inverse();
-    MatrixXd N_top = -Jb_inv * t.J.middleCols(6, n);
-    Ne.topLeftCorner(6, n) = N_top;
-    dNe.topLeftCorner(6, n) = -Jb_inv * (t.dJ.middleCols(6, n) + t.dJ.leftCols<6>() * N_top);
-    // G = N_e^T M N_e, using the identity blocks of N_e
-    MatrixXd MNe = M * Ne;
-    MatrixXd G = Ne.transpose() * MNe;
+    Jb_inv_ = t.J.leftCols<6>().inverse();
+    N_top_ = -Jb_inv_ * t.J.middleCols(6, n);
+    const MatrixXd dN_top = -Jb_inv_ * (t.dJ.middleCols(6, n) + t.dJ.leftCols<6>() * N_top_);
+    Ne.topLeftCorner(6, n) = N_top_;
+    dNe.topLeftCorner(6, n) = dN_top;
+    // N_e = [[N_top, 0], [I_n, 0], [0, I_r]] and dN_e = [[dN_top, 0], [0, 0]]: every product
+    // with them is a block operation (no N x N x N product below).
+    MatrixXd MNe(N_, m);  // M N_e
+    MNe.leftCols(n) = M.leftCols(6) * N_top_ + M.middleCols(6, n);
+    MNe.rightCols(r) = M.rightCols(r);
+    MatrixXd G(m, m);  // N_e^T M N_e
+    G.topRows(n) = N_top_.transpose() * MNe.topRows(6) + MNe.middleRows(6, n);
+    G.bottomRows(r) = MNe.bottomRows(r);
     G_inv_ = sym(G.inverse());
-    MatrixXd Gn = G_inv_.topRows(n);  // n x m
+    const MatrixXd Gn = G_inv_.topRows(n);  // n x m
     JN.middleRows(6, n).noalias() = Gn * MNe.transpose();
-    MatrixXd NeT_Mdot = Ne.transpose() * Mdot;
-    MatrixXd dG = dNe.transpose() * MNe + NeT_Mdot * Ne + MNe.transpose() * dNe;
-    MatrixXd dG_inv = -G_inv_ * dG * G_inv_;
-    dJN.middleRows(6, n).noalias() = dG_inv.topRows(n) * MNe.transpose() + Gn * (dNe.transpose() * M + NeT_Mdot);
+    MatrixXd NeT_Mdot(m, N_);  // N_e^T dM/dt
+    NeT_Mdot.topRows(n) = N_top_.transpose() * Mdot.topRows(6) + Mdot.middleRows(6, n);
+    NeT_Mdot.bottomRows(r) = Mdot.bottomRows(r);
+    MatrixXd dG(m, m);  // dN_e^T M N_e + N_e^T dM/dt N_e + N_e^T M dN_e
+    dG.leftCols(n) = NeT_Mdot.leftCols(6) * N_top_ + NeT_Mdot.middleCols(6, n);
+    dG.rightCols(r) = NeT_Mdot.rightCols(r);
+    const MatrixXd dNeT_MNe = dN_top.transpose() * MNe.topRows(6);  // n x m: the nonzero rows
+    dG.topRows(n) += dNeT_MNe;
+    dG.leftCols(n) += dNeT_MNe.transpose();
+    const MatrixXd dG_inv = -G_inv_ * dG * G_inv_;
+    MatrixXd W = NeT_Mdot;  // dN_e^T M + N_e^T dM/dt
+    W.topRows(n) += dN_top.transpose() * M.topRows(6);
+    dJN.middleRows(6, n).noalias() = dG_inv.topRows(n) * MNe.transpose() + Gn * W;
     // eq. (23)
     if (r) {
-      MatrixXd Mrr = M.bottomRightCorner(r, r);
-      Eigen::PartialPivLU<MatrixXd> lu(Mrr);
+      Eigen::PartialPivLU<MatrixXd> lu(MatrixXd(M.bottomRightCorner(r, r)));
       JN.bottomRows(r) = lu.solve(M.bottomRows(r));
       dJN.bottomRows(r) = lu.solve(Mdot.bottomRows(r) - Mdot.bottomRightCorner(r, r) * JN.bottomRows(r));
     }
@@ -384,48 +402,53 @@ class Core {
     dJN.topRows(6) = t.dJ;
     // dynamically consistent inverses (eq. 10), structured form
     Mlu_.compute(M);
-    MatrixXd MinvJeT = Mlu_.solve(t.J.transpose());
-    Mat6 Le = (t.J * MinvJeT).inverse();
-    Lambda_e_ = sym(Le);
+    const MatrixXd MinvJeT = Mlu_.solve(t.J.transpose());
+    Lambda_e_ = sym(Mat6((t.J * MinvJeT).inverse()));
     Lambda_n = sym(MatrixXd(G_inv_.topLeftCorner(n, n)).inverse());
     JN_inv.leftCols(6) = MinvJeT * Lambda_e_;
-    JN_inv.middleCols(6, n) = Ne * G_inv_.leftCols(n) * Lambda_n;
+    const MatrixXd Z = G_inv_.leftCols(n) * Lambda_n;  // m x n; N_e Z by blocks
+    JN_inv.block(0, 6, 6, n) = N_top_ * Z.topRows(n);
+    JN_inv.block(6, 6, m, n) = Z;
     JN_inv.rightCols(r) = Ne.rightCols(r);
     Lambda.setZero();
     Lambda.topLeftCorner(6, 6) = Lambda_e_;
     Lambda.block(6, 6, n, n) = Lambda_n;
     if (r) Lambda.bottomRightCorner(r, r) = sym(M.bottomRightCorner(r, r));
-    JT_inv.setIdentity();
-    JT_inv.topLeftCorner<6, 6>() = Jb_inv;
-    JT_inv.block(0, 6, 6, n) = N_top;
   }
 
-  // eqs. (11), (12), (14): only what F' and Gamma need. mu is never formed in full: its
-  // block diagonal mu_bar (blocks e, n, r) and the products with vectors are enough.
+  // eqs. (11), (12): mu is never formed in full. With J_N^-T M J_N^-1 = Lambda,
+  // mu = J_N^-T C J_N^-1 - Lambda dJ_N/dt J_N^-1, so its diagonal blocks are
+  // mu_kk = X_k^T C X_k - Lambda_kk dJ_N,k X_k (X_k: the block's columns of J_N^-1), and
+  // mu v_N = J_N^-T C v - Lambda dJ_N/dt v (because J_N^-1 v_N = v).
   void decoupling(const Terms& t, const VectorXd& v) {
     const Index n = n_, r = r_, N = N_;
-    // dJN_inv = -JN_inv dJN JN_inv, mu = JN_inv^T (M dJN_inv + C JN_inv)
-    MatrixXd X = t.M * (JN_inv * (dJN * JN_inv));  // = -M dJN_inv
-    MatrixXd Y = t.C * JN_inv - X;                  // = M dJN_inv + C JN_inv
-    mu_blocks_.setZero(N, N);
+    const MatrixXd CX = t.C * JN_inv;
+    mu_blocks.setZero(N, N);
     const Index starts[3] = {0, 6, 6 + n}, sizes[3] = {6, n, r};
     for (int b = 0; b < 3; ++b) {
-      const Index s = starts[b], k = sizes[b];
+      const Index s0 = starts[b], k = sizes[b];
       if (!k) continue;
-      mu_blocks_.block(s, s, k, k).noalias() = JN_inv.middleCols(s, k).transpose() * Y.middleCols(s, k);
+      const auto X = JN_inv.middleCols(s0, k);
+      mu_blocks.block(s0, s0, k, k).noalias() =
+          X.transpose() * CX.middleCols(s0, k) - Lambda.block(s0, s0, k, k) * (dJN.middleRows(s0, k) * X);
     }
     v_N = JN * v;
-    // (mu - mu_bar) v_N with mu v_N = JN_inv^T (M dJN_inv v_N + C JN_inv v_N)
-    VectorXd mu_vN = JN_inv.transpose() * (Y * v_N);
-    F_mu = mu_vN - mu_blocks_ * v_N;
-    // task coordinates (eq. 14): P = JN JT_inv, dP = dJN JT_inv + JN dJT_inv, dJT_inv = -JT_inv dJT JT_inv
-    P = JN * JT_inv;
-    MatrixXd dJT = MatrixXd::Zero(N, N);
-    dJT.topRows(6) = t.dJ;
-    dP = dJN * JT_inv - JN * (JT_inv * (dJT * JT_inv));
+    F_mu = JN_inv.transpose() * (t.C * v) - Lambda * (dJN * v) - mu_blocks * v_N;
   }
 
-  VectorXd mu_bar_P_v(const VectorXd& x) const { return mu_blocks_ * (P * x); }
+  // eq. (14) on vectors: P x = J_N J_T^-1 x and dP/dt x = dJ_N J_T^-1 x + J_N d(J_T^-1)/dt x,
+  // with J_T^-1 = [[J_b^-1, N_top, 0], [0, I, 0], [0, 0, I]] and
+  // d(J_T^-1)/dt = -J_T^-1 dJ_T J_T^-1 = -[[J_b^-1 dJ_e J_T^-1], [0]].
+  VectorXd JT_inv_times(const VectorXd& x) const {
+    VectorXd y = x;
+    y.head<6>() = Jb_inv_ * x.head<6>() + N_top_ * x.segment(6, n_);
+    return y;
+  }
+  VectorXd P_times(const VectorXd& x) const { return JN * JT_inv_times(x); }
+  VectorXd dP_times(const VectorXd& x, const Terms& t) const {
+    const VectorXd y = JT_inv_times(x);
+    return dJN * y - JN.leftCols(6) * (Jb_inv_ * (t.dJ * y));
+  }
 
   // eq. (15)'s double-diagonalization damping (law.double_diagonalization_damping).
   static MatrixXd double_diagonalization(const MatrixXd& Lam, const VectorXd& Kp, double zeta) {
@@ -495,11 +518,17 @@ PYBIND11_MODULE(_core, m) {
       .def("manipulability", &Core::manipulability)
       .def("orientation_error", &Core::orientation_error)
 #define RO(name) .def_readonly(#name, &Core::name, RP::reference_internal)
-      RO(JN) RO(JN_inv) RO(dJN) RO(JT_inv) RO(Lambda) RO(Lambda_n) RO(K_Dn) RO(P) RO(dP) RO(Ne) RO(dNe)
+      RO(JN) RO(JN_inv) RO(dJN) RO(Lambda) RO(Lambda_n) RO(K_Dn) RO(Ne) RO(dNe) RO(mu_blocks)
       RO(Gamma_mu) RO(Gamma_T2) RO(Gamma_bar) RO(Gamma) RO(Fp) RO(F_mu) RO(v_N) RO(q_err) RO(dq_err)
       RO(dx_e) RO(v_e) RO(dv_e) RO(stiff_e) RO(F_e_nom) RO(F_c_est) RO(E) RO(S_) RO(f_) RO(Bf)
-      RO(fH) RO(fg) RO(fC) RO(fl) RO(fu) RO(tH) RO(tg) RO(tC) RO(tl) RO(tu) RO(Bt) RO(tV) RO(qc) RO(vc)
+      RO(Bt) RO(tV) RO(qc) RO(vc)
 #undef RO
+  // the QP data as writable views (daqp takes writable C-ordered buffers; it does not write them)
+#define QPM(name) .def_property_readonly(#name, [](Core& c) -> Eigen::Ref<RowMat> { return c.name; }, RP::reference_internal)
+#define QPV(name) .def_property_readonly(#name, [](Core& c) -> Eigen::Ref<VectorXd> { return c.name; }, RP::reference_internal)
+      QPM(fH) QPM(fC) QPM(tH) QPM(tC) QPV(fg) QPV(fl) QPV(fu) QPV(tg) QPV(tl) QPV(tu)
+#undef QPM
+#undef QPV
       .def_property_readonly("M", [](const Core& c) { return c.ts_.M; })
       .def_property_readonly("ee_rotation", [](const Core& c) { return c.ts_.R; })
       .def_property_readonly("ee_position", [](const Core& c) { return c.ts_.p; });

@@ -116,6 +116,27 @@ struct Terms {
   }
 };
 
+// Gains of one phase (PhaseGains of control/unified.py): K_Pe, K_De (6), K_Pn (n), K_Dn (n x n,
+// or 0 x 0 for double diagonalization with dd_ratio and dd_scale (n or empty; ignored with a
+// given K_Dn)), base_damping (6).
+struct Gains {
+  Vec6 K_Pe = Vec6::Zero(), K_De = Vec6::Zero(), base_damping = Vec6::Zero();
+  VectorXd K_Pn, dd_scale;
+  MatrixXd K_Dn;
+  double dd_ratio = 0.7;
+  bool parallel_posture = false;
+};
+
+// The torque QP's fixed data (TorqueRedistributionQP): weights per phase, wheel motor rows and
+// limits, optional wheel-speed rows (w_max, horizon h), Tikhonov weight.
+struct TorqueQPConfig {
+  double Q_tau_b[2] = {1.0, 0.0}, Q_tau_r[2] = {0.0, 1.0};
+  VectorXd wheel_torque_max, w_max;
+  std::vector<int> wheel_rows;
+  bool speed = false;
+  double h = 0.2, tikhonov = 1e-9;
+};
+
 // ------------------------------------------------------------------------------------------
 class Core {
  public:
@@ -150,15 +171,35 @@ class Core {
     ee_T_client_ = pin::SE3(eeR_c, eep_c);
   }
 
+  // Gains of the approach (post = false) or post-grasp phase; set once.
+  void set_gains(bool post, const Vec6& K_Pe, const Vec6& K_De, const VectorXd& K_Pn, const MatrixXd& K_Dn,
+                 double dd_ratio, const VectorXd& dd_scale, const Vec6& base_damping, bool parallel_posture) {
+    if (K_Pn.size() != n_ || (K_Dn.size() && (K_Dn.rows() != n_ || K_Dn.cols() != n_)) ||
+        (!K_Dn.size() && dd_scale.size() && dd_scale.size() != n_))
+      throw std::invalid_argument("gains: K_Pn, K_Dn or dd_scale do not match the n joints");
+    gains_[post] = Gains{K_Pe, K_De, base_damping, K_Pn, dd_scale, K_Dn, dd_ratio, parallel_posture};
+  }
+
+  // The torque QP's fixed data; set once.
+  void set_torque_qp(const Eigen::Vector2d& Q_tau_b, const Eigen::Vector2d& Q_tau_r, const VectorXd& wheel_torque_max,
+                     const std::vector<int>& wheel_rows, bool speed, const VectorXd& w_max, double h, double tikhonov) {
+    if (wheel_torque_max.size() != r_ || w_max.size() != r_) throw std::invalid_argument("wheel limits: expected r values");
+    for (int j : wheel_rows)
+      if (j < 0 || j >= r_) throw std::invalid_argument("wheel row out of range");
+    tqp_ = TorqueQPConfig{{Q_tau_b(0), Q_tau_b(1)}, {Q_tau_r(0), Q_tau_r(1)}, wheel_torque_max, w_max, wheel_rows,
+                          speed, h, tikhonov};
+  }
+
   // Steps 1-4 of the Algorithm: terms, coordinates (7-10, 23), decoupling (11-14), eq. (15),
   // Gamma_mu and Gamma_T2; post-grasp also eqs. (4), (5), (19) and the force-QP data.
-  // gains: K_Pe (6), K_De (6), K_Pn (n), K_Dn (n x n, or 0 x 0 for double diagonalization with
-  // dd_ratio and dd_scale (n or empty)), base_damping (6, zeros for none).
   void nominal(const VectorXd& q, const VectorXd& v, bool post, const Matrix3d& R_d, const Vector3d& p_d,
-               const Vec6& v_d, const Vec6& a_d, const VectorXd& qn_d, const VectorXd& dqn_d, const VectorXd& ddqn_d,
-               const Vec6& K_Pe, const Vec6& K_De, const VectorXd& K_Pn, const MatrixXd& K_Dn_in, double dd_ratio,
-               const VectorXd& dd_scale, const Vec6& base_damping, bool parallel_posture) {
+               const Vec6& v_d, const Vec6& a_d, const VectorXd& qn_d, const VectorXd& dqn_d, const VectorXd& ddqn_d) {
     const Index n = n_, r = r_, N = N_;
+    const Gains& gn = gains_[post];
+    if (gn.K_Pn.size() != n) throw std::logic_error("gains not set (set_gains)");
+    const Vec6& K_Pe = gn.K_Pe;
+    const Vec6& K_De = gn.K_De;
+    const VectorXd& K_Pn = gn.K_Pn;
     if (q.size() != 7 + n + r || v.size() != N) throw std::invalid_argument("q or v has the wrong size");
     if (post && !has_post_) throw std::logic_error("post-grasp models not set");
     post_ = post;
@@ -183,11 +224,11 @@ class Core {
     dv_e = v_d - v_e;
     q_err = qn_d - q.segment(7, n);
     dq_err = dqn_d - v.segment(6, n);
-    K_Dn = K_Dn_in;
-    if (K_Dn_in.size() == 0) {
-      K_Dn = double_diagonalization(Lambda_n, K_Pn, dd_ratio);
-      if (dd_scale.size() == n) {
-        VectorXd s = dd_scale.cwiseSqrt();
+    K_Dn = gn.K_Dn;
+    if (gn.K_Dn.size() == 0) {
+      K_Dn = double_diagonalization(Lambda_n, K_Pn, gn.dd_ratio);
+      if (gn.dd_scale.size() == n) {
+        VectorXd s = gn.dd_scale.cwiseSqrt();
         K_Dn = s.asDiagonal() * K_Dn * s.asDiagonal();
       }
     }
@@ -203,15 +244,15 @@ class Core {
     F_e_nom = Fp.head<6>();
 
     Gamma_mu = JN.transpose() * F_mu;
-    if (parallel_posture && post) {
+    if (gn.parallel_posture && post) {
       Gamma_T2.setZero();
       Gamma_T2.segment(6, n) = K_Pn.cwiseProduct(q_err) + K_Dn * dq_err;
     } else {
       Gamma_T2 = JN.middleRows(6, n).transpose() * Fp.segment(6, n);
     }
-    if ((base_damping.array() > 0).any()) {  // base-twist damping in the nullspace of T1
+    if ((gn.base_damping.array() > 0).any()) {  // base-twist damping in the nullspace of T1
       VectorXd g = VectorXd::Zero(N);
-      g.head<6>() = -base_damping.cwiseProduct(v.head<6>());
+      g.head<6>() = -gn.base_damping.cwiseProduct(v.head<6>());
       Gamma_T2 += g - t.J.transpose() * (JN_inv.leftCols(6).transpose() * g);
     }
     if (post) force_map();
@@ -245,12 +286,16 @@ class Core {
     fg = -(fH * F_e_nom);
   }
 
-  // Torque-QP data (eqs. 23-25) given the end-effector wrench F_e* of step 7.
-  // wheel_rows: indices of the wheels with a finite motor limit; speed: (w_max, h) if rows wanted.
-  void torque_problem(const Vec6& F_e, double Q_tau_b, double Q_tau_r, const Eigen::Vector3d& tau_b_max,
-                      const VectorXd& wheel_torque_max, const std::vector<int>& wheel_rows, bool speed,
-                      const VectorXd& w_max, double h, double tikhonov) {
+  // Torque-QP data (eqs. 23-25) given the end-effector wrench F_e* of step 7 and the thruster
+  // torque limits (they may change at run time: a failed thruster).
+  void torque_problem(const Vec6& F_e, const Eigen::Vector3d& tau_b_max) {
     const Index r = r_;
+    const TorqueQPConfig& c = tqp_;
+    const double Q_tau_b = c.Q_tau_b[post_], Q_tau_r = c.Q_tau_r[post_], h = c.h;
+    const VectorXd& wheel_torque_max = c.wheel_torque_max;
+    const VectorXd& w_max = c.w_max;
+    const std::vector<int>& wheel_rows = c.wheel_rows;
+    const bool speed = c.speed;
     const Terms& t = post_ ? tsc_ : ts_;
     Gamma_bar = t.J.transpose() * F_e + Gamma_T2 + Gamma_mu;
     F_e_star = F_e;
@@ -267,7 +312,7 @@ class Core {
     Vector3d tb = Gamma_bar.segment<3>(3);
     VectorXd tw = Gamma_bar.tail(r);
     tH = Q_tau_b * Bt.transpose() * Bt + Q_tau_r * BwV.transpose() * BwV;
-    tH.diagonal().array() += tikhonov * (1.0 + tH.diagonal().maxCoeff());
+    tH.diagonal().array() += c.tikhonov * (1.0 + tH.diagonal().maxCoeff());
     tg = Q_tau_b * Bt.transpose() * tb + Q_tau_r * BwV.transpose() * tw;
     const Index nw = static_cast<Index>(wheel_rows.size());
     const Index nc = 3 + nw + (speed ? r : 0);
@@ -343,6 +388,8 @@ class Core {
 
  private:
   bool post_ = false, has_post_ = false;
+  Gains gains_[2];
+  TorqueQPConfig tqp_;
   VectorXd v_;
   pin::SE3 ee_T_client_ = pin::SE3::Identity();
   Eigen::PartialPivLU<MatrixXd> Mlu_;   // of the phase's M
@@ -510,6 +557,8 @@ PYBIND11_MODULE(_core, m) {
       .def("set_servicer", &Core::set_servicer)
       .def("set_combined", &Core::set_combined)
       .def("set_client", &Core::set_client)
+      .def("set_gains", &Core::set_gains)
+      .def("set_torque_qp", &Core::set_torque_qp)
       .def("nominal", &Core::nominal)
       .def("force_problem", &Core::force_problem)
       .def("torque_problem", &Core::torque_problem)

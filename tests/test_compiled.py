@@ -155,8 +155,8 @@ def test_core_terms_equal_pinocchio_python(sim_models):
         q, v = random_state(sm, rng)
         t = ServicerDynamics(sm).evaluate(q, v)
         z = np.zeros(6)
-        core.nominal(q, v, False, np.eye(3), np.zeros(3), z, z, np.zeros(sm.n), np.zeros(sm.n), np.zeros(sm.n),
-                     np.ones(6), np.ones(6), np.ones(sm.n), np.eye(sm.n), 0.7, np.zeros(0), np.zeros(6), False)
+        core.set_gains(False, np.ones(6), np.ones(6), np.ones(sm.n), np.eye(sm.n), 0.7, np.zeros(0), z, False)
+        core.nominal(q, v, False, np.eye(3), np.zeros(3), z, z, np.zeros(sm.n), np.zeros(sm.n), np.zeros(sm.n))
         assert _rel(core.M, t.M) < 1e-13
         assert _rel(core.ee_position, t.ee_position) < 1e-13
         assert _rel(core.JN[:6], t.Je) < 1e-13

@@ -192,10 +192,8 @@ class UnifiedController:
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
         self._core = self._make_core(config.core)
-        self._core_gain_cache: dict[str, tuple] = {}
-        self._wheel_rows = [int(j) for j in self.torque_qp.wheel_rows]
-        wmax = config.wheel_speed_max
-        self._wheel_speed_max = np.zeros(self.r) if wmax is None else np.asarray(wmax, float)
+        if self._core is not None:
+            self._configure_core()
         self.reset()
 
     def _make_core(self, which: str):
@@ -239,39 +237,37 @@ class UnifiedController:
     # ----------------------------------------------------------------------------------------
     def state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
         """Pinocchio's ``(q, v)`` of the servicer from a measurement (checked)."""
-        self._check(m)
-        return self._state(m)
-
-    def _state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
-        wheel_q = np.zeros(self.r) if m.wheel_positions is None else np.asarray(m.wheel_positions, float)
-        q = np.concatenate([m.base_position, m.base_quaternion, m.joint_positions, wheel_q])
-        v = np.concatenate([m.base_twist, m.joint_velocities, m.wheel_velocities])
-        return q, v
+        return self._checked_state(m)
 
     _FIELDS = ("base_position", "base_quaternion", "base_twist", "joint_positions", "joint_velocities",
                "wheel_velocities", "client_position", "client_quaternion", "client_twist", "wrist_wrench")
 
-    def _check(self, m: Measurement) -> None:
+    def _checked_state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
+        """Check a measurement (sizes, NaN and inf, unit quaternions) and return ``(q, v)``."""
         n, r = self.n, self.r
         sizes = (3, 4, 6, n, n, r, 3, 4, 6, 6)
         try:
             parts = [np.asarray(getattr(m, f), dtype=float) for f in self._FIELDS]
+            wheel_q = np.zeros(r) if m.wheel_positions is None else np.asarray(m.wheel_positions, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ControllerInputError(f"measurement: not numeric ({exc})") from None
         for name, x, size in zip(self._FIELDS, parts, sizes):
             if x.shape != (size,):
                 raise ControllerInputError(f"measurement.{name}: expected {size} values, got shape {x.shape}")
-        if not np.isfinite(np.concatenate(parts)).all() or not np.isfinite(m.t):
+        if wheel_q.shape != (r,):
+            raise ControllerInputError(f"measurement.wheel_positions: expected {r} values")
+        if not np.isfinite(np.concatenate(parts)).all() or not math.isfinite(m.t):
             for name, x in zip(self._FIELDS, parts):
                 if not np.all(np.isfinite(x)):
                     raise ControllerInputError(f"measurement.{name}: contains NaN or inf")
             raise ControllerInputError("measurement.t: not finite")
         for name, x in ((self._FIELDS[1], parts[1]), (self._FIELDS[7], parts[7])):
-            nq = float(np.sqrt(x @ x))
+            nq = math.sqrt(x.dot(x))
             if abs(nq - 1.0) > 1e-6:
                 raise ControllerInputError(f"measurement.{name}: not a unit quaternion (norm {nq:.9f})")
-        if m.wheel_positions is not None and np.asarray(m.wheel_positions).shape != (r,):
-            raise ControllerInputError(f"measurement.wheel_positions: expected {r} values")
+        q = np.concatenate([parts[0], parts[1], parts[3], wheel_q])
+        v = np.concatenate([parts[2], parts[4], parts[5]])
+        return q, v
 
     # ----------------------------------------------------------------------------------------
     def _start_approach(self, m: Measurement, q: np.ndarray) -> None:
@@ -382,13 +378,13 @@ class UnifiedController:
         measurement raises :class:`~orbitgrasp.errors.ControllerInputError` instead.
         """
         try:
-            self._check(m)
+            q, v = self._checked_state(m)
         except ControllerInputError as exc:
             if self.config.strict:
                 raise
             return self._fault(m, f"bad measurement: {exc}")
         try:
-            cmd = self._step(m)
+            cmd = self._step(m, q, v)
         except (np.linalg.LinAlgError, FloatingPointError, ValueError) as exc:
             return self._fault(m, f"controller error: {type(exc).__name__}: {exc}")
         G = cmd.generalized()
@@ -414,8 +410,7 @@ class UnifiedController:
         """Change tau_b,max of eq. (25) at run time (e.g. a failed thruster axis: limit 0)."""
         self.torque_qp.tau_b_max = np.asarray(tau_b_max, dtype=float)
 
-    def _step(self, m: Measurement) -> Command:
-        q, v = self._state(m)  # (checked by step())
+    def _step(self, m: Measurement, q: np.ndarray, v: np.ndarray) -> Command:
         cfg = self.config
         if self.steps == 0:
             check_sampling_stability(self._dyn_s.evaluate(q, v), cfg.approach.K_De, cfg.control_period, "approach")
@@ -429,7 +424,7 @@ class UnifiedController:
         n, r = self.n, self.r
         ref = self.reference(m.t, m)
         if self._core is not None:
-            return self._step_compiled(q, v, m, post, k, ref)
+            return self._step_compiled(q, v, m, post, ref)
 
         # Require: rigid-body terms of the phase's model (eq. 1 or eq. 6).
         t_s = self._dyn_s.evaluate(q, v)
@@ -507,29 +502,34 @@ class UnifiedController:
         self.steps += 1
         return Command.from_generalized(Gamma, n)
 
-    def _core_gains(self, post: bool) -> tuple:
-        """The phase's gains as the core takes them (cached: gains are frozen)."""
-        key = "post" if post else "approach"
-        cached = self._core_gain_cache.get(key)
-        if cached is None:
-            g = self.config.post_grasp if post else self.config.approach
-            n = self.n
-            cached = self._core_gain_cache[key] = (
-                np.asarray(g.K_Pe, float), np.asarray(g.K_De, float), np.asarray(g.K_Pn, float),
+    def _configure_core(self) -> None:
+        """Hand the core what does not change per step: both phases' gains, the torque QP's data."""
+        core, cfg, n = self._core, self.config, self.n
+        for post, g in ((False, cfg.approach), (True, cfg.post_grasp)):
+            K_Pn = np.asarray(g.K_Pn, float)
+            if K_Pn.shape != (n,):
+                raise GainError(f"K_Pn: expected {n} values")
+            core.set_gains(
+                post, np.asarray(g.K_Pe, float), np.asarray(g.K_De, float), K_Pn,
                 np.zeros((0, 0)) if g.K_Dn is None else _diag(g.K_Dn), float(g.dd_ratio),
                 np.zeros(0) if g.dd_scale is None else np.asarray(g.dd_scale, float),
                 np.zeros(6) if g.base_damping is None else np.asarray(g.base_damping, float),
-                self.config.variant == "parallel-posture",
+                cfg.variant == "parallel-posture",
             )
-            if cached[2].shape != (n,):
-                raise GainError(f"K_Pn: expected {n} values")
-        return cached
+        tq, wmax, r = self.torque_qp, cfg.wheel_speed_max, self.r
+        if r == 0:  # no wheels (locked): T3 and the torque QP are empty
+            return
+        core.set_torque_qp(np.asarray(cfg.Q_tau_b, float), np.asarray(cfg.Q_tau_r, float),
+                           np.where(np.isfinite(tq.wheel_torque_max), tq.wheel_torque_max, 0.0),
+                           [int(j) for j in tq.wheel_rows], wmax is not None,
+                           np.zeros(r) if wmax is None else np.asarray(wmax, float),
+                           float(cfg.wheel_speed_horizon), tq.TIKHONOV)
 
-    def _step_compiled(self, q, v, m: Measurement, post: bool, k: int, ref: TaskReference) -> Command:
+    def _step_compiled(self, q, v, m: Measurement, post: bool, ref: TaskReference) -> Command:
         """Steps 1-9 on the compiled core (same equations as the reference path of :meth:`_step`;
         the QPs and their fallbacks are the same objects)."""
         cfg, core, n, r = self.config, self._core, self.n, self.r
-        core.nominal(q, v, post, ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n, *self._core_gains(post))
+        core.nominal(q, v, post, ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n)
         F_e_nom = core.F_e_nom.copy()
         info = StepInfo(self.phase, core.ee_position.copy(), core.ee_rotation.copy(), ref,
                         joint_error=core.q_err.copy(), F_e_nominal=F_e_nom, F_c_estimate=_ZERO6)
@@ -541,9 +541,7 @@ class UnifiedController:
             info.force_qp_ok, info.force_qp_active = res.ok, res.active
         F_r = core.Fp[6 + n :].copy()
         tq = self.torque_qp
-        speed = cfg.wheel_speed_max is not None
-        core.torque_problem(F_e, cfg.Q_tau_b[k], cfg.Q_tau_r[k], tq.tau_b_max, tq.wheel_torque_max,
-                            self._wheel_rows, speed, self._wheel_speed_max, cfg.wheel_speed_horizon, tq.TIKHONOV)
+        core.torque_problem(F_e, tq.tau_b_max)
         if cfg.torque_qp and r > 0:  # step 8, eqs. (23) to (25)
             G = core.Gamma_bar
             res = tq.solve_problem(core.tH, core.tg, core.tC, core.tl, core.tu, core.Bt, G[3:6], G[6 + n :], F_r, core.tV)

@@ -165,3 +165,16 @@ def test_core_terms_equal_pinocchio_python(sim_models):
 def test_unknown_core_is_an_error(sim):
     with pytest.raises(ValueError, match="core must be"):
         UnifiedController.from_scenario(sim, core="fortran")
+
+
+def test_same_gamma_wheels_locked(sim):
+    """r = 0 (the thrusters-only variant: T3 and the torque QP are empty)."""
+    sc = dataclasses.replace(sim, servicer=sim.servicer.with_wheels_locked())
+    cfg = config_from_scenario(sc, F_c_max=np.array([0.3, 0.3, 0.3, 0.1, 0.1, 0.1]))
+    ctrl = UnifiedController(sc.servicer, sc.client, cfg)
+    assert ctrl.r == 0
+    q0, v0, c0 = _initial(sc, ctrl.model, np.random.default_rng(3), 0.02)
+    rows = _lockstep(sc.servicer, sc.client, cfg, q0, v0, c0, 60, 60,
+                     grasp_offset=pin.SE3(pin.exp3(np.array([0.01, -0.02, 0.01])), np.array([0.004, -0.003, 0.002])))
+    assert any(r[3].force_qp_active for r in rows)
+    _check(rows)

@@ -298,7 +298,6 @@ class Core {
     const bool speed = c.speed;
     const Terms& t = post_ ? tsc_ : ts_;
     Gamma_bar = t.J.transpose() * F_e + Gamma_T2 + Gamma_mu;
-    F_e_star = F_e;
     if (r == 0) return;
     const auto Jbar_r = JN.bottomRows(r);
     // QP in y = V^T F'_r, B_t = U [Sigma 0] V^T, B_t V built exactly (qp.TorqueRedistributionQP.solve)
@@ -376,7 +375,7 @@ class Core {
   Terms ts_, tsc_, tc_;
   MatrixXd Ne, dNe, JN, JN_inv, dJN, Lambda, Lambda_n, K_Dn;
   VectorXd Gamma_mu, Gamma_T2, Gamma_bar, Gamma, Fp, F_mu, v_N, a_T, v_T, q_err, dq_err;
-  Vec6 dx_e, v_e, dv_e, stiff_e, F_e_nom, F_e_star, Bf, F_c_est = Vec6::Zero();
+  Vec6 dx_e, v_e, dv_e, stiff_e, F_e_nom, Bf, F_c_est = Vec6::Zero();
   Mat6 E;
   Mat6 S_ = Mat6::Zero();
   Vec6 f_ = Vec6::Zero();
@@ -395,6 +394,7 @@ class Core {
   Eigen::PartialPivLU<MatrixXd> Mlu_;   // of the phase's M
   Eigen::PartialPivLU<MatrixXd> Mslu_;  // of the servicer-only M_s (post-grasp, eq. 5)
   Eigen::PartialPivLU<Mat6> Mclu_;
+  Eigen::PartialPivLU<Mat6> AMAlu_;  // of A M^-1 A^T = Lambda_ee^-1 + Lambda_cc^-1 (eqs. 5, 19)
   MatrixXd G_inv_;  // mu_bar stored as the block diagonal of mu
   Mat6 Jb_inv_;
   MatrixXd N_top_;
@@ -512,9 +512,10 @@ class Core {
     client_terms();
     Mslu_.compute(ts_.M);
     Mclu_.compute(Mat6(tc_.M));
-    Mat6 Lee_inv = ts_.J * Mslu_.solve(ts_.J.transpose());
-    Mat6 Lcc_inv = tc_.J * Mclu_.solve(Mat6(tc_.J.transpose()));
-    S_ = -(Lee_inv + Lcc_inv).partialPivLu().solve(Lee_inv);
+    const Mat6 Lee_inv = ts_.J * Mslu_.solve(ts_.J.transpose());
+    const Mat6 Lcc_inv = tc_.J * Mclu_.solve(Mat6(tc_.J.transpose()));
+    AMAlu_.compute(Lee_inv + Lcc_inv);  // A M^-1 A^T of eq. (5), used again by constraint_wrench
+    S_ = -AMAlu_.solve(Lee_inv);
     VectorXd Gamma_other = Gamma_mu + Gamma_T2;
     if (r) Gamma_other += JN.bottomRows(r).transpose() * Fp.tail(r);
     f_ = constraint_wrench(Gamma_other);
@@ -537,13 +538,13 @@ class Core {
     tc_.evaluate(qc, vc);
   }
 
-  // eq. (5) with the servicer-only and client terms (dynamics.constraint_wrench).
+  // eq. (5) with the servicer-only and client terms (dynamics.constraint_wrench); needs the
+  // factorizations of force_map() at this state.
   Vec6 constraint_wrench(const VectorXd& G) {
-    Mat6 AMA = ts_.J * Mslu_.solve(ts_.J.transpose()) + tc_.J * Mclu_.solve(Mat6(tc_.J.transpose()));
     VectorXd b_s = Mslu_.solve(G - ts_.C * v_);
     Vec6 b_c = Mclu_.solve(Vec6(-(tc_.C * vc)));
     Vec6 rhs = -(ts_.J * b_s) + tc_.J * b_c - ts_.dJ * v_ + tc_.dJ * vc;
-    return AMA.partialPivLu().solve(rhs);
+    return AMAlu_.solve(rhs);
   }
 };
 

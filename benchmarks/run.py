@@ -64,13 +64,16 @@ def record_states(scenario, t_approach: float, n_post: int):
     # wrap the QPs to record their inputs
     fsolve, tsolve = ctrl.force_qp.solve_problem, ctrl.torque_qp.solve_problem
 
+    def keep(a):  # copies: the compiled core hands the QPs views of buffers it reuses every step
+        return tuple(np.array(x) if isinstance(x, np.ndarray) else x for x in a)
+
     def frec(*a, **k):
-        qp_inputs["force"].append((a, k))
+        qp_inputs["force"].append((keep(a), k))
         return fsolve(*a, **k)
 
     def trec(*a, **k):
         if ctrl.phase != "approach":
-            qp_inputs["torque"].append((a, k))
+            qp_inputs["torque"].append((keep(a), k))
         return tsolve(*a, **k)
 
     ctrl.force_qp.solve_problem, ctrl.torque_qp.solve_problem = frec, trec
@@ -163,7 +166,6 @@ def bench_qps(qp_inputs, ctrl):
         pc = time.perf_counter
         for k in range(max(2000, len(inputs))):
             a, kw = inputs[k % len(inputs)]
-            a = [np.array(x) if isinstance(x, np.ndarray) else x for x in a]
             t0 = pc()
             solver(qp, *a, **kw)
             t.append(pc() - t0)

@@ -284,28 +284,21 @@ def _metrics_section(metrics: dict | None, scenario_name: str) -> str:
             f"<th>paper Table III</th></tr></thead><tbody>{''.join(body)}</tbody></table>{note}")
 
 
+def _figure_cell(run_dir: Path, fname: str, alt: str, cls: str, caption: str) -> str:
+    """One linked picture of the run folder with its caption (HTML), or the missing-file note."""
+    p = run_dir / fname
+    if not p.is_file():
+        return f"<figure>{_missing(fname)}</figure>"
+    return f'<figure><a href="{fname}">{_img(p, alt, cls)}</a><figcaption>{caption}</figcaption></figure>'
+
+
 def _figures_section(run_dir: Path) -> str:
-    cells = []
-    for fname, caption in FIGURES:
-        p = run_dir / fname
-        if p.is_file():
-            cells.append(f'<figure><a href="{fname}">{_img(p, caption, "fig")}</a><figcaption>{html.escape(caption)} '
-                         f'&middot; <a href="{fname}">{fname}</a></figcaption></figure>')
-        else:
-            cells.append(f"<figure>{_missing(fname)}</figure>")
+    cells = [_figure_cell(run_dir, f, c, "fig", f'{html.escape(c)} &middot; <a href="{f}">{f}</a>') for f, c in FIGURES]
     return f'<h2>Figures</h2><div class="figs">{"".join(cells)}</div>'
 
 
-
 def _snapshots_section(run_dir: Path) -> str:
-    cells = []
-    for fname, label in SNAPSHOTS:
-        p = run_dir / fname
-        if p.is_file():
-            cells.append(f'<figure><a href="{fname}">{_img(p, "snapshot " + label, "snap")}</a><figcaption>'
-                         f'<a href="{fname}">{fname}</a></figcaption></figure>')
-        else:
-            cells.append(f"<figure>{_missing(fname)}</figure>")
+    cells = [_figure_cell(run_dir, f, "snapshot " + label, "snap", f'<a href="{f}">{f}</a>') for f, label in SNAPSHOTS]
     return ("<h2>Snapshots (paper Fig. 5, top row)</h2>"
             "<p class=\"note\">Same camera for the three; the inset is a close-up of the end effector.</p>"
             f'<div class="snaps">{"".join(cells)}</div>')

@@ -104,6 +104,17 @@ def _outlines(mesh: SceneMesh, poses: dict):
     return lc
 
 
+def _draw_mesh(ax, mesh: SceneMesh, poses: dict, polys, facecolors, edgecolors, linewidth: float) -> None:
+    """The shaded faces and the body outlines on one 3-D axes (an artist belongs to one axes,
+    so the main view and the inset each get their own)."""
+    coll = Poly3DCollection(polys, facecolors=facecolors, edgecolors=edgecolors, linewidths=linewidth, zsort="average")
+    coll.set_zorder(1)
+    ax.add_collection3d(coll)
+    outline = _outlines(mesh, poses)
+    if outline is not None:
+        ax.add_collection3d(outline)
+
+
 def _triads(ax, frames, length, zorder):
     segs, cols = [], []
     for R, p in frames:
@@ -137,12 +148,7 @@ def render_snapshot(mesh: SceneMesh, poses: dict, out: Path, title: str, centre:
     FigureCanvasAgg(fig)
     ax = fig.add_axes(MAIN_RECT, projection="3d")
     _setup_axes(ax, centre, half, elev, azim)
-    coll = Poly3DCollection(polys, facecolors=fc, edgecolors=ec, linewidths=0.7, zsort="average")
-    coll.set_zorder(1)
-    ax.add_collection3d(coll)
-    outline = _outlines(mesh, poses)
-    if outline is not None:
-        ax.add_collection3d(outline)
+    _draw_mesh(ax, mesh, poses, polys, fc, ec, 0.7)
     frames = []
     if "ee" in mesh.sites:
         frames.append(site_pose(mesh, poses, "ee"))
@@ -159,12 +165,7 @@ def render_snapshot(mesh: SceneMesh, poses: dict, out: Path, title: str, centre:
         ax2 = fig.add_axes(INSET_RECT, projection="3d")
         _setup_axes(ax2, p_e, INSET_HALF_WIDTH_M, elev, azim)
         ax2.set_axis_off()
-        c2 = Poly3DCollection(polys, facecolors=fc, edgecolors=ec, linewidths=0.3, zsort="average")
-        c2.set_zorder(1)
-        ax2.add_collection3d(c2)
-        outline = _outlines(mesh, poses)
-        if outline is not None:
-            ax2.add_collection3d(outline)
+        _draw_mesh(ax2, mesh, poses, polys, fc, ec, 0.3)
         _triads(ax2, frames, TRIAD_LENGTH_M, 3)
         ax2.patch.set_alpha(0.0)
         x0, y0, w, h = INSET_RECT

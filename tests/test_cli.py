@@ -17,6 +17,8 @@ def test_run_writes_a_complete_folder_and_report_rereads_it(tmp_path, capsys):
     rc = main(["run", "sim", "--out", str(out), "--duration", "0.5", "--no-progress"])
     assert rc == 0
     assert (out / "STATUS").read_text().strip() == "complete"
+    page = (out / "report.html").read_text()
+    assert "incomplete" not in page and 'id="missing-files"' not in page  # written after STATUS
     for f in ("log.parquet", "metrics.json", "scenario.toml", "scenario.json", "fig5_tasks.png", "fig6_momentum.png"):
         assert (out / f).is_file(), f
     m = json.loads((out / "metrics.json").read_text())

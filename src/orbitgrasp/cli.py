@@ -114,28 +114,34 @@ def cmd_run(args) -> int:
 
             save_all(res.log, meta, out)
         if not args.no_replay:
-            write_visuals(out)
+            write_visuals(out, report=False)
+        mark(out, "complete")
+        if not args.no_replay:  # last: the page describes the folder, STATUS included
+            from .analysis.report import write_report
+
+            write_report(out)
     except KeyboardInterrupt:
         mark(out, "incomplete: interrupted")
         raise
     except Exception as exc:
         mark(out, f"incomplete: {type(exc).__name__}: {exc}")
         raise
-    mark(out, "complete")
     print(summary_table(res.metrics, scenario.name))
     print(f"run folder: {out}")
     return 0
 
 
-def write_visuals(out: Path) -> list[Path]:
-    """Replay (replay.html), the three stills and the one-page report (report.html)."""
+def write_visuals(out: Path, report: bool = True) -> list[Path]:
+    """Replay (replay.html), the three stills and (with ``report``) the one-page report
+    (report.html), which shows the folder's STATUS: write it once that is final."""
     from .analysis.replay import write_replay
     from .analysis.report import write_report
     from .analysis.snapshots import write_snapshots
 
     paths = [write_replay(out)]
     paths += write_snapshots(out)
-    paths.append(write_report(out))
+    if report:
+        paths.append(write_report(out))
     return paths
 
 

@@ -13,7 +13,9 @@ Keys of the JSON file:
   reference_to_compiled_ratio speed-up of the compiled path over the numpy one
   qp_force_us, qp_torque_us   {median, max}: each QP alone, on the inputs of those steps
   mujoco_step_us              one plant step (mj_step + mj_forward) of the same system
-  mission_realtime_factor     simulated s per wall s for the SIM mission (130 s; --quick: 30 s)
+  mission_realtime_factor     simulated s per wall s for the SIM mission (130 s; --quick: 30 s),
+                              as `orbitgrasp run` flies it (the compiled mission loop)
+  mission_realtime_factor_python_loop  the same mission through the Python loop (loop="python")
   campaign_speedup_2_workers  campaign throughput with 2 workers over 1
   scaling                     controller step (median us) for n in (6, 7, 10), r in (3, 4), and
                               the fitted exponent p of step ~ (6 + n + r)^p
@@ -183,14 +185,15 @@ def bench_mujoco(scenario, steps=5000):
     return _stats(_time(plant.step, steps))
 
 
-def bench_mission(scenario, duration):
+def bench_mission(scenario, duration, loop="auto"):
     from orbitgrasp.mission import run_mission
 
     t0 = time.perf_counter()
-    r = run_mission(scenario, duration=duration)
+    r = run_mission(scenario, duration=duration, loop=loop)
     wall = time.perf_counter() - t0
     return {"sim_s": r.metrics["sim_time_s"], "wall_s": wall, "realtime_factor": r.metrics["sim_time_s"] / wall,
-            "captured": r.captured}
+            "captured": r.captured, "loop": r.metrics["mission_loop"],
+            "compiled_loop_steps": r.metrics["compiled_loop_steps"], "python_loop_steps": r.metrics["python_loop_steps"]}
 
 
 def bench_campaign(tmp: Path):
@@ -304,6 +307,9 @@ def main(argv=None) -> int:
     mission = bench_mission(sc, 30.0 if args.quick else None)
     out["mission_realtime_factor"] = mission["realtime_factor"]
     out["mission"] = mission
+    mission_py = bench_mission(sc, 30.0 if args.quick else None, loop="python")
+    out["mission_realtime_factor_python_loop"] = mission_py["realtime_factor"]
+    out["mission_python_loop"] = mission_py
     Path(args.json).write_text(json.dumps(out, indent=2))
     print_table(out)
     return 0
@@ -323,7 +329,8 @@ def print_table(o: dict) -> None:
         ("qp_force_us (median / max)", f"{o['qp_force_us']['median']:.1f} / {o['qp_force_us']['max']:.1f}" if o["qp_force_us"] else "-"),
         ("qp_torque_us (median / max)", f"{o['qp_torque_us']['median']:.1f} / {o['qp_torque_us']['max']:.1f}" if o["qp_torque_us"] else "-"),
         ("mujoco_step_us (median)", f"{o['mujoco_step_us']['median']:.1f}"),
-        ("mission_realtime_factor", f"{o['mission_realtime_factor']:.2f}"),
+        ("mission_realtime_factor (compiled loop)", f"{o['mission_realtime_factor']:.2f}"),
+        ("  the same mission, Python loop", f"{o['mission_realtime_factor_python_loop']:.2f}"),
         ("campaign_speedup_2_workers", f"{o['campaign_speedup_2_workers']:.2f}"),
         ("scaling exponent p (step ~ N^p)", f"{o['scaling']['exponent']:.2f}"),
     ]

@@ -1,4 +1,4 @@
-"""The compiled core (csrc/core.cpp) against the numpy reference path (issue 6).
+"""The compiled core (csrc/core.hpp) against the numpy reference path (issue 6).
 
 Both controllers get the same measurements, step by step, along a closed-loop trajectory of the
 ideal Pinocchio plant (examples/pinocchio_plant.py) flown by the reference controller: the

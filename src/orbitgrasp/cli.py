@@ -100,7 +100,7 @@ def cmd_run(args) -> int:
         update, close = _progress_bar(not args.no_progress and sys.stderr.isatty() or args.progress,
                                       scenario.spec.simulation.duration_s)
         try:
-            res = run_mission(scenario, controller=ctrl, progress=update, record_poses=True)
+            res = run_mission(scenario, controller=ctrl, progress=update, record_poses=True, loop=args.loop)
         finally:
             close()
         meta = run_meta(scenario, res.metrics, variant=args.variant or _variant(args))
@@ -296,6 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-replay", action="store_true", help="no 3-D replay, stills or report.html")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
+    r.add_argument("--loop", choices=("auto", "compiled", "python"), default="auto",
+                   help="mission loop: the compiled one for its plain steps when it applies (auto, the default), "
+                        "compiled (fail if it does not apply) or python")
     r.add_argument("--variant", help=argparse.SUPPRESS)
     r.set_defaults(func=cmd_run)
 

@@ -52,3 +52,8 @@ class GainError(OrbitgraspError):
 
 class PlantDivergedError(OrbitgraspError):
     """The simulated plant's state is no longer finite (a command or time step it cannot take)."""
+
+
+class LoopUnavailableError(OrbitgraspError):
+    """``run_mission(loop="compiled")`` (``orbitgrasp run --loop compiled``) was asked for, but the
+    compiled mission loop does not apply to this mission (the message says why)."""

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import fastloop
 from .analysis.metrics import compute_metrics
 from .control.unified import POST_GRASP, UnifiedController
 from .errors import PlantDivergedError
@@ -124,6 +125,7 @@ def run_mission(
     progress=None,
     record_poses: bool = False,
     pose_period: float = 0.05,
+    loop: str = "auto",
 ) -> MissionResult:
     """Fly the mission of ``scenario`` (see module docstring).
 
@@ -131,6 +133,10 @@ def run_mission(
     ``record_poses``: also record every body's world pose every ``pose_period`` seconds into
     ``MissionResult.poses`` (columns ``t``, ``<body>.p`` (F, 3), ``<body>.q`` (F, 4), x y z w) and
     the poses at the start, grasp and end instants into ``snapshots`` (for replays and stills).
+    ``loop``: ``"auto"`` (the compiled loop of :mod:`orbitgrasp.fastloop` for its plain steps
+    when it applies, else this Python loop), ``"compiled"`` (raise
+    :class:`~orbitgrasp.fastloop.LoopUnavailableError` if it does not apply) or ``"python"``.
+    Both fly the same mission (``tests/test_fastloop.py``).
     """
     sim = scenario.spec.simulation
     ctrl = controller or UnifiedController.from_scenario(scenario)
@@ -168,9 +174,48 @@ def run_mission(
     pose_every = max(1, int(round(pose_period / dt)))
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
+    fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
+
+    def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
+        if k % every == 0:
+            _record(rec, plant, ctrl, meas, cmd)
+        if poses is not None and k % pose_every == 0:
+            _record_poses(poses, plant, meas.t)
+
+    def next_logged(k):  # the first step after k with a log row or a replay frame
+        j = (k // every + 1) * every
+        return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
+
     wall0 = time.perf_counter()
     next_progress = 0.0
-    for k in range(steps + 1):
+    k, declined = 0, -1
+    while True:
+        if fast is not None and k < steps and k != declined:
+            # a block of plain steps in the compiled loop (fastloop.py); a logged step alone,
+            # stopped before its plant step
+            logged = k % every == 0 or (poses is not None and k % pose_every == 0)
+            count = fast.plain_steps(1 if logged else min(next_logged(k), steps) - k, t_check)
+            if count:
+                done, status, cmd = fast.run(count, logged, rec)
+                k += done
+                if status == fastloop.PYTHON:  # declined: the Python path takes step k
+                    declined = k
+                    continue
+                if status == fastloop.BEFORE_PLANT:
+                    log_rows(k - 1, plant.measure(), cmd)
+                try:
+                    if status == fastloop.DIVERGED:
+                        raise PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s")
+                    if status == fastloop.BEFORE_PLANT:
+                        plant.step()
+                except PlantDivergedError as exc:
+                    outcome = "plant diverged"
+                    log.error("%s: the mission ends here", exc)
+                    break
+                if progress is not None and plant.time >= next_progress:
+                    progress(plant.time, t_end)
+                    next_progress = plant.time + 1.0
+                continue
         meas = plant.measure()
         t = meas.t
         if not plant.grasped and t >= t_check:
@@ -202,10 +247,7 @@ def run_mission(
             ratio = np.abs(meas.wrist_wrench) / F_max
             rec.peak("peak_force_ratio", ratio[:3].max())
             rec.peak("peak_torque_ratio", ratio[3:].max())
-        if k % every == 0:
-            _record(rec, plant, ctrl, meas, cmd)
-        if poses is not None and k % pose_every == 0:
-            _record_poses(poses, plant, t)
+        log_rows(k, meas, cmd)
         try:
             plant.step()
         except PlantDivergedError as exc:  # keep what was logged; the outcome says why it ended
@@ -215,6 +257,7 @@ def run_mission(
         if progress is not None and t >= next_progress:
             progress(t, t_end)
             next_progress = t + 1.0
+        k += 1
     if outcome == "running":
         outcome = "captured" if capture is not None else "ended before capture"
     if record_poses:
@@ -232,6 +275,9 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    metrics["mission_loop"] = "python" if fast is None else "compiled"
+    metrics["compiled_loop_steps"] = 0 if fast is None else fast.steps
+    metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]
     metrics["controller_faults"] = ctrl.faults
     metrics["force_qp_failures"] = ctrl.force_qp.failures
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures
@@ -242,6 +288,24 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def _compiled_loop(which: str, ctrl, plant, sensors, F_max):
+    """The :class:`~orbitgrasp.fastloop.CompiledLoop` for ``run_mission(loop=which)``, or None."""
+    if which not in ("auto", "compiled", "python"):
+        raise ValueError(f"loop must be 'auto', 'compiled' or 'python', not {which!r}")
+    if which == "python":
+        return None
+    why = fastloop.unavailable_reason(ctrl, plant, sensors)
+    if why is None:
+        try:
+            return fastloop.CompiledLoop(ctrl, plant, F_max)
+        except fastloop.LoopUnavailableError as exc:
+            why = str(exc)
+    if which == "compiled":
+        raise fastloop.LoopUnavailableError(f"the compiled mission loop does not apply: {why}")
+    log.info("Python mission loop: %s", why)
+    return None
 
 
 def _record_poses(rec: Recorder, plant: MujocoPlant, t: float) -> None:

@@ -98,9 +98,13 @@ def quaternion_error(R_des: np.ndarray, R: np.ndarray) -> tuple[float, np.ndarra
 
 
 def rotation_angle(R: np.ndarray) -> float:
-    """Angle in rad of a rotation matrix, in [0, pi]."""
-    c = 0.5 * (np.trace(R) - 1.0)
-    return float(np.arccos(np.clip(c, -1.0, 1.0)))
+    """Angle in rad of a rotation matrix, in [0, pi]:
+    ``atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2)``, i.e. ``atan2(sin, cos)``, which keeps full
+    precision near 0 (``arccos`` of the trace alone resolves only about 1e-8 rad there)."""
+    x, y, z = R[2][1] - R[1][2], R[0][2] - R[2][0], R[1][0] - R[0][1]
+    s = 0.5 * math.sqrt(x * x + y * y + z * z)
+    c = 0.5 * (R[0][0] + R[1][1] + R[2][2] - 1.0)
+    return math.atan2(float(s), float(c))
 
 
 def exp_so3(phi: np.ndarray) -> np.ndarray:

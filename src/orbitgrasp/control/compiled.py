@@ -1,4 +1,4 @@
-"""The compiled path of the controller: a thin wrapper around ``orbitgrasp._core`` (csrc/core.cpp).
+"""The compiled path of the controller: a thin wrapper around ``orbitgrasp._core`` (csrc/core.hpp).
 
 The C++ core evaluates the same equations as the numpy reference path (coordinates.py: eqs. 7
 to 10 and 23; decoupling.py: eqs. 11 to 14; law.py: eq. 15; model/dynamics.py: eqs. 4, 5 and
@@ -25,7 +25,7 @@ try:
 except ImportError:  # built without a C++ compiler: the numpy reference path is used
     _core = None
 
-# joint kinds understood by the core (csrc/core.cpp, Terms::build)
+# joint kinds understood by the core (csrc/core.hpp, Terms::build)
 _KINDS = {"JointModelFreeFlyer": 0, "JointModelRevoluteUnaligned": 1, "JointModelRZ": 2}
 
 

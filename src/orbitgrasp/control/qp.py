@@ -114,9 +114,14 @@ class DenseQP:
             x = np.array(qp.results.x)
             ok = qp.results.info.status == proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED and np.all(np.isfinite(x))
             it = int(qp.results.info.iter)
-        if ok:
-            self._x_prev = x  # (a new array each solve)
+        if ok:  # into the one buffer: the compiled mission loop warm-starts from the same array
+            self._x_prev[:] = x
         return x, bool(ok), it
+
+    @property
+    def warm_start(self) -> np.ndarray:
+        """The warm-start buffer (the last successful solution), shared with the compiled loop."""
+        return self._x_prev
 
 
 class ForceLimitQP:

@@ -530,24 +530,30 @@ class UnifiedController:
         the QPs and their fallbacks are the same objects)."""
         cfg, core, n, r = self.config, self._core, self.n, self.r
         core.nominal(q, v, post, ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n)
-        F_e_nom = core.F_e_nom.copy()
-        info = StepInfo(self.phase, core.ee_position.copy(), core.ee_rotation.copy(), ref,
-                        joint_error=core.q_err.copy(), F_e_nominal=F_e_nom, F_c_estimate=_ZERO6)
-        F_e = F_e_nom
+        F_e, f_ok, f_active = core.F_e_nom, True, False
         if post and cfg.force_qp:  # steps 5-7, eqs. (19) to (22)
             core.force_problem(self.force_qp.F_c_max, _FORCE_MODELS[self.force_qp.model])
-            res = self.force_qp.solve_problem(F_e_nom, core.fH, core.fg, core.fC, core.fl, core.fu, core.Bf)
-            F_e = res.x
-            info.force_qp_ok, info.force_qp_active = res.ok, res.active
-        F_r = core.Fp[6 + n :].copy()
+            res = self.force_qp.solve_problem(core.F_e_nom.copy(), core.fH, core.fg, core.fC, core.fl, core.fu, core.Bf)
+            F_e, f_ok, f_active = res.x, res.ok, res.active
+        F_r, t_ok, t_active = core.Fp[6 + n :].copy(), True, False
         tq = self.torque_qp
         core.torque_problem(F_e, tq.tau_b_max)
         if cfg.torque_qp and r > 0:  # step 8, eqs. (23) to (25)
             G = core.Gamma_bar
             res = tq.solve_problem(core.tH, core.tg, core.tC, core.tl, core.tu, core.Bt, G[3:6], G[6 + n :], F_r, core.tV)
-            F_r = res.x
-            info.torque_qp_ok, info.torque_qp_active = res.ok, res.active
+            F_r, t_ok, t_active = res.x, res.ok, res.active
         core.finish(F_r)  # step 9, eq. (16)
+        return self.finish_compiled_step(post, ref, F_e, f_ok, f_active, t_ok, t_active)
+
+    def finish_compiled_step(self, post: bool, ref: TaskReference, F_e, force_ok: bool, force_active: bool,
+                             torque_ok: bool, torque_active: bool) -> Command:
+        """``info`` and the command of a step the compiled core has just computed (here, or in
+        the compiled mission loop: :mod:`orbitgrasp.fastloop`); counts the step."""
+        core = self._core
+        info = StepInfo(self.phase, core.ee_position.copy(), core.ee_rotation.copy(), ref,
+                        joint_error=core.q_err.copy(), F_e_nominal=core.F_e_nom.copy(), F_c_estimate=_ZERO6)
+        info.force_qp_ok, info.force_qp_active = force_ok, force_active
+        info.torque_qp_ok, info.torque_qp_active = torque_ok, torque_active
         if post:
             info.F_c_estimate = core.F_c_est.copy()
         info.manipulability = core.manipulability()
@@ -557,7 +563,7 @@ class UnifiedController:
         info.F_e = np.array(F_e, dtype=float)
         self.info = info
         self.steps += 1
-        return Command.from_generalized(core.Gamma, n)
+        return Command.from_generalized(core.Gamma, self.n)
 
     def safe_actuation(self, v: np.ndarray) -> np.ndarray:
         """The documented safe command: thrusters and wheels off, joints damped

@@ -1,15 +1,18 @@
-// orbitgrasp._core: the compiled path of the unified controller (issue 6).
+// orbitgrasp._core, the controller core: the compiled path of the unified controller (issue 6).
 //
 // The same mathematics as the numpy reference path in src/orbitgrasp/control/ (coordinates.py:
 // eqs. 7-10, 23; decoupling.py: eqs. 11-14; law.py: eq. 15; model/dynamics.py: eqs. 4, 5, 19;
 // qp.py: the problem data of eqs. 19-25), evaluated on preallocated Eigen workspaces. The
 // rigid-body terms come from Pinocchio's own algorithms (header-only use of the same library the
 // Python path calls), on a copy of the Python model made joint by joint (see
-// orbitgrasp/control/compiled.py). The QPs themselves are solved by daqp on the Python side.
+// orbitgrasp/control/compiled.py). The QPs themselves are solved by daqp: from Python in the
+// step-by-step path, in C inside the compiled mission loop (qp.hpp, loop.hpp).
 //
 // Conventions (docs/conventions.md): twists [linear; angular], world axes for the end effector
 // (LOCAL_WORLD_ALIGNED), v_s = [v_b (base axes), qdot_n, qdot_r], quaternions (x, y, z, w).
 // Everything is SI.
+
+#pragma once
 
 #include <pybind11/eigen.h>
 #include <pybind11/pybind11.h>
@@ -364,10 +367,13 @@ class Core {
     Mat6 A = Jm * Jm.transpose();
     return std::sqrt(std::max(A.determinant(), 0.0));
   }
+  // spatial.rotation_angle of R_d R^T: atan2(sin, cos), precise near 0 (unlike acos of the trace)
   double orientation_error(const Matrix3d& R_d) const {
     Matrix3d A = R_d * ts_.R.transpose();
-    double c = 0.5 * (A.trace() - 1.0);
-    return std::acos(std::min(1.0, std::max(-1.0, c)));
+    const double x = A(2, 1) - A(1, 2), y = A(0, 2) - A(2, 0), z = A(1, 0) - A(0, 1);
+    const double s = 0.5 * std::sqrt(x * x + y * y + z * z);
+    const double c = 0.5 * (A(0, 0) + A(1, 1) + A(2, 2) - 1.0);
+    return std::atan2(s, c);
   }
 
   // outputs (read-only views)
@@ -549,37 +555,3 @@ class Core {
 };
 
 }  // namespace
-
-PYBIND11_MODULE(_core, m) {
-  m.doc() = "Compiled path of the unified controller (see csrc/core.cpp and orbitgrasp.control.compiled)";
-  using RP = py::return_value_policy;
-  py::class_<Core>(m, "Core")
-      .def(py::init<int, int>(), py::arg("n"), py::arg("r"))
-      .def("set_servicer", &Core::set_servicer)
-      .def("set_combined", &Core::set_combined)
-      .def("set_client", &Core::set_client)
-      .def("set_gains", &Core::set_gains)
-      .def("set_torque_qp", &Core::set_torque_qp)
-      .def("nominal", &Core::nominal)
-      .def("force_problem", &Core::force_problem)
-      .def("torque_problem", &Core::torque_problem)
-      .def("finish", &Core::finish)
-      .def("dynamics", &Core::dynamics)
-      .def("manipulability", &Core::manipulability)
-      .def("orientation_error", &Core::orientation_error)
-#define RO(name) .def_readonly(#name, &Core::name, RP::reference_internal)
-      RO(JN) RO(JN_inv) RO(dJN) RO(Lambda) RO(Lambda_n) RO(K_Dn) RO(Ne) RO(dNe) RO(mu_blocks)
-      RO(Gamma_mu) RO(Gamma_T2) RO(Gamma_bar) RO(Gamma) RO(Fp) RO(F_mu) RO(v_N) RO(q_err) RO(dq_err)
-      RO(dx_e) RO(v_e) RO(dv_e) RO(stiff_e) RO(F_e_nom) RO(F_c_est) RO(E) RO(S_) RO(f_) RO(Bf)
-      RO(Bt) RO(tV) RO(qc) RO(vc)
-#undef RO
-  // the QP data as writable views (daqp takes writable C-ordered buffers; it does not write them)
-#define QPM(name) .def_property_readonly(#name, [](Core& c) -> Eigen::Ref<RowMat> { return c.name; }, RP::reference_internal)
-#define QPV(name) .def_property_readonly(#name, [](Core& c) -> Eigen::Ref<VectorXd> { return c.name; }, RP::reference_internal)
-      QPM(fH) QPM(fC) QPM(tH) QPM(tC) QPV(fg) QPV(fl) QPV(fu) QPV(tg) QPV(tl) QPV(tu)
-#undef QPM
-#undef QPV
-      .def_property_readonly("M", [](const Core& c) { return c.ts_.M; })
-      .def_property_readonly("ee_rotation", [](const Core& c) { return c.ts_.R; })
-      .def_property_readonly("ee_position", [](const Core& c) { return c.ts_.p; });
-}

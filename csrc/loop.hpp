@@ -1,0 +1,366 @@
+// orbitgrasp._core, the compiled mission loop: many control steps of orbitgrasp.mission's loop in
+// one call (issue 6: a SIM mission at >= 10 x realtime).
+//
+// One step is what the Python loop does between two plant steps, in the same order and with the
+// same arithmetic:
+//   measure   MujocoPlant.measure + UnifiedController._checked_state (ideal sensors): q, v and the
+//             grasp wrench from MjData's arrays, checked (finite, unit quaternions);
+//   control   UnifiedController._step_compiled: Core::nominal, the force QP (eqs. 19-22) and the
+//             torque QP (eqs. 23-25) solved by daqp in C (qp.hpp) with the Python QPs' warm-start
+//             buffers, Core::finish (eq. 16), the guard on |Gamma|;
+//   apply     MujocoPlant.apply: clip to the actuator limits, wheel speed limit, qfrc_applied;
+//   peaks     the Recorder's peak_* columns;
+//   plant     MujocoPlant.step: MuJoCo's RK4 (or its own step) through the C functions of the
+//             libmujoco the Python bindings loaded, then the finiteness check.
+// The loop never decides anything the Python loop decides differently: whatever is not a plain
+// step (the first step of a phase, the capture window, a bad measurement, a failed torque QP, an
+// unbounded command) returns to Python before anything of that step is applied, with the QPs'
+// warm starts and counters as they were, and the Python loop takes that step.
+//
+// MjData is reached only through numpy views of its arrays and the two struct addresses the
+// bindings expose (mujoco.MjModel._address): no MuJoCo header or library is compiled in.
+
+#pragma once
+
+#ifdef ORBITGRASP_WITH_DAQP
+
+#include "core.hpp"
+#include "qp.hpp"
+
+#include <pybind11/numpy.h>
+
+#include <algorithm>
+#include <cstdint>
+
+namespace {
+
+using MjFn = void (*)(const void*, void*);
+using MjSkipFn = void (*)(const void*, void*, int, int);
+using MjRKFn = void (*)(const void*, void*, int);
+using DArray = py::array_t<double, py::array::c_style>;
+using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+enum LoopStatus { LOOP_DONE = 0, LOOP_PYTHON = 1, LOOP_DIVERGED = 2, LOOP_BEFORE_PLANT = 3 };
+
+class Loop {
+ public:
+  // plant: dict of numpy views of MjData's arrays (qpos, qvel, qfrc_applied, qfrc_constraint,
+  // xmat, xpos, site_xmat, site_xpos), indices (base_id, client_id, ee_site, client_qpos,
+  // client_dof, arm_qpos, arm_dof, wheel_qpos, wheel_dof, tau_dof), fixed limits
+  // (joint_torque_limit, wheel_torque_limit, wheel_speed_limit), MuJoCo (model, data, forward,
+  // forward_skip, runge_kutta, step: addresses; stage_vel, rk4, substeps).
+  // ctrl: F_c_max (6), force_model (0 full, 1 first-order, 2 robust), force_qp, torque_qp,
+  // max_generalized_force, x_prev_force (6), x_prev_torque (r), torque_rows, force_rows.
+  Loop(Core& core, const py::dict& plant, const py::dict& ctrl)
+      : core_(core), n_(core.n_), r_(core.r_), N_(core.N_),
+        fqp_(6, ctrl["force_rows"].cast<int>()), tqp_(std::max(core.r_, 1), ctrl["torque_rows"].cast<int>()) {
+    auto arr = [&](const py::dict& d, const char* k) {
+      DArray a = d[k].cast<DArray>();
+      keep_.push_back(a);
+      return a.mutable_data();
+    };
+    qpos_ = arr(plant, "qpos");
+    qvel_ = arr(plant, "qvel");
+    qfrc_applied_ = arr(plant, "qfrc_applied");
+    qfrc_constraint_ = arr(plant, "qfrc_constraint");
+    xmat_ = arr(plant, "xmat");
+    xpos_ = arr(plant, "xpos");
+    site_xmat_ = arr(plant, "site_xmat");
+    site_xpos_ = arr(plant, "site_xpos");
+    nq_ = static_cast<int>(plant["qpos"].cast<DArray>().size());
+    nv_ = static_cast<int>(plant["qvel"].cast<DArray>().size());
+    base_id_ = plant["base_id"].cast<int>();
+    client_id_ = plant["client_id"].cast<int>();
+    ee_site_ = plant["ee_site"].cast<int>();
+    client_qpos_ = plant["client_qpos"].cast<int>();
+    client_dof_ = plant["client_dof"].cast<int>();
+    arm_qpos_ = plant["arm_qpos"].cast<std::vector<int>>();
+    arm_dof_ = plant["arm_dof"].cast<std::vector<int>>();
+    wheel_qpos_ = plant["wheel_qpos"].cast<std::vector<int>>();
+    wheel_dof_ = plant["wheel_dof"].cast<std::vector<int>>();
+    tau_dof_ = plant["tau_dof"].cast<std::vector<int>>();
+    joint_limit_ = plant["joint_torque_limit"].cast<VectorXd>();
+    wheel_limit_ = plant["wheel_torque_limit"].cast<VectorXd>();
+    wheel_speed_limit_ = plant["wheel_speed_limit"].cast<VectorXd>();
+    mj_model_ = reinterpret_cast<const void*>(plant["model"].cast<std::uintptr_t>());
+    mj_data_ = reinterpret_cast<void*>(plant["data"].cast<std::uintptr_t>());
+    mj_forward_ = reinterpret_cast<MjFn>(plant["forward"].cast<std::uintptr_t>());
+    mj_step_ = reinterpret_cast<MjFn>(plant["step"].cast<std::uintptr_t>());
+    mj_forward_skip_ = reinterpret_cast<MjSkipFn>(plant["forward_skip"].cast<std::uintptr_t>());
+    mj_runge_kutta_ = reinterpret_cast<MjRKFn>(plant["runge_kutta"].cast<std::uintptr_t>());
+    stage_vel_ = plant["stage_vel"].cast<int>();
+    rk4_ = plant["rk4"].cast<bool>();
+    substeps_ = plant["substeps"].cast<int>();
+    if (static_cast<int>(arm_qpos_.size()) != n_ || static_cast<int>(arm_dof_.size()) != n_ ||
+        static_cast<int>(wheel_qpos_.size()) != r_ || static_cast<int>(wheel_dof_.size()) != r_ ||
+        static_cast<int>(tau_dof_.size()) != 3 + n_ + r_ || joint_limit_.size() != n_ || wheel_limit_.size() != r_ ||
+        wheel_speed_limit_.size() != r_)
+      throw std::invalid_argument("loop: plant indices or limits do not match n and r");
+
+    F_c_max_ = ctrl["F_c_max"].cast<Vec6>();
+    F_max_ = ctrl["F_max"].cast<Vec6>();
+    force_model_ = ctrl["force_model"].cast<int>();
+    force_qp_on_ = ctrl["force_qp"].cast<bool>();
+    torque_qp_on_ = ctrl["torque_qp"].cast<bool>() && r_ > 0;
+    max_gen_force_ = ctrl["max_generalized_force"].cast<double>();
+    x_prev_f_ = arr(ctrl, "x_prev_force");
+    x_prev_t_ = r_ > 0 ? arr(ctrl, "x_prev_torque") : nullptr;
+    q_.setZero(7 + n_ + r_);
+    v_.setZero(N_);
+    G_.setZero(N_);
+    applied_.setZero(N_);
+    limit_.setZero(N_);
+    wrench_.setZero();
+    F_e_.setZero();
+    peaks_.setZero();
+  }
+
+  // Up to `count` steps with references row i of the arrays (or row 0 for all when they have one
+  // row): R_e (k, 3, 3), p_e (k, 3), v_e, a_e (k, 6), q_n, dq_n, ddq_n (k, n). With `before_plant`
+  // the last step stops before its plant step (LOOP_BEFORE_PLANT: the caller logs it, then steps
+  // the plant). Returns (steps done, status); with LOOP_PYTHON step number `done` is the caller's.
+  py::tuple run(int count, bool post, const DArray& R_e, const DArray& p_e, const DArray& v_e, const DArray& a_e,
+                const DArray& q_n, const DArray& dq_n, const DArray& ddq_n, const Eigen::Vector3d& tau_b_max,
+                const Eigen::Vector3d& force_limit, const Eigen::Vector3d& torque_limit, bool before_plant) {
+    const int rows = static_cast<int>(R_e.shape(0));
+    if (rows < 1 || (rows != 1 && rows < count) || p_e.shape(0) != rows || v_e.shape(0) != rows ||
+        a_e.shape(0) != rows || q_n.shape(0) != rows || dq_n.shape(0) != rows || ddq_n.shape(0) != rows ||
+        R_e.size() != 9 * rows || p_e.size() != 3 * rows || v_e.size() != 6 * rows || a_e.size() != 6 * rows ||
+        q_n.size() != n_ * rows || dq_n.size() != n_ * rows || ddq_n.size() != n_ * rows)
+      throw std::invalid_argument("loop.run: reference arrays of the wrong shape");
+    limit_ << force_limit, torque_limit, joint_limit_, wheel_limit_;
+    const double *R = R_e.data(), *p = p_e.data(), *ve = v_e.data(), *ae = a_e.data();
+    const double *qn = q_n.data(), *dqn = dq_n.data(), *ddqn = ddq_n.data();
+    int done = 0, status = LOOP_DONE;
+    {
+      py::gil_scoped_release release;
+      for (; done < count; ++done) {
+        const int i = rows == 1 ? 0 : done;
+        const Matrix3d Rd = Eigen::Map<const Mat3R>(R + 9 * i);
+        if (!measure(post) ||
+            !control(post, Rd, Eigen::Map<const Vector3d>(p + 3 * i), Eigen::Map<const Vec6>(ve + 6 * i),
+                     Eigen::Map<const Vec6>(ae + 6 * i), Eigen::Map<const VectorXd>(qn + n_ * i, n_),
+                     Eigen::Map<const VectorXd>(dqn + n_ * i, n_), Eigen::Map<const VectorXd>(ddqn + n_ * i, n_),
+                     tau_b_max)) {
+          status = LOOP_PYTHON;
+          break;
+        }
+        apply();
+        peaks(post, Rd);
+        ++steps_;
+        if (before_plant && done == count - 1) {
+          ++done;
+          status = LOOP_BEFORE_PLANT;
+          break;
+        }
+        if (!plant_step()) {
+          ++done;
+          status = LOOP_DIVERGED;
+          break;
+        }
+      }
+    }
+    return py::make_tuple(done, status);
+  }
+
+  // Peaks since the last call (position, orientation, joint, thruster torque, force ratio,
+  // torque ratio) and counters (steps, force solves, force failures, torque solves), then zeroed.
+  py::tuple take() {
+    py::tuple out = py::make_tuple(peaks_(0), peaks_(1), peaks_(2), peaks_(3), peaks_(4), peaks_(5), steps_,
+                                   force_solves_, force_failures_, torque_solves_);
+    peaks_.setZero();
+    steps_ = force_solves_ = force_failures_ = torque_solves_ = 0;
+    return out;
+  }
+
+  // the last step's outcome (for the log row of a LOOP_BEFORE_PLANT step)
+  Vec6 F_e_;
+  VectorXd applied_;
+  bool saturated_ = false, force_ok_ = true, force_active_ = false, torque_ok_ = true, torque_active_ = false;
+
+ private:
+  Core& core_;
+  int n_, r_, N_;
+  DaqpQP fqp_, tqp_;
+  std::vector<py::object> keep_;
+  double *qpos_, *qvel_, *qfrc_applied_, *qfrc_constraint_, *xmat_, *xpos_, *site_xmat_, *site_xpos_;
+  double *x_prev_f_, *x_prev_t_;
+  int nq_, nv_, base_id_, client_id_, ee_site_, client_qpos_, client_dof_;
+  std::vector<int> arm_qpos_, arm_dof_, wheel_qpos_, wheel_dof_, tau_dof_;
+  VectorXd joint_limit_, wheel_limit_, wheel_speed_limit_, limit_;
+  const void* mj_model_;
+  void* mj_data_;
+  MjFn mj_forward_, mj_step_;
+  MjSkipFn mj_forward_skip_;
+  MjRKFn mj_runge_kutta_;
+  int stage_vel_, substeps_;
+  bool rk4_;
+  Vec6 F_c_max_, F_max_;
+  int force_model_;
+  bool force_qp_on_, torque_qp_on_;
+  double max_gen_force_;
+  VectorXd q_, v_, G_;
+  Vec6 wrench_;
+  Mat3R R_base_;
+  Eigen::Matrix<double, 6, 1> peaks_;
+  long steps_ = 0, force_solves_ = 0, force_failures_ = 0, torque_solves_ = 0;
+
+  static bool finite(const double* x, int k) {
+    for (int i = 0; i < k; ++i)
+      if (!std::isfinite(x[i])) return false;
+    return true;
+  }
+
+  // MujocoPlant.measure + UnifiedController._checked_state: false if the Python path must
+  // decide (not finite, not a unit quaternion).
+  bool measure(bool post) {
+    const int n = n_, r = r_;
+    R_base_ = Eigen::Map<const Mat3R>(xmat_ + 9 * base_id_);
+    const double* qb = qpos_ + 3;  // w x y z
+    const double nb = std::sqrt(qb[0] * qb[0] + qb[1] * qb[1] + qb[2] * qb[2] + qb[3] * qb[3]);
+    q_.head<3>() = Eigen::Map<const Vector3d>(qpos_);
+    q_(3) = qb[1] / nb;
+    q_(4) = qb[2] / nb;
+    q_(5) = qb[3] / nb;
+    q_(6) = qb[0] / nb;
+    for (int j = 0; j < n; ++j) q_(7 + j) = qpos_[arm_qpos_[j]];
+    for (int j = 0; j < r; ++j) q_(7 + n + j) = qpos_[wheel_qpos_[j]];
+    v_.head<3>() = R_base_.transpose() * Eigen::Map<const Vector3d>(qvel_);
+    v_.segment<3>(3) = Eigen::Map<const Vector3d>(qvel_ + 3);
+    for (int j = 0; j < n; ++j) v_(6 + j) = qvel_[arm_dof_[j]];
+    for (int j = 0; j < r; ++j) v_(6 + n + j) = qvel_[wheel_dof_[j]];
+    // the client's measured state: checked as the Python path checks it (the law does not use it)
+    const double* qc = qpos_ + client_qpos_ + 3;
+    const double nc = std::sqrt(qc[0] * qc[0] + qc[1] * qc[1] + qc[2] * qc[2] + qc[3] * qc[3]);
+    const Matrix3d Rc = Eigen::Map<const Mat3R>(xmat_ + 9 * client_id_);
+    const Vector3d vc = Rc.transpose() * Eigen::Map<const Vector3d>(qvel_ + client_dof_);
+    wrench_.setZero();
+    if (post) {  // MujocoPlant.interface_wrench
+      const Vector3d f = Eigen::Map<const Vector3d>(qfrc_constraint_ + client_dof_);
+      const Vector3d tau = Rc * Eigen::Map<const Vector3d>(qfrc_constraint_ + client_dof_ + 3);
+      const Vector3d pc = Eigen::Map<const Vector3d>(xpos_ + 3 * client_id_);
+      const Vector3d pe = Eigen::Map<const Vector3d>(site_xpos_ + 3 * ee_site_);
+      const Matrix3d Re = Eigen::Map<const Mat3R>(site_xmat_ + 9 * ee_site_);
+      const Vector3d tau_e = tau + (pc - pe).cross(f);
+      wrench_ << -(Re.transpose() * f), -(Re.transpose() * tau_e);
+    }
+    if (!(q_.allFinite() && v_.allFinite() && std::isfinite(nc) && vc.allFinite() && finite(qpos_ + client_qpos_, 3) &&
+          finite(qvel_ + client_dof_ + 3, 3) && wrench_.allFinite()))
+      return false;
+    const double nq_b = q_.segment<4>(3).norm();
+    double nq_c = 0.0;
+    for (int k = 0; k < 4; ++k) nq_c += (qc[k] / nc) * (qc[k] / nc);
+    return std::abs(nq_b - 1.0) <= 1e-6 && std::abs(std::sqrt(nq_c) - 1.0) <= 1e-6;
+  }
+
+  // UnifiedController._step_compiled and step()'s guard; false (nothing kept) if Python must
+  // take the step: the torque QP failed (its fallback is Python's), |Gamma| unbounded, or an
+  // exception.
+  bool control(bool post, const Matrix3d& R_d, const Vector3d& p_d, const Vec6& v_d, const Vec6& a_d,
+               const VectorXd& qn, const VectorXd& dqn, const VectorXd& ddqn, const Eigen::Vector3d& tau_b_max) {
+    Core& c = core_;
+    const int r = r_;
+    Vec6 xf_saved = Eigen::Map<const Vec6>(x_prev_f_);
+    VectorXd xt_saved = r ? VectorXd(Eigen::Map<const VectorXd>(x_prev_t_, r)) : VectorXd();
+    auto restore = [&]() {
+      std::copy(xf_saved.data(), xf_saved.data() + 6, x_prev_f_);
+      if (r) std::copy(xt_saved.data(), xt_saved.data() + r, x_prev_t_);
+      return false;
+    };
+    try {
+      c.nominal(q_, v_, post, R_d, p_d, v_d, a_d, qn, dqn, ddqn);
+      F_e_ = c.F_e_nom;
+      force_ok_ = true;
+      force_active_ = false;
+      int fs = 0, ff = 0;
+      if (post && force_qp_on_) {  // steps 5-7, eqs. (19)-(22): ForceLimitQP.solve_problem
+        c.force_problem(F_c_max_, force_model_);
+        if (c.fC.rows() != fqp_.nc()) throw std::logic_error("force QP size");
+        ++fs;
+        if (!fqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_)) {
+          ++ff;
+          force_ok_ = false;
+        } else {
+          F_e_ = fqp_.x();
+          const Vec6 Fc = c.fC.topRows(6) * F_e_ + c.Bf;
+          for (int k = 0; k < 6; ++k) force_active_ = force_active_ || std::abs(Fc(k)) >= F_c_max_(k) * (1 - 1e-6);
+        }
+      }
+      VectorXd F_r = c.Fp.tail(r);
+      c.torque_problem(F_e_, tau_b_max);
+      torque_ok_ = true;
+      torque_active_ = false;
+      if (torque_qp_on_) {  // step 8, eqs. (23)-(25): TorqueRedistributionQP.solve_problem
+        if (c.tC.rows() != tqp_.nc()) throw std::logic_error("torque QP size");
+        if (!tqp_.solve(c.tH, c.tg, c.tC, c.tl, c.tu, x_prev_t_)) return restore();
+        const VectorXd& y = tqp_.x();
+        const Vector3d tau_b = c.Gamma_bar.segment<3>(3) + c.Bt * y;
+        for (int k = 0; k < 3; ++k) torque_active_ = torque_active_ || std::abs(tau_b(k)) >= tau_b_max(k) * (1 - 1e-6);
+        F_r = c.tV * y;
+      }
+      c.finish(F_r);  // step 9, eq. (16)
+      G_ = c.Gamma;
+      const double gmax = G_.cwiseAbs().maxCoeff();
+      if (!(gmax <= max_gen_force_)) return restore();  // (false for NaN too)
+      force_solves_ += fs;
+      force_failures_ += ff;
+      torque_solves_ += torque_qp_on_ ? 1 : 0;
+      return true;
+    } catch (const std::exception&) {
+      return restore();
+    }
+  }
+
+  // MujocoPlant.apply
+  void apply() {
+    const int n = n_, r = r_;
+    applied_ = G_.cwiseMax(-limit_).cwiseMin(limit_);
+    for (int j = 0; j < r; ++j) {
+      const double w = qvel_[wheel_dof_[j]];
+      double& tr = applied_(6 + n + j);
+      const auto sgn = [](double x) { return (x > 0) - (x < 0); };
+      if (std::abs(w) >= wheel_speed_limit_(j) && sgn(tr) == sgn(w)) tr = 0.0;
+    }
+    saturated_ = (applied_.array() != G_.array()).any();
+    std::fill(qfrc_applied_, qfrc_applied_ + nv_, 0.0);
+    Eigen::Map<Vector3d> f_base(qfrc_applied_);
+    f_base = R_base_ * applied_.head<3>();
+    for (int j = 0; j < 3 + n + r; ++j) qfrc_applied_[tau_dof_[j]] = applied_(3 + j);
+  }
+
+  // the Recorder's peak_* columns (mission.run_mission)
+  void peaks(bool post, const Matrix3d& R_d) {
+    const Core& c = core_;
+    const Vec6& dx = c.dx_e;
+    auto up = [&](int k, double x) {
+      if (x > peaks_(k)) peaks_(k) = x;
+    };
+    up(0, std::sqrt(dx(0) * dx(0) + dx(1) * dx(1) + dx(2) * dx(2)));
+    up(1, c.orientation_error(R_d));
+    up(2, c.q_err.cwiseAbs().maxCoeff());
+    up(3, applied_.segment<3>(3).cwiseAbs().maxCoeff());
+    if (post) {
+      const Vec6 ratio = wrench_.cwiseAbs().cwiseQuotient(F_max_);
+      up(4, ratio.head<3>().maxCoeff());
+      up(5, ratio.tail<3>().maxCoeff());
+    }
+  }
+
+  // MujocoPlant.step
+  bool plant_step() {
+    for (int s = 0; s < substeps_; ++s) {
+      if (rk4_) {
+        mj_forward_skip_(mj_model_, mj_data_, stage_vel_, 1);
+        mj_runge_kutta_(mj_model_, mj_data_, 4);
+      } else {
+        mj_step_(mj_model_, mj_data_);
+      }
+      mj_forward_(mj_model_, mj_data_);
+    }
+    return finite(qpos_, nq_) && finite(qvel_, nv_);
+  }
+};
+
+}  // namespace
+
+#endif  // ORBITGRASP_WITH_DAQP

@@ -1,0 +1,188 @@
+"""The compiled mission loop: blocks of plain control steps of :func:`orbitgrasp.mission.run_mission`
+in one call into ``orbitgrasp._core.Loop`` (csrc/loop.hpp).
+
+A *plain* step is one in which the Python loop only measures, runs the controller, applies the
+command, updates the peaks and steps the plant: after the first step of a phase and before the
+capture window (approach), or after the grasp step (post-grasp). The compiled loop does exactly
+that, with the same equations (the controller's compiled core), the same QP solver (daqp, here
+from C, warm-started from the very buffers of the Python QP objects), the same clipping and the
+same MuJoCo calls. Everything else stays in Python: the first step, the capture window and the
+grasp, the log rows (the loop stops before the plant step of a logged step, the Python loop
+writes the row from the plant and the controller, then steps the plant) and every step the loop
+declines (a bad measurement, a failed torque QP, an unbounded command: nothing of it is applied,
+the Python path takes it and applies its fallback).
+
+``run_mission(..., loop="auto")`` uses it when it applies (:func:`unavailable_reason` says why
+not): the compiled core with its loop is built, ideal sensors, daqp QPs without the wheel-speed
+rows, the plain :class:`~orbitgrasp.plant.MujocoPlant` and
+:class:`~orbitgrasp.control.unified.UnifiedController` classes, no user reference.
+``tests/test_fastloop.py`` checks that both loops fly the same mission.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+
+import mujoco
+import numpy as np
+
+from .control import compiled
+from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, Command, UnifiedController
+from .errors import LoopUnavailableError
+from .plant import MujocoPlant
+
+DONE, PYTHON, DIVERGED, BEFORE_PLANT = 0, 1, 2, 3  # statuses of _core.Loop.run
+PEAKS = ("peak_ee_position_error_m", "peak_ee_orientation_error_rad", "peak_joint_error_rad",
+         "peak_thruster_torque_Nm", "peak_force_ratio", "peak_torque_ratio")  # the order of Loop.take
+
+
+def unavailable_reason(ctrl, plant, sensors) -> str | None:
+    """None if the compiled loop can fly this mission, else why not."""
+    core = compiled._core
+    if core is None or not getattr(core, "HAS_LOOP", False):
+        return "orbitgrasp._core was built without its mission loop (see setup.py)"
+    if type(ctrl) is not UnifiedController or ctrl.core != "compiled":
+        return "the controller is not a UnifiedController on the compiled core"
+    if type(plant) is not MujocoPlant:
+        return "the plant is not a MujocoPlant"
+    if sensors.active:
+        return "the sensor model adds noise or delay"
+    cfg = ctrl.config
+    if cfg.qp_backend != "daqp":
+        return f"the QP backend is {cfg.qp_backend!r} (the loop solves with daqp)"
+    if cfg.torque_qp and ctrl.r > 0 and cfg.wheel_speed_max is not None:
+        return "the torque QP has wheel-speed rows"
+    if ctrl._user_reference is not None:
+        return "the controller follows a user reference"
+    return None
+
+
+def _mujoco_functions() -> dict[str, int]:
+    """Addresses of the MuJoCo C functions the loop calls, from the libmujoco the Python
+    bindings loaded."""
+    libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*")))
+    if not libs:
+        raise LoopUnavailableError("libmujoco was not found next to the mujoco package")
+    lib = ctypes.CDLL(libs[0])
+    return {k: ctypes.cast(getattr(lib, f), ctypes.c_void_p).value
+            for k, f in (("forward", "mj_forward"), ("step", "mj_step"), ("forward_skip", "mj_forwardSkip"),
+                         ("runge_kutta", "mj_RungeKutta"))}
+
+
+def _buffer(a: np.ndarray, name: str) -> np.ndarray:
+    """``a`` itself if the core can use it in place (else pybind11 would hand it a copy)."""
+    if not (isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable):
+        raise LoopUnavailableError(f"{name}: not a writable C-ordered float64 buffer")
+    return a
+
+
+class CompiledLoop:
+    """Drives ``_core.Loop`` for one mission (see the module docstring)."""
+
+    def __init__(self, ctrl: UnifiedController, plant: MujocoPlant, F_max: np.ndarray):
+        self.ctrl, self.plant = ctrl, plant
+        d, m = plant.data, plant.model
+        views = {k: _buffer(getattr(d, k), f"MjData.{k}") for k in
+                 ("qpos", "qvel", "qfrc_applied", "qfrc_constraint", "xmat", "xpos", "site_xmat", "site_xpos")}
+        ints = lambda idx: [int(i) for i in np.atleast_1d(idx)]  # noqa: E731
+        tau_dof = np.concatenate([np.arange(3, 6), plant.arm_dof, plant.wheel_dof])
+        plant_spec = dict(
+            views, base_id=plant.base_id, client_id=plant.client_id, ee_site=plant.ee_site,
+            client_qpos=plant.client_qpos, client_dof=plant.client_dof, arm_qpos=ints(plant.arm_qpos),
+            arm_dof=ints(plant.arm_dof), wheel_qpos=ints(plant.wheel_qpos), wheel_dof=ints(plant.wheel_dof),
+            tau_dof=ints(tau_dof), joint_torque_limit=np.asarray(plant.joint_torque_limit, float),
+            wheel_torque_limit=np.asarray(plant.wheel_torque_limit, float),
+            wheel_speed_limit=np.asarray(plant.wheel_speed_limit, float),
+            model=m._address, data=d._address, stage_vel=int(mujoco.mjtStage.mjSTAGE_VEL), rk4=plant._rk4,
+            substeps=plant.substeps, **_mujoco_functions(),
+        )
+        fq, tq, cfg = ctrl.force_qp, ctrl.torque_qp, ctrl.config
+        ctrl_spec = dict(
+            F_c_max=np.asarray(fq.F_c_max, float), F_max=np.asarray(F_max, float),
+            force_model=_FORCE_MODELS[fq.model], force_qp=bool(cfg.force_qp), torque_qp=bool(cfg.torque_qp),
+            max_generalized_force=float(cfg.max_generalized_force),
+            x_prev_force=_buffer(fq._qp.warm_start, "force QP warm start"),
+            x_prev_torque=_buffer(tq._qp.warm_start, "torque QP warm start"),
+            force_rows=fq._qp.nc, torque_rows=tq._qp.nc,
+        )
+        self._loop = compiled._core.Loop(ctrl._core, plant_spec, ctrl_spec)
+        self._h = float(m.opt.timestep)
+        self._post_ref_arrays = None
+        self.steps = 0  # control steps taken here
+        self.declined = 0  # steps the loop handed to the Python path
+
+    # ------------------------------------------------------------------------------------------
+    def plain_steps(self, count: int, t_check: float) -> int:
+        """How many of the next ``count`` steps (from the plant's time on) are plain steps."""
+        ctrl, plant = self.ctrl, self.plant
+        if ctrl.steps == 0 or ctrl._user_reference is not None:
+            return 0
+        if ctrl.phase == POST_GRASP:
+            return count if plant.grasped else 0
+        if ctrl.phase != APPROACH or plant.grasped or ctrl._ee_traj is None:
+            return 0
+        # before the capture window and the reference's hand-over: the time of each step as MuJoCo
+        # advances it (one addition of the timestep per substep)
+        end = min(t_check, ctrl._ee_traj.t0 + ctrl._ee_traj.t_a)
+        t, k = plant.data.time, 0
+        while k < count and t < end:
+            k += 1
+            for _ in range(plant.substeps):
+                t += self._h
+        return k
+
+    def _references(self, count: int) -> tuple:
+        ctrl = self.ctrl
+        if ctrl.phase == POST_GRASP:
+            if self._post_ref_arrays is None or self._post_ref_arrays[0] is not ctrl._post_ref:
+                r = ctrl._post_ref
+                self._post_ref_arrays = (r, tuple(np.ascontiguousarray(np.asarray(x, float)[None]) for x in
+                                                  (r.R_e, r.p_e, r.v_e, r.a_e, r.q_n, r.dq_n, r.ddq_n)))
+            return self._post_ref_arrays[1], ctrl._post_ref
+        n, h = ctrl.n, self._h
+        out = (np.empty((count, 3, 3)), np.empty((count, 3)), np.empty((count, 6)), np.empty((count, 6)),
+               np.empty((count, n)), np.empty((count, n)), np.empty((count, n)))
+        t = self.plant.data.time
+        ref = None
+        for i in range(count):
+            ref = ctrl.reference(t)
+            for a, x in zip(out, (ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n)):
+                a[i] = x
+            for _ in range(self.plant.substeps):
+                t += h
+        return out, ref
+
+    def run(self, count: int, before_plant: bool, rec) -> tuple[int, int, Command | None]:
+        """Run ``count`` plain steps (see :meth:`plain_steps`); with ``before_plant`` the last one
+        stops before its plant step and its command is returned (``ctrl.info`` is set), for its
+        log row. Peaks go to ``rec``, counters to the controller and its QPs. Returns
+        ``(steps done, status, command)``."""
+        ctrl, plant, loop = self.ctrl, self.plant, self._loop
+        post = ctrl.phase == POST_GRASP
+        refs, last_ref = self._references(count)
+        done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
+                                before_plant)
+        taken = loop.take()
+        for name, value in zip(PEAKS, taken[:6]):
+            rec.peak(name, value)
+        steps, f_solves, f_failures, t_solves = taken[6:]
+        ctrl.force_qp.solves += f_solves
+        ctrl.force_qp.failures += f_failures
+        ctrl.torque_qp.solves += t_solves
+        cmd = None
+        if done:
+            a, n = loop.applied, ctrl.n
+            plant.applied = Command(a[0:3].copy(), a[3:6].copy(), a[6 : 6 + n].copy(), a[6 + n :].copy())
+            plant.saturated = bool(loop.saturated)
+        if status == BEFORE_PLANT:
+            ctrl.steps += steps - 1  # finish_compiled_step counts the last one
+            cmd = ctrl.finish_compiled_step(post, last_ref if not post else ctrl._post_ref, loop.F_e, loop.force_ok,
+                                            loop.force_active, loop.torque_ok, loop.torque_active)
+        else:
+            ctrl.steps += steps
+        self.steps += steps
+        if status == PYTHON:
+            self.declined += 1
+        return done, status, cmd

@@ -1,0 +1,122 @@
+"""The compiled mission loop (orbitgrasp.fastloop, csrc/loop.hpp) flies the same mission as the
+Python loop; its QP solver (daqp's C library) returns what daqp's Python module returns."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orbitgrasp import fastloop
+from orbitgrasp.control import compiled
+from orbitgrasp.control.qp import DenseQP
+from orbitgrasp.mission import run_mission
+from orbitgrasp.scenario import load_scenario
+
+
+def test_loop_is_built():
+    """The core is built with its loop (setup.py fetched daqp's C sources): not a skip."""
+    assert compiled.available() and compiled._core.HAS_LOOP
+
+
+def _random_qp(rng, nx, nc, scale=1.0):
+    A = rng.normal(size=(nx, nx))
+    H = A @ A.T + 0.1 * np.eye(nx)
+    g = rng.normal(size=nx) * scale
+    C = rng.normal(size=(nc, nx))
+    x0 = rng.normal(size=nx)
+    c0 = C @ x0  # feasible around x0; some rows tight enough to bind
+    w = rng.uniform(0.01, 1.0, size=nc)
+    return H, g, C, c0 - w, c0 + w
+
+
+@pytest.mark.parametrize("nx,nc", [(6, 7), (6, 13), (4, 7), (3, 3)])
+def test_daqp_in_c_equals_daqp_from_python(nx, nc):
+    """Same problems, same warm starts, one after the other (the warm start carries over): the
+    same solutions (to rounding: daqp's wheel and this build come from different compilers, and
+    daqp is compiled with -fassociative-math), flags and iteration counts; constraints met and
+    some of them active."""
+    rng = np.random.default_rng(nx * 100 + nc)
+    py_qp, c_qp = DenseQP(nx, nc), compiled._core.DaqpQP(nx, nc)
+    x_prev = np.zeros(nx)
+    active, worst = 0, 0.0
+    for trial in range(60):
+        H, g, C, l, u = _random_qp(rng, nx, nc, scale=1.0 + 10 * (trial % 3))
+        if trial % 10 == 9:  # infeasible: l > u on one row
+            l, u = l.copy(), u.copy()
+            l[0], u[0] = 1.0, -1.0
+        x_py, ok_py, it_py = py_qp.solve(H, g, C, l, u)
+        x_c, ok_c, it_c = c_qp.solve(H, g, C, l, u, x_prev)
+        assert ok_c == ok_py and it_c == it_py
+        err = float(np.max(np.abs(x_prev - py_qp.warm_start))) / max(1.0, float(np.max(np.abs(x_prev))))
+        assert err <= 1e-12
+        worst = max(worst, err)
+        if ok_py:
+            assert np.max(np.abs(x_c - x_py)) <= 1e-12 * max(1.0, float(np.max(np.abs(x_py))))
+            Cx = C @ x_c
+            assert np.all(Cx >= l - 1e-9) and np.all(Cx <= u + 1e-9)
+            active += int(np.any(np.isclose(Cx, l, atol=1e-9) | np.isclose(Cx, u, atol=1e-9)))
+    assert active > 10
+    print(f"largest difference, relative: {worst:.1e}")
+
+
+FLAGS = ("saturated", "force_qp_active", "torque_qp_active")
+
+
+def _compare(a, b, rtol=1e-8):
+    """Two missions' logs, column by column (absolute tolerance scaled by the column)."""
+    assert a.outcome == b.outcome and a.captured == b.captured
+    assert set(a.log) == set(b.log)
+    for name in a.log:
+        x, y = a.log[name], b.log[name]
+        assert x.shape == y.shape, name
+        if name in FLAGS:  # 0/1 at a threshold: a command equal to its limit to 1e-14 may flip
+            assert np.mean(x != y) <= 0.002, name
+            continue
+        scale = max(float(np.max(np.abs(x))), 1e-12)
+        err = float(np.max(np.abs(x - y))) if x.size else 0.0
+        assert err <= rtol * scale + 1e-13, f"{name}: {err:.3e} (scale {scale:.3e})"
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return load_scenario("sim")
+
+
+@pytest.mark.slow
+def test_compiled_loop_flies_the_python_loop_mission(sim):
+    """SIM through capture (t = 20 s) and 2.5 s of stabilization with both QPs binding: every
+    log column, the capture and the counters agree; almost every step ran compiled."""
+    a = run_mission(sim, duration=23.0, loop="python")
+    b = run_mission(sim, duration=23.0, loop="compiled")
+    assert a.captured and a.metrics["mission_loop"] == "python" and b.metrics["mission_loop"] == "compiled"
+    assert b.metrics["compiled_loop_steps"] > 0.9 * 23000
+    _compare(a, b)
+    post = a.log["post_grasp"] > 0
+    assert a.log["force_qp_active"][post].any() and a.log["torque_qp_active"][post].any()
+    for key in ("force_qp_solves", "torque_qp_solves", "force_qp_failures", "torque_qp_failures",
+                "controller_faults", "capture_time_s"):
+        if key in a.metrics:
+            assert a.metrics[key] == pytest.approx(b.metrics[key], rel=1e-9), key
+
+
+@pytest.mark.slow
+def test_declined_steps_take_the_python_fallback(sim):
+    """With 2 Nm wheels the torque QP is infeasible just after capture (docs/assumptions.md): the
+    compiled loop hands those steps to the Python path, whose best-effort fallback applies;
+    the mission is the Python loop's."""
+    sc = load_scenario("sim", {"servicer": {"wheels": {"torque_limit_Nm": 2.0}}})
+    a = run_mission(sc, duration=21.5, loop="python")
+    b = run_mission(sc, duration=21.5, loop="compiled")
+    assert a.metrics["torque_qp_failures"] > 0
+    assert b.metrics["python_loop_steps"] >= a.metrics["torque_qp_failures"]
+    _compare(a, b)
+
+
+def test_compiled_loop_is_refused_with_noisy_sensors(sim, caplog):
+    sc = load_scenario("sim", {"sensors": {"joint_position_noise_deg": 0.01}})
+    with pytest.raises(fastloop.LoopUnavailableError, match="noise or delay"):
+        run_mission(sc, duration=0.01, loop="compiled")
+    r = run_mission(sc, duration=0.01)
+    assert r.metrics["mission_loop"] == "python"
+    with pytest.raises(ValueError, match="loop must be"):
+        run_mission(sim, duration=0.01, loop="fast")

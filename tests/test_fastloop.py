@@ -120,3 +120,20 @@ def test_compiled_loop_is_refused_with_noisy_sensors(sim, caplog):
     assert r.metrics["mission_loop"] == "python"
     with pytest.raises(ValueError, match="loop must be"):
         run_mission(sim, duration=0.01, loop="fast")
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_a_plant_diverging_inside_the_compiled_loop_ends_the_mission(sim, loop):
+    """A plant step that leaves a non-finite state (here: the timestep spoiled at t = 1 s) ends
+    the mission with outcome "plant diverged" and keeps the log, in either loop."""
+    from orbitgrasp.mission import build_plant
+
+    plant = build_plant(sim)
+
+    def spoil(t, t_end):
+        if t >= 1.0:
+            plant.model.opt.timestep = float("nan")
+
+    r = run_mission(sim, plant=plant, duration=2.0, progress=spoil, loop=loop)
+    assert r.outcome == "plant diverged" and r.metrics["mission_loop"] == loop
+    assert 0.9 <= r.log["t"][-1] <= 1.05 and np.all(np.isfinite(r.log["base_position"]))

@@ -182,6 +182,19 @@ def run_mission(
         if poses is not None and k % pose_every == 0:
             _record_poses(poses, plant, meas.t)
 
+    def plant_diverged(exc):  # keep what was logged; the outcome says why it ended
+        nonlocal outcome
+        outcome = "plant diverged"
+        log.error("%s: the mission ends here", exc)
+
+    def step_plant() -> bool:  # False if the plant diverged
+        try:
+            plant.step()
+            return True
+        except PlantDivergedError as exc:
+            plant_diverged(exc)
+            return False
+
     def next_logged(k):  # the first step after k with a log row or a replay frame
         j = (k // every + 1) * every
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
@@ -201,17 +214,13 @@ def run_mission(
                 if status == fastloop.PYTHON:  # declined: the Python path takes step k
                     declined = k
                     continue
+                if status == fastloop.DIVERGED:
+                    plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
+                    break
                 if status == fastloop.BEFORE_PLANT:
                     log_rows(k - 1, plant.measure(), cmd)
-                try:
-                    if status == fastloop.DIVERGED:
-                        raise PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s")
-                    if status == fastloop.BEFORE_PLANT:
-                        plant.step()
-                except PlantDivergedError as exc:
-                    outcome = "plant diverged"
-                    log.error("%s: the mission ends here", exc)
-                    break
+                    if not step_plant():
+                        break
                 if progress is not None and plant.time >= next_progress:
                     progress(plant.time, t_end)
                     next_progress = plant.time + 1.0
@@ -248,11 +257,7 @@ def run_mission(
             rec.peak("peak_force_ratio", ratio[:3].max())
             rec.peak("peak_torque_ratio", ratio[3:].max())
         log_rows(k, meas, cmd)
-        try:
-            plant.step()
-        except PlantDivergedError as exc:  # keep what was logged; the outcome says why it ended
-            outcome = "plant diverged"
-            log.error("%s: the mission ends here", exc)
+        if not step_plant():
             break
         if progress is not None and t >= next_progress:
             progress(t, t_end)

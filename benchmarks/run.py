@@ -11,6 +11,8 @@ Keys of the JSON file:
   dynamics_eval_compiled_us   the same rigid-body terms evaluated inside the compiled core
   controller_to_dynamics_ratio{approach, post_grasp}: median step / median dynamics evaluation
   reference_to_compiled_ratio speed-up of the compiled path over the numpy one
+  jitter_reference            {median, p99, p99_to_median}: a fixed numpy workload as long as a
+                              post-grasp step, timed the same way (the machine's own tail)
   qp_force_us, qp_torque_us   {median, max}: each QP alone, on the inputs of those steps
   mujoco_step_us              one plant step (mj_step + mj_forward) of the same system
   mission_realtime_factor     simulated s per wall s for the SIM mission (130 s; --quick: 30 s),
@@ -50,6 +52,27 @@ def _time(fn, repeat: int) -> list[float]:
         fn()
         out.append(pc() - t0)
     return out
+
+
+def bench_jitter(target_us: float, repeat: int) -> dict:
+    """The machine's own timing tail: a fixed numpy workload (solves of one 23 x 23 system, as
+    many as make its median about ``target_us``) timed like a controller step. Its p99 / median
+    is what this machine does to any computation of that length."""
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(23, 23))
+    A = A @ A.T + 23 * np.eye(23)
+    b = np.ones(23)
+    one = float(np.median(_time(lambda: np.linalg.solve(A, b), 2000))) * 1e6
+    k = max(1, round(target_us / one))
+
+    def work():
+        for _ in range(k):
+            np.linalg.solve(A, b)
+
+    st = _stats(_time(work, repeat))
+    st["p99_to_median"] = st["p99"] / st["median"]
+    st["solves"] = k
+    return st
 
 
 def record_states(scenario, t_approach: float, n_post: int):
@@ -292,6 +315,7 @@ def main(argv=None) -> int:
     out["controller_to_dynamics_ratio"] = {k: steps[k]["median"] / dyn[k]["median"] for k in steps}
     out["controller_p99_to_median"] = {k: steps[k]["p99"] / steps[k]["median"] for k in steps}
     out["reference_to_compiled_ratio"] = {k: steps_ref[k]["median"] / steps[k]["median"] for k in steps}
+    out["jitter_reference"] = bench_jitter(steps["post_grasp"]["median"], args.steps)
     qps = bench_qps(qp_inputs, rec_ctrl)
     out["qp_force_us"] = qps["force"]
     out["qp_torque_us"] = qps["torque"]
@@ -326,6 +350,7 @@ def print_table(o: dict) -> None:
         ("controller_step_us post-grasp (median / p99)", f"{c['post_grasp']['median']:.1f} / {c['post_grasp']['p99']:.1f}"),
         ("step / dynamics (approach / post-grasp)", " / ".join(f"{v:.2f}" for v in o["controller_to_dynamics_ratio"].values())),
         ("p99 / median (approach / post-grasp)", " / ".join(f"{v:.2f}" for v in o["controller_p99_to_median"].values())),
+        ("  a fixed numpy workload of that length", f"{o['jitter_reference']['p99_to_median']:.2f} (median {o['jitter_reference']['median']:.1f} us)"),
         ("qp_force_us (median / max)", f"{o['qp_force_us']['median']:.1f} / {o['qp_force_us']['max']:.1f}" if o["qp_force_us"] else "-"),
         ("qp_torque_us (median / max)", f"{o['qp_torque_us']['median']:.1f} / {o['qp_torque_us']['max']:.1f}" if o["qp_torque_us"] else "-"),
         ("mujoco_step_us (median)", f"{o['mujoco_step_us']['median']:.1f}"),

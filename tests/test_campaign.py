@@ -68,13 +68,15 @@ def test_pool_and_dask_give_identical_tables(tiny, tmp_path):
 
 def test_killed_campaign_resumes_without_redoing_finished_cases(tmp_path):
     camp = tmp_path / "c.toml"
-    camp.write_text(TINY.replace("gain_scale = [0.5, 1.0]", "gain_scale = [0.5, 0.75, 1.0]"))
+    # cases long enough (3 s of mission, about 0.5 s of wall time each) to be killed mid-campaign
+    camp.write_text(TINY.replace("gain_scale = [0.5, 1.0]", "gain_scale = [0.5, 0.75, 1.0]")
+                    .replace("duration_s = 0.3", "duration_s = 3.0"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "orbitgrasp.cli", "campaign", str(camp), "--out", str(out), "--workers", "1", "--no-progress"]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.time() + 120
     while time.time() < deadline and len(finished_rows(out)) < 2:
-        time.sleep(0.2)
+        time.sleep(0.05)
     os.killpg(p.pid, signal.SIGKILL)
     p.wait()
     before = finished_rows(out)

@@ -10,7 +10,7 @@ from orbitgrasp import fastloop
 from orbitgrasp.control import compiled
 from orbitgrasp.control.qp import DenseQP
 from orbitgrasp.mission import run_mission
-from orbitgrasp.scenario import load_scenario
+from orbitgrasp.scenario import bundled_scenario, load_scenario
 
 
 def test_loop_is_built():
@@ -109,6 +109,21 @@ def test_declined_steps_take_the_python_fallback(sim):
     b = run_mission(sc, duration=21.5, loop="compiled")
     assert a.metrics["torque_qp_failures"] > 0
     assert b.metrics["python_loop_steps"] >= a.metrics["torque_qp_failures"]
+    _compare(a, b)
+
+
+@pytest.mark.slow
+def test_wheel_speed_rows_and_a_client_rate_error_in_the_compiled_loop():
+    """The hard cases with the torque QP's wheel-speed rows (infeasible for 0.26 s after capture:
+    261 steps declined to the Python fallback) and with a 10 % error of the measured client rate
+    (no noise: the loop applies) fly the Python loop's missions."""
+    ws = load_scenario(bundled_scenario("hard/wheel_saturation"))
+    a, b = run_mission(ws, duration=21.0, loop="python"), run_mission(ws, duration=21.0, loop="compiled")
+    assert a.metrics["torque_qp_failures"] > 100 and b.metrics["python_loop_steps"] > 100
+    _compare(a, b)
+    mg = load_scenario(bundled_scenario("hard/missed_grasp"))
+    a, b = run_mission(mg, duration=21.0, loop="python"), run_mission(mg, duration=21.0, loop="compiled")
+    assert b.metrics["compiled_loop_steps"] > 19000
     _compare(a, b)
 
 

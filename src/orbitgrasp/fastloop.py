@@ -13,8 +13,8 @@ declines (a bad measurement, a failed torque QP, an unbounded command: nothing o
 the Python path takes it and applies its fallback).
 
 ``run_mission(..., loop="auto")`` uses it when it applies (:func:`unavailable_reason` says why
-not): the compiled core with its loop is built, ideal sensors, daqp QPs without the wheel-speed
-rows, the plain :class:`~orbitgrasp.plant.MujocoPlant` and
+not): the compiled core with its loop is built, sensors without noise or delay, daqp QPs, the
+plain :class:`~orbitgrasp.plant.MujocoPlant` and
 :class:`~orbitgrasp.control.unified.UnifiedController` classes, no user reference.
 ``tests/test_fastloop.py`` checks that both loops fly the same mission.
 """
@@ -47,13 +47,11 @@ def unavailable_reason(ctrl, plant, sensors) -> str | None:
         return "the controller is not a UnifiedController on the compiled core"
     if type(plant) is not MujocoPlant:
         return "the plant is not a MujocoPlant"
-    if sensors.active:
+    if sensors.noisy:  # (the noise draws and the delay buffer are Python's, step by step)
         return "the sensor model adds noise or delay"
     cfg = ctrl.config
     if cfg.qp_backend != "daqp":
         return f"the QP backend is {cfg.qp_backend!r} (the loop solves with daqp)"
-    if cfg.torque_qp and ctrl.r > 0 and cfg.wheel_speed_max is not None:
-        return "the torque QP has wheel-speed rows"
     if ctrl._user_reference is not None:
         return "the controller follows a user reference"
     return None
@@ -99,13 +97,14 @@ class CompiledLoop:
             substeps=plant.substeps, **_mujoco_functions(),
         )
         fq, tq, cfg = ctrl.force_qp, ctrl.torque_qp, ctrl.config
+        t_rows = 3 + len(tq.wheel_rows) + (ctrl.r if cfg.wheel_speed_max is not None else 0)  # eq. (25) and more
         ctrl_spec = dict(
             F_c_max=np.asarray(fq.F_c_max, float), F_max=np.asarray(F_max, float),
             force_model=_FORCE_MODELS[fq.model], force_qp=bool(cfg.force_qp), torque_qp=bool(cfg.torque_qp),
             max_generalized_force=float(cfg.max_generalized_force),
             x_prev_force=_buffer(fq._qp.warm_start, "force QP warm start"),
-            x_prev_torque=_buffer(tq._qp.warm_start, "torque QP warm start"),
-            force_rows=fq._qp.nc, torque_rows=tq._qp.nc,
+            x_prev_torque=_buffer(tq.qp_for_rows(t_rows).warm_start, "torque QP warm start"),
+            force_rows=fq._qp.nc, torque_rows=t_rows,
         )
         self._loop = compiled._core.Loop(ctrl._core, plant_spec, ctrl_spec)
         self._h = float(m.opt.timestep)

@@ -22,7 +22,10 @@ class SensorModel:
         self.buffer: collections.deque = collections.deque(maxlen=spec.delay_steps + 1)
         s = spec
         noise = {k: v for k, v in s.model_dump().items() if k not in ("delay_steps", "seed", "client_rate_scale")}
-        self.active = s.delay_steps > 0 or any(v > 0 for v in noise.values()) or s.client_rate_scale != 1.0
+        # noise or delay on what the controller uses every step (a client rate scale alone changes
+        # only the client twist, which the law reads at the phase switches and the hand-over)
+        self.noisy = s.delay_steps > 0 or any(v > 0 for v in noise.values())
+        self.active = self.noisy or s.client_rate_scale != 1.0
 
     def _n(self, sigma, size):
         return self.rng.normal(0.0, sigma, size) if sigma > 0 else np.zeros(size)

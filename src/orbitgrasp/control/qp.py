@@ -234,11 +234,7 @@ class TorqueRedistributionQP:
         ``tau_b = tb + Bt y``, then the wheel rows), apply the fallback and return
         ``F'_r = V y``; shared by both controller paths."""
         self.solves += 1
-        nc = C.shape[0]
-        qp = self._qp if nc == self._qp.nc else self._qps.get(nc)
-        if qp is None:
-            qp = self._qps[nc] = DenseQP(self.r, nc, self._qp.backend)
-        y, ok, it = qp.solve(H, g, C, l, u)
+        y, ok, it = self.qp_for_rows(C.shape[0]).solve(H, g, C, l, u)
         if not ok:
             self.failures += 1
             y = self._best_effort(Bt, tb, tw, V.T @ F_r_nominal, C[3:], l[3:], u[3:])
@@ -246,6 +242,16 @@ class TorqueRedistributionQP:
         tau_b = tb + Bt @ y
         active = bool((np.abs(tau_b) >= self.tau_b_max * (1 - 1e-6)).any())
         return QPResult(V @ y, True, active, it)
+
+    def qp_for_rows(self, nc: int) -> DenseQP:
+        """The solver (and warm start) of the problem with ``nc`` rows: 3 + wheel motor rows, and
+        r more with the wheel-speed rows; made on first use."""
+        if nc == self._qp.nc:
+            return self._qp
+        qp = self._qps.get(nc)
+        if qp is None:
+            qp = self._qps[nc] = DenseQP(self.r, nc, self._qp.backend)
+        return qp
 
     def _best_effort(self, Bt, tb, tw, F_r_nominal, C_w, l_w, u_w) -> np.ndarray:
         """Fallback: ``min |tau_b|^2`` within the wheels' limits (motor torque, and speed where

@@ -18,6 +18,7 @@ import glob
 import hashlib
 import os
 import site
+import subprocess
 import sys
 import tarfile
 import urllib.request
@@ -59,10 +60,14 @@ def daqp_sources() -> str | None:
         os.makedirs(root, exist_ok=True)
         if not os.path.isfile(archive):
             print(f"orbitgrasp: downloading daqp {DAQP_VERSION}'s C sources from PyPI", file=sys.stderr)
-            with urllib.request.urlopen(DAQP_URL, timeout=120) as r:
-                blob = r.read()
-            with open(archive, "wb") as f:
-                f.write(blob)
+            try:
+                with urllib.request.urlopen(DAQP_URL, timeout=120) as r:
+                    blob = r.read()
+                with open(archive, "wb") as f:
+                    f.write(blob)
+            except OSError:  # e.g. only a package index of one's own: ask pip (it knows the index)
+                subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:",
+                                "-d", root, f"daqp=={DAQP_VERSION}"], check=True)
         with open(archive, "rb") as f:
             digest = hashlib.sha256(f.read()).hexdigest()
         if digest != DAQP_SHA256:

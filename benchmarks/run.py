@@ -18,6 +18,10 @@ Keys of the JSON file:
   mission_realtime_factor     simulated s per wall s for the SIM mission (130 s; --quick: 30 s),
                               as `orbitgrasp run` flies it (the compiled mission loop)
   mission_realtime_factor_python_loop  the same mission through the Python loop (loop="python")
+  compiled_loop_step_us       {approach, post_grasp, post_grasp_first_300 (the QPs binding)}:
+                              {controller, plant}: {median, p99, max, n}, timed inside the
+                              compiled loop during that mission (controller: measure, the
+                              controller with both QPs, apply; plant: the MuJoCo step)
   campaign_speedup_2_workers  campaign throughput with 2 workers over 1
   scaling                     controller step (median us) for n in (6, 7, 10), r in (3, 4), and
                               the fitted exponent p of step ~ (6 + n + r)^p
@@ -209,14 +213,35 @@ def bench_mujoco(scenario, steps=5000):
 
 
 def bench_mission(scenario, duration, loop="auto"):
+    """The whole mission's wall time; with the compiled loop also its per-step timing (recorded
+    inside the loop: the controller part (measure, eqs. 4-25 with both QPs, apply) and the plant
+    step, per phase)."""
+    from orbitgrasp import fastloop
     from orbitgrasp.mission import run_mission
 
-    t0 = time.perf_counter()
-    r = run_mission(scenario, duration=duration, loop=loop)
-    wall = time.perf_counter() - t0
-    return {"sim_s": r.metrics["sim_time_s"], "wall_s": wall, "realtime_factor": r.metrics["sim_time_s"] / wall,
-            "captured": r.captured, "loop": r.metrics["mission_loop"],
-            "compiled_loop_steps": r.metrics["compiled_loop_steps"], "python_loop_steps": r.metrics["python_loop_steps"]}
+    loops, init = [], fastloop.CompiledLoop.__init__
+
+    def recording_init(self, *args, **kwargs):  # every compiled loop of this mission records its steps
+        init(self, *args, **kwargs)
+        self._loop.record_timing(400_000)
+        loops.append(self)
+
+    fastloop.CompiledLoop.__init__ = recording_init
+    try:
+        t0 = time.perf_counter()
+        r = run_mission(scenario, duration=duration, loop=loop)
+        wall = time.perf_counter() - t0
+    finally:
+        fastloop.CompiledLoop.__init__ = init
+    out = {"sim_s": r.metrics["sim_time_s"], "wall_s": wall, "realtime_factor": r.metrics["sim_time_s"] / wall,
+           "captured": r.captured, "loop": r.metrics["mission_loop"],
+           "compiled_loop_steps": r.metrics["compiled_loop_steps"], "python_loop_steps": r.metrics["python_loop_steps"]}
+    if loops:
+        t = loops[0]._loop.timing()
+        post = t[:, 0] > 0
+        phases = {"approach": t[~post], "post_grasp": t[post], "post_grasp_first_300": t[post][:300]}
+        out["step_us"] = {k: {"controller": _stats(v[:, 1]), "plant": _stats(v[:, 2])} for k, v in phases.items() if len(v)}
+    return out
 
 
 def bench_campaign(tmp: Path):
@@ -331,6 +356,8 @@ def main(argv=None) -> int:
     mission = bench_mission(sc, 30.0 if args.quick else None)
     out["mission_realtime_factor"] = mission["realtime_factor"]
     out["mission"] = mission
+    if "step_us" in mission:
+        out["compiled_loop_step_us"] = mission["step_us"]
     mission_py = bench_mission(sc, 30.0 if args.quick else None, loop="python")
     out["mission_realtime_factor_python_loop"] = mission_py["realtime_factor"]
     out["mission_python_loop"] = mission_py
@@ -356,6 +383,13 @@ def print_table(o: dict) -> None:
         ("mujoco_step_us (median)", f"{o['mujoco_step_us']['median']:.1f}"),
         ("mission_realtime_factor (compiled loop)", f"{o['mission_realtime_factor']:.2f}"),
         ("  the same mission, Python loop", f"{o['mission_realtime_factor_python_loop']:.2f}"),
+    ]
+    cl = o.get("compiled_loop_step_us") or {}
+    for k, v in cl.items():
+        ctl, pl = v["controller"], v["plant"]
+        rows.append((f"compiled loop, {k}: controller (median / p99), plant", f"{ctl['median']:.1f} / {ctl['p99']:.1f} "
+                     f"(p99 / median {ctl['p99'] / ctl['median']:.2f}), {pl['median']:.1f}"))
+    rows += [
         ("campaign_speedup_2_workers", f"{o['campaign_speedup_2_workers']:.2f}"),
         ("scaling exponent p (step ~ N^p)", f"{o['scaling']['exponent']:.2f}"),
     ]

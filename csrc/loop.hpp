@@ -30,6 +30,7 @@
 #include <pybind11/numpy.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdint>
 
 namespace {
@@ -136,6 +137,7 @@ class Loop {
       py::gil_scoped_release release;
       for (; done < count; ++done) {
         const int i = rows == 1 ? 0 : done;
+        const auto t0 = Clock::now();
         const Matrix3d Rd = Eigen::Map<const Mat3R>(R + 9 * i);
         if (!measure(post) ||
             !control(post, Rd, Eigen::Map<const Vector3d>(p + 3 * i), Eigen::Map<const Vec6>(ve + 6 * i),
@@ -148,12 +150,16 @@ class Loop {
         apply();
         peaks(post, Rd);
         ++steps_;
+        const auto t1 = Clock::now();
         if (before_plant && done == count - 1) {
           ++done;
           status = LOOP_BEFORE_PLANT;
+          time_step(post, t0, t1, t1);
           break;
         }
-        if (!plant_step()) {
+        const bool ok = plant_step();
+        time_step(post, t0, t1, Clock::now());
+        if (!ok) {
           ++done;
           status = LOOP_DIVERGED;
           break;
@@ -170,6 +176,20 @@ class Loop {
                                    force_solves_, force_failures_, torque_solves_);
     peaks_.setZero();
     steps_ = force_solves_ = force_failures_ = torque_solves_ = 0;
+    return out;
+  }
+
+  // Per-step timing of the next `capacity` steps (for benchmarks): rows (post-grasp 0/1, the
+  // step up to the plant: measure, control, apply, peaks; the plant step), seconds.
+  void record_timing(long capacity) {
+    timing_.clear();
+    timing_.reserve(3 * std::max(capacity, 0L));
+    timing_capacity_ = std::max(capacity, 0L);
+  }
+  py::array_t<double> timing() const {
+    const long k = static_cast<long>(timing_.size() / 3);
+    py::array_t<double> out({k, 3L});
+    std::copy(timing_.begin(), timing_.end(), out.mutable_data());
     return out;
   }
 
@@ -204,6 +224,17 @@ class Loop {
   Mat3R R_base_;
   Eigen::Matrix<double, 6, 1> peaks_;
   long steps_ = 0, force_solves_ = 0, force_failures_ = 0, torque_solves_ = 0;
+
+  using Clock = std::chrono::steady_clock;
+  std::vector<double> timing_;
+  long timing_capacity_ = 0;
+
+  void time_step(bool post, Clock::time_point t0, Clock::time_point t1, Clock::time_point t2) {
+    if (static_cast<long>(timing_.size()) >= 3 * timing_capacity_) return;
+    timing_.push_back(post ? 1.0 : 0.0);
+    timing_.push_back(std::chrono::duration<double>(t1 - t0).count());
+    timing_.push_back(std::chrono::duration<double>(t2 - t1).count());
+  }
 
   static bool finite(const double* x, int k) {
     for (int i = 0; i < k; ++i)

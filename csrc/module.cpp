@@ -57,6 +57,8 @@ PYBIND11_MODULE(_core, m) {
       .def(py::init<Core&, const py::dict&, const py::dict&>(), py::keep_alive<1, 2>())
       .def("run", &Loop::run)
       .def("take", &Loop::take)
+      .def("record_timing", &Loop::record_timing, py::arg("capacity"))
+      .def("timing", &Loop::timing)
       .def_readonly("F_e", &Loop::F_e_)
       .def_readonly("applied", &Loop::applied_)
       .def_readonly("saturated", &Loop::saturated_)

@@ -81,11 +81,11 @@ class Recorder:
 
     def put(self, name: str, value) -> None:
         """Set column ``name`` of the current row (a number, or an array of one shape for all rows)."""
-        value = np.asarray(value, dtype=float)
         col = self.cols.get(name)
         if col is None:
-            col = self.cols[name] = np.full((self.rows,) + value.shape, np.nan)
-        col[self.k] = value
+            shape = np.shape(np.asarray(value, dtype=float))
+            col = self.cols[name] = np.full((self.rows,) + shape, np.nan)
+        col[self.k] = value  # (numpy converts; a value of another shape raises)
 
     def commit(self) -> None:
         """End the current row (with the peaks since the previous one); double the capacity of

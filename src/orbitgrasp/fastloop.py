@@ -34,8 +34,9 @@ from .errors import LoopUnavailableError
 from .plant import MujocoPlant
 
 DONE, PYTHON, DIVERGED, BEFORE_PLANT = 0, 1, 2, 3  # statuses of _core.Loop.run
+# the log's peak columns (mission.Recorder.PEAKS), in the order of Loop.take
 PEAKS = ("peak_ee_position_error_m", "peak_ee_orientation_error_rad", "peak_joint_error_rad",
-         "peak_thruster_torque_Nm", "peak_force_ratio", "peak_torque_ratio")  # the order of Loop.take
+         "peak_thruster_torque_Nm", "peak_force_ratio", "peak_torque_ratio")
 
 
 def unavailable_reason(ctrl, plant, sensors) -> str | None:

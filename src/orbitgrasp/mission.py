@@ -65,8 +65,7 @@ class Recorder:
     peaks are exact at the control rate while the log stays at ``1/every`` of it.
     """
 
-    PEAKS = ("peak_ee_position_error_m", "peak_ee_orientation_error_rad", "peak_joint_error_rad",
-             "peak_thruster_torque_Nm", "peak_force_ratio", "peak_torque_ratio")
+    PEAKS = fastloop.PEAKS  # (the compiled loop returns its peaks in this order)
 
     def __init__(self, rows: int, every: int):
         self.rows, self.every = min(int(rows), 4096), every  # capacity, doubled when full

@@ -152,3 +152,14 @@ def test_a_plant_diverging_inside_the_compiled_loop_ends_the_mission(sim, loop):
     r = run_mission(sim, plant=plant, duration=2.0, progress=spoil, loop=loop)
     assert r.outcome == "plant diverged" and r.metrics["mission_loop"] == loop
     assert 0.9 <= r.log["t"][-1] <= 1.05 and np.all(np.isfinite(r.log["base_position"]))
+
+
+@pytest.mark.parametrize("simulation", [{"physics_substeps": 2}, {"integrator": "Euler"},
+                                        {"integrator": "implicitfast", "physics_substeps": 3}])
+def test_compiled_loop_with_other_integrators_and_substeps(simulation):
+    """The loop's MuJoCo calls (mj_step for Euler and implicitfast, RK4 stages otherwise) and its
+    step times (one timestep per substep) follow the plant's settings."""
+    sc = load_scenario("sim", {"simulation": simulation})
+    a, b = run_mission(sc, duration=3.0, loop="python"), run_mission(sc, duration=3.0, loop="compiled")
+    assert b.metrics["compiled_loop_steps"] == 2999
+    _compare(a, b)

@@ -3,7 +3,8 @@
 //
 // One step is what the Python loop does between two plant steps, in the same order and with the
 // same arithmetic:
-//   measure   MujocoPlant.measure + UnifiedController._checked_state (ideal sensors): q, v and the
+//   measure   MujocoPlant.measure + UnifiedController._checked_state (sensors without noise or
+//             delay; a client-rate scale changes nothing the law reads here): q, v and the
 //             grasp wrench from MjData's arrays, checked (finite, unit quaternions);
 //   control   UnifiedController._step_compiled: Core::nominal, the force QP (eqs. 19-22) and the
 //             torque QP (eqs. 23-25) solved by daqp in C (qp.hpp) with the Python QPs' warm-start
@@ -50,8 +51,9 @@ class Loop {
   // client_dof, arm_qpos, arm_dof, wheel_qpos, wheel_dof, tau_dof), fixed limits
   // (joint_torque_limit, wheel_torque_limit, wheel_speed_limit), MuJoCo (model, data, forward,
   // forward_skip, runge_kutta, step: addresses; stage_vel, rk4, substeps).
-  // ctrl: F_c_max (6), force_model (0 full, 1 first-order, 2 robust), force_qp, torque_qp,
-  // max_generalized_force, x_prev_force (6), x_prev_torque (r), torque_rows, force_rows.
+  // ctrl: F_c_max (6, the force QP's limits), F_max (6, the peak ratios' scale), force_model
+  // (0 full, 1 first-order, 2 robust), force_qp, torque_qp, max_generalized_force, x_prev_force
+  // (6), x_prev_torque (r): the Python QPs' warm-start buffers, force_rows, torque_rows.
   Loop(Core& core, const py::dict& plant, const py::dict& ctrl)
       : core_(core), n_(core.n_), r_(core.r_), N_(core.N_),
         fqp_(6, ctrl["force_rows"].cast<int>()), tqp_(std::max(core.r_, 1), ctrl["torque_rows"].cast<int>()) {

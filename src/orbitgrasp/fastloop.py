@@ -86,12 +86,11 @@ class CompiledLoop:
         views = {k: _buffer(getattr(d, k), f"MjData.{k}") for k in
                  ("qpos", "qvel", "qfrc_applied", "qfrc_constraint", "xmat", "xpos", "site_xmat", "site_xpos")}
         ints = lambda idx: [int(i) for i in np.atleast_1d(idx)]  # noqa: E731
-        tau_dof = np.concatenate([np.arange(3, 6), plant.arm_dof, plant.wheel_dof])
         plant_spec = dict(
             views, base_id=plant.base_id, client_id=plant.client_id, ee_site=plant.ee_site,
             client_qpos=plant.client_qpos, client_dof=plant.client_dof, arm_qpos=ints(plant.arm_qpos),
             arm_dof=ints(plant.arm_dof), wheel_qpos=ints(plant.wheel_qpos), wheel_dof=ints(plant.wheel_dof),
-            tau_dof=ints(tau_dof), joint_torque_limit=np.asarray(plant.joint_torque_limit, float),
+            tau_dof=ints(plant.tau_dof), joint_torque_limit=np.asarray(plant.joint_torque_limit, float),
             wheel_torque_limit=np.asarray(plant.wheel_torque_limit, float),
             wheel_speed_limit=np.asarray(plant.wheel_speed_limit, float),
             model=m._address, data=d._address, stage_vel=int(mujoco.mjtStage.mjSTAGE_VEL), rk4=plant._rk4,
@@ -111,7 +110,6 @@ class CompiledLoop:
         self._h = float(m.opt.timestep)
         self._post_ref_arrays = None
         self.steps = 0  # control steps taken here
-        self.declined = 0  # steps the loop handed to the Python path
 
     # ------------------------------------------------------------------------------------------
     def plain_steps(self, count: int, t_check: float) -> int:
@@ -123,15 +121,23 @@ class CompiledLoop:
             return count if plant.grasped else 0
         if ctrl.phase != APPROACH or plant.grasped or ctrl._ee_traj is None:
             return 0
-        # before the capture window and the reference's hand-over: the time of each step as MuJoCo
-        # advances it (one addition of the timestep per substep)
+        # before the capture window and the reference's hand-over
         end = min(t_check, ctrl._ee_traj.t0 + ctrl._ee_traj.t_a)
-        t, k = plant.data.time, 0
-        while k < count and t < end:
+        k = 0
+        for t in self._step_times(count):
+            if t >= end:
+                break
             k += 1
-            for _ in range(plant.substeps):
-                t += self._h
         return k
+
+    def _step_times(self, count: int):
+        """The times of the next ``count`` steps, as MuJoCo advances its clock (one addition of
+        the timestep per substep: the same floats)."""
+        t, h, substeps = self.plant.data.time, self._h, self.plant.substeps
+        for _ in range(count):
+            yield t
+            for _ in range(substeps):
+                t += h
 
     def _references(self, count: int) -> tuple:
         ctrl = self.ctrl
@@ -141,17 +147,14 @@ class CompiledLoop:
                 self._post_ref_arrays = (r, tuple(np.ascontiguousarray(np.asarray(x, float)[None]) for x in
                                                   (r.R_e, r.p_e, r.v_e, r.a_e, r.q_n, r.dq_n, r.ddq_n)))
             return self._post_ref_arrays[1], ctrl._post_ref
-        n, h = ctrl.n, self._h
+        n = ctrl.n
         out = (np.empty((count, 3, 3)), np.empty((count, 3)), np.empty((count, 6)), np.empty((count, 6)),
                np.empty((count, n)), np.empty((count, n)), np.empty((count, n)))
-        t = self.plant.data.time
         ref = None
-        for i in range(count):
+        for i, t in enumerate(self._step_times(count)):
             ref = ctrl.reference(t)
             for a, x in zip(out, (ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n)):
                 a[i] = x
-            for _ in range(self.plant.substeps):
-                t += h
         return out, ref
 
     def run(self, count: int, before_plant: bool, rec) -> tuple[int, int, Command | None]:
@@ -173,16 +176,13 @@ class CompiledLoop:
         ctrl.torque_qp.solves += t_solves
         cmd = None
         if done:
-            a, n = loop.applied, ctrl.n
-            plant.applied = Command(a[0:3].copy(), a[3:6].copy(), a[6 : 6 + n].copy(), a[6 + n :].copy())
+            plant.applied = Command.from_generalized(loop.applied, ctrl.n)
             plant.saturated = bool(loop.saturated)
         if status == BEFORE_PLANT:
             ctrl.steps += steps - 1  # finish_compiled_step counts the last one
-            cmd = ctrl.finish_compiled_step(post, last_ref if not post else ctrl._post_ref, loop.F_e, loop.force_ok,
-                                            loop.force_active, loop.torque_ok, loop.torque_active)
+            cmd = ctrl.finish_compiled_step(post, last_ref, loop.F_e, loop.force_ok, loop.force_active, loop.torque_ok,
+                                            loop.torque_active)
         else:
             ctrl.steps += steps
         self.steps += steps
-        if status == PYTHON:
-            self.declined += 1
         return done, status, cmd

@@ -15,7 +15,7 @@ import numpy as np
 from . import fastloop
 from .analysis.metrics import compute_metrics
 from .control.unified import POST_GRASP, UnifiedController
-from .errors import PlantDivergedError
+from .errors import LoopUnavailableError, PlantDivergedError
 from .plant import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
 from .sensors import SensorModel
@@ -84,7 +84,7 @@ class Recorder:
         if col is None:
             shape = np.shape(np.asarray(value, dtype=float))
             col = self.cols[name] = np.full((self.rows,) + shape, np.nan)
-        col[self.k] = value  # (numpy converts; a value of another shape raises)
+        col[self.k] = value  # (numpy converts, and broadcasts or raises on another shape, as asarray did)
 
     def commit(self) -> None:
         """End the current row (with the peaks since the previous one); double the capacity of
@@ -134,7 +134,7 @@ def run_mission(
     the poses at the start, grasp and end instants into ``snapshots`` (for replays and stills).
     ``loop``: ``"auto"`` (the compiled loop of :mod:`orbitgrasp.fastloop` for its plain steps
     when it applies, else this Python loop), ``"compiled"`` (raise
-    :class:`~orbitgrasp.fastloop.LoopUnavailableError` if it does not apply) or ``"python"``.
+    :class:`~orbitgrasp.errors.LoopUnavailableError` if it does not apply) or ``"python"``.
     Both fly the same mission (``tests/test_fastloop.py``).
     """
     sim = scenario.spec.simulation
@@ -304,10 +304,10 @@ def _compiled_loop(which: str, ctrl, plant, sensors, F_max):
     if why is None:
         try:
             return fastloop.CompiledLoop(ctrl, plant, F_max)
-        except fastloop.LoopUnavailableError as exc:
+        except LoopUnavailableError as exc:
             why = str(exc)
     if which == "compiled":
-        raise fastloop.LoopUnavailableError(f"the compiled mission loop does not apply: {why}")
+        raise LoopUnavailableError(f"the compiled mission loop does not apply: {why}")
     log.info("Python mission loop: %s", why)
     return None
 

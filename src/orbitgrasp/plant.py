@@ -25,13 +25,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-_STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
-
 from .control.unified import Command, Measurement
 from .errors import PlantDivergedError
 from .model.description import ClientDescription, ServicerDescription
 from .model.mjcf import build_mjcf
 from .spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
+
+_STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
 
 
 @dataclass
@@ -119,8 +119,8 @@ class MujocoPlant:
         # For the per-step methods: index sets (slices where they are contiguous), ...
         self._arm_q, self._arm_v = _as_slice(self.arm_qpos), _as_slice(self.arm_dof)
         self._wheel_q, self._wheel_v = _as_slice(self.wheel_qpos), _as_slice(self.wheel_dof)
-        tau_dof = np.concatenate([np.arange(3, 6), self.arm_dof, self.wheel_dof])
-        self._tau_dof = _as_slice(tau_dof)  # the dofs of [tau_b; tau_n; tau_r]
+        self.tau_dof = np.concatenate([np.arange(3, 6), self.arm_dof, self.wheel_dof])  # of [tau_b; tau_n; tau_r]
+        self._tau_dof = _as_slice(self.tau_dof)
         xyzw = np.array([1, 2, 3, 0])  # x y z w in MuJoCo's quaternion (w x y z)
         self._base_quat_xyzw, self._client_quat_xyzw = 3 + xyzw, self.client_qpos + 3 + xyzw  # in qpos
         # ... views into MjData's arrays (allocated once with the MjData: a view always shows the

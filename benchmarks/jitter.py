@@ -20,22 +20,15 @@ from __future__ import annotations
 
 import argparse
 import gc
-import time
 
 import mujoco
-import numpy as np
+from run import _stats, _time, numpy_workload  # (this folder: the benchmark suite's timer)
 
 
-def _stats(fn, n: int) -> tuple[float, float]:
-    pc = time.perf_counter
-    s = np.empty(n)
-    for i in range(n):
-        t0 = pc()
-        fn()
-        s[i] = pc() - t0
-    s *= 1e6
-    med = float(np.median(s))
-    return med, float(np.percentile(s, 99)) / med
+def _ratio(fn, n: int) -> tuple[float, float]:
+    """Median (us) and p99 / median of ``n`` timings of ``fn`` (benchmarks/run.py's timer)."""
+    st = _stats(_time(fn, n))
+    return st["median"], st["p99"] / st["median"]
 
 
 def main(argv=None) -> int:
@@ -69,15 +62,6 @@ def main(argv=None) -> int:
         mujoco.mj_RungeKutta(m, d, 4)
         mujoco.mj_forward(m, d)
 
-    rng = np.random.default_rng(0)
-    A = rng.normal(size=(23, 23))
-    A = A @ A.T + 23 * np.eye(23)
-    b = np.ones(23)
-
-    def numpy_work():
-        for _ in range(12):
-            np.linalg.solve(A, b)
-
     def python_work():
         s = 0.0
         for i in range(3000):
@@ -89,15 +73,15 @@ def main(argv=None) -> int:
         ("core.nominal alone (C++)", lambda: core.nominal(q, v, False, ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n,
                                                           ref.dq_n, ref.ddq_n) if core is not None else None),
         ("MuJoCo RK4 step with the weld (no allocation)", mujoco_step),
-        ("numpy: 12 solves of one 23 x 23 system", numpy_work),
+        ("numpy: 12 solves of one 23 x 23 system", numpy_workload(12)),
         ("pure Python loop", python_work),
     ]
     for r in range(args.rounds):
         for name, fn in pieces:
-            med, ratio = _stats(fn, args.steps)
+            med, ratio = _ratio(fn, args.steps)
             print(f"round {r + 1}  {name:48s} median {med:7.1f} us  p99/median {ratio:.2f}")
         gc.disable()
-        med, ratio = _stats(lambda: ctrl.step(meas), args.steps)
+        med, ratio = _ratio(lambda: ctrl.step(meas), args.steps)
         gc.enable()
         print(f"round {r + 1}  {'ctrl.step, garbage collector disabled':48s} median {med:7.1f} us  p99/median {ratio:.2f}")
     return 0

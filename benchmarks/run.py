@@ -58,22 +58,27 @@ def _time(fn, repeat: int) -> list[float]:
     return out
 
 
-def bench_jitter(target_us: float, repeat: int) -> dict:
-    """The machine's own timing tail: a fixed numpy workload (solves of one 23 x 23 system, as
-    many as make its median about ``target_us``) timed like a controller step. Its p99 / median
-    is what this machine does to any computation of that length."""
+def numpy_workload(solves: int):
+    """A fixed computation: ``solves`` solves of one 23 x 23 SPD system (a controller's size)."""
     rng = np.random.default_rng(0)
     A = rng.normal(size=(23, 23))
     A = A @ A.T + 23 * np.eye(23)
     b = np.ones(23)
-    one = float(np.median(_time(lambda: np.linalg.solve(A, b), 2000))) * 1e6
-    k = max(1, round(target_us / one))
 
     def work():
-        for _ in range(k):
+        for _ in range(solves):
             np.linalg.solve(A, b)
 
-    st = _stats(_time(work, repeat))
+    return work
+
+
+def bench_jitter(target_us: float, repeat: int) -> dict:
+    """The machine's own timing tail: the fixed numpy workload, with as many solves as make its
+    median about ``target_us``, timed like a controller step. Its p99 / median is what this
+    machine does to any computation of that length."""
+    one = float(np.median(_time(numpy_workload(1), 2000))) * 1e6
+    k = max(1, round(target_us / one))
+    st = _stats(_time(numpy_workload(k), repeat))
     st["p99_to_median"] = st["p99"] / st["median"]
     st["solves"] = k
     return st

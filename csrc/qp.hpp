@@ -26,7 +26,7 @@ using QPMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMa
 // success only, as there.
 class DaqpQP {
  public:
-  DaqpQP(int nx, int nc) : nx_(nx), nc_(nc), x_(nx), lam_(nc), sense_(nc, 0) {}
+  DaqpQP(int nx, int nc) : nx_(nx), nc_(nc), x_(nx), lam_(nc), sense_(nc, 0) { daqp_default_settings(&settings_); }
 
   int nx() const { return nx_; }
   int nc() const { return nc_; }
@@ -38,12 +38,10 @@ class DaqpQP {
     DAQPProblem qp = {nx_, nc_, 0, const_cast<double*>(H.data()), const_cast<double*>(g.data()),
                       const_cast<double*>(C.data()), const_cast<double*>(u.data()), const_cast<double*>(l.data()),
                       sense_.data(), nullptr, 0, 0};
-    DAQPSettings settings;
-    daqp_default_settings(&settings);
     DAQPResult res = {x_.data(), lam_.data(), 0, 0, 0, 0, 0, 0, 0};
     daqp_primal_init_active(&qp, x_prev);
     DAQPWorkspace* work = static_cast<DAQPWorkspace*>(std::calloc(1, sizeof(DAQPWorkspace)));
-    work->settings = &settings;
+    work->settings = &settings_;
     double setup_time = 0.0;
     int flag = setup_daqp_main(&qp, work, &setup_time, DAQP_UPDATE_unconstrained | DAQP_UPDATE_eliminate);
     res.exitflag = flag;
@@ -51,7 +49,7 @@ class DaqpQP {
       daqp_set_primal_start(work, x_prev);
       daqp_solve(&res, work);
     }
-    work->settings = nullptr;  // (on our stack)
+    work->settings = nullptr;  // (ours: not daqp's to free)
     free_daqp_workspace(work);
     free_daqp_ldp(work);
     std::free(work);
@@ -71,6 +69,7 @@ class DaqpQP {
   int nx_, nc_;
   Eigen::VectorXd x_, lam_;
   std::vector<int> sense_;
+  DAQPSettings settings_;  // daqp's defaults, as daqp.solve's keyword defaults
   int iterations_ = 0;
 };
 

@@ -6,8 +6,10 @@ to 10 and 23; decoupling.py: eqs. 11 to 14; law.py: eq. 15; model/dynamics.py: e
 terms from Pinocchio's own algorithms called from C++ on a joint-by-joint copy of the Python
 model (:func:`model_spec`). It never forms ``mu`` in full: ``F'`` and ``Gamma`` need only its
 block diagonal ``mu_bar`` and products with vectors (``mu v_N = J_N^-T (M dJ_N^-1/dt + C J_N^-1)
-v_N``). The QPs are solved by the same :class:`~orbitgrasp.control.qp.DenseQP` as the reference
-path, so fallbacks and counters are shared.
+v_N``). In ``UnifiedController.step`` the QPs are solved by the same
+:class:`~orbitgrasp.control.qp.DenseQP` as the reference path, so fallbacks and counters are
+shared; the compiled mission loop (:mod:`orbitgrasp.fastloop`) solves them with daqp's C library
+from the same warm-start buffers and hands a failed torque QP back to them.
 
 ``UnifiedController(..., config.core)``: ``"compiled"`` (raise if the core is missing),
 ``"reference"`` (numpy), ``"auto"`` (the default: compiled if built, else reference with a logged

@@ -3,9 +3,9 @@
 // The same mathematics as the numpy reference path in src/orbitgrasp/control/ (coordinates.py:
 // eqs. 7-10, 23; decoupling.py: eqs. 11-14; law.py: eq. 15; model/dynamics.py: eqs. 4, 5, 19;
 // qp.py: the problem data of eqs. 19-25), evaluated on preallocated Eigen workspaces. The
-// rigid-body terms come from Pinocchio's own algorithms (header-only use of the same library the
-// Python path calls), on a copy of the Python model made joint by joint (see
-// orbitgrasp/control/compiled.py). The QPs themselves are solved by daqp: from Python in the
+// rigid-body terms come from Pinocchio's own algorithms (terms.hpp: the same library the Python
+// path calls, linked from the pin wheel's libpinocchio_default), on a copy of the Python model
+// made joint by joint (see orbitgrasp/control/compiled.py). The QPs themselves are solved by daqp: from Python in the
 // step-by-step path, in C inside the compiled mission loop (qp.hpp, loop.hpp).
 //
 // Conventions (docs/conventions.md): twists [linear; angular], world axes for the end effector
@@ -14,24 +14,13 @@
 
 #pragma once
 
-#include <pybind11/eigen.h>
-#include <pybind11/pybind11.h>
-#include <pybind11/stl.h>
-
 #include <Eigen/Dense>
 #include <cmath>
 #include <stdexcept>
 #include <string>
 #include <vector>
 
-#include <pinocchio/multibody.hpp>
-#include <pinocchio/algorithm/crba.hpp>
-#include <pinocchio/algorithm/frames.hpp>
-#include <pinocchio/algorithm/jacobian.hpp>
-#include <pinocchio/algorithm/rnea.hpp>
-
-namespace py = pybind11;
-namespace pin = pinocchio;
+#include "terms.hpp"
 
 using Eigen::Index;
 using Eigen::Matrix3d;
@@ -45,79 +34,15 @@ using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowM
 template <class T>
 using CRef = Eigen::Ref<const T>;
 
-namespace {
+namespace orbitgrasp {
 
-Matrix3d skew(const Vector3d& w) {
+inline Matrix3d skew(const Vector3d& w) {
   Matrix3d S;
   S << 0.0, -w(2), w(1), w(2), 0.0, -w(0), -w(1), w(0), 0.0;
   return S;
 }
 
-MatrixXd sym(const MatrixXd& A) { return 0.5 * (A + A.transpose()); }
-
-// ------------------------------------------------------------------------------------------
-// Rigid-body terms of one Pinocchio model at (q, v): M, C, dM/dt = C + C^T, J and dJ/dt of one
-// frame (LOCAL_WORLD_ALIGNED), its pose. Mirrors orbitgrasp.model.dynamics.ServicerDynamics.
-struct Terms {
-  pin::Model model;
-  pin::Data data;
-  pin::FrameIndex frame = 0;
-  MatrixXd M, C, Mdot;
-  Mat6X J, dJ;
-  Matrix3d R;
-  Vector3d p;
-
-  Terms() : data(pin::Model()) {}
-
-  // joints: (kind, parent, axis, R, p, mass, lever, inertia) per joint after the universe;
-  // kind 0 = free flyer, 1 = revolute about `axis`, 2 = revolute about z.
-  void build(const py::list& joints, int frame_parent, const Matrix3d& frame_R, const Vector3d& frame_p) {
-    model = pin::Model();
-    for (const auto& item : joints) {
-      auto t = item.cast<py::tuple>();
-      int kind = t[0].cast<int>();
-      int parent = t[1].cast<int>();
-      Vector3d axis = t[2].cast<Vector3d>();
-      pin::SE3 placement(t[3].cast<Matrix3d>(), t[4].cast<Vector3d>());
-      pin::Inertia I(t[5].cast<double>(), t[6].cast<Vector3d>(), t[7].cast<Matrix3d>());
-      std::string name = "j" + std::to_string(model.njoints);
-      pin::JointIndex id;
-      if (kind == 0)
-        id = model.addJoint(parent, pin::JointModelFreeFlyer(), placement, name);
-      else if (kind == 1)
-        id = model.addJoint(parent, pin::JointModelRevoluteUnaligned(axis), placement, name);
-      else if (kind == 2)
-        id = model.addJoint(parent, pin::JointModelRZ(), placement, name);
-      else
-        throw std::invalid_argument("unsupported joint kind " + std::to_string(kind));
-      model.appendBodyToJoint(id, I, pin::SE3::Identity());
-    }
-    frame = model.addFrame(pin::Frame("frame", frame_parent, pin::SE3(frame_R, frame_p), pin::OP_FRAME));
-    data = pin::Data(model);
-    const Index nv = model.nv;
-    M.setZero(nv, nv);
-    C.setZero(nv, nv);
-    Mdot.setZero(nv, nv);
-    J.setZero(6, nv);
-    dJ.setZero(6, nv);
-  }
-
-  void evaluate(const VectorXd& q, const VectorXd& v) {
-    pin::crba(model, data, q);
-    M = data.M;
-    M.triangularView<Eigen::StrictlyLower>() = M.transpose().triangularView<Eigen::StrictlyLower>();
-    C = pin::computeCoriolisMatrix(model, data, q, v);
-    Mdot = C + C.transpose();
-    pin::computeJointJacobiansTimeVariation(model, data, q, v);
-    pin::updateFramePlacement(model, data, frame);
-    J.setZero();
-    dJ.setZero();
-    pin::getFrameJacobian(model, data, frame, pin::LOCAL_WORLD_ALIGNED, J);
-    pin::getFrameJacobianTimeVariation(model, data, frame, pin::LOCAL_WORLD_ALIGNED, dJ);
-    R = data.oMf[frame].rotation();
-    p = data.oMf[frame].translation();
-  }
-};
+inline MatrixXd sym(const MatrixXd& A) { return 0.5 * (A + A.transpose()); }
 
 // Gains of one phase (PhaseGains of control/unified.py): K_Pe, K_De (6), K_Pn (n), K_Dn (n x n,
 // or 0 x 0 for double diagonalization with dd_ratio and dd_scale (n or empty; ignored with a
@@ -160,221 +85,39 @@ class Core {
     Fp.setZero(N);
   }
 
-  void set_servicer(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos) {
-    check_nv(joints, fp, fR, fpos, ts_);
-  }
-  void set_combined(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos) {
-    check_nv(joints, fp, fR, fpos, tsc_);
-    has_post_ = true;
-  }
-  void set_client(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, const Matrix3d& eeR_c,
-                  const Vector3d& eep_c) {
-    tc_.build(joints, fp, fR, fpos);
-    if (tc_.model.nv != 6) throw std::invalid_argument("the client model must be one free body (nv = 6)");
-    ee_T_client_ = pin::SE3(eeR_c, eep_c);
-  }
+  void set_servicer(const std::vector<JointSpec>& joints, int fp, const Matrix3d& fR, const Vector3d& fpos);
+  void set_combined(const std::vector<JointSpec>& joints, int fp, const Matrix3d& fR, const Vector3d& fpos);
+  void set_client(const std::vector<JointSpec>& joints, int fp, const Matrix3d& fR, const Vector3d& fpos,
+                  const Matrix3d& eeR_c, const Vector3d& eep_c);
 
   // Gains of the approach (post = false) or post-grasp phase; set once.
-  void set_gains(bool post, const Vec6& K_Pe, const Vec6& K_De, const VectorXd& K_Pn, const MatrixXd& K_Dn,
-                 double dd_ratio, const VectorXd& dd_scale, const Vec6& base_damping, bool parallel_posture) {
-    if (K_Pn.size() != n_ || (K_Dn.size() && (K_Dn.rows() != n_ || K_Dn.cols() != n_)) ||
-        (!K_Dn.size() && dd_scale.size() && dd_scale.size() != n_))
-      throw std::invalid_argument("gains: K_Pn, K_Dn or dd_scale do not match the n joints");
-    gains_[post] = Gains{K_Pe, K_De, base_damping, K_Pn, dd_scale, K_Dn, dd_ratio, parallel_posture};
-  }
+  void set_gains(bool post, const Vec6& K_Pe, const Vec6& K_De, const VectorXd& K_Pn, const MatrixXd& K_Dn, double dd_ratio, const VectorXd& dd_scale, const Vec6& base_damping, bool parallel_posture);
 
   // The torque QP's fixed data; set once.
-  void set_torque_qp(const Eigen::Vector2d& Q_tau_b, const Eigen::Vector2d& Q_tau_r, const VectorXd& wheel_torque_max,
-                     const std::vector<int>& wheel_rows, bool speed, const VectorXd& w_max, double h, double tikhonov) {
-    if (wheel_torque_max.size() != r_ || w_max.size() != r_) throw std::invalid_argument("wheel limits: expected r values");
-    for (int j : wheel_rows)
-      if (j < 0 || j >= r_) throw std::invalid_argument("wheel row out of range");
-    tqp_ = TorqueQPConfig{{Q_tau_b(0), Q_tau_b(1)}, {Q_tau_r(0), Q_tau_r(1)}, wheel_torque_max, w_max, wheel_rows,
-                          speed, h, tikhonov};
-  }
+  void set_torque_qp(const Eigen::Vector2d& Q_tau_b, const Eigen::Vector2d& Q_tau_r, const VectorXd& wheel_torque_max, const std::vector<int>& wheel_rows, bool speed, const VectorXd& w_max, double h, double tikhonov);
 
   // Steps 1-4 of the Algorithm: terms, coordinates (7-10, 23), decoupling (11-14), eq. (15),
   // Gamma_mu and Gamma_T2; post-grasp also eqs. (4), (5), (19) and the force-QP data.
-  void nominal(const VectorXd& q, const VectorXd& v, bool post, const Matrix3d& R_d, const Vector3d& p_d,
-               const Vec6& v_d, const Vec6& a_d, const VectorXd& qn_d, const VectorXd& dqn_d, const VectorXd& ddqn_d) {
-    const Index n = n_, r = r_, N = N_;
-    const Gains& gn = gains_[post];
-    if (gn.K_Pn.size() != n) throw std::logic_error("gains not set (set_gains)");
-    const Vec6& K_Pe = gn.K_Pe;
-    const Vec6& K_De = gn.K_De;
-    const VectorXd& K_Pn = gn.K_Pn;
-    if (q.size() != 7 + n + r || v.size() != N) throw std::invalid_argument("q or v has the wrong size");
-    if (post && !has_post_) throw std::logic_error("post-grasp models not set");
-    post_ = post;
-    v_ = v;
-    ts_.evaluate(q, v);
-    if (post) tsc_.evaluate(q, v);
-    const Terms& t = post ? tsc_ : ts_;
-    coordinates(t);
-    decoupling(t, v);
-
-    // eq. (15): pose error with E, feedback, feedforward.
-    Matrix3d Rerr = R_d * t.R.transpose();
-    Eigen::Quaterniond qe(Rerr);
-    Eigen::Vector4d c = qe.coeffs();  // x y z w
-    if (c(3) < 0) c = -c;
-    const double eta = c(3);
-    const Vector3d eps = c.head<3>();
-    dx_e << p_d - t.p, eps;
-    E.setIdentity();
-    E.bottomRightCorner<3, 3>() = eta * Matrix3d::Identity() + skew(eps);
-    v_e = t.J * v;
-    dv_e = v_d - v_e;
-    q_err = qn_d - q.segment(7, n);
-    dq_err = dqn_d - v.segment(6, n);
-    K_Dn = gn.K_Dn;
-    if (gn.K_Dn.size() == 0) {
-      K_Dn = double_diagonalization(Lambda_n, K_Pn, gn.dd_ratio);
-      if (gn.dd_scale.size() == n) {
-        VectorXd s = gn.dd_scale.cwiseSqrt();
-        K_Dn = s.asDiagonal() * K_Dn * s.asDiagonal();
-      }
-    }
-    a_T.setZero(N);
-    v_T.setZero(N);
-    a_T << a_d, ddqn_d, VectorXd::Zero(r);
-    v_T << v_d, dqn_d, VectorXd::Zero(r);
-    stiff_e = E * K_Pe.cwiseProduct(dx_e);
-    // Lambda' a_T + mu' v_T with Lambda' = Lambda P, mu' = mu_bar P + Lambda dP/dt (eq. 14)
-    Fp = Lambda * (P_times(a_T) + dP_times(v_T, t)) + mu_blocks * P_times(v_T);
-    Fp.head<6>() += stiff_e + K_De.cwiseProduct(dv_e);
-    Fp.segment(6, n) += K_Pn.cwiseProduct(q_err) + K_Dn * dq_err;
-    F_e_nom = Fp.head<6>();
-
-    Gamma_mu = JN.transpose() * F_mu;
-    if (gn.parallel_posture && post) {
-      Gamma_T2.setZero();
-      Gamma_T2.segment(6, n) = K_Pn.cwiseProduct(q_err) + K_Dn * dq_err;
-    } else {
-      Gamma_T2 = JN.middleRows(6, n).transpose() * Fp.segment(6, n);
-    }
-    if ((gn.base_damping.array() > 0).any()) {  // base-twist damping in the nullspace of T1
-      VectorXd g = VectorXd::Zero(N);
-      g.head<6>() = -gn.base_damping.cwiseProduct(v.head<6>());
-      Gamma_T2 += g - t.J.transpose() * (JN_inv.leftCols(6).transpose() * g);
-    }
-    if (post) force_map();
-  }
+  void nominal(const VectorXd& q, const VectorXd& v, bool post, const Matrix3d& R_d, const Vector3d& p_d, const Vec6& v_d, const Vec6& a_d, const VectorXd& qn_d, const VectorXd& dqn_d, const VectorXd& ddqn_d);
 
   // Force-QP data (eqs. 19-22) for the end-effector wrench: min 1/2 x'Hx + g'x, l <= C x <= u.
   // model: 0 full, 1 first-order, 2 robust. Returns nothing; read H, g, C, l, u, Bf.
-  void force_problem(const Vec6& F_c_max, int model) {
-    Mat6 S = model == 1 ? Mat6(-Mat6::Identity()) : S_;
-    Vec6 f = model == 1 ? Vec6::Zero() : f_;
-    Mat6 B = Mat6::Zero();
-    B.topLeftCorner<3, 3>() = tsc_.R.transpose();
-    B.bottomRightCorner<3, 3>() = tsc_.R.transpose();
-    const int nc = model == 2 ? 13 : 7;
-    fC.setZero(nc, 6);
-    fl.setZero(nc);
-    fu.setZero(nc);
-    fC.topRows(6) = B * S;
-    fC.row(6) = v_e.transpose();
-    Bf = B * f;
-    fl.head(6) = -F_c_max - Bf;
-    fu.head(6) = F_c_max - Bf;
-    fl(6) = -1e20;
-    fu(6) = v_e.dot(stiff_e);
-    if (model == 2) {
-      fC.bottomRows(6) = -B;
-      fl.tail(6) = -F_c_max;
-      fu.tail(6) = F_c_max;
-    }
-    fH = F_c_max.array().square().inverse().matrix().asDiagonal();
-    fg = -(fH * F_e_nom);
-  }
+  void force_problem(const Vec6& F_c_max, int model);
 
   // Torque-QP data (eqs. 23-25) given the end-effector wrench F_e* of step 7 and the thruster
   // torque limits (they may change at run time: a failed thruster).
-  void torque_problem(const Vec6& F_e, const Eigen::Vector3d& tau_b_max) {
-    const Index r = r_;
-    const TorqueQPConfig& c = tqp_;
-    const double Q_tau_b = c.Q_tau_b[post_], Q_tau_r = c.Q_tau_r[post_], h = c.h;
-    const VectorXd& wheel_torque_max = c.wheel_torque_max;
-    const VectorXd& w_max = c.w_max;
-    const std::vector<int>& wheel_rows = c.wheel_rows;
-    const bool speed = c.speed;
-    const Terms& t = post_ ? tsc_ : ts_;
-    Gamma_bar = t.J.transpose() * F_e + Gamma_T2 + Gamma_mu;
-    if (r == 0) return;
-    const auto Jbar_r = JN.bottomRows(r);
-    // QP in y = V^T F'_r, B_t = U [Sigma 0] V^T, B_t V built exactly (qp.TorqueRedistributionQP.solve)
-    MatrixXd Bt_x = Jbar_r.middleCols(3, 3).transpose();  // 3 x r
-    Eigen::JacobiSVD<MatrixXd> svd(Bt_x, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    tV = svd.matrixV();
-    const Index k = svd.singularValues().size();
-    Bt.setZero(3, r);
-    Bt.leftCols(k) = svd.matrixU().leftCols(k) * svd.singularValues().asDiagonal();
-    MatrixXd BwV = Jbar_r.rightCols(r).transpose() * tV;
-    Vector3d tb = Gamma_bar.segment<3>(3);
-    VectorXd tw = Gamma_bar.tail(r);
-    tH = Q_tau_b * Bt.transpose() * Bt + Q_tau_r * BwV.transpose() * BwV;
-    tH.diagonal().array() += c.tikhonov * (1.0 + tH.diagonal().maxCoeff());
-    tg = Q_tau_b * Bt.transpose() * tb + Q_tau_r * BwV.transpose() * tw;
-    const Index nw = static_cast<Index>(wheel_rows.size());
-    const Index nc = 3 + nw + (speed ? r : 0);
-    tC.setZero(nc, r);
-    tl.setZero(nc);
-    tu.setZero(nc);
-    tC.topRows(3) = Bt;
-    tl.head(3) = -tau_b_max - tb;
-    tu.head(3) = tau_b_max - tb;
-    for (Index j = 0; j < nw; ++j) {
-      const int w = wheel_rows[j];
-      tC.row(3 + j) = BwV.row(w);
-      tl(3 + j) = -wheel_torque_max(w) - tw(w);
-      tu(3 + j) = wheel_torque_max(w) - tw(w);
-    }
-    if (speed) {  // wheel acceleration without F_r: [M^-1 (Gamma_bar - C v)]_r; F_r adds M_rr^-1 F_r
-      VectorXd a0 = Mlu_.solve(Gamma_bar - t.C * v_).tail(r);
-      VectorXd wr = v_.tail(r);
-      tC.bottomRows(r) = Lambda.bottomRightCorner(r, r).inverse() * tV;
-      tl.tail(r) = (-w_max - wr) / h - a0;
-      tu.tail(r) = (w_max - wr) / h - a0;
-    }
-  }
+  void torque_problem(const Vec6& F_e, const Eigen::Vector3d& tau_b_max);
 
   // Step 9: Gamma of eq. (16) with F_r*; post-grasp also the eq. (5) interface-wrench estimate.
-  void finish(const VectorXd& F_r) {
-    const Index r = r_;
-    Gamma = Gamma_bar;
-    if (r) Gamma += JN.bottomRows(r).transpose() * F_r;
-    if (post_) {
-      Vec6 Fc = constraint_wrench(Gamma);
-      const Matrix3d& R = ts_.R;
-      F_c_est << R.transpose() * Fc.head<3>(), R.transpose() * Fc.tail<3>();
-    }
-  }
+  void finish(const VectorXd& F_r);
 
   // The rigid-body terms alone (what nominal() evaluates first): for benchmarks of the floor.
-  void dynamics(const VectorXd& q, const VectorXd& v, bool post) {
-    ts_.evaluate(q, v);
-    if (post) {
-      tsc_.evaluate(q, v);
-      v_ = v;
-      client_terms();
-    }
-  }
+  void dynamics(const VectorXd& q, const VectorXd& v, bool post);
 
   // info scalars
-  double manipulability() const {
-    const auto Jm = ts_.J.middleCols(6, n_);
-    Mat6 A = Jm * Jm.transpose();
-    return std::sqrt(std::max(A.determinant(), 0.0));
-  }
+  double manipulability() const;
   // spatial.rotation_angle of R_d R^T: atan2(sin, cos), precise near 0 (unlike acos of the trace)
-  double orientation_error(const Matrix3d& R_d) const {
-    Matrix3d A = R_d * ts_.R.transpose();
-    const double x = A(2, 1) - A(1, 2), y = A(0, 2) - A(2, 0), z = A(1, 0) - A(0, 1);
-    const double s = 0.5 * std::sqrt(x * x + y * y + z * z);
-    const double c = 0.5 * (A(0, 0) + A(1, 1) + A(2, 2) - 1.0);
-    return std::atan2(s, c);
-  }
+  double orientation_error(const Matrix3d& R_d) const;
 
   // outputs (read-only views)
   int n_, r_, N_;
@@ -396,7 +139,8 @@ class Core {
   Gains gains_[2];
   TorqueQPConfig tqp_;
   VectorXd v_;
-  pin::SE3 ee_T_client_ = pin::SE3::Identity();
+  Matrix3d ee_R_client_ = Matrix3d::Identity();  // the client frame in the end effector's
+  Vector3d ee_p_client_ = Vector3d::Zero();
   Eigen::PartialPivLU<MatrixXd> Mlu_;   // of the phase's M
   Eigen::PartialPivLU<MatrixXd> Mslu_;  // of the servicer-only M_s (post-grasp, eq. 5)
   Eigen::PartialPivLU<Mat6> Mclu_;
@@ -406,152 +150,37 @@ class Core {
   MatrixXd N_top_;
   MatrixXd Lambda_e_;
 
-  void check_nv(const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, Terms& t) {
-    t.build(joints, fp, fR, fpos);
-    if (t.model.nv != N_) throw std::invalid_argument("model nv does not match 6 + n + r");
-  }
+  void check_nv(const std::vector<JointSpec>& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, Terms& t);
 
   // eqs. (7)-(10), (23) with their analytic time derivatives: coordinates.projected_coordinates.
-  void coordinates(const Terms& t) {
-    const Index n = n_, r = r_, m = n_ + r_;
-    const MatrixXd& M = t.M;
-    const MatrixXd& Mdot = t.Mdot;
-    Jb_inv_ = t.J.leftCols<6>().inverse();
-    N_top_ = -Jb_inv_ * t.J.middleCols(6, n);
-    const MatrixXd dN_top = -Jb_inv_ * (t.dJ.middleCols(6, n) + t.dJ.leftCols<6>() * N_top_);
-    Ne.topLeftCorner(6, n) = N_top_;
-    dNe.topLeftCorner(6, n) = dN_top;
-    // N_e = [[N_top, 0], [I_n, 0], [0, I_r]] and dN_e = [[dN_top, 0], [0, 0]]: every product
-    // with them is a block operation (no N x N x N product below).
-    MatrixXd MNe(N_, m);  // M N_e
-    MNe.leftCols(n) = M.leftCols(6) * N_top_ + M.middleCols(6, n);
-    MNe.rightCols(r) = M.rightCols(r);
-    MatrixXd G(m, m);  // N_e^T M N_e
-    G.topRows(n) = N_top_.transpose() * MNe.topRows(6) + MNe.middleRows(6, n);
-    G.bottomRows(r) = MNe.bottomRows(r);
-    G_inv_ = sym(G.inverse());
-    const MatrixXd Gn = G_inv_.topRows(n);  // n x m
-    JN.middleRows(6, n).noalias() = Gn * MNe.transpose();
-    MatrixXd NeT_Mdot(m, N_);  // N_e^T dM/dt
-    NeT_Mdot.topRows(n) = N_top_.transpose() * Mdot.topRows(6) + Mdot.middleRows(6, n);
-    NeT_Mdot.bottomRows(r) = Mdot.bottomRows(r);
-    MatrixXd dG(m, m);  // dN_e^T M N_e + N_e^T dM/dt N_e + N_e^T M dN_e
-    dG.leftCols(n) = NeT_Mdot.leftCols(6) * N_top_ + NeT_Mdot.middleCols(6, n);
-    dG.rightCols(r) = NeT_Mdot.rightCols(r);
-    const MatrixXd dNeT_MNe = dN_top.transpose() * MNe.topRows(6);  // n x m: the nonzero rows
-    dG.topRows(n) += dNeT_MNe;
-    dG.leftCols(n) += dNeT_MNe.transpose();
-    const MatrixXd dG_inv = -G_inv_ * dG * G_inv_;
-    MatrixXd W = NeT_Mdot;  // dN_e^T M + N_e^T dM/dt
-    W.topRows(n) += dN_top.transpose() * M.topRows(6);
-    dJN.middleRows(6, n).noalias() = dG_inv.topRows(n) * MNe.transpose() + Gn * W;
-    // eq. (23)
-    if (r) {
-      Eigen::PartialPivLU<MatrixXd> lu(MatrixXd(M.bottomRightCorner(r, r)));
-      JN.bottomRows(r) = lu.solve(M.bottomRows(r));
-      dJN.bottomRows(r) = lu.solve(Mdot.bottomRows(r) - Mdot.bottomRightCorner(r, r) * JN.bottomRows(r));
-    }
-    JN.topRows(6) = t.J;
-    dJN.topRows(6) = t.dJ;
-    // dynamically consistent inverses (eq. 10), structured form
-    Mlu_.compute(M);
-    const MatrixXd MinvJeT = Mlu_.solve(t.J.transpose());
-    Lambda_e_ = sym(Mat6((t.J * MinvJeT).inverse()));
-    Lambda_n = sym(MatrixXd(G_inv_.topLeftCorner(n, n)).inverse());
-    JN_inv.leftCols(6) = MinvJeT * Lambda_e_;
-    const MatrixXd Z = G_inv_.leftCols(n) * Lambda_n;  // m x n; N_e Z by blocks
-    JN_inv.block(0, 6, 6, n) = N_top_ * Z.topRows(n);
-    JN_inv.block(6, 6, m, n) = Z;
-    JN_inv.rightCols(r) = Ne.rightCols(r);
-    Lambda.setZero();
-    Lambda.topLeftCorner(6, 6) = Lambda_e_;
-    Lambda.block(6, 6, n, n) = Lambda_n;
-    if (r) Lambda.bottomRightCorner(r, r) = sym(M.bottomRightCorner(r, r));
-  }
+  void coordinates(const Terms& t);
 
   // eqs. (11), (12): mu is never formed in full. With J_N^-T M J_N^-1 = Lambda,
   // mu = J_N^-T C J_N^-1 - Lambda dJ_N/dt J_N^-1, so its diagonal blocks are
   // mu_kk = X_k^T C X_k - Lambda_kk dJ_N,k X_k (X_k: the block's columns of J_N^-1), and
   // mu v_N = J_N^-T C v - Lambda dJ_N/dt v (because J_N^-1 v_N = v).
-  void decoupling(const Terms& t, const VectorXd& v) {
-    const Index n = n_, r = r_, N = N_;
-    const MatrixXd CX = t.C * JN_inv;
-    mu_blocks.setZero(N, N);
-    const Index starts[3] = {0, 6, 6 + n}, sizes[3] = {6, n, r};
-    for (int b = 0; b < 3; ++b) {
-      const Index s0 = starts[b], k = sizes[b];
-      if (!k) continue;
-      const auto X = JN_inv.middleCols(s0, k);
-      mu_blocks.block(s0, s0, k, k).noalias() =
-          X.transpose() * CX.middleCols(s0, k) - Lambda.block(s0, s0, k, k) * (dJN.middleRows(s0, k) * X);
-    }
-    v_N = JN * v;
-    F_mu = JN_inv.transpose() * (t.C * v) - Lambda * (dJN * v) - mu_blocks * v_N;
-  }
+  void decoupling(const Terms& t, const VectorXd& v);
 
   // eq. (14) on vectors: P x = J_N J_T^-1 x and dP/dt x = dJ_N J_T^-1 x + J_N d(J_T^-1)/dt x,
   // with J_T^-1 = [[J_b^-1, N_top, 0], [0, I, 0], [0, 0, I]] and
   // d(J_T^-1)/dt = -J_T^-1 dJ_T J_T^-1 = -[[J_b^-1 dJ_e J_T^-1], [0]].
-  VectorXd JT_inv_times(const VectorXd& x) const {
-    VectorXd y = x;
-    y.head<6>() = Jb_inv_ * x.head<6>() + N_top_ * x.segment(6, n_);
-    return y;
-  }
-  VectorXd P_times(const VectorXd& x) const { return JN * JT_inv_times(x); }
-  VectorXd dP_times(const VectorXd& x, const Terms& t) const {
-    const VectorXd y = JT_inv_times(x);
-    return dJN * y - JN.leftCols(6) * (Jb_inv_ * (t.dJ * y));
-  }
+  VectorXd JT_inv_times(const VectorXd& x) const;
+  VectorXd P_times(const VectorXd& x) const;
+  VectorXd dP_times(const VectorXd& x, const Terms& t) const;
 
   // eq. (15)'s double-diagonalization damping (law.double_diagonalization_damping).
-  static MatrixXd double_diagonalization(const MatrixXd& Lam, const VectorXd& Kp, double zeta) {
-    MatrixXd K = Kp.asDiagonal();
-    Eigen::GeneralizedSelfAdjointEigenSolver<MatrixXd> es(K, Lam);
-    VectorXd d0 = (2.0 * zeta) * es.eigenvalues().cwiseMax(0.0).cwiseSqrt();
-    MatrixXd B = Lam * es.eigenvectors();
-    return B * d0.asDiagonal() * B.transpose();
-  }
+  static MatrixXd double_diagonalization(const MatrixXd& Lam, const VectorXd& Kp, double zeta);
 
   // eq. (4) and client terms, then eq. (19)'s map F_c = S F'_e + f (dynamics.constraint_wrench_map).
-  void force_map() {
-    const Index r = r_;
-    client_terms();
-    Mslu_.compute(ts_.M);
-    Mclu_.compute(Mat6(tc_.M));
-    const Mat6 Lee_inv = ts_.J * Mslu_.solve(ts_.J.transpose());
-    const Mat6 Lcc_inv = tc_.J * Mclu_.solve(Mat6(tc_.J.transpose()));
-    AMAlu_.compute(Lee_inv + Lcc_inv);  // A M^-1 A^T of eq. (5), used again by constraint_wrench
-    S_ = -AMAlu_.solve(Lee_inv);
-    VectorXd Gamma_other = Gamma_mu + Gamma_T2;
-    if (r) Gamma_other += JN.bottomRows(r).transpose() * Fp.tail(r);
-    f_ = constraint_wrench(Gamma_other);
-  }
+  void force_map();
 
   // eq. (4): the client's state rigidly attached to the end effector (v_c = J_c^-1 J_e v_s,
   // dynamics.client_state_from_ee), and its terms.
-  void client_terms() {
-    const pin::SE3 world_T_ee(ts_.R, ts_.p);
-    const pin::SE3 wTc = world_T_ee * ee_T_client_;
-    const Matrix3d Rc = wTc.rotation();
-    const Vector3d rr = wTc.translation() - world_T_ee.translation();
-    const Vec6 ve = ts_.J * v_;
-    const Vector3d w = ve.tail<3>();
-    Eigen::Quaterniond quat(Rc);
-    qc.resize(7);
-    qc << wTc.translation(), quat.coeffs();
-    vc.resize(6);
-    vc << Rc.transpose() * (ve.head<3>() + w.cross(rr)), Rc.transpose() * w;
-    tc_.evaluate(qc, vc);
-  }
+  void client_terms();
 
   // eq. (5) with the servicer-only and client terms (dynamics.constraint_wrench); needs the
   // factorizations of force_map() at this state.
-  Vec6 constraint_wrench(const VectorXd& G) {
-    VectorXd b_s = Mslu_.solve(G - ts_.C * v_);
-    Vec6 b_c = Mclu_.solve(Vec6(-(tc_.C * vc)));
-    Vec6 rhs = -(ts_.J * b_s) + tc_.J * b_c - ts_.dJ * v_ + tc_.dJ * vc;
-    return AMAlu_.solve(rhs);
-  }
+  Vec6 constraint_wrench(const VectorXd& G);
 };
 
-}  // namespace
+}  // namespace orbitgrasp

@@ -28,13 +28,18 @@
 #include "core.hpp"
 #include "qp.hpp"
 
+#include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
 
-namespace {
+namespace orbitgrasp {
+
+namespace py = pybind11;
 
 using MjFn = void (*)(const void*, void*);
 using MjSkipFn = void (*)(const void*, void*, int, int);
@@ -394,6 +399,6 @@ class Loop {
   }
 };
 
-}  // namespace
+}  // namespace orbitgrasp
 
 #endif  // ORBITGRASP_WITH_DAQP

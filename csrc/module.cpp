@@ -1,19 +1,59 @@
-// orbitgrasp._core: the Python module of the compiled core (core.hpp: the controller's
-// equations; qp.hpp: daqp in C; loop.hpp: the compiled mission loop). One translation unit, so
-// that Pinocchio's headers are compiled once.
+// orbitgrasp._core: the Python module of the compiled core. Its translation units compile in
+// parallel (setup.py): terms.cpp (the only one with Pinocchio: the rigid-body terms), this one
+// (the controller core of core.hpp and its bindings), loop.cpp (daqp in C, qp.hpp, and the
+// compiled mission loop, loop.hpp, with their bindings).
 
 #include "core.hpp"
-#include "loop.hpp"
-#include "qp.hpp"
+
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+namespace py = pybind11;
+
+namespace orbitgrasp {
+
+void bind_loop(py::module_& m);  // loop.cpp
+
+// The joint list of orbitgrasp.control.compiled.model_spec: (kind, parent, axis, R, p, mass,
+// lever, inertia) per joint after the universe.
+static std::vector<JointSpec> joint_specs(const py::list& joints) {
+  std::vector<JointSpec> out;
+  for (const auto& item : joints) {
+    auto t = item.cast<py::tuple>();
+    if (t.size() != 8) throw std::invalid_argument("a joint is (kind, parent, axis, R, p, mass, lever, inertia)");
+    JointSpec js;
+    js.kind = t[0].cast<int>();
+    js.parent = t[1].cast<int>();
+    js.axis = t[2].cast<Vector3d>();
+    js.R = t[3].cast<Matrix3d>();
+    js.p = t[4].cast<Vector3d>();
+    js.mass = t[5].cast<double>();
+    js.lever = t[6].cast<Vector3d>();
+    js.inertia = t[7].cast<Matrix3d>();
+    out.push_back(js);
+  }
+  return out;
+}
+
+}  // namespace orbitgrasp
 
 PYBIND11_MODULE(_core, m) {
+  using namespace orbitgrasp;
   m.doc() = "Compiled path of the unified controller and its mission loop (see csrc/ and orbitgrasp.control.compiled)";
   using RP = py::return_value_policy;
   py::class_<Core>(m, "Core")
       .def(py::init<int, int>(), py::arg("n"), py::arg("r"))
-      .def("set_servicer", &Core::set_servicer)
-      .def("set_combined", &Core::set_combined)
-      .def("set_client", &Core::set_client)
+      .def("set_servicer", [](Core& c, const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos) {
+        c.set_servicer(joint_specs(joints), fp, fR, fpos);
+      })
+      .def("set_combined", [](Core& c, const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos) {
+        c.set_combined(joint_specs(joints), fp, fR, fpos);
+      })
+      .def("set_client", [](Core& c, const py::list& joints, int fp, const Matrix3d& fR, const Vector3d& fpos,
+                            const Matrix3d& eeR_c, const Vector3d& eep_c) {
+        c.set_client(joint_specs(joints), fp, fR, fpos, eeR_c, eep_c);
+      })
       .def("set_gains", &Core::set_gains)
       .def("set_torque_qp", &Core::set_torque_qp)
       .def("nominal", &Core::nominal)
@@ -38,35 +78,5 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("M", [](const Core& c) { return c.ts_.M; })
       .def_property_readonly("ee_rotation", [](const Core& c) { return c.ts_.R; })
       .def_property_readonly("ee_position", [](const Core& c) { return c.ts_.p; });
-
-#ifdef ORBITGRASP_WITH_DAQP
-  m.attr("HAS_LOOP") = true;
-  py::class_<DaqpQP>(m, "DaqpQP")
-      .def(py::init<int, int>(), py::arg("nx"), py::arg("nc"))
-      .def("solve",
-           [](DaqpQP& qp, const QPMat& H, const VectorXd& g, const QPMat& C, const VectorXd& l, const VectorXd& u,
-              py::array_t<double, py::array::c_style> x_prev) {
-             if (H.rows() != qp.nx() || H.cols() != qp.nx() || g.size() != qp.nx() || C.rows() != qp.nc() ||
-                 C.cols() != qp.nx() || l.size() != qp.nc() || u.size() != qp.nc() || x_prev.size() != qp.nx())
-               throw std::invalid_argument("DaqpQP.solve: sizes do not match (nx, nc)");
-             bool ok = qp.solve(H, g, C, l, u, x_prev.mutable_data());
-             return py::make_tuple(VectorXd(qp.x()), ok, qp.iterations());
-           },
-           "min 1/2 x'Hx + g'x, l <= C x <= u, warm-started from x_prev (updated on success): (x, ok, iterations)");
-  py::class_<Loop>(m, "Loop")
-      .def(py::init<Core&, const py::dict&, const py::dict&>(), py::keep_alive<1, 2>())
-      .def("run", &Loop::run)
-      .def("take", &Loop::take)
-      .def("record_timing", &Loop::record_timing, py::arg("capacity"))
-      .def("timing", &Loop::timing)
-      .def_readonly("F_e", &Loop::F_e_)
-      .def_readonly("applied", &Loop::applied_)
-      .def_readonly("saturated", &Loop::saturated_)
-      .def_readonly("force_ok", &Loop::force_ok_)
-      .def_readonly("force_active", &Loop::force_active_)
-      .def_readonly("torque_ok", &Loop::torque_ok_)
-      .def_readonly("torque_active", &Loop::torque_active_);
-#else
-  m.attr("HAS_LOOP") = false;
-#endif
+  bind_loop(m);
 }

@@ -17,7 +17,7 @@ extern "C" {
 #include "api.h"
 }
 
-namespace {
+namespace orbitgrasp {
 
 using QPMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
@@ -73,6 +73,6 @@ class DaqpQP {
   int iterations_ = 0;
 };
 
-}  // namespace
+}  // namespace orbitgrasp
 
 #endif  // ORBITGRASP_WITH_DAQP

@@ -51,12 +51,21 @@ def summary_table(metrics: dict, scenario_name: str) -> str:
     from .analysis.metrics import PAPER_TABLE_III
 
     paper = PAPER_TABLE_III.get(scenario_name, {})
-    lines = [f"outcome: {metrics.get('outcome', '?')}   captured: {_fmt(metrics.get('captured'))}"]
+    lines = [f"outcome: {metrics.get('outcome', '?')}   captured: {_fmt(metrics.get('captured'))}", _paths_line(metrics)]
     w = max(len(r[1]) for r in SUMMARY_ROWS)
     lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
     for key, label, unit, _ in SUMMARY_ROWS:
         lines.append(f"{label.ljust(w)}  {unit:>4}  {_fmt(metrics.get(key)):>10}  {_fmt(paper.get(key)):>8}")
     return "\n".join(lines)
+
+
+def _paths_line(metrics: dict) -> str:
+    """Which controller core and mission loop ran (metrics controller_core, mission_loop)."""
+    core = metrics.get("controller_core", "?")
+    note = " (numpy path, slower)" if core == "reference" else ""
+    c, p = metrics.get("compiled_loop_steps"), metrics.get("python_loop_steps")
+    steps = f" ({c} of {c + p} steps compiled)" if isinstance(c, int) and isinstance(p, int) else ""
+    return f"core: {core}{note}   loop: {metrics.get('mission_loop', '?')}{steps}"
 
 
 def _progress_bar(enabled: bool, total: float):

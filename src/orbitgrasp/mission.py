@@ -279,6 +279,7 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
     metrics["compiled_loop_steps"] = 0 if fast is None else fast.steps
     metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]

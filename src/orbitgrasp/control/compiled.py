@@ -22,10 +22,13 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-try:
+try:  # (after pinocchio: the core links the libpinocchio_default that import loaded)
     from .. import _core
-except ImportError:  # built without a C++ compiler: the numpy reference path is used
+
+    UNAVAILABLE_REASON = None
+except ImportError as _exc:  # installed with ORBITGRASP_NO_CORE=1, or a core that does not load
     _core = None
+    UNAVAILABLE_REASON = f"{type(_exc).__name__}: {_exc}"
 
 # joint kinds understood by the core (csrc/core.hpp, Terms::build)
 _KINDS = {"JointModelFreeFlyer": 0, "JointModelRevoluteUnaligned": 1, "JointModelRZ": 2}
@@ -36,7 +39,7 @@ class CoreUnavailableError(ImportError):
 
 
 def available() -> bool:
-    """True if ``orbitgrasp._core`` was built and imports."""
+    """True if ``orbitgrasp._core`` was built and imports (else ``UNAVAILABLE_REASON`` says why)."""
     return _core is not None
 
 
@@ -61,7 +64,8 @@ def model_spec(model: pin.Model, frame_id: int) -> tuple[list, int, np.ndarray, 
 def new_core(servicer_model: pin.Model, ee_frame: int, n: int, r: int):
     """A core for a servicer with ``n`` joints and ``r`` wheels (its approach model set)."""
     if _core is None:
-        raise CoreUnavailableError("orbitgrasp._core is not built (no C++ compiler at install time?)")
+        raise CoreUnavailableError(f"orbitgrasp._core is not available ({UNAVAILABLE_REASON}); installed with "
+                                   "ORBITGRASP_NO_CORE=1? Reinstall with a C++ compiler (README, Install)")
     core = _core.Core(n, r)
     core.set_servicer(*model_spec(servicer_model, ee_frame))
     return core

@@ -1,0 +1,43 @@
+// orbitgrasp._core: daqp in C (qp.hpp) and the compiled mission loop (loop.hpp), with their
+// bindings; without daqp's sources (ORBITGRASP_WITH_DAQP undefined) only HAS_LOOP = False.
+
+#include "core.hpp"
+#include "loop.hpp"
+#include "qp.hpp"
+
+namespace orbitgrasp {
+
+void bind_loop(py::module_& m) {
+#ifdef ORBITGRASP_WITH_DAQP
+  m.attr("HAS_LOOP") = true;
+  py::class_<DaqpQP>(m, "DaqpQP")
+      .def(py::init<int, int>(), py::arg("nx"), py::arg("nc"))
+      .def("solve",
+           [](DaqpQP& qp, const QPMat& H, const VectorXd& g, const QPMat& C, const VectorXd& l, const VectorXd& u,
+              py::array_t<double, py::array::c_style> x_prev) {
+             if (H.rows() != qp.nx() || H.cols() != qp.nx() || g.size() != qp.nx() || C.rows() != qp.nc() ||
+                 C.cols() != qp.nx() || l.size() != qp.nc() || u.size() != qp.nc() || x_prev.size() != qp.nx())
+               throw std::invalid_argument("DaqpQP.solve: sizes do not match (nx, nc)");
+             bool ok = qp.solve(H, g, C, l, u, x_prev.mutable_data());
+             return py::make_tuple(VectorXd(qp.x()), ok, qp.iterations());
+           },
+           "min 1/2 x'Hx + g'x, l <= C x <= u, warm-started from x_prev (updated on success): (x, ok, iterations)");
+  py::class_<Loop>(m, "Loop")
+      .def(py::init<Core&, const py::dict&, const py::dict&>(), py::keep_alive<1, 2>())
+      .def("run", &Loop::run)
+      .def("take", &Loop::take)
+      .def("record_timing", &Loop::record_timing, py::arg("capacity"))
+      .def("timing", &Loop::timing)
+      .def_readonly("F_e", &Loop::F_e_)
+      .def_readonly("applied", &Loop::applied_)
+      .def_readonly("saturated", &Loop::saturated_)
+      .def_readonly("force_ok", &Loop::force_ok_)
+      .def_readonly("force_active", &Loop::force_active_)
+      .def_readonly("torque_ok", &Loop::torque_ok_)
+      .def_readonly("torque_active", &Loop::torque_active_);
+#else
+  m.attr("HAS_LOOP") = false;
+#endif
+}
+
+}  // namespace orbitgrasp

@@ -27,8 +27,11 @@ try:  # (after pinocchio: the core links the libpinocchio_default that import lo
 
     UNAVAILABLE_REASON = None
 except ImportError as _exc:  # installed with ORBITGRASP_NO_CORE=1, or a core that does not load
+    import importlib.util
+
     _core = None
-    UNAVAILABLE_REASON = f"{type(_exc).__name__}: {_exc}"
+    UNAVAILABLE_REASON = ("not installed" if importlib.util.find_spec("orbitgrasp._core") is None
+                          else f"{type(_exc).__name__}: {_exc}")
 
 # joint kinds understood by the core (csrc/core.hpp, Terms::build)
 _KINDS = {"JointModelFreeFlyer": 0, "JointModelRevoluteUnaligned": 1, "JointModelRZ": 2}

@@ -3,9 +3,10 @@
 //
 // One step is what the Python loop does between two plant steps, in the same order and with the
 // same arithmetic:
-//   measure   MujocoPlant.measure + UnifiedController._checked_state (sensors without noise or
-//             delay; a client-rate scale changes nothing the law reads here): q, v and the
-//             grasp wrench from MjData's arrays, checked (finite, unit quaternions);
+//   measure   MujocoPlant.measure, SensorModel.apply (sensors.py: noise from the same block of
+//             standard normals, the same delay buffer, both Python's arrays, updated in place)
+//             and UnifiedController._checked_state: q, v and the grasp wrench from MjData's
+//             arrays, checked (finite, unit quaternions);
 //   control   UnifiedController._step_compiled: Core::nominal, the force QP (eqs. 19-22) and the
 //             torque QP (eqs. 23-25) solved by daqp in C (qp.hpp) with the Python QPs' warm-start
 //             buffers, Core::finish (eq. 16), the guard on |Gamma|;
@@ -36,6 +37,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
+#include <limits>
 
 namespace orbitgrasp {
 
@@ -58,7 +60,10 @@ class Loop {
   // forward_skip, runge_kutta, step: addresses; stage_vel, rk4, substeps).
   // ctrl: F_c_max (6, the force QP's limits), F_max (6, the peak ratios' scale), force_model
   // (0 full, 1 first-order, 2 robust), force_qp, torque_qp, max_generalized_force, x_prev_force
-  // (6), x_prev_torque (r): the Python QPs' warm-start buffers, force_rows, torque_rows.
+  // (6), x_prev_torque (r): the Python QPs' warm-start buffers, force_rows, torque_rows; with
+  // sensors (SensorModel.active) also sensor_sigma (K), sensor_delay (rows, L), sensor_state
+  // (int64: rows filled, block cursor), client_rate_scale, base_attitude_noise and
+  // client_attitude_noise (bool: sigma > 0).
   Loop(Core& core, const py::dict& plant, const py::dict& ctrl)
       : core_(core), n_(core.n_), r_(core.r_), N_(core.N_),
         fqp_(6, ctrl["force_rows"].cast<int>()), tqp_(std::max(core.r_, 1), ctrl["torque_rows"].cast<int>()) {
@@ -113,6 +118,24 @@ class Loop {
     max_gen_force_ = ctrl["max_generalized_force"].cast<double>();
     x_prev_f_ = arr(ctrl, "x_prev_force");
     x_prev_t_ = r_ > 0 ? arr(ctrl, "x_prev_torque") : nullptr;
+    if (ctrl.contains("sensor_sigma")) {
+      sensors_ = true;
+      sigma_ = ctrl["sensor_sigma"].cast<VectorXd>();
+      delay_ = arr(ctrl, "sensor_delay");
+      auto st = ctrl["sensor_state"].cast<py::array_t<std::int64_t, py::array::c_style>>();
+      keep_.push_back(st);
+      sensor_state_ = st.mutable_data();
+      delay_rows_ = static_cast<int>(ctrl["sensor_delay"].cast<DArray>().shape(0));
+      rate_scale_ = ctrl["client_rate_scale"].cast<double>();
+      att_base_ = ctrl["base_attitude_noise"].cast<bool>();
+      att_client_ = ctrl["client_attitude_noise"].cast<bool>();
+      K_ = 30 + 2 * n_ + r_;
+      L_ = 34 + 2 * n_ + 2 * r_;
+      if (sigma_.size() != K_ || ctrl["sensor_delay"].cast<DArray>().size() != static_cast<py::ssize_t>(delay_rows_) * L_)
+        throw std::invalid_argument("loop: sensor arrays do not match n and r");
+      row_.setZero(L_);
+      saved_delay_.resize(static_cast<size_t>(delay_rows_) * L_);
+    }
     q_.setZero(7 + n_ + r_);
     v_.setZero(N_);
     G_.setZero(N_);
@@ -129,13 +152,19 @@ class Loop {
   // the plant). Returns (steps done, status); with LOOP_PYTHON step number `done` is the caller's.
   py::tuple run(int count, bool post, const DArray& R_e, const DArray& p_e, const DArray& v_e, const DArray& a_e,
                 const DArray& q_n, const DArray& dq_n, const DArray& ddq_n, const Eigen::Vector3d& tau_b_max,
-                const Eigen::Vector3d& force_limit, const Eigen::Vector3d& torque_limit, bool before_plant) {
+                const Eigen::Vector3d& force_limit, const Eigen::Vector3d& torque_limit, bool before_plant,
+                const DArray& times, const DArray& normals) {
     const int rows = static_cast<int>(R_e.shape(0));
     if (rows < 1 || (rows != 1 && rows < count) || p_e.shape(0) != rows || v_e.shape(0) != rows ||
         a_e.shape(0) != rows || q_n.shape(0) != rows || dq_n.shape(0) != rows || ddq_n.shape(0) != rows ||
         R_e.size() != 9 * rows || p_e.size() != 3 * rows || v_e.size() != 6 * rows || a_e.size() != 6 * rows ||
         q_n.size() != n_ * rows || dq_n.size() != n_ * rows || ddq_n.size() != n_ * rows)
       throw std::invalid_argument("loop.run: reference arrays of the wrong shape");
+    if (sensors_ && (times.size() < count || normals.ndim() != 2 || normals.shape(1) != K_ ||
+                     normals.shape(0) < sensor_state_[1] + count))
+      throw std::invalid_argument("loop.run: sensor times or normals of the wrong shape (SensorModel.reserve)");
+    const double* tm = sensors_ ? times.data() : nullptr;
+    const double* zs = sensors_ ? normals.data() : nullptr;
     limit_ << force_limit, torque_limit, joint_limit_, wheel_limit_;
     const double *R = R_e.data(), *p = p_e.data(), *ve = v_e.data(), *ae = a_e.data();
     const double *qn = q_n.data(), *dqn = dq_n.data(), *ddqn = ddq_n.data();
@@ -146,11 +175,13 @@ class Loop {
         const int i = rows == 1 ? 0 : done;
         const auto t0 = Clock::now();
         const Matrix3d Rd = Eigen::Map<const Mat3R>(R + 9 * i);
-        if (!measure(post) ||
+        if (sensors_) save_sensors();
+        if (!measure(post, sensors_ ? tm[done] : 0.0, sensors_ ? zs + K_ * sensor_state_[1] : nullptr) ||
             !control(post, Rd, Eigen::Map<const Vector3d>(p + 3 * i), Eigen::Map<const Vec6>(ve + 6 * i),
                      Eigen::Map<const Vec6>(ae + 6 * i), Eigen::Map<const VectorXd>(qn + n_ * i, n_),
                      Eigen::Map<const VectorXd>(dqn + n_ * i, n_), Eigen::Map<const VectorXd>(ddqn + n_ * i, n_),
                      tau_b_max)) {
+          if (sensors_) restore_sensors();  // Python takes this step: its measurement too
           status = LOOP_PYTHON;
           break;
         }
@@ -227,8 +258,17 @@ class Loop {
   bool force_qp_on_, torque_qp_on_;
   double max_gen_force_;
   VectorXd q_, v_, G_;
-  Vec6 wrench_;
+  Vec6 wrench_;  // the true grasp wrench (the peaks), MujocoPlant.interface_wrench
   Mat3R R_base_;
+  // sensors (SensorModel): sigma per standard-normal slot, the delay buffer and its state
+  bool sensors_ = false, att_base_ = false, att_client_ = false;
+  VectorXd sigma_, row_;
+  double* delay_ = nullptr;
+  std::int64_t* sensor_state_ = nullptr;
+  int delay_rows_ = 0, K_ = 0, L_ = 0;
+  double rate_scale_ = 1.0;
+  std::vector<double> saved_delay_;
+  std::int64_t saved_state_[2] = {0, 0};
   Eigen::Matrix<double, 6, 1> peaks_;
   long steps_ = 0, force_solves_ = 0, force_failures_ = 0, torque_solves_ = 0;
 
@@ -249,9 +289,45 @@ class Loop {
     return true;
   }
 
-  // MujocoPlant.measure + UnifiedController._checked_state: false if the Python path must
-  // decide (not finite, not a unit quaternion).
-  bool measure(bool post) {
+  void save_sensors() {
+    std::copy(delay_, delay_ + saved_delay_.size(), saved_delay_.begin());
+    saved_state_[0] = sensor_state_[0];
+    saved_state_[1] = sensor_state_[1];
+  }
+  void restore_sensors() {
+    std::copy(saved_delay_.begin(), saved_delay_.end(), delay_);
+    sensor_state_[0] = saved_state_[0];
+    sensor_state_[1] = saved_state_[1];
+  }
+
+  // spatial.exp_so3 (pinocchio::exp3, the same formula and Taylor threshold)
+  static Matrix3d exp3(const Vector3d& v) {
+    const double eps = std::numeric_limits<double>::epsilon();
+    const double t2 = v.squaredNorm() + eps * eps, t = std::sqrt(t2);
+    const double st = std::sin(t), ct0 = std::cos(t);
+    const bool big = t > std::pow(eps, 1.0 / 4.0);
+    const double a_vxvx = big ? (1 - ct0) / t2 : 0.5 - t2 / 24, a_vx = big ? st / t : 1 - t2 / 6;
+    Matrix3d res = a_vxvx * v * v.transpose();
+    res(0, 1) -= a_vx * v[2];
+    res(1, 0) += a_vx * v[2];
+    res(0, 2) += a_vx * v[1];
+    res(2, 0) -= a_vx * v[1];
+    res(1, 2) -= a_vx * v[0];
+    res(2, 1) += a_vx * v[0];
+    res.diagonal().array() += big ? ct0 : 1 - t2 / 2;
+    return res;
+  }
+  // SensorModel.apply's attitude noise: R <- exp(S(phi)) R, then quat_xyzw_from_rotation (w >= 0)
+  static void noisy_quat(double* q, const Vector3d& phi) {
+    const Matrix3d R = Eigen::Quaterniond(q[3], q[0], q[1], q[2]).normalized().toRotationMatrix();
+    Eigen::Vector4d c = Eigen::Quaterniond(Matrix3d(exp3(phi) * R)).coeffs();
+    if (c(3) < 0) c = -c;
+    for (int k = 0; k < 4; ++k) q[k] = c(k);
+  }
+
+  // MujocoPlant.measure (+ SensorModel.apply with sensors) + UnifiedController._checked_state:
+  // false if the Python path must decide (not finite, not a unit quaternion).
+  bool measure(bool post, double t, const double* z) {
     const int n = n_, r = r_;
     R_base_ = Eigen::Map<const Mat3R>(xmat_ + 9 * base_id_);
     const double* qb = qpos_ + 3;  // w x y z
@@ -282,6 +358,7 @@ class Loop {
       const Vector3d tau_e = tau + (pc - pe).cross(f);
       wrench_ << -(Re.transpose() * f), -(Re.transpose() * tau_e);
     }
+    if (sensors_) return sensed(post, t, z, qc, nc, vc);
     if (!(q_.allFinite() && v_.allFinite() && std::isfinite(nc) && vc.allFinite() && finite(qpos_ + client_qpos_, 3) &&
           finite(qvel_ + client_dof_ + 3, 3) && wrench_.allFinite()))
       return false;
@@ -289,6 +366,75 @@ class Loop {
     double nq_c = 0.0;
     for (int k = 0; k < 4; ++k) nq_c += (qc[k] / nc) * (qc[k] / nc);
     return std::abs(nq_b - 1.0) <= 1e-6 && std::abs(std::sqrt(nq_c) - 1.0) <= 1e-6;
+  }
+
+  // SensorModel.apply on the true measurement (q_, v_, the client's, wrench_), its row of the
+  // delay buffer (sensors.ROW_FIELDS), then the oldest row as (q_, v_), checked.
+  bool sensed(bool post, double t, const double* z, const double* qc, double nc, const Vector3d& vc) {
+    const int n = n_, r = r_;
+    double* w = row_.data();
+    const double* zz = z;
+    auto noise = [&](int k) { return sigma_(zz - z + k) * zz[k]; };  // slot k of the current group
+    auto next = [&](int k) { zz += k; };
+    // t, grasped, base position, base quaternion (x y z w), base twist
+    w[0] = t;
+    w[1] = post ? 1.0 : 0.0;
+    double* x = w + 2;
+    for (int k = 0; k < 3; ++k) x[k] = q_(k) + noise(k);
+    next(3);
+    for (int k = 0; k < 4; ++k) x[3 + k] = q_(3 + k);
+    if (att_base_) noisy_quat(x + 3, Vector3d(noise(0), noise(1), noise(2)));
+    next(3);
+    for (int k = 0; k < 3; ++k) x[7 + k] = v_(k) + noise(k);
+    next(3);
+    for (int k = 0; k < 3; ++k) x[10 + k] = v_(3 + k) + noise(k);
+    next(3);
+    x += 13;
+    for (int j = 0; j < n; ++j) x[j] = q_(7 + j) + noise(j);  // joint positions
+    next(n);
+    for (int j = 0; j < n; ++j) x[n + j] = v_(6 + j) + noise(j);  // joint velocities
+    next(n);
+    for (int j = 0; j < r; ++j) x[2 * n + j] = v_(6 + n + j) + noise(j);  // wheel velocities
+    next(r);
+    for (int j = 0; j < r; ++j) x[2 * n + r + j] = q_(7 + n + j);  // wheel positions (no noise)
+    x += 2 * n + 2 * r;
+    for (int k = 0; k < 3; ++k) x[k] = qpos_[client_qpos_ + k] + noise(k);  // client position
+    next(3);
+    x[3] = qc[1] / nc;  // client quaternion x y z w
+    x[4] = qc[2] / nc;
+    x[5] = qc[3] / nc;
+    x[6] = qc[0] / nc;
+    if (att_client_) noisy_quat(x + 3, Vector3d(noise(0), noise(1), noise(2)));
+    next(3);
+    for (int k = 0; k < 3; ++k) x[7 + k] = vc(k) + noise(k);
+    next(3);
+    for (int k = 0; k < 3; ++k) x[10 + k] = rate_scale_ * qvel_[client_dof_ + 3 + k] + noise(k);
+    next(3);
+    x += 13;
+    for (int k = 0; k < 6; ++k) x[k] = wrench_(k) + (post ? noise(k) : 0.0);  // (the wrench: after the grasp)
+    ++sensor_state_[1];
+    // the delay buffer: append; the controller sees the oldest row
+    std::int64_t& filled = sensor_state_[0];
+    if (filled < delay_rows_) {
+      std::copy(w, w + L_, delay_ + L_ * filled);
+      ++filled;
+    } else {
+      std::copy(delay_ + L_, delay_ + L_ * delay_rows_, delay_);
+      std::copy(w, w + L_, delay_ + L_ * (delay_rows_ - 1));
+    }
+    const double* o = delay_;
+    q_.head<3>() = Eigen::Map<const Vector3d>(o + 2);
+    q_.segment<4>(3) = Eigen::Map<const Eigen::Vector4d>(o + 5);
+    v_.head<6>() = Eigen::Map<const Vec6>(o + 9);
+    for (int j = 0; j < n; ++j) q_(7 + j) = o[15 + j];
+    for (int j = 0; j < n; ++j) v_(6 + j) = o[15 + n + j];
+    for (int j = 0; j < r; ++j) v_(6 + n + j) = o[15 + 2 * n + j];
+    for (int j = 0; j < r; ++j) q_(7 + n + j) = o[15 + 2 * n + r + j];
+    const double* c = o + 15 + 2 * n + 2 * r;  // client position 3, quaternion 4, twist 6; wrench 6
+    if (!(q_.allFinite() && v_.allFinite() && finite(c, 19) && std::isfinite(o[0]))) return false;
+    const double nq_b = q_.segment<4>(3).norm();
+    const double nq_c = std::sqrt(c[3] * c[3] + c[4] * c[4] + c[5] * c[5] + c[6] * c[6]);
+    return std::abs(nq_b - 1.0) <= 1e-6 && std::abs(nq_c - 1.0) <= 1e-6;
   }
 
   // UnifiedController._step_compiled and step()'s guard; false (nothing kept) if Python must

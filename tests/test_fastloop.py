@@ -62,15 +62,16 @@ def test_daqp_in_c_equals_daqp_from_python(nx, nc):
 FLAGS = ("saturated", "force_qp_active", "torque_qp_active")
 
 
-def _compare(a, b, rtol=1e-8):
-    """Two missions' logs, column by column (absolute tolerance scaled by the column)."""
+def _compare(a, b, rtol=1e-8, flips=0.002):
+    """Two missions' logs, column by column (absolute tolerance scaled by the column); of the 0/1
+    flags at most the fraction ``flips`` of the rows may differ."""
     assert a.outcome == b.outcome and a.captured == b.captured
     assert set(a.log) == set(b.log)
     for name in a.log:
         x, y = a.log[name], b.log[name]
         assert x.shape == y.shape, name
         if name in FLAGS:  # 0/1 at a threshold: a command equal to its limit to 1e-14 may flip
-            assert np.mean(x != y) <= 0.002, name
+            assert np.mean(x != y) <= flips, name
             continue
         scale = max(float(np.max(np.abs(x))), 1e-12)
         err = float(np.max(np.abs(x - y))) if x.size else 0.0
@@ -127,12 +128,45 @@ def test_wheel_speed_rows_and_a_client_rate_error_in_the_compiled_loop():
     _compare(a, b)
 
 
-def test_compiled_loop_is_refused_with_noisy_sensors(sim, caplog):
-    sc = load_scenario("sim", {"sensors": {"joint_position_noise_deg": 0.01}})
-    with pytest.raises(fastloop.LoopUnavailableError, match="noise or delay"):
-        run_mission(sc, duration=0.01, loop="compiled")
-    r = run_mission(sc, duration=0.01)
-    assert r.metrics["mission_loop"] == "python"
+@pytest.mark.slow
+def test_compiled_loop_with_sensor_noise_and_delay_flies_the_python_loop_mission():
+    """hard/noise (noise on every measured quantity, a one-step delay) through capture and 2 s
+    of stabilization: the compiled loop applies the sensor model to the same rows of the seeded
+    stream as the Python loop, so both fly the same mission; the noise is really there (the
+    noise-free mission differs) and reproducible from the seed."""
+    sc = load_scenario(bundled_scenario("hard/noise"))
+    a = run_mission(sc, duration=22.0, loop="python")
+    b = run_mission(sc, duration=22.0, loop="compiled")
+    assert a.captured and b.metrics["mission_loop"] == "compiled"
+    assert b.metrics["compiled_loop_steps"] > 0.9 * 22000
+    # (the noisy thruster command sits on its limit more often just after capture: 7 of 2200
+    # rows flip "saturated" with every column equal to 1e-10)
+    _compare(a, b, flips=0.005)
+    c = run_mission(sc, duration=22.0, loop="compiled")
+    assert np.array_equal(b.log["q"], c.log["q"])  # the seed fixes the stream
+    quiet = load_scenario("sim")
+    d = run_mission(quiet, duration=2.0, loop="compiled")
+    k = len(d.log["joint_torque"])
+    assert np.max(np.abs(d.log["joint_torque"] - b.log["joint_torque"][:k])) > 1e-6
+
+
+def test_sensor_model_rows_are_one_stream_whoever_draws_them():
+    """SensorModel.reserve draws more rows without changing the stream: the rows taken one by
+    one equal one draw of them all from the seed."""
+    from orbitgrasp.sensors import SensorModel
+
+    spec = load_scenario(bundled_scenario("hard/noise")).spec.sensors
+    m = SensorModel(spec, 7, 3)
+    m.reserve(5)
+    first = m.block[:5].copy()
+    m.state[1] = 3
+    m.reserve(5000)  # the 2 unused rows first, then new ones
+    rest = m.block[:5000]
+    ref = np.random.default_rng(spec.seed).standard_normal((5 + 4998, m.K))
+    assert np.array_equal(first, ref[:5]) and np.array_equal(rest, ref[3 : 3 + 5000])
+
+
+def test_loop_argument_is_checked(sim):
     with pytest.raises(ValueError, match="loop must be"):
         run_mission(sim, duration=0.01, loop="fast")
 

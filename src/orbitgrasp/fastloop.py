@@ -13,10 +13,14 @@ declines (a bad measurement, a failed torque QP, an unbounded command: nothing o
 the Python path takes it and applies its fallback).
 
 ``run_mission(..., loop="auto")`` uses it when it applies (:func:`unavailable_reason` says why
-not): the compiled core with its loop is built, sensors without noise or delay, daqp QPs, the
-plain :class:`~orbitgrasp.plant.MujocoPlant` and
+not): the compiled core with its loop is built, daqp QPs, the plain
+:class:`~orbitgrasp.plant.MujocoPlant`, :class:`~orbitgrasp.sensors.SensorModel` and
 :class:`~orbitgrasp.control.unified.UnifiedController` classes, no user reference.
-``tests/test_fastloop.py`` checks that both loops fly the same mission.
+Sensor noise and delay: the loop applies the sensor model of :mod:`orbitgrasp.sensors` in C++ to
+the same rows of standard normals (the model's block, drawn in Python from its seeded
+Generator) and updates the model's delay buffer in place, so the two loops consume one random
+stream, step for step, whichever of them takes a step. ``tests/test_fastloop.py`` checks that
+both loops fly the same mission, with and without noise.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from .control import compiled
 from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, Command, UnifiedController
 from .errors import LoopUnavailableError
 from .plant import MujocoPlant
+from .sensors import SensorModel
 
 DONE, PYTHON, DIVERGED, BEFORE_PLANT = 0, 1, 2, 3  # statuses of _core.Loop.run
 # the log's peak columns (mission.Recorder.PEAKS), in the order of Loop.take
@@ -48,8 +53,8 @@ def unavailable_reason(ctrl, plant, sensors) -> str | None:
         return "the controller is not a UnifiedController on the compiled core"
     if type(plant) is not MujocoPlant:
         return "the plant is not a MujocoPlant"
-    if sensors.noisy:  # (the noise draws and the delay buffer are Python's, step by step)
-        return "the sensor model adds noise or delay"
+    if type(sensors) is not SensorModel:
+        return "the sensor model is not a SensorModel"
     cfg = ctrl.config
     if cfg.qp_backend != "daqp":
         return f"the QP backend is {cfg.qp_backend!r} (the loop solves with daqp)"
@@ -80,8 +85,10 @@ def _buffer(a: np.ndarray, name: str) -> np.ndarray:
 class CompiledLoop:
     """Drives ``_core.Loop`` for one mission (see the module docstring)."""
 
-    def __init__(self, ctrl: UnifiedController, plant: MujocoPlant, F_max: np.ndarray):
+    def __init__(self, ctrl: UnifiedController, plant: MujocoPlant, F_max: np.ndarray,
+                 sensors: SensorModel | None = None):
         self.ctrl, self.plant = ctrl, plant
+        self.sensors = sensors if sensors is not None and sensors.active else None
         d, m = plant.data, plant.model
         views = {k: _buffer(getattr(d, k), f"MjData.{k}") for k in
                  ("qpos", "qvel", "qfrc_applied", "qfrc_constraint", "xmat", "xpos", "site_xmat", "site_xpos")}
@@ -106,6 +113,18 @@ class CompiledLoop:
             x_prev_torque=_buffer(tq.qp_for_rows(t_rows).warm_start, "torque QP warm start"),
             force_rows=fq._qp.nc, torque_rows=t_rows,
         )
+        sn = self.sensors
+        if sn is not None:
+            if sn.n is None:
+                sn._layout(ctrl.n, ctrl.r)
+            if (sn.n, sn.r) != (ctrl.n, ctrl.r):
+                raise LoopUnavailableError("the sensor model's sizes are not the controller's")
+            ctrl_spec.update(sensor_sigma=np.asarray(sn.sigma, float), sensor_delay=_buffer(sn.delay, "sensor delay"),
+                             sensor_state=sn.state, client_rate_scale=float(sn.spec.client_rate_scale),
+                             base_attitude_noise=sn.spec.base_attitude_noise_deg > 0,
+                             client_attitude_noise=sn.spec.client_attitude_noise_deg > 0)
+        self._none = np.zeros(0)
+        self._no_normals = np.zeros((0, 1))
         self._loop = compiled._core.Loop(ctrl._core, plant_spec, ctrl_spec)
         self._h = float(m.opt.timestep)
         self._post_ref_arrays = None
@@ -139,6 +158,17 @@ class CompiledLoop:
             for _ in range(substeps):
                 t += h
 
+    def _measured_times(self, count: int) -> np.ndarray:
+        """The time stamps of what the controller sees at the next ``count`` steps: the plant's
+        times, or with a sensor delay those of the delayed measurements (SensorModel.apply)."""
+        times = np.fromiter(self._step_times(count), float, count)
+        sn = self.sensors
+        if sn is None or sn.spec.delay_steps == 0:
+            return times
+        filled = int(sn.state[0])
+        seen = np.concatenate([sn.delay[:filled, 0], times])
+        return seen[[sn.delayed_index(i) for i in range(count)]]
+
     def _references(self, count: int) -> tuple:
         ctrl = self.ctrl
         if ctrl.phase == POST_GRASP:
@@ -151,7 +181,7 @@ class CompiledLoop:
         out = (np.empty((count, 3, 3)), np.empty((count, 3)), np.empty((count, 6)), np.empty((count, 6)),
                np.empty((count, n)), np.empty((count, n)), np.empty((count, n)))
         ref = None
-        for i, t in enumerate(self._step_times(count)):
+        for i, t in enumerate(self._measured_times(count)):
             ref = ctrl.reference(t)
             for a, x in zip(out, (ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n)):
                 a[i] = x
@@ -165,8 +195,14 @@ class CompiledLoop:
         ctrl, plant, loop = self.ctrl, self.plant, self._loop
         post = ctrl.phase == POST_GRASP
         refs, last_ref = self._references(count)
+        sn = self.sensors
+        if sn is not None:
+            sn.reserve(count)
+            times, normals = np.fromiter(self._step_times(count), float, count), sn.block
+        else:
+            times, normals = self._none, self._no_normals
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
-                                before_plant)
+                                before_plant, times, normals)
         taken = loop.take()
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)

@@ -304,7 +304,7 @@ def _compiled_loop(which: str, ctrl, plant, sensors, F_max):
     why = fastloop.unavailable_reason(ctrl, plant, sensors)
     if why is None:
         try:
-            return fastloop.CompiledLoop(ctrl, plant, F_max)
+            return fastloop.CompiledLoop(ctrl, plant, F_max, sensors)
         except LoopUnavailableError as exc:
             why = str(exc)
     if which == "compiled":

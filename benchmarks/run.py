@@ -22,7 +22,15 @@ Keys of the JSON file:
                               {controller, plant}: {median, p99, max, n}, timed inside the
                               compiled loop during that mission (controller: measure, the
                               controller with both QPs, apply; plant: the MuJoCo step)
-  campaign_speedup_2_workers  campaign throughput with 2 workers over 1
+  scenario_realtime_factor    {scenario: simulated s per wall s}: every scenario shipped in
+                              src/orbitgrasp/data/scenarios (found there, sim, hil, hard/*), its
+                              whole mission as `orbitgrasp run` flies it; scenario_runs has the
+                              wall times, loops and step counts (--quick: at most 30 s each)
+  campaign_speedup_2_workers  campaign throughput with 2 workers over 1, on a campaign of 8 cases
+                              of a 30 s SIM mission (>= 20 s of wall time on one worker)
+  campaign_1000_cases_wall_s  {local_pool_2_workers, dask_local_cluster_2_workers}: wall time of
+                              1000 cases of a 5 s SIM mission (only with --campaign-1000: about
+                              5 minutes each on this machine)
   scaling                     controller step (median us) for n in (6, 7, 10), r in (3, 4), and
                               the fitted exponent p of step ~ (6 + n + r)^p
   machine                     cpu count, platform, python, numpy, pinocchio, mujoco versions
@@ -233,12 +241,15 @@ def bench_mission(scenario, duration, loop="auto"):
 
     fastloop.CompiledLoop.__init__ = recording_init
     try:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = run_mission(scenario, duration=duration, loop=loop)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         fastloop.CompiledLoop.__init__ = init
+    # (cpu_realtime_factor: simulated s per CPU s of this process, what a busy shared machine
+    # does not change much)
     out = {"sim_s": r.metrics["sim_time_s"], "wall_s": wall, "realtime_factor": r.metrics["sim_time_s"] / wall,
+           "cpu_s": cpu, "cpu_realtime_factor": r.metrics["sim_time_s"] / cpu,
            "captured": r.captured, "loop": r.metrics["mission_loop"],
            "compiled_loop_steps": r.metrics["compiled_loop_steps"], "python_loop_steps": r.metrics["python_loop_steps"]}
     if loops:
@@ -249,22 +260,75 @@ def bench_mission(scenario, duration, loop="auto"):
     return out
 
 
-def bench_campaign(tmp: Path):
-    from concurrent.futures import ProcessPoolExecutor
+def _campaign_text(cases: int, duration_s: float) -> str:
+    scales = ", ".join(f"{x:.6f}" for x in np.linspace(0.8, 1.2, cases))
+    return f'name = "bench"\nscenario = "sim"\nduration_s = {duration_s}\n[vary]\ngain_scale = [{scales}]\n'
 
+
+def _timed_campaign(tmp: Path, tag: str, text: str, executor) -> float:
     from orbitgrasp.campaign import load_campaign, run_campaign
 
-    text = 'name = "bench"\nscenario = "sim"\nduration_s = 3.0\n[vary]\ngain_scale = [0.8, 0.9, 1.0, 1.1]\n'
+    p = tmp / f"{tag}.toml"
+    p.write_text(text)
+    t0 = time.perf_counter()
+    table = run_campaign(load_campaign(p), tmp / tag, executor=executor)
+    wall = time.perf_counter() - t0
+    bad = [r for r in table if r.get("status") != "ok"]
+    if bad:
+        raise RuntimeError(f"campaign {tag}: {len(bad)} cases failed, e.g. {bad[0].get('error')}")
+    return wall
+
+
+def bench_campaign(tmp: Path, cases: int = 8, duration_s: float = 30.0) -> dict:
+    """Throughput of 2 workers over 1 on the same campaign (workers started before timing)."""
+    from concurrent.futures import ProcessPoolExecutor
+
     out = {}
     for w in (1, 2):
-        p = tmp / f"c{w}.toml"
-        p.write_text(text)
         with ProcessPoolExecutor(w) as ex:
-            ex.submit(int).result()  # start the workers before timing
-            t0 = time.perf_counter()
-            run_campaign(load_campaign(p), tmp / f"o{w}", executor=ex)
-            out[w] = time.perf_counter() - t0
-    return {"wall_1_worker_s": out[1], "wall_2_workers_s": out[2], "speedup": out[1] / out[2]}
+            for f in [ex.submit(int) for _ in range(w)]:
+                f.result()  # start the workers before timing
+            out[w] = _timed_campaign(tmp, f"c{w}", _campaign_text(cases, duration_s), ex)
+    return {"cases": cases, "mission_s": duration_s, "wall_1_worker_s": out[1], "wall_2_workers_s": out[2],
+            "speedup": out[1] / out[2]}
+
+
+def bench_campaign_1000(tmp: Path, cases: int = 1000, duration_s: float = 5.0) -> dict:
+    """1000 cases of a 5 s mission on the local process pool and on a Dask LocalCluster, 2
+    workers each (the cluster started before timing)."""
+    from orbitgrasp.campaign import make_executor
+
+    out = {"cases": cases, "mission_s": duration_s}
+    for tag, dask in (("local_pool_2_workers", None), ("dask_local_cluster_2_workers", "local")):
+        ex, close = make_executor(dask, 2)
+        try:
+            for f in [ex.submit(int) for _ in range(2)]:
+                f.result()
+            out[tag] = _timed_campaign(tmp, tag, _campaign_text(cases, duration_s), ex)
+        finally:
+            close()
+    return out
+
+
+def shipped_scenarios() -> list[str]:
+    """Every scenario file shipped with the package, as load_scenario names (sim, hard/noise...)."""
+    from importlib import resources
+
+    root = Path(str(resources.files("orbitgrasp") / "data" / "scenarios"))
+    return sorted(str(p.relative_to(root).with_suffix("")) for p in root.rglob("*.toml"))
+
+
+def bench_scenarios(quick: bool) -> dict:
+    """Each shipped scenario's whole mission (as `orbitgrasp run`), realtime factor."""
+    from orbitgrasp.scenario import bundled_scenario, load_scenario
+
+    runs = {}
+    for name in shipped_scenarios():
+        sc = load_scenario(str(bundled_scenario(name)))
+        duration = min(30.0, sc.spec.simulation.duration_s) if quick else None
+        print(f"  {name} ...", file=sys.stderr)
+        runs[name] = {k: v for k, v in bench_mission(sc, duration).items() if k != "step_us"}
+    return runs
 
 
 def scaled_scenario(base, n: int, r: int):
@@ -322,6 +386,10 @@ def main(argv=None) -> int:
     ap.add_argument("--json", required=True, help="write the results here")
     ap.add_argument("--quick", action="store_true", help="30 s mission instead of 130 s")
     ap.add_argument("--steps", type=int, default=10000)
+    ap.add_argument("--scenarios-only", action="store_true",
+                    help="only scenario_realtime_factor (every shipped scenario), then the table")
+    ap.add_argument("--campaign-1000", action="store_true",
+                    help="also campaign_1000_cases_wall_s (about 10 minutes on 2 cores)")
     args = ap.parse_args(argv)
 
     import mujoco
@@ -332,6 +400,14 @@ def main(argv=None) -> int:
     sc = load_scenario("sim")
     out = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
                        "numpy": np.__version__, "pinocchio": pinocchio.__version__, "mujoco": mujoco.__version__}}
+    print("every shipped scenario ...", file=sys.stderr)
+    runs = bench_scenarios(args.quick)
+    out["scenario_realtime_factor"] = {k: v["realtime_factor"] for k, v in runs.items()}
+    out["scenario_runs"] = runs
+    if args.scenarios_only:
+        Path(args.json).write_text(json.dumps(out, indent=2))
+        print_scenarios(out)
+        return 0
     print("recording a SIM trajectory ...", file=sys.stderr)
     appr, post, qp_inputs, rec_ctrl = record_states(sc, t_approach=10.0, n_post=300)
     print("controller step ...", file=sys.stderr)
@@ -357,6 +433,10 @@ def main(argv=None) -> int:
         camp = bench_campaign(Path(tmp))
     out["campaign_speedup_2_workers"] = camp["speedup"]
     out["campaign"] = camp
+    if args.campaign_1000:
+        print("1000-case campaigns (local pool, Dask LocalCluster) ...", file=sys.stderr)
+        with tempfile.TemporaryDirectory() as tmp:
+            out["campaign_1000_cases_wall_s"] = bench_campaign_1000(Path(tmp))
     print("mission ...", file=sys.stderr)
     mission = bench_mission(sc, 30.0 if args.quick else None)
     out["mission_realtime_factor"] = mission["realtime_factor"]
@@ -368,7 +448,18 @@ def main(argv=None) -> int:
     out["mission_python_loop"] = mission_py
     Path(args.json).write_text(json.dumps(out, indent=2))
     print_table(out)
+    print_scenarios(out)
     return 0
+
+
+def print_scenarios(o: dict) -> None:
+    runs = o["scenario_runs"]
+    w = max(len(k) for k in runs)
+    print(f"{'scenario_realtime_factor'.ljust(w)}  factor  per CPU s  sim s  wall s  loop (compiled / python steps)")
+    for k, r in runs.items():
+        print(f"{k.ljust(w)}  {r['realtime_factor']:6.2f}  {r['cpu_realtime_factor']:9.2f}  {r['sim_s']:5.0f}  "
+              f"{r['wall_s']:6.1f}  {r['loop']} "
+              f"({r['compiled_loop_steps']} / {r['python_loop_steps']})")
 
 
 def print_table(o: dict) -> None:
@@ -395,9 +486,14 @@ def print_table(o: dict) -> None:
         rows.append((f"compiled loop, {k}: controller (median / p99), plant", f"{ctl['median']:.1f} / {ctl['p99']:.1f} "
                      f"(p99 / median {ctl['p99'] / ctl['median']:.2f}), {pl['median']:.1f}"))
     rows += [
-        ("campaign_speedup_2_workers", f"{o['campaign_speedup_2_workers']:.2f}"),
+        ("campaign_speedup_2_workers", f"{o['campaign_speedup_2_workers']:.2f} ({o['campaign']['wall_1_worker_s']:.1f} s "
+                                       f"on 1 worker, {o['campaign']['wall_2_workers_s']:.1f} s on 2)"),
         ("scaling exponent p (step ~ N^p)", f"{o['scaling']['exponent']:.2f}"),
     ]
+    c1000 = o.get("campaign_1000_cases_wall_s")
+    if c1000:
+        rows.append(("campaign_1000_cases_wall_s (local pool / Dask, 2 workers)",
+                     f"{c1000['local_pool_2_workers']:.1f} / {c1000['dask_local_cluster_2_workers']:.1f}"))
     w = max(len(r[0]) for r in rows)
     for k, v in rows:
         print(f"{k.ljust(w)}  {v}")

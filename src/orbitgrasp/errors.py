@@ -57,3 +57,24 @@ class PlantDivergedError(OrbitgraspError):
 class LoopUnavailableError(OrbitgraspError):
     """``run_mission(loop="compiled")`` (``orbitgrasp run --loop compiled``) was asked for, but the
     compiled mission loop does not apply to this mission (the message says why)."""
+
+
+class ThrusterLayoutError(ScenarioError):
+    """A thruster layout that cannot fly the base: some force or torque direction lies outside
+    the positive span of its wrench map (:func:`orbitgrasp.actuation.thrusters.check_layout`),
+    or its entries disagree (e.g. two valve periods).
+
+    Attributes (besides :class:`ScenarioError`'s): ``direction``, the unit wrench
+    ``[f; tau]`` (base axes) the layout cannot produce, or None; ``axis``, its name (``"+fx"``,
+    ``"-tau_z"``, ...), or ``""``.
+    """
+
+    def __init__(self, source: str, field: str, expected: str, direction=None, axis: str = ""):
+        super().__init__(source, field, expected)
+        self.direction = direction
+        self.axis = axis
+
+
+class ThrusterCommandError(OrbitgraspError):
+    """A command handed to the thruster allocation or modulation is malformed (wrong size, NaN or
+    inf, a thruster force outside ``[0, f_max]``)."""

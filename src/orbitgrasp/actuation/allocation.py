@@ -103,6 +103,8 @@ class ThrusterAllocator:
             raise ThrusterCommandError("base force or torque is not finite")
         self.solves += 1
         w = np.concatenate([f, t])
+        if not np.any(w):  # nothing commanded: all off, exactly (not to solver tolerance)
+            return self._result(np.zeros(self.n), True, 1.0, 1.0)
         x = self._solve_exact(w)
         if x is not None:
             return self._result(x, True, 1.0, 1.0)

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from ..errors import ScenarioError, ThrusterLayoutError
 from .attainable import axis_authority, signed_axes
@@ -72,10 +72,15 @@ class ThrusterEntry(_Strict):
     valve_period_s: Positive
     isp_s: Positive
 
+    @field_validator("direction")
+    @classmethod
+    def _nonzero(cls, v):
+        if np.linalg.norm(v) == 0:
+            raise ValueError("a non-zero vector")
+        return v
+
     @model_validator(mode="after")
     def _check(self):
-        if np.linalg.norm(self.direction) == 0:
-            raise ValueError("direction must not be the zero vector")
         if self.min_on_time_s > self.valve_period_s:
             raise ValueError("min_on_time_s must not exceed valve_period_s")
         return self
@@ -89,7 +94,8 @@ class LayoutSpec(_Strict):
     ``+-z`` and an in-plane pair (``+-x`` on the pods at ``(+,+)`` and ``(-,-)``, ``+-y`` on the
     other two). ``pods12``: three per pod, ``+-z`` and one in-plane thruster (the minimal
     positively spanning in-plane set: ``-x`` at ``(+,+)``, ``+x`` at ``(-,-)``, ``-y`` at
-    ``(+,-)``, ``+y`` at ``(-,+)``). All thrusters of a named layout share ``max_force_N``,
+    ``(+,-)``, ``+y`` at ``(-,+)``; their torques about z are ``+b, +b, -a, -a`` times the
+    thrust, so a positive combination of the four cancels). All thrusters of a named layout share ``max_force_N``,
     ``min_on_time_s``, ``valve_period_s`` and ``isp_s``.
     """
 
@@ -212,8 +218,10 @@ def _named_directions(layout: str, signs: tuple[int, int]) -> list[tuple[str, np
     diagonal = signs[0] * signs[1] > 0  # pods (+,+) and (-,-)
     if layout == "pods16":
         dirs += [("+x", ex), ("-x", -ex)] if diagonal else [("+y", ey), ("-y", -ey)]
-    else:  # pods12: one in-plane thruster pointing back across the box
-        dirs += [(("-x" if signs[0] > 0 else "+x"), -signs[0] * ex)] if diagonal else [(("-y" if signs[1] > 0 else "+y"), -signs[1] * ey)]
+    elif diagonal:  # pods12: one in-plane thruster per pod, all four torques about z cancelling
+        dirs.append(("-x" if signs[0] > 0 else "+x", -signs[0] * ex))  # tau_z = +b each
+    else:
+        dirs.append(("+y" if signs[1] > 0 else "-y", signs[1] * ey))  # tau_z = -a each
     return dirs
 
 
@@ -264,6 +272,7 @@ def parse_layout(data: dict, half_extents=None, source: str = "<layout>", where:
         err = exc.errors()[0]
         loc = ".".join(str(x) for x in (where, *err.get("loc", ())))
         msg = {"extra_forbidden": "unknown key (a typo?)", "missing": "required field is missing"}.get(err.get("type"), err.get("msg", "invalid value"))
+        msg = msg.removeprefix("Value error, ")
         raise ScenarioError(source, loc, msg) from None
     return build_layout(spec, half_extents, source, where)
 

@@ -88,6 +88,12 @@ def test_bundled_layouts_fly_every_axis_and_the_papers_torque_box(layouts, name)
     assert np.all(box >= 15.0)  # tau_b,max of the paper is inside what the layout can always give
 
 
+def test_pods16_survives_the_loss_of_any_one_thruster(sim):
+    for i in range(sim.count):
+        auth = check_layout(_subset(sim, [j for j in range(sim.count) if j != i]))
+        assert auth.min() >= 22.0 - 1e-6
+
+
 def test_pods12_is_usable_and_minimal():
     lay = _pods12()
     assert lay.count == 12

@@ -127,4 +127,4 @@ def attainable_torque_box(
         return np.zeros(3)
     if res.status != 0:  # pragma: no cover
         raise RuntimeError(f"attainable torque box LP failed: {res.message}")
-    return float(res.x[-1]) * shape
+    return max(0.0, float(res.x[-1])) * shape

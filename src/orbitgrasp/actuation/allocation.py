@@ -89,6 +89,7 @@ class ThrusterAllocator:
         self._C_f[6:, :] = np.eye(n + 1)
         self._stage_tau = DenseQP(n + 2, 6 + n + 2, backend)
         self._stage_f = DenseQP(n + 1, 6 + n + 1, backend)
+        self._last_stage_x = np.zeros(n)  # the saturation stages' own allocation (a fallback)
         self.solves = 0
         self.saturated = 0
         self.failures = 0

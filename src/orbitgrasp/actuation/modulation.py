@@ -61,6 +61,10 @@ import numpy as np
 from ..errors import ThrusterCommandError
 from .thrusters import ThrusterLayout
 
+#: default arming level of the deadband, a fraction of f_max (disarm at half of it);
+#: docs/assumptions.md, Sec. 15
+DEADBAND_ON = 0.01
+
 
 class SchmittTrigger:
     """Per-component hysteresis on non-negative magnitudes: armed once ``x >= on``, disarmed once
@@ -94,7 +98,8 @@ class PulseModulator:
             plant can switch a valve only at control steps; ``t_min`` and ``T`` must be
             multiples of it.
         on_level, off_level: the deadband's levels (N, scalar or (N,)); default
-            ``0.1 f_max`` and ``0.05 f_max`` (docs/assumptions.md). ``on_level = 0`` disables it.
+            ``DEADBAND_ON f_max`` and half the arming level (docs/assumptions.md, Sec. 15).
+            ``on_level = 0`` disables the deadband.
     """
 
     def __init__(self, max_force, min_on_time, period: float, resolution: float | None = None,
@@ -115,8 +120,8 @@ class PulseModulator:
                 m = v / self.delta
                 if np.any(np.abs(m - np.round(m)) > 1e-9 * np.maximum(1.0, m)):
                     raise ValueError(f"{name} must be a multiple of the resolution {self.delta} s")
-        on = 0.1 * self.f_max if on_level is None else np.broadcast_to(np.asarray(on_level, float), (n,))
-        off = (0.5 * on if on_level is not None else 0.05 * self.f_max) if off_level is None else np.broadcast_to(np.asarray(off_level, float), (n,))
+        on = DEADBAND_ON * self.f_max if on_level is None else np.broadcast_to(np.asarray(on_level, float), (n,))
+        off = 0.5 * on if off_level is None else np.broadcast_to(np.asarray(off_level, float), (n,))
         self.trigger = SchmittTrigger(on, off)
         self.reset()
 

@@ -125,7 +125,7 @@ class LayoutSpec(_Strict):
         return self
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ThrusterLayout:
     """A validated thruster layout in SI units (arrays over the N thrusters, base axes)."""
 

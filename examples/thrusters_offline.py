@@ -39,7 +39,7 @@ def replay(run: Path, layout_name: str = "sim", deadband: float | None = None, r
     t = log["t"]
     w_cmd = np.hstack([log["cmd_base_force"], log["cmd_base_torque"]])
     k = np.floor((t - t[0]) / T + 1e-9).astype(int)
-    periods = int(k.max())  # the last, partial period is left out
+    periods = int(k.max())  # the last period is left out (it may be partial)
     cmd, alloc_w, real_w, post = [], [], [], []
     saturated = 0
     for p in range(periods):

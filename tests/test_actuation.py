@@ -414,3 +414,40 @@ def test_modulator_rejects_bad_input():
         PulseModulator([22.0], 0.2, 0.1)  # t_min above the period
     with pytest.raises(ValueError):
         PulseModulator([22.0], 0.0205, 0.1, resolution=0.001)  # not a multiple
+
+
+# --------------------------------------------------------------------------------------------
+# the README's offline replay (examples/thrusters_offline.py)
+
+
+def _example():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "thrusters_offline.py"
+    spec = importlib.util.spec_from_file_location("thrusters_offline", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_offline_replay_of_a_logged_command(tmp_path, sim, capsys):
+    from orbitgrasp.analysis.logio import write_log
+
+    t = np.arange(0, 20.0, 0.01)
+    f = np.tile([2.0, -1.0, 0.5], (len(t), 1))
+    tau = np.tile([0.0, 0.0, 5.0], (len(t), 1))
+    tau[:, 0] = 3.0 * np.sin(0.5 * t)
+    write_log(tmp_path / "log.parquet", {"t": t, "post_grasp": (t > 10).astype(float), "cmd_base_force": f,
+                                         "cmd_base_torque": tau}, {"scenario": "synthetic"})
+    ex = _example()
+    r = ex.replay(tmp_path, "sim", deadband=0.0)
+    assert r["periods"] == 199 and r["saturated_periods"] == 0
+    assert np.all(r["allocation_error_max"] < 1e-5)
+    # per wrench axis the accumulated error is at most |B| times the per-thruster bound
+    per_axis = np.abs(sim.B) @ np.full(sim.count, r["tracking_bound_Ns"])
+    assert np.all(r["accumulated_impulse_error_max"] <= per_axis + 1e-9)
+    assert r["pulses"] > 0 and r["dropped_impulse_Ns"] == 0
+    assert abs(r["propellant_pulsed_kg"] - r["propellant_allocated_kg"]) <= sim.count * 0.22 / (220 * 9.80665) + 1e-12
+    assert ex.main([str(tmp_path / "nothing")]) == 2
+    assert "no log.parquet" in capsys.readouterr().err

@@ -31,6 +31,10 @@ the base frame origin: ``Command.base_force, base_torque``), find thrusts ``u``.
    solved as QPs with the same ``eps`` regularization (``-a`` maximized), so the scales are
    within ~``eps`` of the LP optimum, on the safe (attainable) side.
 
+For comparison, Basilisk's ``thrForceMapping`` maps a torque only, by a minimum-norm
+pseudo-inverse made non-negative by subtracting the smallest thrust (for layouts in balanced
+pairs), with no upper thrust limit; here the whole wrench, both limits and the propellant enter.
+
 Both are dense QPs solved by daqp through :class:`orbitgrasp.control.qp.DenseQP` (the project's
 one QP wrapper; warm-started from the previous solution). A solver failure that is not an
 infeasibility (never seen) gives all thrusters off, counted in ``failures`` and flagged

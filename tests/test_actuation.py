@@ -22,6 +22,7 @@ from orbitgrasp.actuation import (
     check_layout,
     layout_torque_box,
     load_layout,
+    max_scale,
     parse_layout,
 )
 from orbitgrasp.errors import ScenarioError, ThrusterCommandError, ThrusterLayoutError
@@ -232,6 +233,19 @@ def test_allocation_keeps_an_attainable_torque_when_the_force_is_too_large(sim):
     assert ref_a == pytest.approx(1.0) and 0 < ref_b < 44.0 / 500.0 + 1e-9  # at most two 22 N thrusters along +x
     assert a.wrench[0] == pytest.approx(ref_b * 500.0, rel=1e-5)  # all that is left along +x
     assert np.all(np.abs(a.wrench[1:3]) < 1e-5)
+
+
+@pytest.mark.parametrize("f, t", [([1e9, 1e9, 0.0], [1e8, 0.0, 0.0]), ([0.0, 0.0, 0.0], [1e7, -1e7, 3.0]),
+                                  ([1e12, 0.0, 0.0], [0.0, 0.0, 0.0]), ([1e6, -3.0, 2.0], [0.0, 0.0, 1e5])])
+def test_allocation_saturates_absurd_commands_as_well_as_moderate_ones(sim, f, t):
+    f, t = np.array(f), np.array(t)
+    a = ThrusterAllocator(sim).allocate(f, t)
+    ref_a, ref_b = _lp_torque_first(sim, f, t) if np.any(t) else (1.0, max_scale(sim.B, sim.max_force, np.r_[f, 0, 0, 0]))
+    assert a.ok and not a.exact
+    assert np.all(a.forces >= 0) and np.all(a.forces <= sim.max_force)
+    assert a.torque_scale == pytest.approx(ref_a, rel=1e-5)
+    assert a.force_scale == pytest.approx(ref_b, rel=1e-4, abs=1e-12)
+    np.testing.assert_allclose(a.wrench, np.r_[a.force_scale * f, a.torque_scale * t], atol=1e-4)
 
 
 def test_allocation_rejects_bad_commands(sim):

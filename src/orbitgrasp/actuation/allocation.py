@@ -94,6 +94,8 @@ class ThrusterAllocator:
         self._stage_tau = DenseQP(n + 2, 6 + n + 2, backend)
         self._stage_f = DenseQP(n + 1, 6 + n + 1, backend)
         self._last_stage_x = np.zeros(n)  # the saturation stages' own allocation (a fallback)
+        bound = np.abs(layout.B) @ layout.max_force  # no attainable wrench component exceeds these
+        self._f_ref, self._t_ref = float(bound[:3].max()), float(bound[3:].max())
         self.solves = 0
         self.saturated = 0
         self.failures = 0
@@ -136,6 +138,18 @@ class ThrusterAllocator:
         return np.clip(x, 0.0, 1.0) if ok else None
 
     def _saturation_scales(self, f: np.ndarray, t: np.ndarray):
+        """``(alpha_tau, alpha_f)`` of the module docstring. The LPs run on the commands scaled
+        down to the layout's trivial bounds (no attainable force component exceeds
+        ``sum_j |B_ij| f_max,j``, nor any torque component), so that a command of 1e9 N is as
+        well conditioned as one of 100 N: ``a = s_t a'``, ``b = s_f b'`` with ``a', b'`` in [0, 1]."""
+        s_f = min(1.0, self._f_ref / max(np.abs(f).max(), 1e-300))
+        s_t = min(1.0, self._t_ref / max(np.abs(t).max(), 1e-300))
+        a, b = self._scaled_stages(s_f * f, s_t * t)
+        if a is None:
+            return None, None
+        return (s_t * a if np.any(t) else 1.0), (s_f * b if np.any(f) else 1.0)
+
+    def _scaled_stages(self, f: np.ndarray, t: np.ndarray):
         n = self.n
         # stage 1: maximize a over (x, a, b): BD x - (b f, a t) = 0
         C = self._C_tau

@@ -65,15 +65,17 @@ def max_scale(B: np.ndarray, u_max: np.ndarray, w: np.ndarray, s_cap: float | No
     m, n = B.shape
     if not np.any(w):
         return float("inf") if s_cap is None else float(s_cap)
-    # variables (u, s): maximize s subject to B u - s w = 0
+    # variables (u, s') with w = |w|_inf w_hat: maximize s' subject to B u - s' w_hat = 0
+    # (the unit direction keeps the LP conditioned for any magnitude of w); s = s' / |w|_inf
+    norm = float(np.abs(w).max())
     c = np.zeros(n + 1)
     c[-1] = -1.0
-    A_eq = np.hstack([B, -w[:, None]])
-    bounds = [(0.0, float(b)) for b in u_max] + [(0.0, s_cap)]
+    A_eq = np.hstack([B, -(w / norm)[:, None]])
+    bounds = [(0.0, float(b)) for b in u_max] + [(0.0, None if s_cap is None else s_cap * norm)]
     res = linprog(c, A_eq=A_eq, b_eq=np.zeros(m), bounds=bounds, method="highs")
     if res.status != 0:  # pragma: no cover - the problem is always feasible (u = 0, s = 0)
         raise RuntimeError(f"attainable-set LP failed: {res.message}")
-    return float(res.x[-1])
+    return float(res.x[-1]) / norm
 
 
 def axis_authority(B: np.ndarray, u_max: np.ndarray) -> np.ndarray:

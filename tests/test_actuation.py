@@ -465,3 +465,56 @@ def test_offline_replay_of_a_logged_command(tmp_path, sim, capsys):
     assert abs(r["propellant_pulsed_kg"] - r["propellant_allocated_kg"]) <= sim.count * 0.22 / (220 * 9.80665) + 1e-12
     assert ex.main([str(tmp_path / "nothing")]) == 2
     assert "no log.parquet" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------------------------
+# properties over generated layouts and command sequences
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    f_max=st.floats(0.5, 50.0),
+    t_min_steps=st.integers(1, 40),
+    extra_steps=st.integers(0, 200),
+    quantized=st.booleans(),
+    data=st.data(),
+)
+def test_modulator_bound_and_minimum_on_time_hold_for_any_commands(f_max, t_min_steps, extra_steps, quantized, data):
+    dt = 0.001
+    t_min, T = t_min_steps * dt, (t_min_steps + extra_steps) * dt
+    mod = PulseModulator([f_max], [t_min], T, resolution=dt if quantized else None, on_level=0.0)
+    fracs = data.draw(st.lists(st.one_of(st.just(0.0), st.just(1.0), st.floats(0.0, 1.0)), min_size=1, max_size=120))
+    taus, worst = _run(mod, np.array(fracs)[:, None] * f_max)
+    assert worst <= 1.0 + 1e-9
+    _check_on_times(mod, taus)
+    if quantized:
+        for r in _open_runs(taus, T, dt):
+            assert np.all(r >= t_min - 1e-9) and len(r) == mod.pulses[0]
+
+
+SIM16 = load_layout("sim")
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(keep=st.lists(st.booleans(), min_size=16, max_size=16), tilt=st.floats(0.0, 0.6), seed=st.integers(0, 2**16))
+def test_layout_check_accepts_exactly_the_positively_spanning_layouts(keep, tilt, seed):
+    """The default layout with thrusters removed and directions tilted at random: either
+    accepted, and then every signed axis is in the cone of B's columns, or refused naming an
+    axis that is not (both by an independent LP)."""
+    idx = [i for i, k in enumerate(keep) if k]
+    if not idx:
+        return
+    rng = np.random.default_rng(seed)
+    base = _subset(SIM16, idx)
+    dirs = base.directions + tilt * rng.normal(size=base.directions.shape)
+    lay = ThrusterLayout(base.names, base.positions, dirs, base.max_force, base.min_on_time, base.valve_period, base.isp)
+    axes = [np.eye(6)[i] * sgn for i in range(6) for sgn in (1.0, -1.0)]
+    try:
+        check_layout(lay)
+    except ThrusterLayoutError as exc:
+        assert not _in_cone(lay.B, exc.direction)
+    else:
+        assert all(_in_cone(lay.B, e) for e in axes)

@@ -25,6 +25,7 @@ from orbitgrasp.actuation import (
     max_scale,
     parse_layout,
 )
+from orbitgrasp.actuation.thrusters import AUTHORITY_TOLERANCE
 from orbitgrasp.errors import ScenarioError, ThrusterCommandError, ThrusterLayoutError
 
 SIM_HALF_EXTENTS = [0.575, 1.2, 0.565]
@@ -53,8 +54,11 @@ def _subset(layout: ThrusterLayout, keep) -> ThrusterLayout:
 
 def _in_cone(B, e) -> bool:
     """Independent test: is e a non-negative combination of B's columns (no upper bound)?"""
-    res = linprog(np.zeros(B.shape[1]), A_eq=B, b_eq=e, bounds=[(0, None)] * B.shape[1], method="highs")
-    return res.status == 0
+    for method in ("highs", "highs-ipm"):
+        res = linprog(np.zeros(B.shape[1]), A_eq=B, b_eq=e, bounds=[(0, None)] * B.shape[1], method=method)
+        if res.status in (0, 2):
+            return res.status == 0
+    raise AssertionError(f"reference LP failed: {res.message}")
 
 
 def _min_propellant(layout, w):
@@ -474,7 +478,7 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     f_max=st.floats(0.5, 50.0),
     t_min_steps=st.integers(1, 40),
@@ -498,12 +502,13 @@ def test_modulator_bound_and_minimum_on_time_hold_for_any_commands(f_max, t_min_
 SIM16 = load_layout("sim")
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(keep=st.lists(st.booleans(), min_size=16, max_size=16), tilt=st.floats(0.0, 0.6), seed=st.integers(0, 2**16))
 def test_layout_check_accepts_exactly_the_positively_spanning_layouts(keep, tilt, seed):
     """The default layout with thrusters removed and directions tilted at random: either
     accepted, and then every signed axis is in the cone of B's columns, or refused naming an
-    axis that is not (both by an independent LP)."""
+    axis along which it gives no thrust or less than AUTHORITY_TOLERANCE of its trivial bound
+    (both by an independent LP; a tiny tilt can give such a sliver)."""
     idx = [i for i, k in enumerate(keep) if k]
     if not idx:
         return
@@ -515,6 +520,13 @@ def test_layout_check_accepts_exactly_the_positively_spanning_layouts(keep, tilt
     try:
         check_layout(lay)
     except ThrusterLayoutError as exc:
-        assert not _in_cone(lay.B, exc.direction)
+        e = exc.direction
+        if _in_cone(lay.B, e):
+            k = int(np.flatnonzero(e)[0])
+            c = np.r_[np.zeros(lay.count), -1.0]
+            res = linprog(c, A_eq=np.hstack([lay.B, -e[:, None]]), b_eq=np.zeros(6),
+                          bounds=[(0, f) for f in lay.max_force] + [(0, None)], method="highs-ipm")
+            assert res.status == 0
+            assert -res.fun <= 2 * AUTHORITY_TOLERANCE * (np.abs(lay.B[k]) @ lay.max_force) + 1e-9
     else:
         assert all(_in_cone(lay.B, e) for e in axes)

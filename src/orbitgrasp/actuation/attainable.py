@@ -45,6 +45,18 @@ from scipy.optimize import linprog
 AXIS_NAMES = ("fx", "fy", "fz", "tau_x", "tau_y", "tau_z")
 
 
+def _linprog(c, A_eq, b_eq, bounds):
+    """``min c^T z, A_eq z = b_eq, bounds`` by HiGHS: its default (dual simplex), and if that
+    reports numerical trouble (nearly degenerate layouts do), its interior-point and primal-dual
+    simplex variants. Returns SciPy's result with status 0 (solved) or 2 (infeasible)."""
+    res = None
+    for method in ("highs", "highs-ipm", "highs-ds"):
+        res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method=method)
+        if res.status in (0, 2):
+            return res
+    raise RuntimeError(f"attainable-set LP failed: {res.message}")
+
+
 def signed_axes() -> list[tuple[str, np.ndarray]]:
     """The 12 signed unit wrenches ``(name, e)`` in the order ``+fx, -fx, +fy, ..., -tau_z``."""
     out = []
@@ -72,10 +84,10 @@ def max_scale(B: np.ndarray, u_max: np.ndarray, w: np.ndarray, s_cap: float | No
     c[-1] = -1.0
     A_eq = np.hstack([B, -(w / norm)[:, None]])
     bounds = [(0.0, float(b)) for b in u_max] + [(0.0, None if s_cap is None else s_cap * norm)]
-    res = linprog(c, A_eq=A_eq, b_eq=np.zeros(m), bounds=bounds, method="highs")
+    res = _linprog(c, A_eq, np.zeros(m), bounds)
     if res.status != 0:  # pragma: no cover - the problem is always feasible (u = 0, s = 0)
         raise RuntimeError(f"attainable-set LP failed: {res.message}")
-    return float(res.x[-1]) / norm
+    return max(0.0, float(res.x[-1])) / norm
 
 
 def axis_authority(B: np.ndarray, u_max: np.ndarray) -> np.ndarray:
@@ -124,9 +136,7 @@ def attainable_torque_box(
         A_eq[6 * j + 3 : 6 * j + 6, -1] = -shape * t
         b_eq[6 * j : 6 * j + 3] = f
     bounds = [(0.0, float(b)) for b in u_max] * k + [(0.0, None)]
-    res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=bounds, method="highs")
+    res = _linprog(c, A_eq, b_eq, bounds)
     if res.status == 2:  # infeasible: the force box itself is outside A
         return np.zeros(3)
-    if res.status != 0:  # pragma: no cover
-        raise RuntimeError(f"attainable torque box LP failed: {res.message}")
     return max(0.0, float(res.x[-1])) * shape

@@ -184,7 +184,10 @@ def check_layout(layout: ThrusterLayout, source: str = "<layout>", where: str = 
     if np.any(layout.min_on_time > layout.valve_period * (1 + 1e-12)):
         i = int(np.argmax(layout.min_on_time - layout.valve_period))
         raise ThrusterLayoutError(source, where, f"thruster {layout.names[i]!r}: min_on_time_s must not exceed valve_period_s")
-    auth = axis_authority(layout.B, layout.max_force)
+    try:
+        auth = axis_authority(layout.B, layout.max_force)
+    except RuntimeError as exc:  # every LP method failed: cannot vouch for the layout
+        raise ThrusterLayoutError(source, where, f"a layout whose authority can be computed ({exc})") from None
     bound = np.abs(layout.B) @ layout.max_force  # trivial upper bound per wrench component
     bad = []
     for k, (name, e) in enumerate(signed_axes()):

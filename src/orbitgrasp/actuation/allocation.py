@@ -36,9 +36,10 @@ pseudo-inverse made non-negative by subtracting the smallest thrust (for layouts
 pairs), with no upper thrust limit; here the whole wrench, both limits and the propellant enter.
 
 Both are dense QPs solved by daqp through :class:`orbitgrasp.control.qp.DenseQP` (the project's
-one QP wrapper; warm-started from the previous solution). A solver failure that is not an
-infeasibility (never seen) gives all thrusters off, counted in ``failures`` and flagged
-``ok = False``; a non-finite or wrongly-sized command raises
+one QP wrapper; warm-started from the previous solution). Any failure of step 1 (infeasible,
+or the solver gave up) goes to step 2; if its first LP fails too (it is always feasible: all
+thrusters off; never seen), all thrusters are off, counted in ``failures`` and flagged
+``ok = False``. A non-finite or wrongly-sized command raises
 :class:`~orbitgrasp.errors.ThrusterCommandError`.
 """
 

@@ -1,8 +1,9 @@
 """Pulse modulation: thruster force commands -> on/off valve commands, once per valve period.
 
 A thruster is either off or at ``f_max``. Once per valve period ``T`` (s) the modulator takes the
-commanded force ``c_k`` in ``[0, f_max]`` (N; e.g. the allocation's output, averaged over the
-period) and decides the on-time ``tau_k`` of period ``k``: the valve opens at the start of the
+commanded force ``c_k`` in ``[0, f_max]`` (N; the allocation's output: e.g. of the controller's
+command averaged over the previous period, one period late, or sampled at the period start --
+the plant integration chooses) and decides the on-time ``tau_k`` of period ``k``: the valve opens at the start of the
 period and closes after ``tau_k``, with ``tau_k = 0`` or ``t_min <= tau_k <= T``. The realized
 impulse of the period is ``f_max tau_k``; the commanded one is ``c_k T``.
 

@@ -200,8 +200,8 @@ def check_layout(layout: ThrusterLayout, source: str = "<layout>", where: str = 
         others = f" (nor {', '.join(n for n, _ in bad[1:])})" if len(bad) > 1 else ""
         raise ThrusterLayoutError(
             source, where,
-            f"a layout that can produce {kind} {sign}{axis} (base axes, wrench direction [f; tau] = "
-            f"{np.array2string(e, precision=0, separator=', ')}); this one cannot{others}",
+            f"thrusters that can produce {kind} {sign}{axis} (base axes, wrench direction [f; tau] = "
+            f"{np.array2string(e, precision=0, separator=', ')}); this layout cannot{others}",
             direction=e, axis=name,
         )
     return auth

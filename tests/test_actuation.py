@@ -157,6 +157,29 @@ def test_layout_data_errors_name_the_field():
         load_layout("nope")
 
 
+def test_layout_files_load_and_bad_files_name_themselves(tmp_path):
+    good = tmp_path / "pods.toml"
+    good.write_text('[servicer.thrusters]\nlayout = "pods12"\nmax_force_N = 10.0\nmin_on_time_s = 0.02\n'
+                    'valve_period_s = 0.1\nisp_s = 290.0\nhalf_extents_m = [0.5, 0.5, 0.5]\n')
+    lay = load_layout(good)
+    assert lay.count == 12 and np.all(lay.isp == 290.0)
+    np.testing.assert_allclose(np.abs(lay.positions[:, :2]), 0.6)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[servicer.thrusters\nlayout = 1\n")
+    with pytest.raises(ScenarioError, match=r"bad\.toml: not valid TOML"):
+        load_layout(bad)
+    empty = tmp_path / "empty.toml"
+    empty.write_text('name = "x"\n')
+    with pytest.raises(ScenarioError, match=r"empty\.toml: servicer\.thrusters: a \[servicer\.thrusters\] table"):
+        load_layout(empty)
+    unusable = tmp_path / "unusable.toml"
+    unusable.write_text('[servicer.thrusters]\nlayout = "custom"\n[[servicer.thrusters.thruster]]\n'
+                        'position_m = [1, 0, 0]\ndirection = [0, 1, 0]\nmax_force_N = 10\nmin_on_time_s = 0.02\n'
+                        'valve_period_s = 0.1\nisp_s = 220\n')
+    with pytest.raises(ThrusterLayoutError, match=r"unusable\.toml: servicer\.thrusters: thrusters that can produce force along \+x"):
+        load_layout(unusable)
+
+
 # --------------------------------------------------------------------------------------------
 # allocation
 

@@ -57,3 +57,14 @@ class PlantDivergedError(OrbitgraspError):
 class LoopUnavailableError(OrbitgraspError):
     """``run_mission(loop="compiled")`` (``orbitgrasp run --loop compiled``) was asked for, but the
     compiled mission loop does not apply to this mission (the message says why)."""
+
+
+class SensorInputError(OrbitgraspError):
+    """A true signal handed to a sensor model is malformed (wrong shape, NaN, time going backwards),
+    or a sensor model's parameters are inconsistent (``orbitgrasp.sensing.models``)."""
+
+
+class EstimatorError(OrbitgraspError):
+    """A state estimator (``orbitgrasp.sensing``) was given a malformed measurement or initial
+    state (wrong size, NaN, a covariance that is not symmetric positive definite), or asked to run
+    backwards in time."""

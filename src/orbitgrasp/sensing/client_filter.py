@@ -1,0 +1,317 @@
+"""Client state estimator: an error-state (multiplicative) EKF on the client's pose and twist.
+
+**State** (frames of docs/conventions.md): the client attitude ``R = R_WC`` (on SO(3)), its
+angular velocity ``w`` in client axes (rad/s), the CoM position ``p`` in W (m) and the CoM
+velocity ``v`` in W (m/s; the client twist of ``Measurement`` is ``[R^T v; w]``).
+
+**Error state** (12): ``dx = [dp; dtheta; dv; dw]`` with ``p = p^ + dp``, ``R = R^ exp(dtheta)``
+(a right, i.e. client-axes, perturbation), ``v = v^ + dv``, ``w = w^ + dw``; the covariance ``P``
+is that of ``dx``.
+
+**Prediction**: torque-free rigid body with the nominal inertia ``I`` (client axes, about the CoM):
+
+    dR/dt = R S(w),   I dw/dt = -w x I w,   dp/dt = v,   dv/dt = 0,
+
+plus white angular and linear acceleration noise of densities ``q_alpha`` (rad^2/s^3) and
+``q_a`` (m^2/s^3), which stand for what the model leaves out (inertia errors, outgassing, the
+servicer's plume). Integrated in steps of at most ``max_step_s`` by a Runge-Kutta-Munthe-Kaas
+scheme of order 4: ``R(t + h) = R(t) exp(theta(h))`` with ``theta(0) = 0``,
+
+    d theta/dt = J_r(theta)^-1 w,   dw/dt = -I^-1 (w x I w)
+
+integrated together by classical RK4 (``J_r^-1`` is Pinocchio's ``Jlog3(exp3(theta))``). The
+error dynamics ``d(dx)/dt = F dx + G n`` have
+
+    F = [[0, 0, I, 0], [0, -S(w), 0, I], [0, 0, 0, 0], [0, 0, 0, A(w)]],
+    A(w) = I^-1 (S(I w) - S(w) I)   (the Jacobian of Euler's equations),
+
+and the transition matrix ``Phi`` of one step is integrated by the same RK4 stages
+(``dPhi/dt = F(w(t)) Phi``). Per step ``P <- Phi P Phi^T + Q`` with, for each (position,
+velocity) pair, ``q [[h^3/3, h^2/2], [h^2/2, h]]`` (exact for the pair ``(p, v)``; for
+``(theta, w)`` it neglects the rotation of the error within one step, ``|w| h << 1``).
+
+**Update** with a pose measurement ``(p_m, R_m)`` in W, noise covariance ``Sigma`` of
+``[n_p (W); n_theta (client axes, right perturbation)]``: residual
+``r = [p_m - p^; log(R^T R_m)]``; with ``X = R^T R_m``, ``log(exp(dtheta) X) ~ log X + Jlog3(X) X^T dtheta``
+and ``log(X exp(n)) ~ log X + Jlog3(X) n``, so ``H = [[I, 0, 0, 0], [0, Jlog3(X) X^T, 0, 0]]`` and the
+residual's noise covariance is ``G Sigma G^T``, ``G = diag(I, Jlog3(X))``. The gated update is
+:func:`~orbitgrasp.sensing.kalman.kalman_update` (chi-square gate on the NIS, 6 degrees of
+freedom). The correction is injected (``R^ <- R^ exp(dtheta)``, the rest added) and the
+covariance reset to the new error, ``dtheta+ = J_r(dtheta) (dtheta - dtheta^)``, i.e.
+``P <- J P J^T`` with ``J = diag(I, Jexp3(dtheta), I, I)``.
+
+**Delays**: measurements are fused at their time of validity and the history is re-run
+(:mod:`~orbitgrasp.sensing.delayed`); :meth:`ClientFilter.estimate` propagates the posterior to
+any later time (the controller's), so the latency is compensated by the model's prediction.
+**Dropouts**: nothing is fused and the covariance of :meth:`ClientFilter.estimate` grows with
+the prediction. **Outliers**: rejected by the gate and counted (``rejected``); after
+``max_consecutive_rejections`` rejections in a row the filter assumes that *it* is wrong rather
+than the sensor, resets the pose from the measurement (its covariance from the measurement's,
+the twist kept) and logs a warning.
+
+**Library**: the SO(3) exponential, logarithm and their Jacobians are Pinocchio's (``pin.exp3``,
+``pin.log3``, ``pin.Jexp3``, ``pin.Jlog3``), the project's rigid-body library already; the
+Kalman algebra is numpy/scipy (Cholesky of ``S``, ``scipy.stats.chi2`` for the gate). A generic
+filtering package (filterpy's EKF, for example) was not used: its update is additive on a vector
+state (``x <- x + K y``), which is wrong on SO(3), and it has no delayed-measurement handling, so
+it would have taken only the three lines of :func:`~orbitgrasp.sensing.kalman.kalman_update`
+while adding a dependency.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Annotated
+
+import numpy as np
+import pinocchio as pin
+from pydantic import BaseModel, ConfigDict, Field
+
+from ..errors import EstimatorError
+from ..spatial import quat_xyzw_from_rotation, rotation_from_quat_xyzw, skew
+from .delayed import DelayedFusionFilter
+from .kalman import UpdateResult, check_covariance, check_rotation, check_vector, gate_threshold, kalman_update
+
+log = logging.getLogger(__name__)
+
+P_, TH, V_, W_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)  # blocks of the error state
+
+
+class ClientFilterSettings(BaseModel):
+    """Tuning of :class:`ClientFilter` (data, ready for a scenario's estimator section)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    angular_acceleration_noise_rad_s2_rt_hz: Annotated[float, Field(ge=0)] = 1e-5
+    linear_acceleration_noise_m_s2_rt_hz: Annotated[float, Field(ge=0)] = 1e-5
+    gate_probability: Annotated[float, Field(gt=0.5, lt=1)] = 0.9999
+    max_consecutive_rejections: Annotated[int, Field(ge=1)] = 10
+    history_s: Annotated[float, Field(ge=0, le=60)] = 1.0
+    max_step_s: Annotated[float, Field(gt=0, le=1)] = 0.01
+    initial_position_sigma_m: Annotated[float, Field(gt=0)] = 0.05
+    initial_attitude_sigma_deg: Annotated[float, Field(gt=0)] = 5.0
+    initial_velocity_sigma_m_s: Annotated[float, Field(gt=0)] = 0.01
+    initial_rate_sigma_deg_s: Annotated[float, Field(gt=0)] = 1.0
+
+    def initial_covariance(self) -> np.ndarray:
+        """Diagonal 12x12 covariance of ``[dp; dtheta; dv; dw]`` from the initial sigmas."""
+        return np.diag([self.initial_position_sigma_m**2] * 3 + [math.radians(self.initial_attitude_sigma_deg) ** 2] * 3
+                       + [self.initial_velocity_sigma_m_s**2] * 3 + [math.radians(self.initial_rate_sigma_deg_s) ** 2] * 3)
+
+
+@dataclass(frozen=True)
+class PoseMeasurement:
+    """A client pose valid at ``t`` (s): CoM ``position`` in W (m), attitude ``rotation`` ``R_WC``,
+    and the 6x6 ``covariance`` of its error ``[n_p (W); n_theta (client axes)]`` (m^2, rad^2)."""
+
+    t: float
+    position: np.ndarray
+    rotation: np.ndarray
+    covariance: np.ndarray
+
+    @classmethod
+    def from_relative(cls, t: float, position_rel: np.ndarray, quaternion_rel: np.ndarray, covariance_rel: np.ndarray,
+                      base_rotation: np.ndarray, base_position: np.ndarray, base_covariance: np.ndarray | None = None):
+        """World pose from a relative one (:class:`~orbitgrasp.sensing.models.ClientPoseSensor`):
+        ``p = p_WB + R_WB p_BC``, ``R = R_WB R_BC``, with ``covariance_rel`` of
+        ``[n_p (B axes); n_theta (C axes)]`` and, if given, ``base_covariance`` of the base pose's
+        error ``[dp_B (W); dtheta_B (B axes)]``. Linearized: ``dp = dp_B - R_WB S(p_BC) dtheta_B +
+        R_WB n_p`` and ``dtheta = R_BC^T dtheta_B + n_theta``."""
+        R_B = check_rotation(base_rotation, "base rotation")
+        p_B = check_vector(base_position, 3, "base position")
+        p_rel = check_vector(position_rel, 3, "relative client position")
+        R_rel = rotation_from_quat_xyzw(check_vector(quaternion_rel, 4, "relative client quaternion"))
+        Sr = check_covariance(covariance_rel, 6, "relative pose covariance")
+        J = np.zeros((6, 6))
+        J[0:3, 0:3], J[3:6, 3:6] = R_B, np.eye(3)
+        cov = J @ Sr @ J.T
+        if base_covariance is not None:
+            Sb = check_covariance(base_covariance, 6, "base pose covariance")
+            Jb = np.zeros((6, 6))
+            Jb[0:3, 0:3], Jb[0:3, 3:6], Jb[3:6, 3:6] = np.eye(3), -R_B @ skew(p_rel), R_rel.T
+            cov = cov + Jb @ Sb @ Jb.T
+        return cls(float(t), p_B + R_B @ p_rel, R_B @ R_rel, 0.5 * (cov + cov.T))
+
+
+@dataclass(frozen=True)
+class ClientEstimate:
+    """The estimate at ``t`` (s): pose, ``velocity`` (W) and ``angular_velocity`` (client axes),
+    and the 12x12 ``covariance`` of ``[dp (W); dtheta (client axes); dv (W); dw (client axes)]``."""
+
+    t: float
+    position: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    angular_velocity: np.ndarray
+    covariance: np.ndarray
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """``(x, y, z, w)`` of ``R_WC``, ``w >= 0``."""
+        return quat_xyzw_from_rotation(self.rotation)
+
+    @property
+    def twist(self) -> np.ndarray:
+        """``[v; w]`` of the CoM in client axes (``Measurement.client_twist``)."""
+        return np.concatenate([self.rotation.T @ self.velocity, self.angular_velocity])
+
+    def error(self, position, rotation, velocity, angular_velocity) -> np.ndarray:
+        """The 12-vector ``[dp; dtheta; dv; dw]`` from this estimate to the given truth
+        (``R_true = R exp(dtheta)``), in the coordinates of ``covariance``."""
+        return np.concatenate([np.asarray(position) - self.position, pin.log3(self.rotation.T @ np.asarray(rotation)),
+                               np.asarray(velocity) - self.velocity, np.asarray(angular_velocity) - self.angular_velocity])
+
+
+@dataclass
+class _State:
+    R: np.ndarray
+    w: np.ndarray
+    p: np.ndarray
+    v: np.ndarray
+    P: np.ndarray
+    rejections: int  # consecutive
+
+
+class ClientFilter(DelayedFusionFilter):
+    """Error-state EKF of the client's free motion (module docstring).
+
+    ``inertia``: the nominal 3x3 inertia about the CoM, client axes (kg m^2). The initial guess
+    at ``t0`` (s): ``position`` (W, m), ``quaternion`` ``(x, y, z, w)`` of ``R_WC``, ``twist``
+    ``[v; w]`` in client axes (as ``Measurement.client_twist``); ``covariance`` (12x12, the error
+    state's) defaults to ``settings.initial_covariance()``.
+    """
+
+    def __init__(self, inertia, t0: float, position, quaternion, twist, covariance=None,
+                 settings: ClientFilterSettings = ClientFilterSettings()):
+        super().__init__(t0, settings.history_s)
+        I = check_covariance(inertia, 3, "client inertia")  # symmetric positive definite
+        self.settings = settings
+        self.I, self.I_inv = I, np.linalg.inv(I)
+        R = rotation_from_quat_xyzw(check_vector(quaternion, 4, "initial client quaternion"))
+        tw = check_vector(twist, 6, "initial client twist")
+        P0 = settings.initial_covariance() if covariance is None else check_covariance(covariance, 12, "initial client covariance")
+        self.x = _State(R, tw[3:].copy(), check_vector(position, 3, "initial client position").copy(), R @ tw[:3], P0, 0)
+        self.gate = gate_threshold(6, settings.gate_probability)
+        self.q_alpha = settings.angular_acceleration_noise_rad_s2_rt_hz**2
+        self.q_a = settings.linear_acceleration_noise_m_s2_rt_hz**2
+        self.accepted = self.rejected = self.reinitialized = 0
+
+    # -- the public API ----------------------------------------------------------------------
+    def update(self, measurement: PoseMeasurement) -> UpdateResult:
+        """Fuse a pose measurement at its time of validity ``measurement.t`` (which may lie up to
+        ``settings.history_s`` before the latest one)."""
+        m = measurement
+        check_vector(m.position, 3, "measured client position")
+        check_rotation(m.rotation, "measured client rotation")
+        check_covariance(m.covariance, 6, "measured client pose covariance")
+        return self._process(m)
+
+    def estimate(self, t: float | None = None) -> ClientEstimate:
+        """The estimate at ``t`` (s, default: the latest measurement's time), predicted from the
+        posterior; ``t`` must not lie before the latest fused measurement."""
+        x = self.x if t is None or t == self.t else self._extrapolated(t)
+        return ClientEstimate(self.t if t is None else float(t), x.p.copy(), x.R.copy(), x.v.copy(), x.w.copy(), x.P.copy())
+
+    # -- DelayedFusionFilter -----------------------------------------------------------------
+    def _snapshot(self):
+        x = self.x
+        return _State(x.R, x.w, x.p, x.v, x.P, x.rejections)  # arrays are replaced, never written in place
+
+    def _restore(self, state):
+        self.x = _State(state.R, state.w, state.p, state.v, state.P, state.rejections)
+
+    def _propagate(self, t: float) -> None:
+        T = t - self.t
+        n = max(1, math.ceil(T / self.settings.max_step_s - 1e-9))
+        h = T / n
+        x = self.x
+        R, w, p, v, P = x.R, x.w, x.p, x.v, x.P
+        Q = self._process_noise(h)
+        for _ in range(n):
+            R, w, Phi = self._rkmk4(R, w, h)
+            P = Phi @ P @ Phi.T + Q
+        self.x = _State(R, w, p + v * T, v, 0.5 * (P + P.T), x.rejections)
+
+    def _apply(self, m: PoseMeasurement) -> UpdateResult:
+        x = self.x
+        X = x.R.T @ m.rotation
+        Jl = pin.Jlog3(X)
+        r = np.concatenate([m.position - x.p, pin.log3(X)])
+        H = np.zeros((6, 12))
+        H[0:3, P_] = np.eye(3)
+        H[3:6, TH] = Jl @ X.T
+        G = np.eye(6)
+        G[3:6, 3:6] = Jl
+        dx, P, nis = kalman_update(x.P, H, r, G @ m.covariance @ G.T, self.gate)
+        if dx is None:
+            self.rejected += 1
+            x.rejections += 1
+            if x.rejections < self.settings.max_consecutive_rejections:
+                return UpdateResult(m.t, "rejected", nis, self.gate)
+            return self._reinitialize(m, nis)
+        self.accepted += 1
+        dth = dx[TH]
+        J = np.eye(12)
+        J[TH, TH] = pin.Jexp3(dth)
+        self.x = _State(x.R @ pin.exp3(dth), x.w + dx[W_], x.p + dx[P_], x.v + dx[V_], J @ P @ J.T, 0)
+        return UpdateResult(m.t, "accepted", nis, self.gate)
+
+    # -- pieces ------------------------------------------------------------------------------
+    def _reinitialize(self, m: PoseMeasurement, nis: float) -> UpdateResult:
+        x = self.x
+        P = x.P.copy()
+        P[0:6, :] = 0.0
+        P[:, 0:6] = 0.0
+        P[0:6, 0:6] = m.covariance
+        self.reinitialized += 1
+        log.warning("client filter: %d pose measurements in a row outside the gate (last NIS %.3g > %.3g) at t = %.3f s; "
+                    "pose reset from the measurement", x.rejections, nis, self.gate, m.t)
+        self.x = _State(m.rotation.copy(), x.w, m.position.copy(), x.v, P, 0)
+        return UpdateResult(m.t, "reinitialized", nis, self.gate)
+
+    def _euler(self, w: np.ndarray) -> np.ndarray:
+        """``dw/dt = -I^-1 (w x I w)`` (rad/s^2, client axes)."""
+        return -self.I_inv @ np.cross(w, self.I @ w)
+
+    def _F(self, w: np.ndarray) -> np.ndarray:
+        F = np.zeros((12, 12))
+        F[P_, V_] = np.eye(3)
+        F[TH, TH] = -skew(w)
+        F[TH, W_] = np.eye(3)
+        F[W_, W_] = self.I_inv @ (skew(self.I @ w) - skew(w) @ self.I)
+        return F
+
+    def _rkmk4(self, R: np.ndarray, w: np.ndarray, h: float):
+        """One RKMK4 step of the attitude and Euler's equations, with the transition matrix."""
+        def f(theta, w_):
+            return pin.Jlog3(pin.exp3(theta)) @ w_, self._euler(w_)
+
+        th0 = np.zeros(3)
+        k1t, k1w = w, self._euler(w)
+        w2 = w + 0.5 * h * k1w
+        k2t, k2w = f(0.5 * h * k1t, w2)
+        w3 = w + 0.5 * h * k2w
+        k3t, k3w = f(th0 + 0.5 * h * k2t, w3)
+        w4 = w + h * k3w
+        k4t, k4w = f(th0 + h * k3t, w4)
+        theta = h / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
+        w_new = w + h / 6.0 * (k1w + 2 * k2w + 2 * k3w + k4w)
+        # dPhi/dt = F(w(t)) Phi, Phi(0) = I, with the same stages
+        F1, F2, F3, F4 = self._F(w), self._F(w2), self._F(w3), self._F(w4)
+        K1 = F1
+        K2 = F2 @ (np.eye(12) + 0.5 * h * K1)
+        K3 = F3 @ (np.eye(12) + 0.5 * h * K2)
+        K4 = F4 @ (np.eye(12) + h * K3)
+        Phi = np.eye(12) + h / 6.0 * (K1 + 2 * K2 + 2 * K3 + K4)
+        return R @ pin.exp3(theta), w_new, Phi
+
+    def _process_noise(self, h: float) -> np.ndarray:
+        Q = np.zeros((12, 12))
+        for q, a, b in ((self.q_a, P_, V_), (self.q_alpha, TH, W_)):
+            Q[a, a] = q * h**3 / 3.0 * np.eye(3)
+            Q[a, b] = Q[b, a] = q * h**2 / 2.0 * np.eye(3)
+            Q[b, b] = q * h * np.eye(3)
+        return Q
+

@@ -122,6 +122,50 @@ def test_client_filter_converges_on_a_tumbling_client_and_is_consistent(seed):
     assert f.accepted > 150 and f.reinitialized == 0
 
 
+def test_client_filter_stays_consistent_with_an_inertia_error_when_its_process_noise_covers_it():
+    """The plant's client has inertia errors of +10, -10, +5 % against the filter's nominal one;
+    an angular acceleration noise of 1e-3 rad/s^2/sqrt(Hz) (docs/assumptions.md) keeps the filter
+    consistent (the default 1e-5, tuned for a known inertia, does not: see the second run)."""
+    I_true = INERTIA * np.diag([1.1, 0.9, 1.05])
+    q0 = quat_xyzw_from_rotation(exp_so3([0.3, -0.2, 0.5]))
+    pred = ClientMotionPredictor(I_true, np.eye(3), np.zeros(3), 0.0, np.array([1.0, -0.5, 2.0]), q0, np.r_[0.01, -0.005, 0.002, W0], 21.0)
+
+    def truth(t):
+        m = pred.client(t)
+        return m.p, m.R, m.v[:3], m.R.T @ m.v[3:]
+
+    spec = ClientPoseSensor()
+    inside = {}
+    for q in (1e-3, 1e-5):
+        rng = np.random.default_rng(0)
+        f, _ = wrong_filter(truth, rng, ClientFilterSettings(angular_acceleration_noise_rad_s2_rt_hz=q))
+        proc = spec.process(rng)
+        errors, covs = [], []
+        for k in range(1, 401):
+            t = 0.05 * k
+            p, R, v, w = truth(t)
+            for s in proc.step(t, relative(p, R)):
+                f.update(world_measurement(s, spec))
+            e = f.estimate(t)
+            errors.append(e.error(p, R, v, w))
+            covs.append(e.covariance)
+        inside[q] = consistency(np.array(errors), np.array(covs))[1].min()
+    assert inside[1e-3] >= 0.95 and inside[1e-5] < 0.8, inside
+
+
+def test_the_state_only_prediction_equals_the_full_one():
+    f, _ = _converged_filter()
+    t = f.t + 0.137
+    a, b = f.estimate(t), f.estimate(t, covariance=False)
+    np.testing.assert_allclose(b.rotation, a.rotation, atol=1e-15)
+    np.testing.assert_allclose(b.angular_velocity, a.angular_velocity, atol=1e-15)
+    np.testing.assert_allclose(b.position, a.position, atol=1e-15)
+    np.testing.assert_array_equal(b.covariance, f.estimate().covariance)
+    # increasing calls continue from the cached prediction and agree with one long step
+    c = [f.estimate(f.t + 0.001 * k, covariance=False) for k in range(1, 138)][-1]
+    np.testing.assert_allclose(c.rotation, a.rotation, atol=1e-12)
+
+
 def test_latency_compensation_beats_the_delayed_measurement_and_a_filter_that_ignores_the_delay():
     # a fast tumble (10 deg/s) and a translating client: 100 ms of latency is 1 deg and 5 mm
     w0 = np.radians([6.0, 2.0, 8.0])

@@ -137,10 +137,10 @@ class AttitudeFilter(DelayedFusionFilter):
         check_covariance(measurement.covariance, 3, "star tracker covariance")
         return self._process(measurement)
 
-    def estimate(self, t: float | None = None) -> AttitudeEstimate:
+    def estimate(self, t: float | None = None, covariance: bool = True) -> AttitudeEstimate:
         """The estimate at ``t`` (s, default: the latest event's), propagated with the last gyro
-        sample."""
-        x = self.x if t is None or t == self.t else self._extrapolated(t)
+        sample (``covariance=False``: the covariance is the posterior's)."""
+        x = self.x if t is None or t == self.t else self._extrapolated(t, covariance)
         return AttitudeEstimate(self.t if t is None else float(t), x.R.copy(), x.b.copy(), x.w_m - x.b, x.P.copy())
 
     # -- DelayedFusionFilter -----------------------------------------------------------------
@@ -151,7 +151,7 @@ class AttitudeFilter(DelayedFusionFilter):
     def _restore(self, s):
         self.x = _State(s.R, s.b, s.w_m, s.P)
 
-    def _propagate(self, t: float) -> None:
+    def _propagate(self, t: float, covariance: bool = True) -> None:
         h = t - self.t
         x = self.x
         phi = (x.w_m - x.b) * h
@@ -164,7 +164,7 @@ class AttitudeFilter(DelayedFusionFilter):
         Q[TH, B_] = Q[B_, TH] = -su * h**2 / 2.0 * np.eye(3)
         Q[B_, B_] = su * h * np.eye(3)
         P = Phi @ x.P @ Phi.T + Q
-        self.x = _State(x.R @ pin.exp3(phi), x.b, x.w_m, 0.5 * (P + P.T))
+        self.x = _State(x.R @ pin.exp3(phi), x.b, x.w_m, 0.5 * (P + P.T) if covariance else x.P)
 
     def _apply(self, event):
         x = self.x

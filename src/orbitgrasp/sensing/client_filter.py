@@ -70,13 +70,14 @@ import pinocchio as pin
 from pydantic import BaseModel, ConfigDict, Field
 
 from ..errors import EstimatorError
-from ..spatial import quat_xyzw_from_rotation, rotation_from_quat_xyzw, skew
+from ..spatial import cross3, quat_xyzw_from_rotation, rotation_from_quat_xyzw, skew
 from .delayed import DelayedFusionFilter
 from .kalman import UpdateResult, check_covariance, check_rotation, check_vector, gate_threshold, kalman_update
 
 log = logging.getLogger(__name__)
 
 P_, TH, V_, W_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)  # blocks of the error state
+_I3, _I6 = np.eye(3), np.eye(6)
 
 
 class ClientFilterSettings(BaseModel):
@@ -189,6 +190,7 @@ class ClientFilter(DelayedFusionFilter):
         I = check_covariance(inertia, 3, "client inertia")  # symmetric positive definite
         self.settings = settings
         self.I, self.I_inv = I, np.linalg.inv(I)
+        self._neg_I_inv = -self.I_inv
         R = rotation_from_quat_xyzw(check_vector(quaternion, 4, "initial client quaternion"))
         tw = check_vector(twist, 6, "initial client twist")
         P0 = settings.initial_covariance() if covariance is None else check_covariance(covariance, 12, "initial client covariance")
@@ -208,10 +210,12 @@ class ClientFilter(DelayedFusionFilter):
         check_covariance(m.covariance, 6, "measured client pose covariance")
         return self._process(m)
 
-    def estimate(self, t: float | None = None) -> ClientEstimate:
+    def estimate(self, t: float | None = None, covariance: bool = True) -> ClientEstimate:
         """The estimate at ``t`` (s, default: the latest measurement's time), predicted from the
-        posterior; ``t`` must not lie before the latest fused measurement."""
-        x = self.x if t is None or t == self.t else self._extrapolated(t)
+        posterior; ``t`` must not lie before the latest fused measurement. With
+        ``covariance=False`` only the state is predicted (what a controller needs every step;
+        about ten times cheaper) and the returned covariance is the posterior's, at ``self.t``."""
+        x = self.x if t is None or t == self.t else self._extrapolated(t, covariance)
         return ClientEstimate(self.t if t is None else float(t), x.p.copy(), x.R.copy(), x.v.copy(), x.w.copy(), x.P.copy())
 
     # -- DelayedFusionFilter -----------------------------------------------------------------
@@ -222,17 +226,22 @@ class ClientFilter(DelayedFusionFilter):
     def _restore(self, state):
         self.x = _State(state.R, state.w, state.p, state.v, state.P, state.rejections)
 
-    def _propagate(self, t: float) -> None:
+    def _propagate(self, t: float, covariance: bool = True) -> None:
         T = t - self.t
         n = max(1, math.ceil(T / self.settings.max_step_s - 1e-9))
         h = T / n
         x = self.x
-        R, w, p, v, P = x.R, x.w, x.p, x.v, x.P
-        Q = self._process_noise(h)
+        R, w, P = x.R, x.w, x.P
+        if covariance:
+            Q = self._process_noise(h)
+            Phi = np.eye(12)
+            Phi[P_, V_] = h * _I3
         for _ in range(n):
-            R, w, Phi = self._rkmk4(R, w, h)
-            P = Phi @ P @ Phi.T + Q
-        self.x = _State(R, w, p + v * T, v, 0.5 * (P + P.T), x.rejections)
+            R, w, Phi_rot = self._rkmk4(R, w, h, covariance)
+            if covariance:
+                Phi[3:6, 3:6], Phi[3:6, 9:12], Phi[9:12, 9:12] = Phi_rot[0:3, 0:3], Phi_rot[0:3, 3:6], Phi_rot[3:6, 3:6]
+                P = Phi @ P @ Phi.T + Q
+        self.x = _State(R, w, x.p + x.v * T, x.v, 0.5 * (P + P.T) if covariance else P, x.rejections)
 
     def _apply(self, m: PoseMeasurement) -> UpdateResult:
         x = self.x
@@ -273,38 +282,35 @@ class ClientFilter(DelayedFusionFilter):
 
     def _euler(self, w: np.ndarray) -> np.ndarray:
         """``dw/dt = -I^-1 (w x I w)`` (rad/s^2, client axes)."""
-        return -self.I_inv @ np.cross(w, self.I @ w)
+        return self._neg_I_inv @ cross3(w, self.I @ w)
 
-    def _F(self, w: np.ndarray) -> np.ndarray:
-        F = np.zeros((12, 12))
-        F[P_, V_] = np.eye(3)
-        F[TH, TH] = -skew(w)
-        F[TH, W_] = np.eye(3)
-        F[W_, W_] = self.I_inv @ (skew(self.I @ w) - skew(w) @ self.I)
+    def _F_rot(self, w: np.ndarray) -> np.ndarray:
+        """The (dtheta, dw) block of F: ``[[-S(w), I], [0, A(w)]]`` (the (dp, dv) block is constant)."""
+        F = np.zeros((6, 6))
+        F[0:3, 0:3] = -skew(w)
+        F[0:3, 3:6] = _I3
+        F[3:6, 3:6] = self.I_inv @ (skew(self.I @ w) - skew(w) @ self.I)
         return F
 
-    def _rkmk4(self, R: np.ndarray, w: np.ndarray, h: float):
-        """One RKMK4 step of the attitude and Euler's equations, with the transition matrix."""
-        def f(theta, w_):
-            return pin.Jlog3(pin.exp3(theta)) @ w_, self._euler(w_)
-
-        th0 = np.zeros(3)
-        k1t, k1w = w, self._euler(w)
+    def _rkmk4(self, R: np.ndarray, w: np.ndarray, h: float, transition: bool = True):
+        """One RKMK4 step of the attitude and Euler's equations; with ``transition``, also the
+        (dtheta, dw) block of the transition matrix by the same stages (else ``None``)."""
+        k1w = self._euler(w)
         w2 = w + 0.5 * h * k1w
-        k2t, k2w = f(0.5 * h * k1t, w2)
+        k2t, k2w = pin.Jlog3(pin.exp3(0.5 * h * w)) @ w2, self._euler(w2)
         w3 = w + 0.5 * h * k2w
-        k3t, k3w = f(th0 + 0.5 * h * k2t, w3)
+        k3t, k3w = pin.Jlog3(pin.exp3(0.5 * h * k2t)) @ w3, self._euler(w3)
         w4 = w + h * k3w
-        k4t, k4w = f(th0 + h * k3t, w4)
-        theta = h / 6.0 * (k1t + 2 * k2t + 2 * k3t + k4t)
+        k4t, k4w = pin.Jlog3(pin.exp3(h * k3t)) @ w4, self._euler(w4)
+        theta = h / 6.0 * (w + 2 * k2t + 2 * k3t + k4t)  # k1t = Jlog3(I) w = w
         w_new = w + h / 6.0 * (k1w + 2 * k2w + 2 * k3w + k4w)
-        # dPhi/dt = F(w(t)) Phi, Phi(0) = I, with the same stages
-        F1, F2, F3, F4 = self._F(w), self._F(w2), self._F(w3), self._F(w4)
-        K1 = F1
-        K2 = F2 @ (np.eye(12) + 0.5 * h * K1)
-        K3 = F3 @ (np.eye(12) + 0.5 * h * K2)
-        K4 = F4 @ (np.eye(12) + h * K3)
-        Phi = np.eye(12) + h / 6.0 * (K1 + 2 * K2 + 2 * K3 + K4)
+        Phi = None
+        if transition:  # dPhi/dt = F(w(t)) Phi, Phi(0) = I
+            K1 = self._F_rot(w)
+            K2 = self._F_rot(w2) @ (_I6 + 0.5 * h * K1)
+            K3 = self._F_rot(w3) @ (_I6 + 0.5 * h * K2)
+            K4 = self._F_rot(w4) @ (_I6 + h * K3)
+            Phi = _I6 + h / 6.0 * (K1 + 2 * K2 + 2 * K3 + K4)
         return R @ pin.exp3(theta), w_new, Phi
 
     def _process_noise(self, h: float) -> np.ndarray:

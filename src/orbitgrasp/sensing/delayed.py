@@ -14,8 +14,9 @@ and the replay of the events newer than ``t_m`` (none, for a single sensor of co
 
 An event older than the history's first state is *stale*: it is not fused (the result says so).
 
-Subclasses implement ``_snapshot() -> object``, ``_restore(obj)``, ``_propagate(t)`` (advance the
-posterior from ``self.t`` to ``t >= self.t``; no events in between) and ``_apply(event)`` (fuse
+Subclasses implement ``_snapshot() -> object``, ``_restore(obj)``, ``_propagate(t, covariance=True)`` (advance
+the posterior from ``self.t`` to ``t >= self.t``, with or without its covariance; no events in
+between) and ``_apply(event)`` (fuse
 the event at ``self.t == event.t``; returns an :class:`~orbitgrasp.sensing.kalman.UpdateResult`
 or ``None``), and read the estimate at any later time with :meth:`DelayedFusionFilter._extrapolated`.
 """
@@ -51,6 +52,7 @@ class DelayedFusionFilter:
         self._times: list[float] = []  # the entries' times, for bisect
         self.replayed_events = 0  # events applied a second time because an older one came late (a counter for logs)
         self._version = 0  # changes whenever the posterior changes (for the extrapolation cache)
+        self._cache: dict[bool, tuple] = {}  # covariance propagated? -> (version, t, state)
 
     # -- subclass interface ------------------------------------------------------------------
     def _snapshot(self):
@@ -95,7 +97,7 @@ class DelayedFusionFilter:
 
     def _step(self, event):
         if event.t > self.t:
-            self._propagate(float(event.t))
+            self._propagate(float(event.t), True)
             self.t = float(event.t)
         return self._apply(event)
 
@@ -110,23 +112,24 @@ class DelayedFusionFilter:
             del self._entries[:k]
             del self._times[:k]
 
-    def _extrapolated(self, t: float):
+    def _extrapolated(self, t: float, covariance: bool = True):
         """The filter state propagated from the posterior to ``t >= self.t`` (s), without changing
-        the filter; calls with increasing ``t`` continue from the previous one (one short
-        propagation per call at a control rate)."""
+        the filter (``covariance=False``: the state only, the covariance left at the posterior's);
+        calls with increasing ``t`` continue from the previous one (one short propagation per
+        call at a control rate)."""
         t = float(t)
         if not t >= self.t:
             raise EstimatorError(f"an estimate is asked for at t = {t} s, before the filter's latest measurement at {self.t} s")
-        cache = getattr(self, "_cache", None)
+        cache = self._cache.get(covariance)
         own = self._snapshot(), self.t
         try:
             if cache is not None and cache[0] == self._version and cache[1] <= t:
                 self._restore(cache[2])
                 self.t = cache[1]
-            self._propagate(t)
+            self._propagate(t, covariance)
             self.t = t
             out = self._snapshot()
-            self._cache = (self._version, t, out)
+            self._cache[covariance] = (self._version, t, out)
         finally:
             self._restore(own[0])
             self.t = own[1]

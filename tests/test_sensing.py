@@ -103,23 +103,29 @@ def math_log(R):
 # ------------------------------------------------------------------------------ client filter
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_client_filter_converges_on_a_tumbling_client_and_is_consistent(seed):
+def test_client_filter_converges_on_a_tumbling_client_and_is_consistent():
+    """Three runs of 20 s, each from a wrong guess drawn from the initial covariance. Consistency:
+    each of the 12 error components inside its 3-sigma bound in >= 95 % of the samples of the runs
+    (a consistent filter: 99.7 %; the errors are correlated in time, so one run alone can spend a
+    few seconds near a bound), every run >= 95 % over all its components, and the mean NEES near
+    its 12 degrees of freedom (a too pessimistic covariance would pass the 3-sigma test alone)."""
     spec = ClientPoseSensor()  # the defaults: 10 Hz, 100 ms, 2 mm / 0.2 deg, 1 % outliers, 5 % dropouts
-    f, e0, rows, _ = run_client(spec, seed, duration=20.0, plant_dt=0.05)
-    errors = np.array([r[1] for r in rows])
-    covs = np.array([r[2] for r in rows])
-    nees, inside = consistency(errors, covs)
-    # every one of the 12 error components inside its 3-sigma bound in >= 95 % of the samples
+    errors, covs = [], []
+    for seed in (0, 1, 2):
+        f, e0, rows, _ = run_client(spec, seed, duration=20.0, plant_dt=0.05)
+        err, cov = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+        assert consistency(err, cov)[1].mean() >= 0.95
+        # converged from the wrong guess: the last 5 s within 2 mm and 0.2 deg (the issue's goals)
+        late = err[np.array([r[0] for r in rows]) >= 15.0]
+        assert np.linalg.norm(late[:, 0:3], axis=1).max() < 2e-3
+        assert np.degrees(np.linalg.norm(late[:, 3:6], axis=1).max()) < 0.2
+        assert np.linalg.norm(late[-1, 3:6]) < 0.05 * np.linalg.norm(e0[3:6])
+        assert f.accepted > 150 and f.reinitialized == 0
+        errors.append(err)
+        covs.append(cov)
+    nees, inside = consistency(np.concatenate(errors), np.concatenate(covs))
     assert inside.min() >= 0.95, inside
-    # and the covariance is not grossly pessimistic either (mean NEES of a 12-dof chi-square is 12)
-    assert 3.0 < nees.mean() < 24.0, nees.mean()
-    # converged from the wrong guess: the last 5 s within 2 mm and 0.2 deg (the issue's goals)
-    late = errors[np.array([r[0] for r in rows]) >= 15.0]
-    assert np.linalg.norm(late[:, 0:3], axis=1).max() < 2e-3
-    assert np.degrees(np.linalg.norm(late[:, 3:6], axis=1).max()) < 0.2
-    assert np.linalg.norm(late[-1, 3:6]) < 0.05 * np.linalg.norm(e0[3:6])
-    assert f.accepted > 150 and f.reinitialized == 0
+    assert 8.0 < nees.mean() < 16.0, nees.mean()
 
 
 def test_client_filter_stays_consistent_with_an_inertia_error_when_its_process_noise_covers_it():

@@ -13,6 +13,7 @@ from orbitgrasp.errors import EstimatorError, SensorInputError
 from orbitgrasp.reference import ClientMotionPredictor
 from orbitgrasp.sensing import (
     AttitudeFilter,
+    BaseNavigation,
     AttitudeMeasurement,
     ClientFilter,
     ClientFilterSettings,
@@ -488,3 +489,51 @@ def test_sensor_process_rejects_bad_truth_and_time():
         p.step(0.5, np.eye(3))  # time must increase
     with pytest.raises(SensorInputError):
         Gyro().process(np.random.default_rng(0)).step(0.0, np.zeros(4))
+
+
+def test_star_tracker_noise_has_its_anisotropic_covariance_and_base_navigation_its_noise():
+    st = StarTracker(rate_hz=10.0, boresight_axis=[1.0, 1.0, 0.0])
+    R = exp_so3([0.3, -0.1, 0.2])
+    times = np.arange(0, 5000) * 0.1
+    s = st.process(np.random.default_rng(0)).stream(times, [R] * len(times))
+    n = np.array([math_log(R.T @ rotation_from_quat_xyzw(q)) for q in s.values["quaternion"]])
+    C = np.cov(n.T)
+    np.testing.assert_allclose(C, st.covariance(), atol=0.06 * st.covariance().max())
+    b = np.array([1.0, 1.0, 0.0]) / math.sqrt(2)
+    assert math.sqrt(b @ C @ b) == pytest.approx(40.0 * math.pi / 180 / 3600, rel=0.05)
+    nav = BaseNavigation()
+    t = np.arange(0, 20001) * 0.05
+    sn = nav.process(np.random.default_rng(1)).stream(t, [(np.ones(3), np.zeros(3))] * len(t))
+    assert len(sn.t) == 1001 and np.all(sn.delivered[:-1]) and not sn.delivered[-1]  # 1 Hz; the last one still in flight
+    d = sn.delivered
+    np.testing.assert_allclose(sn.t_arrival[d] - sn.t[d], 0.2, atol=1e-9)
+    np.testing.assert_allclose(sn.values["position"].std(axis=0), nav.position_noise_m, rtol=0.1)
+    np.testing.assert_allclose(sn.values["velocity"].std(axis=0), nav.velocity_noise_m_s, rtol=0.1)
+
+
+def test_encoder_velocity_filter_settles_on_the_true_rate():
+    enc = JointEncoders()  # 20 bit, 100 Hz low-pass
+    times = np.arange(0, 2000) * 0.001
+    rate = np.array([0.3, -0.05, 0.0])
+    v = enc.process(np.random.default_rng(0)).stream(times, [rate * t for t in times]).values["velocity"]
+    late = v[200:]  # after 20 time constants of the 100 Hz filter (1.6 ms)
+    np.testing.assert_allclose(late.mean(axis=0), rate, atol=2e-3)
+    # the count noise of the difference, Q / dt = 6e-3 rad/s, is reduced by the filter
+    assert late.std(axis=0).max() < enc.quantum / 0.001
+
+
+def test_sensing_demo_runs_and_rejects_a_bad_scenario(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("sensing_demo", Path(__file__).resolve().parents[1] / "examples" / "sensing_demo.py")
+    demo = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(demo)
+    assert demo.main(["no-such-scenario"]) == 2
+    assert capsys.readouterr().err.startswith("error: ")
+    from orbitgrasp.scenario import load_scenario
+
+    f, rows, n_out, n_rej = demo.fly_client(load_scenario("sim"), ClientPoseSensor(), ClientFilterSettings(), 0, dt=0.05)
+    err = rows[-1][1]
+    assert np.linalg.norm(err[:3]) < 2e-3 and np.degrees(np.linalg.norm(err[3:6])) < 0.2
+    assert n_rej == n_out

@@ -233,7 +233,7 @@ class GyroProcess(SensorProcess):
     def _measure(self, t, dt, truth):
         s, rng = self.spec, self.rng
         w = _as(truth, (3,), "gyro: w_B")
-        if self.history:  # the bias moves between samples, not before the first
+        if self.n_samples > 0:  # the bias moves between samples, not before the first
             self._b_rw = self._b_rw + rng.normal(0.0, s.rrw * math.sqrt(dt), 3)
             phi = math.exp(-dt / s.bias_correlation_time_s)
             B = s.bias_instability_deg_h * DEG_PER_HOUR

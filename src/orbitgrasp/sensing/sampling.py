@@ -106,7 +106,8 @@ class SensorProcess:
         self._t_last: float | None = None  # plant time of the previous step call
         self._t_prev_sample: float | None = None
         self._queue: collections.deque[_Scheduled] = collections.deque()
-        self.history: list[_Scheduled] = []  # every scheduled sample (for Stream)
+        self.n_samples = 0  # samples taken (delivered or lost)
+        self.history: list[_Scheduled] | None = None  # every scheduled sample, kept only by stream()
 
     @property
     def next_sample_time(self) -> float:
@@ -129,7 +130,9 @@ class SensorProcess:
                 a, b = self._p_loss
                 self._lost = self.rng.random() < ((1.0 - b) if self._lost else a)
             s = _Scheduled(t, values, outlier, self._lost)
-            self.history.append(s)
+            self.n_samples += 1
+            if self.history is not None:
+                self.history.append(s)
             if not s.dropped:
                 self._queue.append(s)
             # a sensor slower than the plant takes one sample per due instant; if the plant step is
@@ -150,6 +153,8 @@ class SensorProcess:
         times = np.asarray(times, dtype=float)
         if times.ndim != 1:
             raise SensorInputError(f"times must be a 1-D array, got shape {times.shape}")
+        if self.history is None:
+            self.history = []
         first = len(self.history)
         arrival: dict[float, float] = {}
         for t, truth in zip(times, truths, strict=True):

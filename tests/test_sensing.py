@@ -308,6 +308,35 @@ def test_relative_to_world_measurement_carries_the_base_uncertainty():
     np.testing.assert_allclose(np.cov(np.array(d).T), m1.covariance - m0.covariance, atol=3e-7 * 6, rtol=0.1)
 
 
+def test_two_pose_sensors_of_different_latency_fuse_as_if_in_time_order():
+    """A camera (150 ms) and a lidar (30 ms): their samples arrive out of the order of their
+    times of validity; the re-run history gives the estimate of fusing them in time order."""
+    truth = tumbling_client(4.0)
+    cam, lidar = ClientPoseSensor(rate_hz=10, latency_s=0.15), ClientPoseSensor(rate_hz=7, latency_s=0.03)
+    rng = np.random.default_rng(9)
+    pc, pl = cam.process(rng), lidar.process(rng, t_start=0.013)
+    arrivals = []
+    for k in range(1, 401):
+        t = 0.01 * k
+        p, R, _, _ = truth(t)
+        for proc, spec in ((pc, cam), (pl, lidar)):
+            arrivals += [world_measurement(s, spec) for s in proc.step(t, relative(p, R))]
+    in_order = sorted(arrivals, key=lambda m: m.t)
+    assert [m.t for m in arrivals] != [m.t for m in in_order]  # they do arrive out of order
+    a, _ = wrong_filter(truth, np.random.default_rng(1))
+    b, _ = wrong_filter(truth, np.random.default_rng(1))
+    for m in in_order:
+        a.update(m)
+    for m in arrivals:
+        b.update(m)
+    assert b.replayed_events > 0
+    ea, eb = a.estimate(4.0), b.estimate(4.0)
+    np.testing.assert_allclose(eb.position, ea.position, atol=1e-12)
+    np.testing.assert_allclose(eb.rotation, ea.rotation, atol=1e-12)
+    np.testing.assert_allclose(eb.angular_velocity, ea.angular_velocity, atol=1e-13)
+    np.testing.assert_allclose(eb.covariance, ea.covariance, rtol=1e-8, atol=1e-18)
+
+
 # ---------------------------------------------------------------------------- attitude filter
 
 
@@ -419,6 +448,10 @@ def test_streams_are_reproducible_from_a_seed_and_differ_between_seeds():
     c = spec.process(np.random.default_rng(8)).stream(times, truth)
     np.testing.assert_array_equal(a.values["position"], b.values["position"])
     assert not np.allclose(np.nan_to_num(a.values["position"]), np.nan_to_num(c.values["position"]))
+    samples = a.samples()
+    assert len(samples) == a.delivered.sum()
+    assert all(s.t_arrival >= s.t + spec.latency_s - 1e-9 for s in samples)
+    assert [s.t_arrival for s in samples] == sorted(s.t_arrival for s in samples)
 
 
 def test_gyro_noise_and_bias_follow_the_datasheet_figures():

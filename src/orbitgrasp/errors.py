@@ -78,3 +78,13 @@ class ThrusterLayoutError(ScenarioError):
 class ThrusterCommandError(OrbitgraspError):
     """A command handed to the thruster allocation or modulation is malformed (wrong size, NaN or
     inf, a thruster force outside ``[0, f_max]``)."""
+
+class SensorInputError(OrbitgraspError):
+    """A true signal handed to a sensor model is malformed (wrong shape, NaN, time going backwards),
+    or a sensor model's parameters are inconsistent (``orbitgrasp.sensing.models``)."""
+
+
+class EstimatorError(OrbitgraspError):
+    """A state estimator (``orbitgrasp.sensing``) was given a malformed measurement or initial
+    state (wrong size, NaN, a covariance that is not symmetric positive definite), or asked to run
+    backwards in time."""

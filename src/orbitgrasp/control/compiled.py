@@ -1,4 +1,4 @@
-"""The compiled path of the controller: a thin wrapper around ``orbitgrasp._core`` (csrc/core.hpp).
+"""The compiled path of the controller: a thin wrapper around ``orbitgrasp._core`` (csrc/core.hpp, core.cpp).
 
 The C++ core evaluates the same equations as the numpy reference path (coordinates.py: eqs. 7
 to 10 and 23; decoupling.py: eqs. 11 to 14; law.py: eq. 15; model/dynamics.py: eqs. 4, 5 and
@@ -33,7 +33,7 @@ except ImportError as _exc:  # installed with ORBITGRASP_NO_CORE=1, or a core th
     UNAVAILABLE_REASON = ("not installed" if importlib.util.find_spec("orbitgrasp._core") is None
                           else f"{type(_exc).__name__}: {_exc}")
 
-# joint kinds understood by the core (csrc/core.hpp, Terms::build)
+# joint kinds understood by the core (csrc/terms.cpp, Terms::build)
 _KINDS = {"JointModelFreeFlyer": 0, "JointModelRevoluteUnaligned": 1, "JointModelRZ": 2}
 
 

@@ -390,6 +390,8 @@ def main(argv=None) -> int:
                     help="only scenario_realtime_factor (every shipped scenario), then the table")
     ap.add_argument("--campaign-1000", action="store_true",
                     help="also campaign_1000_cases_wall_s (about 10 minutes on 2 cores)")
+    ap.add_argument("--campaign-cases", type=int, default=1000,
+                    help="cases of that campaign (fewer for a shorter run; the JSON says how many)")
     args = ap.parse_args(argv)
 
     import mujoco
@@ -436,7 +438,7 @@ def main(argv=None) -> int:
     if args.campaign_1000:
         print("1000-case campaigns (local pool, Dask LocalCluster) ...", file=sys.stderr)
         with tempfile.TemporaryDirectory() as tmp:
-            out["campaign_1000_cases_wall_s"] = bench_campaign_1000(Path(tmp))
+            out["campaign_1000_cases_wall_s"] = bench_campaign_1000(Path(tmp), cases=args.campaign_cases)
     print("mission ...", file=sys.stderr)
     mission = bench_mission(sc, 30.0 if args.quick else None)
     out["mission_realtime_factor"] = mission["realtime_factor"]
@@ -492,7 +494,7 @@ def print_table(o: dict) -> None:
     ]
     c1000 = o.get("campaign_1000_cases_wall_s")
     if c1000:
-        rows.append(("campaign_1000_cases_wall_s (local pool / Dask, 2 workers)",
+        rows.append((f"campaign_1000_cases_wall_s, {c1000['cases']} cases (local pool / Dask, 2 workers)",
                      f"{c1000['local_pool_2_workers']:.1f} / {c1000['dask_local_cluster_2_workers']:.1f}"))
     w = max(len(r[0]) for r in rows)
     for k, v in rows:

@@ -1,0 +1,1 @@
+"""Sensing: what the servicer learns from its sensors (measurement models, estimators)."""

@@ -1,0 +1,384 @@
+"""Client identification after the grasp: the client's ten inertial parameters from the wrist
+F/T wrench and the end effector's motion (issue 16, part 3; extends eqs. (2) and (5)).
+
+After the grasp the client is rigidly attached to the end effector, so in the wrist sensor's
+frame ``s`` (the end-effector frame) the Newton-Euler equations of the client alone are linear
+in its inertial parameters (no gravity in orbit)::
+
+    -w_meas = Y(v, a) pi - b + n            Y = pin.bodyRegressor(v, a)                  (NE)
+
+* ``v = [v_o; w]``: the sensor frame's twist in its own axes (``v_o`` of its origin);
+* ``a = [dv_o/dt; dw/dt]``: Pinocchio's spatial acceleration in the same axes (the derivative of
+  the body-axes twist; classical acceleration of the origin minus ``w x v_o``);
+* ``pi = [m, m c, Ibar_xx, Ibar_xy, Ibar_yy, Ibar_xz, Ibar_yz, Ibar_zz]``
+  (``pin.Inertia.toDynamicParameters``: mass, first moment, inertia about the sensor origin);
+* ``w_meas``: the wrench the client exerts on the end effector (``Measurement.wrist_wrench``,
+  sensor axes, about its origin), so the wrench *on* the client is ``-w_meas``;
+* ``b``: the sensor's constant bias (6 extra parameters, :attr:`ClientIdentifier.estimate_bias`);
+  ``n``: white noise of 1-sigma ``force_noise_N`` / ``torque_noise_Nm`` per channel.
+
+Estimator (:class:`ClientIdentifier`):
+
+1. **Recursive weighted least squares in information form.** Each sample adds
+   ``Phi^T W Phi`` and ``Phi^T W y`` (``Phi = [-Y, I_6]``, ``y = w_meas``,
+   ``W = diag(1/sigma^2)``) to the information matrix ``A`` and vector ``g``. This is RLS without
+   forgetting (the client is rigid and does not change), exact, and keeps the covariance
+   ``P = s^2 A^-1`` at no extra cost. A weak Gaussian prior (the scenario's nominal client, 100 %
+   relative standard deviation by default; zero bias, ``bias_std``) makes ``A`` invertible from
+   the first sample, so an unexcited direction keeps its prior-sized variance and reads as low
+   confidence instead of a confident wrong number. ``s^2 = max(1, RSS / dof)`` inflates the
+   covariance when the residuals are larger than the declared noise (model error, wrong sigma).
+2. **Projection onto the physically consistent set.** The least-squares vector need not be a
+   rigid body (early on, with little excitation, it often is not). The estimate is the
+   consistent parameter vector closest to it in the metric of ``A`` (the maximum a posteriori
+   estimate under the Gaussian posterior restricted to the consistent set), parametrized by the
+   **log-Cholesky** factor of the pseudo-inertia::
+
+       J(pi) = [[Sigma, m c], [m c^T, m]],  Sigma = tr(Ibar)/2 I - Ibar,   J = L L^T,
+       L lower triangular with diagonal exp(theta_1..4) and free off-diagonals theta_5..10
+
+   ``J > 0`` is exactly *full physical consistency* (Wensing, Kim and Slotine 2017: a mass
+   density exists): it implies ``m > 0``, an inertia about the CoM that is positive definite and
+   the strict triangle inequality of its principal moments. Every ``theta`` in R^10 gives such a
+   body, so the projection is an unconstrained Gauss-Newton (Levenberg-Marquardt) problem in
+   ``theta`` (and the free bias). Why projection after RLS rather than an EKF in ``theta``: the
+   least-squares step stays linear and exact (no linearization error accumulates, no tuning of
+   process noise), the covariance is the exact one of the linear problem, and the nonlinear step
+   runs only when an estimate is asked for, not at every sample; when the LS vector is already
+   consistent the projection returns it unchanged.
+3. **Confidence.** The covariance of ``(m, c, I_c)`` (mass, CoM, inertia about the CoM) follows
+   from ``P`` by first-order propagation through ``pi -> (m, c, I_c)``. :class:`ConfidenceRule`
+   calls the estimate *confident* when ``std(m)/m``, ``sqrt(tr cov c)`` and
+   ``sqrt(tr cov I_c) / |I_c|_F`` are all below thresholds (defaults 0.5 %, 3 mm, 1.5 %: a
+   quarter to a third of the accuracy asked of the estimate, so a confident estimate is within
+   those bounds at about 3 to 4 sigma).
+
+:meth:`InertialEstimate.to_client_description` turns the estimate into a
+:class:`~orbitgrasp.model.description.ClientDescription` (body frame at the estimated CoM, axes
+parallel to the sensor's) that the controller's post-grasp model could switch to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ControllerInputError
+from ..model.description import ClientDescription, RigidBody
+from ..spatial import skew
+
+NP = 10  # inertial parameters
+MARGIN = 1e-6  # smallest eigenvalue of a projected pseudo-inertia, relative to its largest
+MIN_SIGMA = 1e-3  # N or Nm: floor of the declared F/T noise (a noise-free scenario still weighs samples)
+
+# (row, col) of the strictly lower off-diagonal entries of the 4x4 log-Cholesky factor
+_TRIL = [(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (3, 2)]
+
+
+# --------------------------------------------------------------------------------------------
+# Parametrizations
+
+
+def params_from_body(body: RigidBody, T: pin.SE3 | None = None) -> np.ndarray:
+    """``pi`` (10) of a rigid body (frame at its CoM) placed at ``T`` in the sensor frame."""
+    I = body.to_pinocchio()
+    if T is not None:
+        I = T.act(I)
+    return np.array(I.toDynamicParameters())
+
+
+def body_from_params(pi: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """``(m, c, I_c)``: mass, CoM (sensor frame) and inertia about the CoM (sensor axes)."""
+    m = float(pi[0])
+    c = np.asarray(pi[1:4]) / m
+    Ibar = inertia_matrix(pi[4:10])
+    Sc = skew(c)
+    return m, c, Ibar + m * Sc @ Sc  # parallel axis: Ibar = I_c - m [c]x^2
+
+
+def inertia_matrix(p6) -> np.ndarray:
+    """3x3 inertia from Pinocchio's order ``(xx, xy, yy, xz, yz, zz)``."""
+    xx, xy, yy, xz, yz, zz = p6
+    return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+
+
+def pseudo_inertia(pi: np.ndarray) -> np.ndarray:
+    """The 4x4 pseudo-inertia ``J = [[tr(Ibar)/2 I - Ibar, h], [h^T, m]]``; ``J > 0`` iff ``pi``
+    is fully physically consistent."""
+    Ibar = inertia_matrix(pi[4:10])
+    J = np.empty((4, 4))
+    J[:3, :3] = 0.5 * np.trace(Ibar) * np.eye(3) - Ibar
+    J[:3, 3] = J[3, :3] = pi[1:4]
+    J[3, 3] = pi[0]
+    return J
+
+
+def is_consistent(pi: np.ndarray, rtol: float = 1e-12) -> bool:
+    """True if ``pi`` is a rigid body (pseudo-inertia positive definite)."""
+    J = pseudo_inertia(pi)
+    if not np.all(np.isfinite(J)):
+        return False
+    ev = np.linalg.eigvalsh(J)
+    return bool(ev[0] > rtol * max(ev[-1], 1e-300))
+
+
+def _with_margin(pi: np.ndarray, margin: float = MARGIN) -> np.ndarray:
+    """``pi`` with the pseudo-inertia's eigenvalues floored at ``margin`` times the largest (the
+    projection's minimizer can lie on the set's boundary, where ``J`` is singular)."""
+    ev, U = np.linalg.eigh(pseudo_inertia(pi))
+    if ev[0] >= margin * ev[-1]:
+        return pi
+    J = (U * np.maximum(ev, margin * ev[-1])) @ U.T
+    Sigma = J[:3, :3]
+    Ibar = np.trace(Sigma) * np.eye(3) - Sigma
+    return np.array([J[3, 3], *J[:3, 3], Ibar[0, 0], Ibar[0, 1], Ibar[1, 1], Ibar[0, 2], Ibar[1, 2], Ibar[2, 2]])
+
+
+def params_from_log_cholesky(theta: np.ndarray) -> np.ndarray:
+    """``pi`` of ``J = L L^T`` (diagonal ``exp(theta[:4])``, off-diagonals ``theta[4:]``)."""
+    L = np.diag(np.exp(theta[:4]))
+    for k, (i, j) in enumerate(_TRIL):
+        L[i, j] = theta[4 + k]
+    J = L @ L.T
+    Sigma = J[:3, :3]
+    Ibar = np.trace(Sigma) * np.eye(3) - Sigma
+    return np.array([J[3, 3], *J[:3, 3], Ibar[0, 0], Ibar[0, 1], Ibar[1, 1], Ibar[0, 2], Ibar[1, 2], Ibar[2, 2]])
+
+
+def log_cholesky_from_params(pi: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`params_from_log_cholesky` (``pi`` must be consistent)."""
+    L = np.linalg.cholesky(pseudo_inertia(pi))
+    return np.concatenate([np.log(np.diag(L)), [L[i, j] for i, j in _TRIL]])
+
+
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ConfidenceRule:
+    """When an estimate is good enough to be used (1-sigma bounds)."""
+
+    mass_rel_std: float = 0.005
+    com_std_m: float = 0.003
+    inertia_rel_std: float = 0.015
+
+    def __call__(self, mass_rel_std: float, com_std_m: float, inertia_rel_std: float) -> bool:
+        return bool(mass_rel_std < self.mass_rel_std and com_std_m < self.com_std_m
+                    and inertia_rel_std < self.inertia_rel_std)
+
+
+@dataclass(frozen=True)
+class InertialEstimate:
+    """A physically consistent estimate of the grasped client, sensor frame.
+
+    Attributes:
+        params: ``pi`` (10), consistent; ``bias``: the F/T bias (6; zeros if not estimated).
+        mass (kg), com (m, sensor frame), inertia (kg m^2, about the CoM, sensor axes).
+        covariance: of ``[pi; bias]`` (16 x 16, or 10 x 10 without bias), the linear problem's.
+        mass_rel_std, com_std_m, inertia_rel_std: the confidence figures (1 sigma).
+        confident: the :class:`ConfidenceRule`'s verdict; samples: how many wrenches were used;
+        projected: the least-squares vector was not consistent and was projected.
+    """
+
+    params: np.ndarray
+    bias: np.ndarray
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    covariance: np.ndarray
+    mass_rel_std: float
+    com_std_m: float
+    inertia_rel_std: float
+    confident: bool
+    samples: int
+    projected: bool
+
+    @property
+    def body(self) -> RigidBody:
+        """The client as a rigid body whose frame is at its CoM with the sensor's axes."""
+        return RigidBody(self.mass, np.zeros(3), self.inertia)
+
+    @property
+    def sensor_T_client(self) -> pin.SE3:
+        """Pose of that body frame in the sensor frame (``ee_T_client`` of the controller)."""
+        return pin.SE3(np.eye(3), self.com.copy())
+
+    def to_client_description(self, sensor_T_grasp: pin.SE3 | None = None, half_extents=None) -> ClientDescription:
+        """The estimate as an orbitgrasp client: body frame at the estimated CoM, axes parallel
+        to the sensor's; the grasp (handle) frame at ``sensor_T_grasp`` in the sensor frame
+        (identity: the end effector holds the handle frame exactly). ``half_extents`` are for
+        pictures only (the F/T data say nothing about the client's shape; default 0.5 m)."""
+        T = sensor_T_grasp if sensor_T_grasp is not None else pin.SE3.Identity()
+        client_T_grasp = self.sensor_T_client.inverse() * T
+        desc = ClientDescription(
+            body=self.body,
+            grasp_rotation=np.array(client_T_grasp.rotation),
+            grasp_translation=np.array(client_T_grasp.translation),
+            half_extents=np.full(3, 0.5) if half_extents is None else np.asarray(half_extents, float),
+        )
+        desc.check()
+        return desc
+
+
+class ClientIdentifier:
+    """Online estimate of the grasped client's inertial parameters (see the module docstring).
+
+    Args:
+        force_noise_N, torque_noise_Nm: the F/T sensor's white noise, 1 sigma per channel
+            (the scenario's ``[sensors]``; floored at 1e-3).
+        prior: the nominal client (a :class:`RigidBody` with its frame at its CoM) and its pose
+            ``prior_T`` in the sensor frame, e.g. from the grasp; None: an uninformative prior.
+        prior_rel_std: relative 1-sigma of the prior (mass; first moment on the scale
+            ``m max(|c|, 0.1 m)``; inertia entries on the scale ``tr(Ibar)/3``).
+        estimate_bias: estimate a constant F/T bias (6 more parameters); ``bias_std``: its prior
+            1-sigma ``(force N, torque Nm)``.
+        rule: the :class:`ConfidenceRule`.
+    """
+
+    def __init__(self, force_noise_N: float, torque_noise_Nm: float, prior: RigidBody | None = None,
+                 prior_T: pin.SE3 | None = None, prior_rel_std: float = 1.0, estimate_bias: bool = True,
+                 bias_std: tuple[float, float] = (5.0, 2.0), rule: ConfidenceRule = ConfidenceRule()):
+        sf, st = max(float(force_noise_N), MIN_SIGMA), max(float(torque_noise_Nm), MIN_SIGMA)
+        self.W = np.array([sf, sf, sf, st, st, st]) ** -2
+        self.estimate_bias = estimate_bias
+        self.rule = rule
+        self.n = NP + (6 if estimate_bias else 0)
+        self.A = np.zeros((self.n, self.n))  # data information  sum Phi^T W Phi
+        self.g = np.zeros(self.n)  # sum Phi^T W y
+        self.yWy = 0.0
+        self.samples = 0
+        # prior (mean x0, information A0)
+        if prior is not None:
+            pi0 = params_from_body(prior, prior_T)
+            m0, c0, _ = body_from_params(pi0)
+            Ibar0 = inertia_matrix(pi0[4:10])
+            s = prior_rel_std
+            std = np.concatenate([[s * m0], np.full(3, s * m0 * max(np.linalg.norm(c0), 0.1)),
+                                  np.full(6, s * np.trace(Ibar0) / 3.0)])
+        else:  # uninformative: very wide around a unit body
+            pi0 = params_from_body(RigidBody(1.0, np.zeros(3), np.eye(3) * 0.1))
+            std = np.full(NP, 1e6)
+        self.x0 = np.concatenate([pi0, np.zeros(self.n - NP)])
+        std = np.concatenate([std, np.repeat(np.asarray(bias_std, float), 3)[: self.n - NP]])
+        self.A0 = np.diag(std**-2.0)
+        self._theta = log_cholesky_from_params(pi0)  # warm start of the projection
+        self._Y = np.zeros((6, NP))
+
+    def regressor(self, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """``Phi`` (6 x n) of one sample: ``w_meas = Phi [pi; b] + noise``."""
+        Y = pin.bodyRegressor(pin.Motion(np.asarray(v, float)), pin.Motion(np.asarray(a, float)))
+        if not self.estimate_bias:
+            return -Y
+        return np.hstack([-Y, np.eye(6)])
+
+    def update(self, v: np.ndarray, a: np.ndarray, wrench: np.ndarray) -> None:
+        """Add one sample: sensor twist ``v``, spatial acceleration ``a`` (sensor axes) and the
+        measured wrench the client exerts on the sensor (force, torque; sensor axes)."""
+        w = np.asarray(wrench, float)
+        if w.shape != (6,) or not (np.all(np.isfinite(w)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))):
+            raise ControllerInputError("identification sample: v, a and the wrench must be 6 finite numbers each")
+        Phi = self.regressor(v, a)
+        PW = Phi.T * self.W
+        self.A += PW @ Phi
+        self.g += PW @ w
+        self.yWy += float(w @ (self.W * w))
+        self.samples += 1
+
+    def update_batch(self, V: np.ndarray, Acc: np.ndarray, Wr: np.ndarray) -> None:
+        """:meth:`update` for each row of ``V, Acc, Wr`` (N x 6 each)."""
+        for v, a, w in zip(V, Acc, Wr):
+            self.update(v, a, w)
+
+    # ----------------------------------------------------------------------------------------
+    def least_squares(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """The unconstrained posterior mean ``x``, its information matrix and the residual
+        variance factor ``s^2``."""
+        H = self.A + self.A0
+        x = np.linalg.solve(H, self.g + self.A0 @ self.x0)
+        dof = 6 * self.samples - self.n
+        s2 = 1.0
+        if dof > 0:
+            rss = self.yWy - 2.0 * self.g @ x + x @ self.A @ x
+            s2 = max(1.0, rss / dof)
+        return x, H, s2
+
+    def _project(self, x: np.ndarray, H: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The consistent ``[pi; b]`` nearest to ``x`` in the metric ``H`` (log-Cholesky, LM)."""
+        if is_consistent(x[:NP], 1e-9):
+            self._theta = log_cholesky_from_params(x[:NP])
+            return x, False
+        nb = self.n - NP
+        # H = R^T R: residual r(z) = R (f(z) - x), z = [theta; b]
+        R = np.linalg.cholesky(H).T
+        z = np.concatenate([self._theta, x[NP:]])
+
+        def f(z):
+            return np.concatenate([params_from_log_cholesky(z[:NP]), z[NP:]])
+
+        r = R @ (f(z) - x)
+        cost = r @ r
+        lam = 1e-3
+        with np.errstate(all="ignore"):  # a rejected trial step may overflow exp(); it is discarded
+            z = self._levenberg_marquardt(f, R, x, z, r, cost, lam, nb)
+        pi = _with_margin(params_from_log_cholesky(z[:NP]))
+        self._theta = log_cholesky_from_params(pi)
+        return np.concatenate([pi, z[NP:]]), True
+
+    def _levenberg_marquardt(self, f, R, x, z, r, cost, lam, nb):
+        for _ in range(100):
+            Jf = np.zeros((self.n, self.n))
+            for k in range(NP):
+                h = 1e-6 * max(1.0, abs(z[k]))
+                dz = np.zeros(self.n)
+                dz[k] = h
+                Jf[:, k] = (f(z + dz) - f(z - dz)) / (2 * h)
+            Jf[NP:, NP:] = np.eye(nb)
+            Jr = R @ Jf
+            JtJ = Jr.T @ Jr
+            step = np.linalg.solve(JtJ + lam * np.diag(np.diag(JtJ) + 1e-12), -Jr.T @ r)
+            z_new = z + step
+            r_new = R @ (f(z_new) - x)
+            c_new = r_new @ r_new
+            if np.isfinite(c_new) and c_new < cost:
+                z, r, lam = z_new, r_new, max(lam / 3, 1e-9)
+                converged = cost - c_new <= 1e-12 * (1 + cost)
+                cost = c_new
+                if converged:
+                    break
+            else:
+                lam *= 10
+                if lam > 1e10:
+                    break
+        return z
+
+    def estimate(self) -> InertialEstimate:
+        """The current physically consistent estimate with its confidence."""
+        x, H, s2 = self.least_squares()
+        xc, projected = self._project(x, H)
+        P = s2 * np.linalg.inv(H)
+        pi = xc[:NP]
+        m, c, Ic = body_from_params(pi)
+        # first-order propagation of P through pi -> (m, c, I_c)
+        def out(p):
+            mm, cc, II = body_from_params(p)
+            return np.concatenate([[mm], cc, II[np.triu_indices(3)]])
+
+        G = np.zeros((10, NP))
+        for k in range(NP):
+            h = 1e-7 * max(1.0, abs(pi[k]))
+            d = np.zeros(NP)
+            d[k] = h
+            G[:, k] = (out(pi + d) - out(pi - d)) / (2 * h)
+        C = G @ P[:NP, :NP] @ G.T
+        mass_rel = float(np.sqrt(C[0, 0]) / m)
+        com_std = float(np.sqrt(np.trace(C[1:4, 1:4])))
+        # Frobenius: off-diagonal entries count twice
+        wts = np.array([1, 2, 2, 1, 2, 1], float)
+        inertia_rel = float(np.sqrt(np.sum(wts * np.diag(C)[4:])) / np.linalg.norm(Ic))
+        return InertialEstimate(
+            params=pi.copy(), bias=xc[NP:].copy() if self.estimate_bias else np.zeros(6), mass=m, com=c, inertia=Ic,
+            covariance=P, mass_rel_std=mass_rel, com_std_m=com_std, inertia_rel_std=inertia_rel,
+            confident=self.rule(mass_rel, com_std, inertia_rel), samples=self.samples, projected=projected,
+        )

@@ -103,12 +103,54 @@ class ServicerSpec(_Strict):
     thrusters: ThrusterSpec
 
 
+class ClientUncertaintySpec(_Strict):
+    """``[client.uncertainty]``: the clients the robust force QP must hold the limit for
+    (``qp.force_model = "robust-set"``). Symmetric bounds around the nominal client, each given
+    either as a fraction (``*_rel``) or in SI units; see :mod:`orbitgrasp.model.uncertainty`."""
+
+    mass_rel: NonNegative | None = Field(None, description="|dm| <= mass_rel * mass_kg")
+    mass_kg: NonNegative | None = None
+    principal_moi_rel: NonNegative | Vec3 | None = Field(None, description="|dI_i| <= rel * I_i")
+    principal_moi_kg_m2: Vec3 | None = None
+    com_rel: NonNegative | Vec3 | None = Field(None, description="|dc_j| <= rel * |grasp_position_m| (the handle lever)")
+    com_m: Vec3 | None = Field(None, description="|dc_j| <= com_m[j], client body axes")
+    principal_axes_deg: NonNegative | Vec3 = Field(0.0, description="principal axes turned by up to this about each")
+
+    @model_validator(mode="after")
+    def _one_form_each(self):
+        for a, b in (("mass_rel", "mass_kg"), ("principal_moi_rel", "principal_moi_kg_m2"), ("com_rel", "com_m")):
+            if getattr(self, a) is not None and getattr(self, b) is not None:
+                raise ValueError(f"give {a} or {b}, not both")
+        for name in ("principal_moi_kg_m2", "com_m", "principal_axes_deg", "principal_moi_rel", "com_rel"):
+            x = getattr(self, name)
+            if isinstance(x, list) and any(v < 0 for v in x):
+                raise ValueError(f"{name}: bounds must be >= 0")
+        return self
+
+    def resolve(self, client: ClientDescription):
+        """The SI set (:class:`orbitgrasp.model.uncertainty.ClientUncertainty`) around ``client``."""
+        from .model.uncertainty import ClientUncertainty
+
+        def vec(x):
+            return np.zeros(3) if x is None else np.broadcast_to(np.asarray(x, float), (3,)).copy()
+
+        moi = np.diag(client.body.inertia)
+        lever = max(float(np.linalg.norm(client.grasp_translation)), 1e-3)
+        return ClientUncertainty(
+            mass=self.mass_kg if self.mass_kg is not None else (self.mass_rel or 0.0) * client.body.mass,
+            principal_moi=vec(self.principal_moi_kg_m2) if self.principal_moi_kg_m2 is not None else vec(self.principal_moi_rel) * moi,
+            com=vec(self.com_m) if self.com_m is not None else vec(self.com_rel) * lever,
+            axes=np.radians(vec(self.principal_axes_deg)),
+        )
+
+
 class ClientSpec(_Strict):
     mass_kg: Positive
     principal_moi_kg_m2: Vec3
     half_extents_m: Vec3
     grasp_position_m: Vec3 = Field(description="grasp frame origin in the client CoM frame")
     grasp_euler_xyz_deg: Vec3 = [0.0, 0.0, 0.0]
+    uncertainty: ClientUncertaintySpec | None = None
 
 
 class InitialSpec(_Strict):
@@ -164,7 +206,7 @@ class GainsSpec(_Strict):
 
 class QPSpec(_Strict):
     force: bool = True
-    force_model: Literal["full", "first-order", "robust"] = "full"
+    force_model: Literal["full", "first-order", "robust", "robust-set"] = "full"
     F_c_max: Vec6
     torque: bool = True
     tau_b_max_Nm: Vec3

@@ -11,6 +11,8 @@
   from the first-order approximation ``F_c ~ -F'_e`` (``S = -I, f = 0``, the paper's HIL choice).
   ``"robust"`` imposes both boxes at once: the full model where it is right, the first-order one
   (which does not depend on the client's parameters) as a guard against client model errors.
+  ``"robust-set"`` imposes (21) with the map of every vertex client of the scenario's
+  ``[client.uncertainty]`` set (6 rows per vertex; docs/theory.md, "Robust force limit").
   The strict inequality of (22) is imposed as ``<= 0``, which the nominal damping satisfies.
 
 * :class:`TorqueRedistributionQP`, both phases, eqs. (23) to (25)::
@@ -124,18 +126,32 @@ class DenseQP:
         return self._x_prev
 
 
+FORCE_MODELS = ("full", "first-order", "robust", "robust-set")
+
+
 class ForceLimitQP:
-    """Interaction-force limitation of the post-grasp phase, eqs. (19) to (22)."""
+    """Interaction-force limitation of the post-grasp phase, eqs. (19) to (22).
+
+    ``model`` (``[qp] force_model``): ``"full"`` (eq. 19 with the nominal client), ``"first-order"``
+    (``S = -I, f = 0``), ``"robust"`` (both of these boxes at once) or ``"robust-set"`` (eq. 21
+    for every vertex client of the scenario's ``[client.uncertainty]`` set: :meth:`solve` gets
+    the stacked maps ``S_k, f_k`` of :func:`orbitgrasp.model.dynamics.constraint_wrench_maps`).
+    """
+
+    #: robust-set: the limit of the cover's rows is tightened by this fraction when the cover has
+    #: more than one client (the residual curvature between the cover's points; docs/theory.md)
+    SET_MARGIN = 0.002
 
     def __init__(self, F_c_max: np.ndarray, model: str = "full", backend: str = "daqp"):
         self.F_c_max = np.asarray(F_c_max, dtype=float)
         if np.any(self.F_c_max <= 0):
             raise ValueError("F_c,max must be positive")
-        if model not in ("full", "first-order", "robust"):
-            raise ValueError("force model must be 'full', 'first-order' or 'robust'")
+        if model not in FORCE_MODELS:
+            raise ValueError("force model must be one of " + ", ".join(repr(m) for m in FORCE_MODELS))
         self.model = model
         self.Q = np.diag(1.0 / self.F_c_max**2)
         self._qp = DenseQP(6, 13 if model == "robust" else 7, backend)
+        self._qps: dict[int, DenseQP] = {}  # robust-set: by row count (6 per vertex + 1)
         self.failures = 0
         self.solves = 0
 
@@ -143,35 +159,59 @@ class ForceLimitQP:
         self, F_e: np.ndarray, S: np.ndarray, f: np.ndarray, R_ee: np.ndarray, v_e: np.ndarray, stiffness_wrench: np.ndarray
     ) -> QPResult:
         """Return F_e* given the nominal F_e, the map ``F_c = S F'_e + f`` (world axes),
-        the end-effector rotation (limits apply in its axes), ``v_e`` and ``E K_Pe dx_e``."""
+        the end-effector rotation (limits apply in its axes), ``v_e`` and ``E K_Pe dx_e``.
+
+        ``S`` (K x 6 x 6) and ``f`` (K x 6) may stack K maps (``"robust-set"``): eq. (21) is then
+        imposed for each, rows ``6k .. 6k+5`` for map ``k`` (with ``K > 1`` at
+        ``(1 - SET_MARGIN) F_c,max``), and eq. (22) is row ``6K``."""
         if self.model == "first-order":
             S, f = -np.eye(6), np.zeros(6)
-        B = np.zeros((6, 6))
-        B[:3, :3] = R_ee.T
-        B[3:, 3:] = R_ee.T
-        C = np.empty((7, 6))
-        C[:6] = B @ S
-        C[6] = v_e
-        Bf = B @ f
-        l = np.concatenate([-self.F_c_max - Bf, [-INF]])
-        u = np.concatenate([self.F_c_max - Bf, [float(v_e @ stiffness_wrench)]])
+        S, f = np.asarray(S, float), np.asarray(f, float)
+        if S.ndim == 2:
+            S, f = S[None], f[None]
+        K = S.shape[0]
+        Rt = R_ee.T
+        C = np.empty((6 * K + 1, 6))
+        BS = C[: 6 * K].reshape(K, 6, 6)  # B S_k with B = diag(R^T, R^T)
+        BS[:, :3] = Rt @ S[:, :3]
+        BS[:, 3:] = Rt @ S[:, 3:]
+        C[6 * K] = v_e
+        Bf = np.concatenate([f[:, :3] @ R_ee, f[:, 3:] @ R_ee], axis=1).reshape(-1)
+        lim = np.tile(self.F_c_max * (1.0 - self.SET_MARGIN) if K > 1 else self.F_c_max, K)
+        l = np.concatenate([-lim - Bf, [-INF]])
+        u = np.concatenate([lim - Bf, [float(v_e @ stiffness_wrench)]])
         if self.model == "robust":  # add the first-order box |B F'_e| <= F_c,max
+            B = np.zeros((6, 6))
+            B[:3, :3] = Rt
+            B[3:, 3:] = Rt
             C = np.vstack([C, -B])
             l = np.concatenate([l, -self.F_c_max])
             u = np.concatenate([u, self.F_c_max])
         return self.solve_problem(F_e, self.Q, -self.Q @ F_e, C, l, u, Bf)
 
     def solve_problem(self, F_e, H, g, C, l, u, Bf) -> QPResult:
-        """Solve the assembled problem ``min 1/2 x^T H x + g^T x, l <= C x <= u`` (rows 0-5:
-        ``B F_c = C[:6] x + Bf``) and apply the fallback; shared by both controller paths."""
+        """Solve the assembled problem ``min 1/2 x^T H x + g^T x, l <= C x <= u`` (rows
+        ``0 .. len(Bf)-1``: ``B F_c = C x + Bf`` for each map, 6 rows each) and apply the
+        fallback; shared by both controller paths."""
         self.solves += 1
-        x, ok, it = self._qp.solve(H, g, C, l, u)
+        x, ok, it = self.qp_for_rows(C.shape[0]).solve(H, g, C, l, u)
         if not ok:
             self.failures += 1
             return QPResult(F_e.copy(), False, False, it)
-        Fc = C[:6] @ x + Bf
-        active = bool(np.any(np.abs(Fc) >= self.F_c_max * (1 - 1e-6)))
+        nf = len(Bf)
+        Fc = C[:nf] @ x + Bf
+        lim = self.F_c_max * (1.0 - self.SET_MARGIN) if nf > 6 else self.F_c_max
+        active = bool(np.any(np.abs(Fc) >= np.tile(lim, nf // 6) * (1 - 1e-6)))
         return QPResult(x, True, active, it)
+
+    def qp_for_rows(self, nc: int) -> DenseQP:
+        """The solver (and warm start) of the problem with ``nc`` rows; made on first use."""
+        if nc == self._qp.nc:
+            return self._qp
+        qp = self._qps.get(nc)
+        if qp is None:
+            qp = self._qps[nc] = DenseQP(6, nc, self._qp.backend)
+        return qp
 
 
 class TorqueRedistributionQP:

@@ -27,10 +27,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ControllerInputError, GainError
+from ..errors import ControllerInputError, DescriptionError, GainError, ScenarioError
 from ..model.description import ClientDescription, ServicerDescription
-from ..model.dynamics import ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench, constraint_wrench_map
+from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench, constraint_wrench_map,
+                              constraint_wrench_maps)
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
+from ..model.uncertainty import ClientUncertainty
 from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
 from . import compiled
@@ -148,6 +150,8 @@ class ControllerConfig:
     safe_joint_damping: float = 1.0  # Nms/rad, the safe command's joint damping
     handover_time: float = 2.0  # s after the approach: prediction -> measured grasp frame (0: off)
     core: str = "auto"  # "compiled" (C++ core), "reference" (numpy), "auto" (compiled if built)
+    # the clients force_model = "robust-set" holds the limit for ([client.uncertainty]); None: the nominal only
+    client_uncertainty: ClientUncertainty | None = None
 
 
 @dataclass
@@ -188,6 +192,10 @@ class UnifiedController:
         self._dyn_s = ServicerDynamics(self.model)
         self._client_free = build_client_model(client)
         self.force_qp = ForceLimitQP(config.F_c_max, config.force_model, config.qp_backend)
+        # robust-set: the cover of the uncertainty set (clients whose body frame is at the nominal CoM)
+        self._set_bodies = None
+        if config.force_model == "robust-set":
+            self._set_bodies = (config.client_uncertainty or ClientUncertainty()).cover(client.body)
         self.torque_qp = TorqueRedistributionQP(
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
@@ -201,6 +209,10 @@ class UnifiedController:
         if which not in ("auto", "compiled", "reference"):
             raise ValueError(f"core must be 'auto', 'compiled' or 'reference', not {which!r}")
         if which == "reference" or self.config.variant == "free-floating":
+            return None
+        if self.config.force_model == "robust-set":
+            log.info("force_model 'robust-set': the controller runs its numpy reference path "
+                     "(the compiled core has no uncertainty-set force QP yet)")
             return None
         if which == "auto" and not compiled.available():
             log.warning("orbitgrasp._core is not built: the controller runs its numpy reference path (slower)")
@@ -466,7 +478,10 @@ class UnifiedController:
             Gamma_other = Gamma_mu + Gamma_T2 + pc.Jbar_r.T @ Fp[6 + n :]
             qc, vc = self.client_state_from_servicer(q, v, t_s)
             t_c = self._client_dyn.evaluate(qc, vc)
-            S, f = constraint_wrench_map(t_s, t_c, Gamma_other, v, vc)
+            if self._set_bodies is not None:  # eq. (19) for every client of the set's cover
+                S, f = constraint_wrench_maps(t_s, Gamma_other, v, self._ee_T_client, self._set_bodies)
+            else:
+                S, f = constraint_wrench_map(t_s, t_c, Gamma_other, v, vc)
             if cfg.force_qp:
                 res = self.force_qp.solve(F_e_nom, S, f, t_phase.ee_rotation, v_e, err.E @ (K_Pe @ err.dx_e))
                 F_e = res.x
@@ -598,6 +613,24 @@ def check_sampling_stability(terms, K_De, dt: float, phase: str, hard: bool = Tr
     return rho
 
 
+def _client_uncertainty(scenario) -> ClientUncertainty | None:
+    """The SI uncertainty set of ``[client.uncertainty]`` (checked: every vertex is a rigid
+    body), or None; ``force_model = "robust-set"`` needs one."""
+    spec = scenario.spec
+    u = spec.client.uncertainty
+    if u is None:
+        if spec.qp.force_model == "robust-set":
+            raise ScenarioError(scenario.source, "qp.force_model",
+                                "'robust-set' needs the client's uncertainty set: a [client.uncertainty] table")
+        return None
+    try:
+        cu = u.resolve(scenario.client)
+        cu.cover(scenario.client.body)
+    except DescriptionError as exc:
+        raise ScenarioError(scenario.source, "client.uncertainty", str(exc)) from None
+    return cu
+
+
 def config_from_scenario(scenario, **overrides) -> ControllerConfig:
     """The :class:`ControllerConfig` of a scenario (Table II), with field overrides."""
     s = scenario.spec
@@ -619,6 +652,7 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         tau_b_max=np.array(s.qp.tau_b_max_Nm),
         force_qp=s.qp.force,
         force_model=s.qp.force_model,
+        client_uncertainty=_client_uncertainty(scenario),
         torque_qp=s.qp.torque,
         Q_tau_b=(s.qp.approach_Q_tau_b, s.qp.post_grasp_Q_tau_b),
         Q_tau_r=(s.qp.approach_Q_tau_r, s.qp.post_grasp_Q_tau_r),

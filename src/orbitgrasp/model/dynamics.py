@@ -176,3 +176,53 @@ def combined_inertia_eq6(s: RigidBodyTerms, c: ClientTerms) -> np.ndarray:
     """``M_sc = M_s + J_e^T J_c^-T M_c J_c^-1 J_e`` (eq. 6): a cross-check of the combined tree."""
     X = np.linalg.solve(c.Jc, s.Je)
     return s.M + X.T @ c.M @ X
+
+
+def constraint_wrench_maps(
+    s: RigidBodyTerms, Gamma_other: np.ndarray, v_s: np.ndarray, ee_T_client: pin.SE3, bodies
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (19) for several candidate clients at once: ``F_c = S_k F'_e + f_k`` for each body.
+
+    ``bodies``: :class:`~orbitgrasp.model.description.RigidBody` objects in the client's body
+    frame, which sits at ``ee_T_client`` in the end-effector frame (the grasp), so a body's
+    ``com`` is its CoM offset from the nominal one. Returns ``S`` (K x 6 x 6) and ``f`` (K x 6),
+    world axes, about the end-effector origin, like :func:`constraint_wrench_map` (which it
+    equals for the nominal body; ``tests/test_qp.py``).
+
+    Closed form of eq. (5) for a single rigid client: with the end-effector twist ``[v; w]``,
+    ``r`` the CoM from the end-effector origin and ``I_w`` the inertia about the CoM (world
+    axes), the wrench the end effector applies to the client (``-F_c``) is
+    ``M_o [a_o; dw] + h`` (classical accelerations of the end-effector origin), with
+    ``M_o = [[m I, -m [r]x], [m [r]x, I_w - m [r]x^2]]`` and
+    ``h = [m w x (w x r); w x I_w w + m r x (w x (w x r))]``. The servicer side gives
+    ``[a_o; dw] = L (F'_e + F_c) + a_s``, ``L = J_e M_s^-1 J_e^T`` (= Lambda_ee^-1),
+    ``a_s = J_e M_s^-1 (Gamma_other - C_s v_s) + dJ_e v_s``, so
+    ``F_c = -(L + M_o^-1)^-1 (L F'_e + a_s + M_o^-1 h)`` (``M_o^-1`` is ``Lambda_cc^-1``).
+    """
+    MinvJT = np.linalg.solve(s.M, s.Je.T)
+    L = s.Je @ MinvJT
+    a_s = s.Je @ np.linalg.solve(s.M, Gamma_other - s.C @ v_s) + s.dJe @ v_s
+    w = s.Je[3:] @ v_s
+    R_c = s.ee_rotation @ ee_T_client.rotation  # client body axes -> world
+    p_c = s.ee_rotation @ ee_T_client.translation  # nominal CoM from the end-effector origin
+    m = np.array([b.mass for b in bodies])
+    r = p_c + np.array([b.com for b in bodies]) @ R_c.T  # (K, 3)
+    Iw = R_c @ np.array([b.inertia for b in bodies]) @ R_c.T  # (K, 3, 3)
+    K = len(bodies)
+    Sr = np.zeros((K, 3, 3))
+    Sr[:, 0, 1], Sr[:, 0, 2], Sr[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
+    Sr[:, 1, 0], Sr[:, 2, 0], Sr[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]
+    Mo = np.zeros((K, 6, 6))
+    Mo[:, :3, :3] = m[:, None, None] * np.eye(3)
+    Mo[:, :3, 3:] = -m[:, None, None] * Sr
+    Mo[:, 3:, :3] = m[:, None, None] * Sr
+    Mo[:, 3:, 3:] = Iw - m[:, None, None] * Sr @ Sr
+    ac = np.cross(w, np.cross(w, r))  # centripetal acceleration of each CoM
+    h = np.empty((K, 6))
+    h[:, :3] = m[:, None] * ac
+    h[:, 3:] = np.cross(w, Iw @ w) + m[:, None] * np.cross(r, ac)
+    Moinv = np.linalg.inv(Mo)
+    Kmat = L[None] + Moinv
+    rhs = np.concatenate([np.broadcast_to(L, (K, 6, 6)), (a_s[None] + np.einsum("kij,kj->ki", Moinv, h))[..., None]], axis=2)
+    sol = np.linalg.solve(Kmat, rhs)
+    return -sol[:, :, :6], -sol[:, :, 6]

@@ -1,0 +1,104 @@
+"""The client's uncertainty set: every client the scenario declares possible (``[client.uncertainty]``).
+
+A :class:`ClientUncertainty` is a box of symmetric bounds around the nominal client (SI units):
+
+* ``mass``: ``m = m_0 + d_m``, ``|d_m| <= mass`` (kg);
+* ``principal_moi``: ``I_i = I_0,i + d_i``, ``|d_i| <= principal_moi[i]`` (kg m^2), the moments
+  about the nominal principal axes (the body axes when the nominal inertia is diagonal, as a
+  scenario's ``principal_moi_kg_m2`` is; else the eigenvectors in ascending order);
+* ``com``: ``c = c_0 + d_c``, ``|d_c,j| <= com[j]`` (m, client body axes);
+* ``axes``: the principal axes turned by ``R = exp([phi]x)``, ``|phi_j| <= axes[j]`` (rad).
+
+The robust force QP (:class:`orbitgrasp.control.qp.ForceLimitQP`, ``force_model =
+"robust-set"``) enforces eq. (21) on the set's *cover* (:meth:`ClientUncertainty.cover`): the
+box's vertices in mass, moments and axes, times a 3-point grid on each CoM axis; a bound of zero
+adds no points, so a zero-width set has one point, the nominal client.
+:meth:`ClientUncertainty.sample` draws interior clients (for the sufficiency check in
+``tests/test_qp.py`` and docs/theory.md).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import DescriptionError
+from ..spatial import exp_so3
+from .description import RigidBody, check_inertia
+
+#: CoM grid points per axis of the robust force QP's cover (:meth:`ClientUncertainty.cover`)
+COVER_COM_LEVELS = 3
+
+
+@dataclass(frozen=True)
+class ClientUncertainty:
+    """Symmetric bounds around the nominal client (see the module docstring); SI units."""
+
+    mass: float = 0.0
+    principal_moi: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    axes: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for name in ("principal_moi", "com", "axes"):
+            x = np.asarray(getattr(self, name), dtype=float).reshape(3)
+            if np.any(x < 0) or not np.all(np.isfinite(x)):
+                raise DescriptionError(f"client uncertainty: {name} bounds must be finite and >= 0")
+            object.__setattr__(self, name, x)
+        if not np.isfinite(self.mass) or self.mass < 0:
+            raise DescriptionError("client uncertainty: the mass bound must be finite and >= 0")
+
+    @property
+    def width(self) -> np.ndarray:
+        """The 10 half-widths ``(mass, 3 moments, 3 CoM, 3 axes)``."""
+        return np.concatenate([[self.mass], self.principal_moi, self.com, self.axes])
+
+    def body(self, nominal: RigidBody, d: np.ndarray) -> RigidBody:
+        """The client at the offsets ``d`` (10, see :attr:`width`) from ``nominal``."""
+        I0 = nominal.inertia
+        if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
+            ev, U = np.diag(I0).copy(), np.eye(3)  # the scenario's principal moments, body axes
+        else:
+            ev, U = np.linalg.eigh(I0)  # nominal principal axes (columns of U)
+        R = U @ exp_so3(d[7:10]) if np.any(d[7:10]) else U
+        return RigidBody(nominal.mass + d[0], nominal.com + d[4:7], R @ np.diag(ev + d[1:4]) @ R.T)
+
+    def offsets(self, com_levels: int = 2) -> np.ndarray:
+        """The distinct cover offsets (K x 10): every sign combination of the nonzero bounds of
+        mass, moments and axes, times a grid of ``com_levels`` values from ``-com`` to ``+com``
+        on each CoM axis of nonzero width (2: the box's vertices)."""
+        w = self.width
+        axes_values = []
+        for j in range(10):
+            if w[j] == 0:
+                axes_values.append([0.0])
+            elif 4 <= j < 7:
+                axes_values.append(list(np.linspace(-w[j], w[j], max(2, int(com_levels)))))
+            else:
+                axes_values.append([-w[j], w[j]])
+        return np.array(list(itertools.product(*axes_values)), dtype=float)
+
+    def vertices(self, nominal: RigidBody, com_levels: int = 2) -> list[RigidBody]:
+        """The bodies at the cover's points (:meth:`offsets`; with ``com_levels = 2`` the box's
+        vertices); raises :class:`DescriptionError` if one of them is not a rigid body (mass <= 0,
+        a moment <= 0 or the triangle inequality broken): the set then claims clients that
+        cannot exist."""
+        bodies = [self.body(nominal, d) for d in self.offsets(com_levels)]
+        for b in bodies:
+            try:
+                check_inertia("client uncertainty vertex", b.mass, b.inertia)
+            except DescriptionError as exc:
+                raise DescriptionError(f"{exc} (the [client.uncertainty] bounds are too wide)") from None
+        return bodies
+
+    def cover(self, nominal: RigidBody) -> list[RigidBody]:
+        """The clients the robust force QP enforces eq. (21) on: the vertices in mass, moments
+        and axes times a ``COVER_COM_LEVELS``-point grid per CoM axis (docs/theory.md, "Robust
+        force limit", has why the CoM needs more than its two extremes)."""
+        return self.vertices(nominal, COVER_COM_LEVELS)
+
+    def sample(self, nominal: RigidBody, rng: np.random.Generator, n: int) -> list[RigidBody]:
+        """``n`` clients drawn uniformly from the box."""
+        return [self.body(nominal, rng.uniform(-1.0, 1.0, 10) * self.width) for _ in range(n)]

@@ -1,0 +1,136 @@
+"""The robust force-limit QP (``force_model = "robust-set"``, issue 16): eq. (21) for every
+client of the scenario's ``[client.uncertainty]`` set.
+
+The states are post-grasp-like SIM states (grasp posture perturbed, random velocities and other
+generalized forces, a nominal F'_e three times the limit); the clients' maps of eq. (19) come from
+the closed form :func:`constraint_wrench_maps`, which is checked against Pinocchio's eq. (5)
+(:func:`constraint_wrench_map`) for clients off the nominal one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from orbitgrasp.control.qp import ForceLimitQP
+from orbitgrasp.control.unified import UnifiedController
+from orbitgrasp.errors import ScenarioError
+from orbitgrasp.model.description import RigidBody
+from orbitgrasp.model.dynamics import (ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench_map,
+                                       constraint_wrench_maps)
+from orbitgrasp.model.pinocchio_model import build_servicer_model, grasped_client_model
+from orbitgrasp.model.uncertainty import ClientUncertainty
+from orbitgrasp.scenario import load_scenario
+
+SET20 = {"mass_rel": 0.2, "principal_moi_rel": 0.2, "com_rel": 0.2}
+
+
+@pytest.fixture(scope="module")
+def setup():
+    sc = load_scenario("sim")
+    m = build_servicer_model(sc.servicer)
+    return sc, m, ServicerDynamics(m)
+
+
+def states(setup, n, seed=1):
+    """``n`` post-grasp-like states: (terms, Gamma_other, v, ee_T_client, F_e, stiffness wrench)."""
+    sc, m, ds = setup
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        q = m.configuration(np.zeros(3), np.array([0, 0, 0, 1.0]), sc.q_grasp + rng.normal(0, 0.1, m.n))
+        v = rng.normal(0, 0.03, m.nv)
+        ts = ds.evaluate(q, v)
+        T = pin.SE3(pin.rpy.rpyToMatrix(*rng.normal(0, 0.5, 3)), np.array([0, 0, 1.0]) + rng.normal(0, 0.05, 3))
+        yield ts, rng.normal(0, 5, m.nv), v, T, rng.normal(0, 3, 6) * np.array(sc.spec.qp.F_c_max), rng.normal(0, 1, 6)
+
+
+def ratio(ts, S, f, x, F_max):
+    """max_i |B F_c,i| / F_c,max,i for each map (K)."""
+    Fc = S @ x + f
+    R = ts.ee_rotation
+    B = np.concatenate([Fc[:, :3] @ R, Fc[:, 3:] @ R], axis=1)
+    return np.max(np.abs(B) / F_max, axis=1)
+
+
+def test_closed_form_maps_equal_pinocchio_eq5_for_off_nominal_clients(setup):
+    sc, m, ds = setup
+    bodies = [sc.client.body, RigidBody(300.0, [0.1, -0.05, 0.2], np.diag([50.0, 60.0, 70.0])),
+              RigidBody(420.0, [-0.2, 0.2, -0.1], np.diag([40.0, 65.0, 70.0]))]
+    for ts, G, v, T, _, _ in states(setup, 3):
+        S, f = constraint_wrench_maps(ts, G, v, T, bodies)
+        world_T_ee = pin.SE3(ts.ee_rotation, ts.ee_position)
+        for k, b in enumerate(bodies):
+            Tk = T * pin.SE3(np.eye(3), b.com)
+            desc = dataclasses.replace(sc.client, body=RigidBody(b.mass, np.zeros(3), b.inertia))
+            qc, vc = client_state_from_ee(world_T_ee, ts.Je @ v, Tk)
+            S0, f0 = constraint_wrench_map(ts, ClientDynamics(grasped_client_model(desc, Tk)).evaluate(qc, vc), G, v, vc)
+            assert np.allclose(S[k], S0, atol=1e-10) and np.allclose(f[k], f0, atol=1e-9)
+
+
+def test_robust_qp_meets_the_limit_at_every_vertex_and_inside_the_set(setup):
+    """Eq. (21) holds at every vertex of the +-20 % set (mass, moments, CoM) and, measured, at
+    500 uniform interior clients per state; the vertices alone would not do for the CoM."""
+    sc, m, ds = setup
+    F_max = np.array(sc.spec.qp.F_c_max)
+    U = load_scenario("sim", {"client": {"uncertainty": SET20}}).spec.client.uncertainty.resolve(sc.client)
+    cover, verts = U.cover(sc.client.body), U.vertices(sc.client.body)
+    assert len(verts) == 2**7 and len(cover) == 2**4 * 27
+    rng = np.random.default_rng(7)
+    worst_inside, worst_vertex, active = 0.0, 0.0, 0
+    for ts, G, v, T, F_e, sw in states(setup, 12):
+        S, f = constraint_wrench_maps(ts, G, v, T, cover)
+        res = ForceLimitQP(F_max, "robust-set").solve(F_e, S, f, ts.ee_rotation, ts.Je @ v, sw)
+        assert res.ok
+        active += res.active
+        Sv, fv = constraint_wrench_maps(ts, G, v, T, verts)
+        worst_vertex = max(worst_vertex, ratio(ts, Sv, fv, res.x, F_max).max())
+        Si, fi = constraint_wrench_maps(ts, G, v, T, U.sample(sc.client.body, rng, 500))
+        worst_inside = max(worst_inside, ratio(ts, Si, fi, res.x, F_max).max())
+        assert ts.Je[:, :] @ v @ res.x <= sw @ (ts.Je @ v) + 1e-9  # eq. (22)
+    assert active >= 10  # the limit binds: the test is not vacuous
+    assert worst_vertex <= 1.0 + 1e-7, worst_vertex
+    assert worst_inside <= 1.0 + 1e-7, worst_inside
+
+
+def test_zero_width_set_equals_the_nominal_qp(setup):
+    sc, m, ds = setup
+    F_max = np.array(sc.spec.qp.F_c_max)
+    cover = ClientUncertainty().cover(sc.client.body)
+    assert len(cover) == 1
+    for ts, G, v, T, F_e, sw in states(setup, 5, seed=3):
+        world_T_ee = pin.SE3(ts.ee_rotation, ts.ee_position)
+        qc, vc = client_state_from_ee(world_T_ee, ts.Je @ v, T)
+        S0, f0 = constraint_wrench_map(ts, ClientDynamics(grasped_client_model(sc.client, T)).evaluate(qc, vc), G, v, vc)
+        nominal = ForceLimitQP(F_max, "full").solve(F_e, S0, f0, ts.ee_rotation, ts.Je @ v, sw)
+        S, f = constraint_wrench_maps(ts, G, v, T, cover)
+        robust = ForceLimitQP(F_max, "robust-set").solve(F_e, S, f, ts.ee_rotation, ts.Je @ v, sw)
+        assert nominal.ok and robust.ok and nominal.active == robust.active
+        assert np.allclose(robust.x, nominal.x, atol=1e-9 * np.abs(nominal.x).max())
+
+
+def test_uncertainty_table_is_validated():
+    with pytest.raises(ScenarioError, match="not both"):
+        load_scenario("sim", {"client": {"uncertainty": {"mass_rel": 0.1, "mass_kg": 10.0}}})
+    with pytest.raises(ScenarioError, match="uncertainty"):
+        load_scenario("sim", {"client": {"uncertainty": {"mass_rel": -0.1}}})
+    # bounds that claim impossible clients (the moments break the triangle inequality)
+    sc = load_scenario("sim", {"client": {"uncertainty": {"principal_moi_rel": [0.6, 0.6, 0.0]}},
+                               "qp": {"force_model": "robust-set"}})
+    with pytest.raises(ScenarioError, match="client.uncertainty"):
+        UnifiedController.from_scenario(sc)
+    sc = load_scenario("sim", {"qp": {"force_model": "robust-set"}})
+    with pytest.raises(ScenarioError, match=r"\[client.uncertainty\]"):
+        UnifiedController.from_scenario(sc)
+
+
+def test_robust_set_runs_on_the_reference_path_with_one_info_line(caplog):
+    sc = load_scenario("sim", {"client": {"uncertainty": SET20}, "qp": {"force_model": "robust-set"}})
+    with caplog.at_level(logging.INFO, logger="orbitgrasp.control.unified"):
+        ctrl = UnifiedController.from_scenario(sc, core="auto")
+    assert ctrl.core == "reference"
+    assert sum("robust-set" in r.getMessage() for r in caplog.records) == 1
+    assert len(ctrl._set_bodies) == 2**4 * 27

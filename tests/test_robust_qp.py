@@ -127,10 +127,47 @@ def test_uncertainty_table_is_validated():
         UnifiedController.from_scenario(sc)
 
 
-def test_robust_set_runs_on_the_reference_path_with_one_info_line(caplog):
+def test_robust_set_runs_post_grasp_on_the_reference_path_with_one_info_line(caplog):
+    """The compiled core (and loop) fly the approach; the post-grasp steps are the numpy path's
+    (checked in the closed-loop test below: the cover's maps are only computed there)."""
+    from orbitgrasp import fastloop
+    from orbitgrasp.mission import build_plant
+    from orbitgrasp.sensors import SensorModel
+
     sc = load_scenario("sim", {"client": {"uncertainty": SET20}, "qp": {"force_model": "robust-set"}})
     with caplog.at_level(logging.INFO, logger="orbitgrasp.control.unified"):
         ctrl = UnifiedController.from_scenario(sc, core="auto")
-    assert ctrl.core == "reference"
-    assert sum("robust-set" in r.getMessage() for r in caplog.records) == 1
+    msgs = [r.getMessage() for r in caplog.records if "robust-set" in r.getMessage()]
+    assert len(msgs) == 1 and "reference path" in msgs[0]
     assert len(ctrl._set_bodies) == 2**4 * 27
+    assert fastloop.unavailable_reason(ctrl, build_plant(sc), SensorModel(sc.spec.sensors)) is None  # the approach
+
+
+# A short mission: 5 s approach (capture at 6.9 s), 0.5 s after the grasp (the force QP binds
+# in the first ~0.2 s; the ratios then fall below 0.3).
+SHORT = {
+    "approach": {"duration_s": 5.0},
+    "capture": {"orientation_tolerance_deg": 1.0, "angular_velocity_tolerance_deg_s": 0.5},
+    "simulation": {"duration_s": 7.4},
+    "client": {"uncertainty": {"mass_rel": 0.2, "com_rel": 0.2}},
+    "qp": {"force_model": "robust-set"},
+}
+CORNERS = [(m, cx, cy) for m in (-0.2, 0.2) for cx in (-0.2, 0.2) for cy in (-0.2, 0.2)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("corner", CORNERS)
+def test_closed_loop_force_ratio_at_the_corners_of_a_mass_com_box(corner):
+    """The plant's client at a corner of the mass x CoM (x, y: across the handle) box of
+    +-20 %; the controller holds the nominal client and the set. Force and torque ratios
+    (MuJoCo's weld wrench, the whole post-grasp phase) stay <= 1.03."""
+    from orbitgrasp.campaign import perturbed_client
+    from orbitgrasp.mission import build_plant, run_mission
+
+    sc = load_scenario("sim", SHORT)
+    m, cx, cy = corner
+    plant = build_plant(sc, client=perturbed_client(sc.client, {"mass_rel": m, "inertia_rel": [0, 0, 0], "com_rel": [cx, cy, 0]}))
+    res = run_mission(sc, plant=plant)
+    assert res.metrics["outcome"] == "captured"
+    assert res.metrics["post_grasp_max_force_ratio"] <= 1.03, res.metrics["post_grasp_max_force_ratio"]
+    assert res.metrics["post_grasp_max_torque_ratio"] <= 1.03, res.metrics["post_grasp_max_torque_ratio"]

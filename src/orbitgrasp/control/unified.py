@@ -200,6 +200,9 @@ class UnifiedController:
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
         self._core = self._make_core(config.core)
+        if self._core is not None and self._set_bodies is not None:
+            log.info("force_model 'robust-set': the post-grasp steps run on the numpy reference path "
+                     "(the compiled core has no uncertainty-set force QP yet)")
         if self._core is not None:
             self._configure_core()
         self.reset()
@@ -210,10 +213,6 @@ class UnifiedController:
             raise ValueError(f"core must be 'auto', 'compiled' or 'reference', not {which!r}")
         if which == "reference" or self.config.variant == "free-floating":
             return None
-        if self.config.force_model == "robust-set":
-            log.info("force_model 'robust-set': the controller runs its numpy reference path "
-                     "(the compiled core has no uncertainty-set force QP yet)")
-            return None
         if which == "auto" and not compiled.available():
             log.warning("orbitgrasp._core is not built: the controller runs its numpy reference path (slower)")
             return None
@@ -221,7 +220,8 @@ class UnifiedController:
 
     @property
     def core(self) -> str:
-        """Which path computes the steps: "compiled" or "reference"."""
+        """Which path computes the steps: "compiled" or "reference" (with ``force_model =
+        "robust-set"`` the post-grasp steps always run on the reference path)."""
         return "reference" if self._core is None else "compiled"
 
     # ----------------------------------------------------------------------------------------
@@ -435,7 +435,7 @@ class UnifiedController:
         k = 1 if post else 0
         n, r = self.n, self.r
         ref = self.reference(m.t, m)
-        if self._core is not None:
+        if self._core is not None and not (post and self._set_bodies is not None):
             return self._step_compiled(q, v, m, post, ref)
 
         # Require: rigid-body terms of the phase's model (eq. 1 or eq. 6).

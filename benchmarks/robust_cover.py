@@ -1,0 +1,88 @@
+"""How well the robust force QP's cover covers the client uncertainty set (docs/theory.md,
+"Robust force limit").
+
+    python benchmarks/robust_cover.py [--states 30] [--samples 1000] [--seed 1]
+
+For random post-grasp-like SIM states (grasp posture perturbed by 0.1 rad, random velocities of
+0.03 and other generalized forces of 5, the client's CoM frame turned at random, a nominal F'_e
+three times the limit) the robust-set QP is solved with eq. (21) enforced on a cover of the set;
+then ``F_c`` is evaluated for ``--samples`` uniform interior clients of the set and the worst
+``max_i |F_c,i| / F_c,max,i`` over all states is printed, for several sets and for the cover of
+vertices only (2 CoM levels) and of the shipped 3-point CoM grid, without the QP's margin
+(``SET_MARGIN = 0``) and with it. A value above 1 is a client inside the set for which the
+enforced limit does not hold.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import pinocchio as pin
+
+from orbitgrasp.control.qp import ForceLimitQP
+from orbitgrasp.model.dynamics import ServicerDynamics, constraint_wrench_maps
+from orbitgrasp.model.pinocchio_model import build_servicer_model
+from orbitgrasp.model.uncertainty import ClientUncertainty
+from orbitgrasp.scenario import load_scenario
+
+
+def worst_inside(sc, ds, U, levels, margin, states, samples, seed):
+    m = ds.servicer
+    nom = sc.client.body
+    F_max = np.array(sc.spec.qp.F_c_max)
+    cover = U.vertices(nom, levels)
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    for _ in range(states):
+        q = m.configuration(np.zeros(3), np.array([0, 0, 0, 1.0]), sc.q_grasp + rng.normal(0, 0.1, m.n))
+        v = rng.normal(0, 0.03, m.nv)
+        ts = ds.evaluate(q, v)
+        T = pin.SE3(pin.rpy.rpyToMatrix(*rng.normal(0, 0.5, 3)), np.array([0, 0, 1.0]) + rng.normal(0, 0.05, 3))
+        G = rng.normal(0, 5, m.nv)
+        qp = ForceLimitQP(F_max, "robust-set")
+        qp.SET_MARGIN = margin
+        S, f = constraint_wrench_maps(ts, G, v, T, cover)
+        res = qp.solve(rng.normal(0, 3, 6) * F_max, S, f, ts.ee_rotation, ts.Je @ v, rng.normal(0, 1, 6))
+        if not res.ok:
+            continue
+        Si, fi = constraint_wrench_maps(ts, G, v, T, U.sample(nom, rng, samples))
+        Fc = Si @ res.x + fi
+        R = ts.ee_rotation
+        B = np.concatenate([Fc[:, :3] @ R, Fc[:, 3:] @ R], axis=1)
+        worst = max(worst, float(np.max(np.abs(B) / F_max)))
+    return len(cover), worst
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--states", type=int, default=30)
+    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=1)
+    a = ap.parse_args()
+    sc = load_scenario("sim")
+    ds = ServicerDynamics(build_servicer_model(sc.servicer))
+    nom = sc.client.body
+    lever = float(np.linalg.norm(sc.client.grasp_translation))
+    moi = np.diag(nom.inertia)
+    z = np.zeros(3)
+    sets = {
+        "mass +-20 %": ClientUncertainty(0.2 * nom.mass, z, z, z),
+        "moments +-20 %": ClientUncertainty(0.0, 0.2 * moi, z, z),
+        "CoM +-20 %": ClientUncertainty(0.0, z, np.full(3, 0.2 * lever), z),
+        "mass, moments, CoM +-20 %": ClientUncertainty(0.2 * nom.mass, 0.2 * moi, np.full(3, 0.2 * lever), z),
+        "mass, moments, CoM +-40 %": ClientUncertainty(0.4 * nom.mass, 0.4 * moi, np.full(3, 0.4 * lever), z),
+    }
+    print(f"worst interior force ratio, {a.states} states x {a.samples} clients (seed {a.seed})")
+    print(f"{'set':28s} {'cover':>14s} {'points':>6s} {'margin 0':>9s} {'margin':>9s}")
+    for name, U in sets.items():
+        for levels, label in ((2, "vertices"), (3, "3-pt CoM grid")):
+            if levels == 3 and not np.any(U.com):
+                continue
+            k, w0 = worst_inside(sc, ds, U, levels, 0.0, a.states, a.samples, a.seed)
+            _, w1 = worst_inside(sc, ds, U, levels, ForceLimitQP.SET_MARGIN, a.states, a.samples, a.seed)
+            print(f"{name:28s} {label:>14s} {k:6d} {w0:9.5f} {w1:9.5f}")
+
+
+if __name__ == "__main__":
+    main()

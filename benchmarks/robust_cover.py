@@ -71,17 +71,18 @@ def main():
         "moments +-20 %": ClientUncertainty(0.0, 0.2 * moi, z, z),
         "CoM +-20 %": ClientUncertainty(0.0, z, np.full(3, 0.2 * lever), z),
         "mass, moments, CoM +-20 %": ClientUncertainty(0.2 * nom.mass, 0.2 * moi, np.full(3, 0.2 * lever), z),
-        "mass, moments, CoM +-40 %": ClientUncertainty(0.4 * nom.mass, 0.4 * moi, np.full(3, 0.4 * lever), z),
+        # (moments +-40 % would break the triangle inequality of this spherical client)
+        "mass, CoM +-40 %, moments +-20 %": ClientUncertainty(0.4 * nom.mass, 0.2 * moi, np.full(3, 0.4 * lever), z),
     }
     print(f"worst interior force ratio, {a.states} states x {a.samples} clients (seed {a.seed})")
-    print(f"{'set':28s} {'cover':>14s} {'points':>6s} {'margin 0':>9s} {'margin':>9s}")
+    print(f"{'set':34s} {'cover':>14s} {'points':>6s} {'margin 0':>9s} {'margin':>9s}")
     for name, U in sets.items():
         for levels, label in ((2, "vertices"), (3, "3-pt CoM grid")):
             if levels == 3 and not np.any(U.com):
                 continue
             k, w0 = worst_inside(sc, ds, U, levels, 0.0, a.states, a.samples, a.seed)
             _, w1 = worst_inside(sc, ds, U, levels, ForceLimitQP.SET_MARGIN, a.states, a.samples, a.seed)
-            print(f"{name:28s} {label:>14s} {k:6d} {w0:9.5f} {w1:9.5f}")
+            print(f"{name:34s} {label:>14s} {k:6d} {w0:9.5f} {w1:9.5f}")
 
 
 if __name__ == "__main__":

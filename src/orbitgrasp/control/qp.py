@@ -140,7 +140,7 @@ class ForceLimitQP:
 
     #: robust-set: the limit of the cover's rows is tightened by this fraction when the cover has
     #: more than one client (the residual curvature between the cover's points; docs/theory.md)
-    SET_MARGIN = 0.002
+    SET_MARGIN = 0.005
 
     def __init__(self, F_c_max: np.ndarray, model: str = "full", backend: str = "daqp"):
         self.F_c_max = np.asarray(F_c_max, dtype=float)

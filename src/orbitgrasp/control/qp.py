@@ -11,8 +11,8 @@
   from the first-order approximation ``F_c ~ -F'_e`` (``S = -I, f = 0``, the paper's HIL choice).
   ``"robust"`` imposes both boxes at once: the full model where it is right, the first-order one
   (which does not depend on the client's parameters) as a guard against client model errors.
-  ``"robust-set"`` imposes (21) with the map of every vertex client of the scenario's
-  ``[client.uncertainty]`` set (6 rows per vertex; docs/theory.md, "Robust force limit").
+  ``"robust-set"`` imposes (21) with the map of every client of a cover of the scenario's
+  ``[client.uncertainty]`` set (6 rows per client; docs/theory.md, "Robust force limit").
   The strict inequality of (22) is imposed as ``<= 0``, which the nominal damping satisfies.
 
 * :class:`TorqueRedistributionQP`, both phases, eqs. (23) to (25)::
@@ -134,8 +134,9 @@ class ForceLimitQP:
 
     ``model`` (``[qp] force_model``): ``"full"`` (eq. 19 with the nominal client), ``"first-order"``
     (``S = -I, f = 0``), ``"robust"`` (both of these boxes at once) or ``"robust-set"`` (eq. 21
-    for every vertex client of the scenario's ``[client.uncertainty]`` set: :meth:`solve` gets
-    the stacked maps ``S_k, f_k`` of :func:`orbitgrasp.model.dynamics.constraint_wrench_maps`).
+    for every client of the cover of the scenario's ``[client.uncertainty]`` set,
+    :meth:`orbitgrasp.model.uncertainty.ClientUncertainty.cover`: :meth:`solve` gets the stacked
+    maps ``S_k, f_k`` of :func:`orbitgrasp.model.dynamics.constraint_wrench_maps`).
     """
 
     #: robust-set: the limit of the cover's rows is tightened by this fraction when the cover has
@@ -151,7 +152,7 @@ class ForceLimitQP:
         self.model = model
         self.Q = np.diag(1.0 / self.F_c_max**2)
         self._qp = DenseQP(6, 13 if model == "robust" else 7, backend)
-        self._qps: dict[int, DenseQP] = {}  # robust-set: by row count (6 per vertex + 1)
+        self._qps: dict[int, DenseQP] = {}  # robust-set: by row count (6 per client + 1)
         self.failures = 0
         self.solves = 0
 

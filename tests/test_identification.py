@@ -171,3 +171,23 @@ def test_confidence_grows_with_excitation_time():
     late = ident.estimate()
     assert not early.confident and late.confident
     assert late.mass_rel_std < early.mass_rel_std and late.inertia_rel_std < early.inertia_rel_std
+
+
+def test_the_flight_wrist_ft_model_with_its_default_noise_and_bias():
+    """The same motion seen through the flight-like wrist F/T sensor of orbitgrasp.sensing.models
+    (its documented default noise and a bias drawn once per run, at its 1 kHz clock)."""
+    from orbitgrasp.sensing.models import WristForceTorque
+
+    spec = WristForceTorque()
+    t = np.arange(5000) / RATE
+    V, A = motion(t)
+    proc = spec.process(np.random.default_rng(11))
+    s = proc.stream(t, true_wrist_wrench(V, A, **TRUE))
+    ok = s.delivered
+    Vs, As = motion(s.t[ok])
+    ident = ClientIdentifier(spec.force_noise_N, spec.torque_noise_Nm, **nominal_prior())
+    ident.update_batch(Vs, As, s.values["wrench"][ok])
+    est = ident.estimate()
+    em, ec, eI = errors(est)
+    assert em < 0.02 and ec < 0.01 and eI < 0.05 and est.confident, (em, ec, eI)
+    assert np.allclose(est.bias, proc.bias, atol=0.02)

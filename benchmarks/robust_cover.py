@@ -73,6 +73,8 @@ def main():
         "mass, moments, CoM +-20 %": ClientUncertainty(0.2 * nom.mass, 0.2 * moi, np.full(3, 0.2 * lever), z),
         # (moments +-40 % would break the triangle inequality of this spherical client)
         "mass, CoM +-40 %, moments +-20 %": ClientUncertainty(0.4 * nom.mass, 0.2 * moi, np.full(3, 0.4 * lever), z),
+        "moments +-20 %, axes +-10 deg": ClientUncertainty(0.0, 0.2 * moi, z, np.full(3, np.radians(10.0))),
+        "moments +-20 %, axes +-30 deg": ClientUncertainty(0.0, 0.2 * moi, z, np.full(3, np.radians(30.0))),
     }
     print(f"worst interior force ratio, {a.states} states x {a.samples} clients (seed {a.seed})")
     print(f"{'set':34s} {'cover':>14s} {'points':>6s} {'margin 0':>9s} {'margin':>9s}")

@@ -37,7 +37,9 @@ import hashlib
 import itertools
 import json
 import math
+import logging
 import os
+import signal
 import tomllib
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
@@ -48,7 +50,7 @@ import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
 
 from .control.variants import VARIANTS
-from .errors import ScenarioError
+from .errors import OrbitgraspError, ScenarioError, Terminated
 
 Positive = Annotated[float, Field(gt=0)]
 
@@ -120,6 +122,11 @@ def load_campaign(path: str | Path) -> Campaign:
     scen = spec.scenario
     cand = path.parent / scen
     scenario_path = str(cand) if cand.is_file() else scen
+    from .scenario import bundled_scenario
+
+    if not cand.is_file() and not Path(scen).is_file() and bundled_scenario(scen) is None:
+        raise ScenarioError(str(path), "scenario", f"{scen!r} is neither a scenario file next to the campaign file "
+                                                   "nor a bundled scenario ('sim', 'hil')")
     camp = Campaign(spec, path, scenario_path)
     # fail early, before any worker starts, if the base scenario does not load
     from .scenario import load_scenario
@@ -306,40 +313,103 @@ def write_tables(out: Path, order: list[str] | None = None) -> list[dict]:
     return table
 
 
-def make_executor(dask: str | None, workers: int | None):
-    """(executor, closer): a process pool, or a Dask cluster's concurrent.futures executor."""
-    if dask is None:
-        ex = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1)
-        return ex, ex.shutdown
-    from dask.distributed import Client, LocalCluster
+def _pool_worker_init() -> None:
+    """In each pool worker: leave Ctrl-C to the parent (it stops the pool), die on SIGTERM and SIGHUP
+    without Python's clean-up, and (Linux) when the parent dies without a chance to stop the pool."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+    try:
+        import ctypes
 
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):  # not Linux: the parent's stop_pool still ends the workers
+        pass
+
+
+def stop_pool(ex: ProcessPoolExecutor) -> None:
+    """Stop a process pool at once: cancel what has not started, terminate the workers (a running
+    case is lost; the finished ones are on disk) and wait until they are gone."""
+    procs = list(getattr(ex, "_processes", {}).values())  # (no public API lists the workers)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=3)
+        if p.is_alive():
+            p.kill()
+            p.join(timeout=1)
+    ex.shutdown(wait=False, cancel_futures=True)
+
+
+DASK_CONNECT_TIMEOUT_S = 8.0
+
+
+def make_executor(dask: str | None, workers: int | None, verbose: bool = False):
+    """``(executor, close)``: a process pool, or a Dask cluster's concurrent.futures executor.
+
+    ``close(abort=False)`` releases it; ``close(abort=True)`` (on Ctrl-C, SIGTERM) stops the
+    pool's workers at once instead of waiting for the running cases.
+
+    Raises:
+        OrbitgraspError: ``workers`` below 1, ``--dask`` without dask installed, or a scheduler
+            that does not answer within :data:`DASK_CONNECT_TIMEOUT_S`.
+    """
+    if workers is not None and workers < 1:
+        raise OrbitgraspError(f"--workers {workers}: expected a number of worker processes >= 1")
+    if dask is None:
+        ex = ProcessPoolExecutor(max_workers=workers or os.cpu_count() or 1, initializer=_pool_worker_init)
+
+        def close_pool(abort: bool = False):
+            stop_pool(ex) if abort else ex.shutdown()
+
+        return ex, close_pool
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:
+        raise OrbitgraspError(f"--dask {dask}: needs dask.distributed, which is not installed "
+                              "(pip install 'orbitgrasp[campaign]'; or run without --dask on a local process pool)") from None
+    quiet = logging.INFO if verbose else logging.WARNING
+    for name in ("distributed", "bokeh", "tornado"):
+        logging.getLogger(name).setLevel(quiet)
     if dask == "local":
+        # no dashboard (and no fixed port for the scheduler's HTTP server), worker logs at WARNING
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, silence_logs=quiet,
+                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
         client = Client(cluster)
 
-        def close():
+        def close(abort: bool = False):
             client.close()
             cluster.close()
     else:
-        client = Client(dask)
-        close = client.close
+        try:
+            client = Client(dask, timeout=DASK_CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise OrbitgraspError(f"--dask {dask}: no Dask scheduler answered within {DASK_CONNECT_TIMEOUT_S:.0f} s "
+                                  f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else 'no reply'})") from None
+
+        def close(abort: bool = False):
+            client.close()
     return client.get_executor(pure=False), close
 
 
 def run_campaign(c: Campaign, out: str | Path, executor: Executor | None = None, progress=None,
                  retry_failed: bool = False) -> list[dict]:
     """Run every unfinished case of ``c``; return the table (one dict per case, in case order)."""
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    from .runio import ensure_folder, mark
+
+    out = ensure_folder(Path(out))
     (out / "campaign.toml").write_text(c.source.read_text())
     all_cases = cases(c)
+    order = [p["id"] for p in all_cases]
     done = finished_rows(out)
     todo = [p for p in all_cases if p["id"] not in done or (retry_failed and done[p["id"]].get("status") != "ok")]
     own = executor is None
     if own:
         executor, close = make_executor(None, None)
     base = _base_overrides(c)
+    mark(out, "incomplete: running")
     try:
         futures = {executor.submit(run_case, c.scenario_path, base, p): p for p in todo}
         for k, fut in enumerate(as_completed(futures), 1):
@@ -351,25 +421,43 @@ def run_campaign(c: Campaign, out: str | Path, executor: Executor | None = None,
             _write_row(out, row)
             if progress is not None:
                 progress(k, len(todo), row)
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP: keep what finished, say why it stopped
+        if own:
+            close(abort=True)
+            own = False
+        write_tables(out, order)
+        mark(out, "incomplete: terminated" if isinstance(exc, Terminated) else "incomplete: interrupted")
+        raise
     finally:
         if own:
             close()
-    return write_tables(out, [p["id"] for p in all_cases])
+    table = write_tables(out, order)
+    mark(out, "complete")
+    return table
+
+
+SUMMARY_LEGEND = ("'unsettled': captured, but the joints did not stay below 0.1 deg/s by the end of the case; "
+                  "'-': not measured (no capture, the case failed, or not varied)")
 
 
 def summary(table: list[dict], keys=None) -> str:
+    """The campaign's table as text, one row per case (see :data:`SUMMARY_LEGEND`)."""
     keys = keys or ["variant", "gain_scale", "sample", "status", "captured", "approach_max_ee_position_error_m",
                     "approach_max_ee_orientation_error_deg", "post_grasp_settling_time_s",
                     "post_grasp_max_force_ratio", "post_grasp_max_torque_ratio"]
     keys = [k for k in keys if any(k in r for r in table)]
 
-    def fmt(v):
+    def fmt(r, k):
+        v = r.get(k)
+        if k == "post_grasp_settling_time_s" and r.get("captured") is True and (
+                v is None or isinstance(v, float) and not math.isfinite(v)):
+            return "unsettled"
         if isinstance(v, float):
             return "-" if not math.isfinite(v) else f"{v:.3g}"
         return "-" if v is None else str(v)
 
-    w = {k: max(len(k), *(len(fmt(r.get(k))) for r in table)) for k in keys}
+    w = {k: max(len(k), *(len(fmt(r, k)) for r in table)) for k in keys}
     lines = ["  ".join(k.ljust(w[k]) for k in keys)]
     for r in table:
-        lines.append("  ".join(fmt(r.get(k)).ljust(w[k]) for k in keys))
+        lines.append("  ".join(fmt(r, k).ljust(w[k]) for k in keys))
     return "\n".join(lines)

@@ -57,3 +57,19 @@ class PlantDivergedError(OrbitgraspError):
 class LoopUnavailableError(OrbitgraspError):
     """``run_mission(loop="compiled")`` (``orbitgrasp run --loop compiled``) was asked for, but the
     compiled mission loop does not apply to this mission (the message says why)."""
+
+
+class Terminated(KeyboardInterrupt):
+    """The process received SIGTERM or SIGHUP (a scheduler, ``timeout``, CI, a closed terminal).
+
+    A :class:`KeyboardInterrupt`, so that every clean-up written for Ctrl-C also runs for it; the
+    command line marks the run folder ``incomplete: terminated`` and exits with 128 + the signal
+    number. Attributes: ``signum``, ``signame``.
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = int(signum)
+        self.signame = signal.Signals(signum).name
+        super().__init__(self.signame)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import OutputExistsError
+from .errors import OrbitgraspError, OutputExistsError
 
 
 def new_run_dir(root: Path, name: str) -> Path:
@@ -31,14 +31,34 @@ def new_run_dir(root: Path, name: str) -> Path:
     return out
 
 
-def prepare_out_dir(out: Path, force: bool) -> Path:
+def ensure_folder(out: Path, flag: str = "--out") -> Path:
+    """Create the folder ``out`` (and its parents) if needed and check that files can be written
+    in it; a user's mistake (``out`` is a file, a parent is read-only, ...) raises
+    :class:`~orbitgrasp.errors.OrbitgraspError` naming ``flag``."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise OrbitgraspError(f"{flag} {out}: exists and is not a folder (name a folder)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".orbitgrasp-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise OrbitgraspError(f"{flag} {out}: cannot write there ({exc.strerror or exc})") from None
+    return out
+
+
+def prepare_out_dir(out: Path, force: bool, flag: str = "--out") -> Path:
     """Create ``out``; refuse to overwrite an existing run unless ``force``."""
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
+    if out.is_dir() and any(out.iterdir()):
         if not force:
             raise OutputExistsError(f"{out}: the folder exists and is not empty (use --force to overwrite)")
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+        try:
+            shutil.rmtree(out)
+        except OSError as exc:
+            raise OrbitgraspError(f"{flag} {out}: cannot remove the old folder ({exc.strerror or exc})") from None
+    ensure_folder(out, flag)
     mark(out, "incomplete: running")
     return out
 

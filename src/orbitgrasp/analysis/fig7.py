@@ -39,8 +39,27 @@ def fig_gain_sensitivity(rows: list[dict], path) -> Path:
     a2.semilogy(g, [_num(r, "approach_max_joint_tracking_error_deg") for r in rows], "s-", label="joints (any axis)", color="tab:green")
     a2.axhline(1e-2, color="k", ls="--", lw=1, label="paper bound 1e-2 deg")
     a2.set(xlabel="gain scale [% of Table II]", ylabel="max error [deg]", title="(a) approach: orientation and joints")
-    a3.plot(g, [_num(r, "post_grasp_settling_time_s") for r in rows], "o-", color="tab:red")
+    ts = np.array([_num(r, "post_grasp_settling_time_s") for r in rows])
+    settled = np.isfinite(ts)
+    a3.plot(g[settled], ts[settled], "o-", color="tab:red", label="settled")
+    unsettled = ~settled & np.array([r.get("captured") in (True, 1, 1.0, "True") for r in rows])
+    missed = ~settled & ~unsettled
+    top = float(np.nanmax(ts)) * 1.15 if settled.any() else 1.0
+    if unsettled.any():  # not dropped: marked at the top, the x-range keeps every case
+        a3.plot(g[unsettled], np.full(unsettled.sum(), top), "x", color="k", ms=9, mew=2,
+                label="not settled by the end of the case")
+    if missed.any():
+        a3.plot(g[missed], np.full(missed.sum(), top), "v", color="gray", ms=8, label="no capture")
+    if not settled.any():
+        a3.text(0.5, 0.5, "no case settled (every joint < 0.1 deg/s)\nwithin its simulated time", ha="center",
+                va="center", transform=a3.transAxes, fontsize=10)
+        a3.set_yticks([])
+    if len(g):
+        pad = max(2.0, 0.04 * (g.max() - g.min()))
+        a3.set_xlim(g.min() - pad, g.max() + pad)
     a3.set(xlabel="gain scale [% of Table II]", ylabel="settling time after grasp [s]", title="(b) post-grasp settling (<0.1 deg/s)")
+    if unsettled.any() or missed.any() or settled.any():
+        a3.legend(fontsize=8)
     for a in (a1, a2, a3):
         a.grid(True, which="both", alpha=0.3)
     a1.legend(fontsize=8)
@@ -73,10 +92,34 @@ def fig_uncertainty(rows: list[dict], path, F_max_label: str = "") -> Path:
     return _save(fig, path)
 
 
+_LABEL_PARTS = (("variant", "{}"), ("gain_scale", "gains x{:g}"), ("client_spin_rate_deg_s", "{:g} deg/s"),
+                ("client_spin_axis", "axis {}"), ("sample", "sample {:.0f}"))
+
+
+def case_labels(rows: list[dict]) -> list[str]:
+    """A label per case naming every parameter that differs between the cases (variant, gain
+    scale, spin, sample), so that no two bars of different cases look alike."""
+    parts = [k for k, _ in _LABEL_PARTS if len({str(r.get(k)) for r in rows}) > 1] or ["variant"]
+    fmt = dict(_LABEL_PARTS)
+    out = []
+    for r in rows:
+        bits = []
+        for k in parts:
+            v = r.get(k)
+            if v is None or (isinstance(v, float) and math.isnan(v)):
+                continue
+            try:
+                bits.append(fmt[k].format(v))
+            except (TypeError, ValueError):
+                bits.append(f"{k} {v}")
+        out.append(", ".join(bits))
+    return out
+
+
 def fig_variants(rows: list[dict], path) -> Path:
     """Variants side by side: interface load, manipulability, base-client distance, thrusters."""
     rows = [r for r in rows if r.get("status") == "ok"]
-    names = [str(r.get("variant")) for r in rows]
+    names = case_labels(rows)
     x = np.arange(len(rows))
     fig = Figure(figsize=(14, 4.2), layout="constrained")
     axs = fig.subplots(1, 4)

@@ -550,7 +550,7 @@ def fig6_momentum(log: dict[str, np.ndarray], meta: dict, path: str | Path) -> P
 # ------------------------------------------------------------------------------------------
 @_styled
 def fig_comparison(logs: dict[str, dict[str, np.ndarray]], meta: dict, path: str | Path,
-                   post_time_scale: str = "symlog", linthresh_s: float = 1.0) -> Path:
+                   post_time_scale: str = "symlog", linthresh_s: float = 1.0, metrics: dict | None = None) -> Path:
     """Post-grasp interaction-wrench ratios of several variants (e.g. "with QP", "without QP").
 
     * top: force ratio  max_{i=x,y,z} |F_c,i| / F_c,max,i (dimensionless);
@@ -559,6 +559,10 @@ def fig_comparison(logs: dict[str, dict[str, np.ndarray]], meta: dict, path: str
     vs time since each variant's grasp (its first post-grasp sample), in s, one line per
     variant (legend shows its peak ratio), with the limit 1.0 as a dashed black line.
     ``F_c`` is the ground-truth wrench and ``meta["F_c_max"]`` the 6-list of limits.
+    The legend's peaks are the exact control-rate peaks (``metrics[name]`` of metrics.json, else
+    the log's ``peak_force_ratio``/``peak_torque_ratio`` columns), the same figures as the
+    ``compare`` table; the curves are the logged samples (every ``log_every``-th step), whose
+    maximum may be a little lower.
     Variants without post-grasp samples are listed in the legend as "no capture". The time
     axis is ``"symlog"`` by default (linear over the first ``linthresh_s`` seconds, where the
     contact spike is, logarithmic after) or ``"linear"``.
@@ -578,8 +582,16 @@ def fig_comparison(logs: dict[str, dict[str, np.ndarray]], meta: dict, path: str
         x = t[post] - t[post][0]
         xs.append(x)
         R = np.abs(np.asarray(log["F_c"], dtype=float)[post]) / Fmax
-        for a, r in zip(ax, (R[:, :3].max(axis=1), R[:, 3:].max(axis=1))):
-            a.plot(x, r, color=c, lw=1.4, label=f"{name} (peak {np.nanmax(r):.2f})")
+        m = (metrics or {}).get(name) or {}
+        for a, r, key in zip(ax, (R[:, :3].max(axis=1), R[:, 3:].max(axis=1)), ("force_ratio", "torque_ratio")):
+            peak = m.get(f"post_grasp_max_{key}")
+            if peak is None and f"peak_{key}" in log:
+                peak = float(np.nanmax(np.asarray(log[f"peak_{key}"], dtype=float)[post]))
+            if peak is None:
+                label = f"{name} (peak {np.nanmax(r):.2f}, logged samples)"
+            else:
+                label = f"{name} (peak {peak:.2f} at the control rate)"
+            a.plot(x, r, color=c, lw=1.4, label=label)
     for a in ax:
         a.axhline(1.0, color="k", label="limit (ratio = 1)", **_LIMIT_STYLE)
         _grasp_line(a, 0.0)
@@ -588,7 +600,8 @@ def fig_comparison(logs: dict[str, dict[str, np.ndarray]], meta: dict, path: str
     xl = "time since grasp [s]" + (f" (linear < {linthresh_s:g} s, log after)" if post_time_scale == "symlog" else "")
     _finish(ax[0], None, "max_i |f_i| / f_max,i [–]", "interaction force ratio (post-grasp, ground truth F_c)")
     _finish(ax[1], xl, "max_i |τ_i| / τ_max,i [–]", "interaction torque ratio (post-grasp, ground truth F_c)")
-    fig.suptitle(_title(meta, "Interaction-wrench limits"), fontsize=14, fontweight="bold")
+    fig.suptitle(f"Interaction-wrench limits: {len(logs)} runs of {meta.get('scenario', '?')} compared",
+                 fontsize=14, fontweight="bold")
     fig.tight_layout(rect=(0, 0, 1, 0.97))
     for a in ax:
         _top_legend(a, ncol=2)

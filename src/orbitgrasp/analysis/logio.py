@@ -8,6 +8,9 @@ Layout (readable by any Parquet reader, no need for this package):
   component of the interaction wrench);
 * the run's metadata (a JSON-serialisable dict: scenario, limits, capture time, ...) as JSON
   text in the Parquet schema metadata under the key ``orbitgrasp``;
+* each column's unit, frame and meaning as Parquet field metadata (keys ``unit``, ``frame``,
+  ``meaning``), from the data dictionary :mod:`orbitgrasp.analysis.logschema` (docs/log.md);
+  columns it does not know get none;
 * the exact column layout (entry names, in order, and their widths) as JSON under the key
   ``orbitgrasp.columns``, so that :func:`read_log` inverts :func:`write_log` exactly even in
   corner cases such as ``(T, 1)`` entries. Files without it (written by other tools) are
@@ -45,7 +48,7 @@ def _json_default(obj: Any) -> Any:
     raise TypeError(f"meta value of type {type(obj).__name__} is not JSON-serialisable")
 
 
-def write_log(path: str | Path, log: dict[str, np.ndarray], meta: dict) -> Path:
+def write_log(path: str | Path, log: dict[str, np.ndarray], meta: dict, dictionary=None) -> Path:
     """Write a run's time series ``log`` and its ``meta`` dict to the Parquet file ``path``.
 
     Args:
@@ -54,6 +57,8 @@ def write_log(path: str | Path, log: dict[str, np.ndarray], meta: dict) -> Path:
             same ``T``. Values are stored as ``float64`` (booleans become 0.0/1.0).
         meta: JSON-serialisable dict (numpy scalars/arrays are converted to numbers/lists),
             stored in the schema metadata under ``orbitgrasp``.
+        dictionary: the :mod:`~orbitgrasp.analysis.logschema` table whose unit, frame and
+            meaning go into each column's field metadata (default: ``LOG_ENTRIES``).
 
     Returns:
         ``path`` as a :class:`~pathlib.Path`.
@@ -92,7 +97,14 @@ def write_log(path: str | Path, log: dict[str, np.ndarray], meta: dict) -> Path:
         META_KEY: json.dumps(meta, default=_json_default).encode("utf-8"),
         LAYOUT_KEY: json.dumps(layout).encode("utf-8"),
     }
-    fields = [pa.field(c, pa.float64(), nullable=False) for c in columns]
+    from .logschema import LOG_ENTRIES, describe
+
+    table_of = LOG_ENTRIES if dictionary is None else dictionary
+    fields = []
+    for c in columns:
+        d = describe(c, table_of)
+        md = None if d is None else {k.encode(): v.encode("utf-8") for k, v in d.items()}
+        fields.append(pa.field(c, pa.float64(), nullable=False, metadata=md))
     schema = pa.schema(fields, metadata=schema_meta)
     table = pa.Table.from_arrays([pa.array(v, type=pa.float64()) for v in columns.values()], schema=schema)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -703,3 +703,89 @@ def fig_tune(report: TuneReport, path: str | Path, t_min: float = 1e-2) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     return path
+
+
+# --------------------------------------------------------------------------------------------
+# Proposal
+
+
+@dataclass
+class GainProposal:
+    """Gains proposed for one phase, and the linear closed loop they give.
+
+    T1: ``K_De,i = 2 zeta sqrt(Lambda_ii K_ii)`` with ``Lambda_ii`` the largest diagonal entry of
+    ``Lambda_ee`` over both configurations (the heaviest direction, so every axis gets at least
+    ``zeta`` in the diagonal approximation) and ``K_ii`` from ``K_Pe`` (rotation: ``K_Pe / 2``,
+    :func:`t1_stiffness`); with ``bandwidth_hz`` also ``K_Pe`` from ``K_ii = Lambda_ii (2 pi f)^2``.
+    The damping is scaled down, if needed, until the sampled loop does not ring
+    (``rho <= 1``, :func:`sampling_ratio`). T2: double diagonalization with ratio ``zeta``
+    (exact for every mode); with ``bandwidth_hz`` also ``K_Pn,i = [Lambda_nn]_ii (2 pi f)^2``.
+    ``min_zeta`` and ``max_rho`` are those of the proposal's modes at both configurations.
+    """
+
+    phase: str
+    zeta: float
+    K_Pe: list[float]
+    K_De: list[float]
+    K_Pn: list[float]
+    dd_ratio: float
+    min_zeta_T1: float
+    max_rho_T1: float
+    min_zeta_T1_now: float
+    limited_by_sampling: bool
+
+
+def propose_gains(report: TuneReport, scenario, zeta: dict[str, float], bandwidth_hz: dict[str, float | None] | None = None
+                  ) -> list[GainProposal]:
+    """A :class:`GainProposal` per phase (``zeta``/``bandwidth_hz`` keyed by ``"approach"``,
+    ``"post-grasp"``) from the linearized loops of :func:`analyse`."""
+    bandwidth_hz = bandwidth_hz or {}
+    gains_of = {"approach": scenario.gains_approach, "post-grasp": scenario.gains_post}
+    out = []
+    for phase in PHASES:
+        g, z, f = gains_of[phase], float(zeta[phase]), bandwidth_hz.get(phase)
+        T1 = [report.get(phase, cfg, "T1") for cfg in CONFIGURATIONS]
+        T2 = [report.get(phase, cfg, "T2") for cfg in CONFIGURATIONS]
+        lam = np.max([np.diag(ta.Lambda) for ta in T1], axis=0)
+        K_Pe = np.asarray(g.K_Pe, float).copy()
+        if f:
+            k = lam * (2 * math.pi * f) ** 2
+            K_Pe = np.concatenate([k[:3], 2 * k[3:]])
+        Kd = np.diag(t1_stiffness(K_Pe))
+        D = 2 * z * np.sqrt(lam * Kd)
+        rho = max(sampling_ratio(ta.Lambda, np.diag(D), report.dt) for ta in T1)
+        limited = rho > 1.0
+        if limited:
+            D = D / rho
+        modes = [md for ta in T1 for md in quadratic_modes(ta.Lambda, np.diag(D), t1_stiffness(K_Pe))]
+        now = [md for ta in T1 for md in ta.modes]
+        K_Pn = np.asarray(g.K_Pn, float).copy()
+        if f:
+            K_Pn = np.max([np.diag(ta.Lambda) for ta in T2], axis=0) * (2 * math.pi * f) ** 2
+        out.append(GainProposal(
+            phase, z, [float(x) for x in K_Pe], [float(x) for x in D], [float(x) for x in K_Pn], z,
+            min((md.zeta for md in modes), default=float("nan")),
+            max(sampling_ratio(ta.Lambda, np.diag(D), report.dt) for ta in T1),
+            min((md.zeta for md in now), default=float("nan")), limited))
+    return out
+
+
+def _toml_list(v) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+
+
+def proposal_toml(proposals: list[GainProposal], scenario) -> str:
+    """A scenario file that ``extends`` the analysed one with the proposed gains (fly it with
+    ``orbitgrasp run FILE``). The post-grasp double-diagonalization scale is left out (1)."""
+    src = Path(scenario.source).resolve()
+    lines = [f"# Gains proposed by 'orbitgrasp tune' for scenario '{scenario.name}' (linearized closed loop;",
+             "# see orbitgrasp.analysis.tune.GainProposal). Fly them: orbitgrasp run THIS_FILE",
+             f'name = "{scenario.name}-tuned"', f'extends = "{src}"', ""]
+    for p in proposals:
+        key = "approach" if p.phase == "approach" else "post_grasp"
+        lines += [f"[gains.{key}]  # zeta = {p.zeta:g}: min T1 damping ratio {p.min_zeta_T1:.3g} "
+                  f"(now {p.min_zeta_T1_now:.3g}), rho = {p.max_rho_T1:.3g}"
+                  + (" (damping limited by the control period)" if p.limited_by_sampling else ""),
+                  f"K_Pe = {_toml_list(p.K_Pe)}", f"K_De = {_toml_list(p.K_De)}", f"K_Pn = {_toml_list(p.K_Pn)}",
+                  f"K_Dn = {{ damping_ratio = {p.dd_ratio:g} }}", ""]
+    return "\n".join(lines)

@@ -3,16 +3,17 @@ free-floating satellite (Vijayan, De Stefano, Dietrich, Ott).
 
 The public API::
 
-    from orbitgrasp import load_scenario, UnifiedController, Measurement, Command
+    from orbitgrasp import load_scenario, UnifiedController, initial_measurement
     scenario = load_scenario("sim")                 # or a path to a TOML file
     ctrl = UnifiedController.from_scenario(scenario)
-    cmd = ctrl.step(measurement)                    # once per control period (1 kHz)
+    cmd = ctrl.step(initial_measurement(scenario))  # then once per control period (1 kHz)
 
 ``orbitgrasp.mission.run_mission(scenario)`` flies the mission in MuJoCo.
 """
 
 from .control.unified import Command, ControllerConfig, Measurement, PhaseGains, UnifiedController
 from .errors import ControllerInputError, DescriptionError, OrbitgraspError, ScenarioError
+from .initial import initial_measurement
 from .scenario import Scenario, load_scenario
 
 __version__ = "0.1.0"
@@ -28,5 +29,6 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "UnifiedController",
+    "initial_measurement",
     "load_scenario",
 ]

@@ -60,9 +60,13 @@ class _Strict(BaseModel):
 
 
 class Uncertainty(_Strict):
-    samples: Annotated[int, Field(ge=1, le=100000)]
-    max_relative: Annotated[float, Field(ge=0, lt=0.9)] = 0.2
-    seed: int = 0
+    """Plant-side client errors: the plant flies a perturbed client, the controller keeps the nominal one."""
+
+    samples: Annotated[int, Field(ge=1, le=100000)] = Field(description="number of seeded samples (cases)")
+    max_relative: Annotated[float, Field(ge=0, lt=0.9)] = Field(
+        0.2, description="each relative error uniform in [-max_relative, max_relative]: mass, the three "
+                         "principal moments, and the CoM offset relative to the grasp lever")
+    seed: int = Field(0, description="seed of the samples (the same seed gives the same cases)")
 
 
 def _check_variant(v: str) -> str:
@@ -77,20 +81,27 @@ Variant = Annotated[str, AfterValidator(_check_variant)]
 
 
 class Vary(_Strict):
-    variant: list[Variant] = ["unified"]
-    gain_scale: list[Positive] = [1.0]
-    client_spin_rate_deg_s: list[Annotated[float, Field(ge=0)]] | None = None
-    client_spin_axis: list[Annotated[list[float], Field(min_length=3, max_length=3)]] | None = None
-    client_uncertainty: Uncertainty | None = None
+    """What varies: every combination of the lists below (times the uncertainty samples) is a case."""
+
+    variant: list[Variant] = Field(["unified"], description="controller variants (control/variants.py), combinable with '+'")
+    gain_scale: list[Positive] = Field([1.0], description="all gains of both phases times this factor (Fig. 7 a, b)")
+    client_spin_rate_deg_s: list[Annotated[float, Field(ge=0)]] | None = Field(
+        None, description="client spin rates (none: the scenario's initial.client_spin_rate_deg_s)")
+    client_spin_axis: list[Annotated[list[float], Field(min_length=3, max_length=3)]] | None = Field(
+        None, description="client spin axes, client body axes (none: the scenario's)")
+    client_uncertainty: Uncertainty | None = Field(None, description="client parameter errors (Fig. 7 c)")
 
 
 class CampaignSpec(_Strict):
-    name: str
-    scenario: str
+    """A campaign file."""
+
+    name: str = Field(description="names the default output folder runs/campaign-<name>")
+    scenario: str = Field(description="base scenario: a file relative to the campaign file, or a bundled name")
     description: str = ""
-    duration_s: Positive | None = None
+    duration_s: Positive | None = Field(None, description="overrides the scenario's simulation.duration_s")
     vary: Vary = Vary()
-    overrides: dict = {}
+    overrides: dict = Field({}, description="merged into the scenario before anything varies, e.g. "
+                                            "simulation = { log_every = 20 }")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -342,7 +353,7 @@ def stop_pool(ex: ProcessPoolExecutor) -> None:
     ex.shutdown(wait=False, cancel_futures=True)
 
 
-DASK_CONNECT_TIMEOUT_S = 8.0
+DASK_CONNECT_TIMEOUT_S = 5.0
 
 
 def make_executor(dask: str | None, workers: int | None, verbose: bool = False):

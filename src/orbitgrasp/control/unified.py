@@ -152,7 +152,35 @@ class ControllerConfig:
 
 @dataclass
 class StepInfo:
-    """What one step computed, for logs and analysis (all SI, world axes unless noted)."""
+    """What one step computed, for logs and analysis (all SI, world axes unless noted):
+    ``ctrl.info`` after ``ctrl.step(m)`` (a new object every step).
+
+    Attributes:
+        phase: ``"approach"`` or ``"post-grasp"`` (the first step with ``m.grasped`` switches).
+        ee_position: end-effector origin E in the world, m (the controller's model, 3).
+        ee_rotation: end-effector attitude, 3x3, E to world.
+        ref: the task reference of this step (:class:`~orbitgrasp.control.law.TaskReference`:
+            desired pose ``R_e, p_e``, twist ``v_e``, acceleration ``a_e`` in world axes; desired
+            joints ``q_n, dq_n, ddq_n``); None before the first step.
+        position_error: ``|p_des - p|`` of the end effector, m.
+        orientation_error: rotation angle of ``R_des R^T``, rad.
+        joint_error: ``q_des - q`` of the arm joints, rad (n).
+        F_e_nominal: T1's nominal wrench ``F'_e`` of eq. (15), ``[f; tau]``, N and N m, world
+            axes about E.
+        F_e: the wrench after the force QP, ``F_e*`` of eqs. (19)-(22) (``= F_e_nominal`` when the
+            QP is off, not needed or failed), world axes about E.
+        F_c_estimate: the interaction wrench estimated from eq. (5), ``[f; tau]``, **E axes**
+            about E; zeros before the grasp.
+        force_qp_ok: the force QP was solved (True when it is off or not needed).
+        force_qp_active: the force QP changed ``F'_e`` (a limit was binding).
+        torque_qp_ok: the torque-redistribution QP (eqs. 23-25) was solved (False: the fallback
+            command was used, see the QP's ``failures`` counter).
+        torque_qp_active: a constraint of the torque QP was binding.
+        manipulability: ``sqrt(det(J_m J_m^T))`` of the arm Jacobian (dimensionless).
+        fault: ``""``, or why the measurement was rejected and the safe command returned
+            (thrusters and wheels off, joints damped); ``ctrl.faults`` counts them. With
+            ``ControllerConfig(strict=True)`` the step raises ``ControllerInputError`` instead.
+    """
 
     phase: str = APPROACH
     ee_position: np.ndarray = field(default_factory=lambda: np.zeros(3))

@@ -387,7 +387,7 @@ def make_executor(dask: str | None, workers: int | None, verbose: bool = False):
         # no dashboard (and no fixed port for the scheduler's HTTP server), worker logs at WARNING
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=quiet,
-                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})  # (HTTP: health, metrics)
         client = Client(cluster)
 
         def close(abort: bool = False):

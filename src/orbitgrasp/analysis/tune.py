@@ -714,11 +714,12 @@ class GainProposal:
     """Gains proposed for one phase, and the linear closed loop they give.
 
     T1: ``K_De,i = 2 zeta sqrt(Lambda_ii K_ii)`` with ``Lambda_ii`` the largest diagonal entry of
-    ``Lambda_ee`` over both configurations (the heaviest direction, so every axis gets at least
-    ``zeta`` in the diagonal approximation) and ``K_ii`` from ``K_Pe`` (rotation: ``K_Pe / 2``,
+    ``Lambda_ee`` over both configurations and ``K_ii`` from ``K_Pe`` (rotation: ``K_Pe / 2``,
     :func:`t1_stiffness`); with ``bandwidth_hz`` also ``K_Pe`` from ``K_ii = Lambda_ii (2 pi f)^2``.
-    The damping is scaled down, if needed, until the sampled loop does not ring
-    (``rho <= 1``, :func:`sampling_ratio`). T2: double diagonalization with ratio ``zeta``
+    ``Lambda_ee`` is not diagonal, so this diagonal damping gives some modes less than ``zeta``:
+    it is then raised uniformly until every mode of both configurations has at least ``zeta``,
+    and scaled down, if needed, until the sampled loop does not ring (``rho <= 1``,
+    :func:`sampling_ratio`; ``limited_by_sampling``). T2: double diagonalization with ratio ``zeta``
     (exact for every mode); with ``bandwidth_hz`` also ``K_Pn,i = [Lambda_nn]_ii (2 pi f)^2``.
     ``min_zeta`` and ``max_rho`` are those of the proposal's modes at both configurations.
     """
@@ -751,13 +752,22 @@ def propose_gains(report: TuneReport, scenario, zeta: dict[str, float], bandwidt
         if f:
             k = lam * (2 * math.pi * f) ** 2
             K_Pe = np.concatenate([k[:3], 2 * k[3:]])
-        Kd = np.diag(t1_stiffness(K_Pe))
-        D = 2 * z * np.sqrt(lam * Kd)
+        K1 = t1_stiffness(K_Pe)
+        D = 2 * z * np.sqrt(lam * np.diag(K1))
+
+        def min_zeta(D):
+            return min((md.zeta for ta in T1 for md in quadratic_modes(ta.Lambda, np.diag(D), K1)), default=z)
+
+        for _ in range(30):  # the coupling of Lambda_ee lowers some modes' ratio: raise D uniformly
+            zm = min_zeta(D)
+            if not math.isfinite(zm) or zm >= z * (1 - 1e-3):
+                break
+            D = D * min(z / zm, 4.0)
         rho = max(sampling_ratio(ta.Lambda, np.diag(D), report.dt) for ta in T1)
         limited = rho > 1.0
         if limited:
             D = D / rho
-        modes = [md for ta in T1 for md in quadratic_modes(ta.Lambda, np.diag(D), t1_stiffness(K_Pe))]
+        modes = [md for ta in T1 for md in quadratic_modes(ta.Lambda, np.diag(D), K1)]
         now = [md for ta in T1 for md in ta.modes]
         K_Pn = np.asarray(g.K_Pn, float).copy()
         if f:
@@ -776,7 +786,8 @@ def _toml_list(v) -> str:
 
 def proposal_toml(proposals: list[GainProposal], scenario) -> str:
     """A scenario file that ``extends`` the analysed one with the proposed gains (fly it with
-    ``orbitgrasp run FILE``). The post-grasp double-diagonalization scale is left out (1)."""
+    ``orbitgrasp run FILE``). T2's double-diagonalization scale is reset to 1, so that every T2
+    mode has the asked ratio."""
     src = Path(scenario.source).resolve()
     lines = [f"# Gains proposed by 'orbitgrasp tune' for scenario '{scenario.name}' (linearized closed loop;",
              "# see orbitgrasp.analysis.tune.GainProposal). Fly them: orbitgrasp run THIS_FILE",
@@ -787,5 +798,5 @@ def proposal_toml(proposals: list[GainProposal], scenario) -> str:
                   f"(now {p.min_zeta_T1_now:.3g}), rho = {p.max_rho_T1:.3g}"
                   + (" (damping limited by the control period)" if p.limited_by_sampling else ""),
                   f"K_Pe = {_toml_list(p.K_Pe)}", f"K_De = {_toml_list(p.K_De)}", f"K_Pn = {_toml_list(p.K_Pn)}",
-                  f"K_Dn = {{ damping_ratio = {p.dd_ratio:g} }}", ""]
+                  f"K_Dn = {{ damping_ratio = {p.dd_ratio:g}, scale = {_toml_list([1.0] * len(p.K_Pn))} }}", ""]
     return "\n".join(lines)

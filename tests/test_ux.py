@@ -380,9 +380,10 @@ def test_compare_title_table_and_peaks(short_run, tmp_path, monkeypatch, capsys)
     m = json.loads((out / "metrics.json").read_text())
     assert any(f"peak {m['post_grasp_max_force_ratio']:.2f} at the control rate" in lb for lb in seen["labels"])
     table = text.split("figure:")[0].splitlines()
-    assert max(len(ln) for ln in table[:-1]) <= 110  # (was 230 characters, raw keys as headers)
+    assert max(len(ln) for ln in table) <= 110  # (was 230 characters, raw keys as headers)
     assert "post_grasp_max_force_ratio" not in table[0]
-    assert "F/Fmax = post_grasp_max_force_ratio" in table[-1]
+    assert "F/Fmax = post_grasp_max_force_ratio" in " ".join(table[4:])
+    assert len({len(ln) for ln in table[:4]}) == 1  # header, units and rows aligned
 
 
 # --------------------------------------------------------------------------------------------
@@ -400,6 +401,20 @@ def test_summary_has_limits_momentum_split_and_a_verdict(short_run):
     assert re.search(r"^  n/a   post-grasp settling time <= Table III", text, flags=re.M)
     for msg in ("writing", "drawing the figures"):
         assert msg in res.stderr
+    from orbitgrasp.analysis.report import report_html
+
+    page = report_html(out)
+    assert "Verdict against the paper&#x27;s claims" in page or "Verdict against the paper's claims" in page
+    assert 'id="verdict-table"' in page and "limit 15 Nm" in page
+
+
+def test_replay_writing_reports_progress(tmp_path):
+    from orbitgrasp.cli import write_visuals
+
+    said = []
+    with pytest.raises(Exception):  # an empty folder: what matters is that it said what it writes first
+        write_visuals(tmp_path, say=said.append)
+    assert said and "replay" in said[0]
 
 
 def test_verdict_fails_what_breaks_a_claim_and_skips_what_does_not_apply():

@@ -351,7 +351,7 @@ def compare_table(rows: list[tuple[str, dict]]) -> str:
     """The comparison table: one row per run, short headers with units, a legend of the keys.
     Values are the exact control-rate peaks of metrics.json (the figure marks the same)."""
     w = max(len("run"), *(len(r[0]) for r in rows))
-    cw = [max(len(h), len(f"[{u}]"), 9) for _, h, u in COMPARE_COLUMNS]
+    cw = [max(len(h), len(f"[{u}]"), 11 if k == "post_grasp_settling_time_s" else 9) for k, h, u in COMPARE_COLUMNS]
     lines = ["run".ljust(w) + "".join(f"  {h:>{c}}" for (_, h, _), c in zip(COMPARE_COLUMNS, cw)),
              " " * w + "".join(f"  {'[' + u + ']':>{c}}" for (_, _, u), c in zip(COMPARE_COLUMNS, cw))]
     for name, m in rows:
@@ -361,7 +361,11 @@ def compare_table(rows: list[tuple[str, dict]]) -> str:
             cell = "not settled" if k == "post_grasp_settling_time_s" and m.get("captured") and v is None else _fmt(v)
             cells.append(f"  {cell:>{c}}")
         lines.append(name.ljust(w) + "".join(cells))
-    lines.append("columns: " + "; ".join(f"{h} = {k}" for k, h, _ in COMPARE_COLUMNS) + " (metrics.json; '-': not measured)")
+    import textwrap
+
+    legend = "columns: " + "; ".join(f"{h} = {k}" for k, h, _ in COMPARE_COLUMNS) + \
+        " (metrics.json, control-rate peaks; '-': not measured)"
+    lines += textwrap.wrap(legend, 100, break_on_hyphens=False)
     return "\n".join(lines)
 
 

@@ -284,6 +284,28 @@ def _metrics_section(metrics: dict | None, scenario_name: str) -> str:
             f"<th>paper Table III</th></tr></thead><tbody>{''.join(body)}</tbody></table>{note}")
 
 
+def _verdict_section(metrics: dict | None, scenario_name: str, scen: dict | None) -> str:
+    """The run's pass/fail verdict against the paper's claims (:mod:`.verdict`), with the limits."""
+    from .verdict import overall, paper_verdict
+
+    if metrics is None:
+        return ""
+    qp = _get(scen or {}, "spec", "qp", default={}) or {}
+    checks = paper_verdict(metrics, scenario_name, tau_b_max=qp.get("tau_b_max_Nm"),
+                           force_qp=bool(qp.get("force", True)), torque_qp=bool(qp.get("torque", True)))
+    body = []
+    for c in checks:
+        cls = {True: "good", False: "bad", None: ""}[c.passed]
+        word = f'<span class="badge {cls}">{c.word}</span>' if cls else c.word
+        val = "" if c.value is None and c.limit is None else f"{_fmt(c.value)} (limit {_fmt(c.limit)} {html.escape(c.unit)})"
+        why = f" <span class=\"note\">[{html.escape(c.why)}]</span>" if c.why and c.passed is not True else ""
+        body.append(f"<tr><td>{word}</td><td>{html.escape(c.claim)}</td><td class=\"n\">{val}</td><td>{why}</td></tr>")
+    return (f'<h2>Verdict against the paper\'s claims: {html.escape(overall(checks))}</h2>'
+            f'<table class="metrics" id="verdict-table"><tbody>{"".join(body)}</tbody></table>'
+            '<p class="note">n/a: the claim does not apply to this run (its QP off, no capture, a scenario '
+            'without a Table III column, or a run that ended too early to tell).</p>')
+
+
 def _figure_cell(run_dir: Path, fname: str, alt: str, cls: str, caption: str) -> str:
     """One linked picture of the run folder with its caption (HTML), or the missing-file note."""
     p = run_dir / fname
@@ -404,7 +426,7 @@ def report_html(run_dir: str | Path) -> str:
 <div class="meta">run folder <code>{html.escape(str(run_dir.resolve()))}</code> &middot; report written {stamp}</div>{notice}</header>
 <div class="cols">
 <section class="card">{scen_html}{_outcome_section(run_dir, metrics, m_err)}</section>
-<section class="card">{_metrics_section(metrics, name)}</section>
+<section class="card">{_metrics_section(metrics, name)}{_verdict_section(metrics, name, scen)}</section>
 </div>
 <section>{_snapshots_section(run_dir)}</section>
 <section>{_replay_section(run_dir)}</section>

@@ -121,20 +121,21 @@ def _wait_for(cond, timeout=120.0):
     return False
 
 
-def test_sigterm_on_run_marks_the_folder_terminated(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_signal_on_run_marks_the_folder_terminated(tmp_path, sig):
     out = tmp_path / "run"
     p = subprocess.Popen(CLI + ["run", "sim", "--out", str(out), "--no-replay", "--no-figures"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert _wait_for(lambda: (out / "STATUS").is_file() and (out / "scenario.json").is_file())
         time.sleep(1.0)  # in the mission
-        p.send_signal(signal.SIGTERM)
+        p.send_signal(sig)
         _, err = p.communicate(timeout=60)
     finally:
         p.kill()
-    assert p.returncode == 128 + signal.SIGTERM, err
+    assert p.returncode == 128 + sig, err
     assert (out / "STATUS").read_text().strip() == "incomplete: terminated"
-    assert "terminated (SIGTERM)" in err and "Traceback" not in err
+    assert f"terminated ({sig.name})" in err and "Traceback" not in err
 
 
 def test_sigterm_on_campaign_keeps_finished_cases_and_leaves_no_worker(tmp_path):

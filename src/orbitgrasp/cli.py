@@ -292,7 +292,7 @@ def cmd_campaign(args) -> int:
 
     try:
         table = run_campaign(camp, out, executor=executor, progress=progress, retry_failed=args.retry_failed)
-    except KeyboardInterrupt:
+    except BaseException:  # Ctrl-C, SIGTERM, SIGHUP or a failure: stop the workers now, leave none behind
         close(abort=True)
         raise
     else:

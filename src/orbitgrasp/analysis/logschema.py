@@ -154,15 +154,23 @@ def describe(column: str, table: tuple[Entry, ...] = LOG_ENTRIES) -> dict[str, s
 def markdown() -> str:
     """docs/log.md: the tables of both files."""
     def rows(table):
-        out = ["| column(s) | unit | frame | meaning |", "| --- | --- | --- | --- |"]
+        out = ["| column(s) | components | unit | frame | meaning |", "| --- | --- | --- | --- | --- |"]
         for e in table:
-            comps = "" if e.components is None else "[" + ", ".join(e.components) + "]"
+            if e.components is not None:
+                label, comps = f"`{e.name}[0..{len(e.components) - 1}]`", ", ".join(e.components)
+            elif e.frame == "joint":
+                label, comps = f"`{e.name}[0..n-1]`", "joint 1 .. n"
+            elif e.frame == "wheel axis":
+                label, comps = f"`{e.name}[0..r-1]`", "wheel 1 .. r"
+            else:
+                label, comps = f"`{e.name}`", ""
             if isinstance(e.unit, tuple):
-                unit = " / ".join(dict.fromkeys(e.unit)) + " (linear / angular)"
+                units = list(dict.fromkeys(e.unit))
+                unit = " ([0..2]), ".join(units) + " ([3..5])" if len(units) == 2 else ", ".join(units)
             else:
                 unit = e.unit
-            label = f"`{e.name}`" + (f" {comps}" if comps else (" [1..n]" if e.frame in ("joint", "wheel axis") else ""))
-            out.append(f"| {label} | {unit} | {e.frame} | {e.meaning} |")
+            cells = [label, comps, unit, e.frame, e.meaning]
+            out.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
         return out
 
     lines = [

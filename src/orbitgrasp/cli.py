@@ -90,7 +90,7 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
     paper = PAPER_TABLE_III.get(scenario_name, {})
     rows = [(k, label.format(**fill), unit) for k, label, unit in SUMMARY_ROWS
             if k not in _OPTIONAL_ROWS or m.get(k) is not None]
-    lines = [f"outcome: {m.get('outcome', '?')}   captured: {_fmt(m.get('captured'))}"]
+    lines = [f"outcome: {m.get('outcome', '?')}   captured: {_fmt(m.get('captured'))}", _paths_line(m)]
     w = max(len(r[1]) for r in rows)
     lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
     for key, label, unit in rows:
@@ -110,6 +110,15 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
 def _say(msg: str) -> None:
     """A progress line on stderr (stdout keeps the results)."""
     print(msg, file=sys.stderr, flush=True)
+
+
+def _paths_line(metrics: dict) -> str:
+    """Which controller core and mission loop ran (metrics controller_core, mission_loop)."""
+    core = metrics.get("controller_core", "?")
+    note = " (numpy path, slower)" if core == "reference" else ""
+    c, p = metrics.get("compiled_loop_steps"), metrics.get("python_loop_steps")
+    steps = f" ({c} of {c + p} steps compiled)" if isinstance(c, int) and isinstance(p, int) else ""
+    return f"core: {core}{note}   loop: {metrics.get('mission_loop', '?')}{steps}"
 
 
 def _progress_bar(enabled: bool, total: float):

@@ -49,12 +49,14 @@ def _readme_python_blocks() -> list[str]:
 
 
 def test_readme_python_blocks_run_as_written(tmp_path):
+    """The README's python blocks, in order, in one interpreter (a later block may use what an
+    earlier one defined, as a reader who pastes them one after the other)."""
     blocks = _readme_python_blocks()
     assert blocks, "the README has a python block"
-    for code in blocks:
-        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=tmp_path)
-        assert res.returncode == 0, res.stderr
-        assert "fault" not in res.stdout.replace("no fault", ""), res.stdout
+    script = "\n".join(f"# --- README block {k + 1}\n{code}" for k, code in enumerate(blocks))
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert "approach" in res.stdout and "no fault" in res.stdout, res.stdout
 
 
 def test_initial_measurement_is_the_plants_first_measurement(sim):

@@ -88,3 +88,19 @@ class EstimatorError(OrbitgraspError):
     """A state estimator (``orbitgrasp.sensing``) was given a malformed measurement or initial
     state (wrong size, NaN, a covariance that is not symmetric positive definite), or asked to run
     backwards in time."""
+
+
+class Terminated(KeyboardInterrupt):
+    """The process received SIGTERM or SIGHUP (a scheduler, ``timeout``, CI, a closed terminal).
+
+    A :class:`KeyboardInterrupt`, so that every clean-up written for Ctrl-C also runs for it; the
+    command line marks the run folder ``incomplete: terminated`` and exits with 128 + the signal
+    number. Attributes: ``signum``, ``signame``.
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = int(signum)
+        self.signame = signal.Signals(signum).name
+        super().__init__(self.signame)

@@ -104,9 +104,9 @@ class ServicerSpec(_Strict):
 
 
 class ClientUncertaintySpec(_Strict):
-    """``[client.uncertainty]``: the clients the robust force QP must hold the limit for
-    (``qp.force_model = "robust-set"``). Symmetric bounds around the nominal client, each given
-    either as a fraction (``*_rel``) or in SI units; see :mod:`orbitgrasp.model.uncertainty`."""
+    """The clients the robust force QP holds the limit for (`qp.force_model = "robust-set"`):
+    symmetric bounds around the nominal client, each as a fraction (`*_rel`) or in SI units, one
+    form per quantity (docs/theory.md, "Robust force limit")."""
 
     mass_rel: NonNegative | None = Field(None, description="|dm| <= mass_rel * mass_kg")
     mass_kg: NonNegative | None = None

@@ -27,10 +27,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ControllerInputError, GainError
+from ..errors import ControllerInputError, DescriptionError, GainError, ScenarioError
 from ..model.description import ClientDescription, ServicerDescription
-from ..model.dynamics import ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench, constraint_wrench_map
+from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench, constraint_wrench_map,
+                              constraint_wrench_maps)
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
+from ..model.uncertainty import ClientUncertainty
 from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
 from . import compiled
@@ -148,11 +150,41 @@ class ControllerConfig:
     safe_joint_damping: float = 1.0  # Nms/rad, the safe command's joint damping
     handover_time: float = 2.0  # s after the approach: prediction -> measured grasp frame (0: off)
     core: str = "auto"  # "compiled" (C++ core), "reference" (numpy), "auto" (compiled if built)
+    # the clients force_model = "robust-set" holds the limit for ([client.uncertainty]); None: the nominal only
+    client_uncertainty: ClientUncertainty | None = None
 
 
 @dataclass
 class StepInfo:
-    """What one step computed, for logs and analysis (all SI, world axes unless noted)."""
+    """What one step computed, for logs and analysis (all SI, world axes unless noted):
+    ``ctrl.info`` after ``ctrl.step(m)`` (a new object every step).
+
+    Attributes:
+        phase: ``"approach"`` or ``"post-grasp"`` (the first step with ``m.grasped`` switches).
+        ee_position: end-effector origin E in the world, m (the controller's model, 3).
+        ee_rotation: end-effector attitude, 3x3, E to world.
+        ref: the task reference of this step (:class:`~orbitgrasp.control.law.TaskReference`:
+            desired pose ``R_e, p_e``, twist ``v_e``, acceleration ``a_e`` in world axes; desired
+            joints ``q_n, dq_n, ddq_n``); None before the first step.
+        position_error: ``|p_des - p|`` of the end effector, m.
+        orientation_error: rotation angle of ``R_des R^T``, rad.
+        joint_error: ``q_des - q`` of the arm joints, rad (n).
+        F_e_nominal: T1's nominal wrench ``F'_e`` of eq. (15), ``[f; tau]``, N and N m, world
+            axes about E.
+        F_e: the wrench after the force QP, ``F_e*`` of eqs. (19)-(22) (``= F_e_nominal`` when the
+            QP is off, not needed or failed), world axes about E.
+        F_c_estimate: the interaction wrench estimated from eq. (5), ``[f; tau]``, **E axes**
+            about E; zeros before the grasp.
+        force_qp_ok: the force QP was solved (True when it is off or not needed).
+        force_qp_active: the force QP changed ``F'_e`` (a limit was binding).
+        torque_qp_ok: the torque-redistribution QP (eqs. 23-25) was solved (False: the fallback
+            command was used, see the QP's ``failures`` counter).
+        torque_qp_active: a constraint of the torque QP was binding.
+        manipulability: ``sqrt(det(J_m J_m^T))`` of the arm Jacobian (dimensionless).
+        fault: ``""``, or why the measurement was rejected and the safe command returned
+            (thrusters and wheels off, joints damped); ``ctrl.faults`` counts them. With
+            ``ControllerConfig(strict=True)`` the step raises ``ControllerInputError`` instead.
+    """
 
     phase: str = APPROACH
     ee_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -188,10 +220,17 @@ class UnifiedController:
         self._dyn_s = ServicerDynamics(self.model)
         self._client_free = build_client_model(client)
         self.force_qp = ForceLimitQP(config.F_c_max, config.force_model, config.qp_backend)
+        # robust-set: the cover of the uncertainty set (clients whose body frame is at the nominal CoM)
+        self._set_bodies = None
+        if config.force_model == "robust-set":
+            self._set_bodies = (config.client_uncertainty or ClientUncertainty()).cover(client.body)
         self.torque_qp = TorqueRedistributionQP(
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
         self._core = self._make_core(config.core)
+        if self._core is not None and self._set_bodies is not None:
+            log.info("force_model 'robust-set': the post-grasp steps run on the numpy reference path "
+                     "(the compiled core has no uncertainty-set force QP yet)")
         if self._core is not None:
             self._configure_core()
         self.reset()
@@ -209,7 +248,8 @@ class UnifiedController:
 
     @property
     def core(self) -> str:
-        """Which path computes the steps: "compiled" or "reference"."""
+        """Which path computes the steps: "compiled" or "reference" (with ``force_model =
+        "robust-set"`` the post-grasp steps always run on the reference path)."""
         return "reference" if self._core is None else "compiled"
 
     # ----------------------------------------------------------------------------------------
@@ -423,7 +463,7 @@ class UnifiedController:
         k = 1 if post else 0
         n, r = self.n, self.r
         ref = self.reference(m.t, m)
-        if self._core is not None:
+        if self._core is not None and not (post and self._set_bodies is not None):
             return self._step_compiled(q, v, m, post, ref)
 
         # Require: rigid-body terms of the phase's model (eq. 1 or eq. 6).
@@ -466,7 +506,10 @@ class UnifiedController:
             Gamma_other = Gamma_mu + Gamma_T2 + pc.Jbar_r.T @ Fp[6 + n :]
             qc, vc = self.client_state_from_servicer(q, v, t_s)
             t_c = self._client_dyn.evaluate(qc, vc)
-            S, f = constraint_wrench_map(t_s, t_c, Gamma_other, v, vc)
+            if self._set_bodies is not None:  # eq. (19) for every client of the set's cover
+                S, f = constraint_wrench_maps(t_s, Gamma_other, v, self._ee_T_client, self._set_bodies)
+            else:
+                S, f = constraint_wrench_map(t_s, t_c, Gamma_other, v, vc)
             if cfg.force_qp:
                 res = self.force_qp.solve(F_e_nom, S, f, t_phase.ee_rotation, v_e, err.E @ (K_Pe @ err.dx_e))
                 F_e = res.x
@@ -598,6 +641,24 @@ def check_sampling_stability(terms, K_De, dt: float, phase: str, hard: bool = Tr
     return rho
 
 
+def _client_uncertainty(scenario) -> ClientUncertainty | None:
+    """The SI uncertainty set of ``[client.uncertainty]`` (checked: every vertex is a rigid
+    body), or None; ``force_model = "robust-set"`` needs one."""
+    spec = scenario.spec
+    u = spec.client.uncertainty
+    if u is None:
+        if spec.qp.force_model == "robust-set":
+            raise ScenarioError(scenario.source, "qp.force_model",
+                                "'robust-set' needs the client's uncertainty set: a [client.uncertainty] table")
+        return None
+    try:
+        cu = u.resolve(scenario.client)
+        cu.cover(scenario.client.body)
+    except DescriptionError as exc:
+        raise ScenarioError(scenario.source, "client.uncertainty", str(exc)) from None
+    return cu
+
+
 def config_from_scenario(scenario, **overrides) -> ControllerConfig:
     """The :class:`ControllerConfig` of a scenario (Table II), with field overrides."""
     s = scenario.spec
@@ -619,6 +680,7 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         tau_b_max=np.array(s.qp.tau_b_max_Nm),
         force_qp=s.qp.force,
         force_model=s.qp.force_model,
+        client_uncertainty=_client_uncertainty(scenario),
         torque_qp=s.qp.torque,
         Q_tau_b=(s.qp.approach_Q_tau_b, s.qp.post_grasp_Q_tau_b),
         Q_tau_r=(s.qp.approach_Q_tau_r, s.qp.post_grasp_Q_tau_r),

@@ -10,6 +10,8 @@ states the controller needs.
 * :mod:`~orbitgrasp.sensing.delayed`: fusion of delayed measurements by re-propagation.
 * :mod:`~orbitgrasp.sensing.client_filter`: error-state EKF of the tumbling client (pose, twist).
 * :mod:`~orbitgrasp.sensing.attitude_filter`: multiplicative EKF of the base attitude and gyro bias.
+* :mod:`~orbitgrasp.sensing.identification`: the grasped client's inertial parameters from the
+  wrist F/T wrench and the end effector's motion (import it by its full path).
 
 Not yet wired into the scenario schema or the mission loop (see the README).
 """

@@ -57,3 +57,8 @@ class PlantDivergedError(OrbitgraspError):
 class LoopUnavailableError(OrbitgraspError):
     """``run_mission(loop="compiled")`` (``orbitgrasp run --loop compiled``) was asked for, but the
     compiled mission loop does not apply to this mission (the message says why)."""
+
+
+class BasiliskUnavailableError(OrbitgraspError):
+    """The Basilisk engine was asked for but Basilisk (PyPI ``bsk``, the optional extra
+    ``basilisk``) is not installed."""

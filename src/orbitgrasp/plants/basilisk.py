@@ -1,0 +1,324 @@
+"""The plant in Basilisk: servicer and client as one Basilisk ``MJScene`` (Basilisk's embedded
+MuJoCo), integrated by Basilisk (RK4 at the control period), driven through Basilisk messages.
+
+It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
+:class:`orbitgrasp.plant.MujocoPlant` and the same scene description:
+
+* **Scene.** The MJCF text is the MuJoCo plant's (:func:`orbitgrasp.model.mjcf.build_mjcf`, the
+  same arguments), with one change, the grasp weld (see below). Basilisk integrates the state
+  itself (``svIntegratorRK4`` with the control period as its step) and calls MuJoCo's forward
+  dynamics, so the MJCF ``<option integrator>``/``timestep`` are not used. Zero gravity, no
+  contacts, as in the MuJoCo plant.
+* **Actuation.** The thruster wrench ``[f_b; tau_b]`` (base axes, about B's origin) is a
+  Basilisk force-torque actuator on the site ``base`` (at B's origin, axes of B), fed by a
+  ``ForceAtSiteMsg`` and a ``TorqueAtSiteMsg``; every arm joint and wheel has a joint actuator
+  (``addJointSingleActuator``, gear 1, N m) fed by a ``SingleActuatorMsg``. The command is
+  clipped exactly as the MuJoCo plant clips it (:meth:`MujocoPlant.apply`, called on the mirror
+  below) and held for one control period.
+* **Grasp.** Basilisk can switch an equality on at run time (``MJEquality.setActive``) but cannot
+  set a weld's relative pose then (it is fixed when the model compiles). The MuJoCo plant welds
+  the client at the relative pose it has at the capture instant. Here the weld is defined
+  between the **sites** ``ee`` (E, on the last link) and ``grasp`` (G, on the client): MuJoCo's
+  site weld holds the two frames together, i.e. exactly the relative pose of the *predicted*
+  capture (E = G, the definition of capture, ``docs/conventions.md``). At capture the sites
+  coincide within the capture tolerance (SIM: 1e-7 m), so activating the weld pulls them
+  together by at most that tolerance (1 cm, 2 deg by default) through the weld's stiff,
+  overdamped constraint (``weld_time_constant``, ``weld_damping_ratio``); the MuJoCo plant's
+  relative-pose weld and this one then differ by that residual only.
+* **Wrist wrench.** ``MJJointReactionForces`` gives MuJoCo's joint-space constraint force
+  ``qfrc_constraint`` at the end of each Basilisk step; its client free-joint block is mapped to
+  the wrench on the end effector by the MuJoCo plant's :meth:`MujocoPlant.interface_wrench`
+  (world force at the client CoM and client-axes torque -> moved to E's origin, reaction, E
+  axes). At the capture instant itself the constraint force of the just-activated weld is not yet
+  computed by Basilisk (its next step does): that one sample is MuJoCo's evaluation of the
+  relative-pose weld at the same state (the mirror's :meth:`MujocoPlant.close_grasp`).
+* **Ground truth.** Basilisk's Python wrapper exposes no ``mjData`` (no object velocities,
+  momenta, geometry distances). A *mirror* -- a :class:`~orbitgrasp.plant.MujocoPlant` of the same
+  description, never stepped -- is set to Basilisk's ``qpos``/``qvel`` after each step
+  (``mj_forward``) and answers :meth:`measure`, :meth:`capture_check`, :meth:`momentum`,
+  :meth:`body_poses`, :meth:`base_client_distance` with the MuJoCo plant's own code (one
+  implementation of each read-out). The state message's ``qpos``/``qvel`` use MuJoCo's layout
+  (free joints ``[p; quat w x y z]``, ``[v world; w body]``).
+
+Two ways to drive it: :meth:`step` (the :class:`~orbitgrasp.plants.interface.Plant` protocol,
+one ``ExecuteSimulation`` per control period), or flight software inside Basilisk's scheduler
+(:meth:`add_flight_software` before :meth:`reset`, then :meth:`run_until`; the flight-software
+process runs after the dynamics process at every tick, so it sees the state of the same instant:
+see :mod:`orbitgrasp.plants.basilisk_mission`).
+
+Requires the optional extra ``basilisk`` (PyPI ``bsk`` 2.12); without it, constructing a
+:class:`BasiliskPlant` raises :class:`~orbitgrasp.errors.BasiliskUnavailableError`.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+
+from ..errors import BasiliskUnavailableError, PlantDivergedError
+from ..model.description import ClientDescription, ServicerDescription
+from ..plant import CaptureCheck, MujocoPlant
+from ..spatial import quat_xyzw_from_rotation
+
+NS = 1_000_000_000  # Basilisk's clock counts nanoseconds
+DYNAMICS_PROCESS_PRIORITY = 200  # higher runs first at a tick: the dynamics, then ...
+FSW_PROCESS_PRIORITY = 100  # ... the flight software sees the state of the same instant
+
+
+def _basilisk():
+    """Basilisk's modules, or :class:`BasiliskUnavailableError` with the install command."""
+    try:
+        from Basilisk.architecture import messaging
+        from Basilisk.simulation import MJJointReactionForces, svIntegrators
+        from Basilisk.simulation import mujoco as bsk_mujoco
+        from Basilisk.utilities import SimulationBaseClass
+    except ImportError as exc:  # (bsk is an optional extra)
+        raise BasiliskUnavailableError(
+            f"Basilisk is not installed ({exc}); install the optional extra: pip install -e \".[basilisk]\""
+        ) from exc
+    return messaging, MJJointReactionForces, svIntegrators, bsk_mujoco, SimulationBaseClass
+
+
+def weld_at_sites(xml: str, weld: str = "grasp", site1: str = "ee", site2: str = "grasp") -> str:
+    """``xml`` with the weld equality ``weld`` redefined between the sites ``site1`` and
+    ``site2`` (its frames held together) instead of between two bodies at a relative pose
+    (see the module docstring: Basilisk cannot set a weld's relative pose at run time)."""
+    root = ET.fromstring(xml)
+    el = root.find(f"./equality/weld[@name='{weld}']")
+    if el is None:
+        raise ValueError(f"the scene has no weld equality named {weld!r}")
+    for key in ("body1", "body2", "relpose", "anchor"):
+        el.attrib.pop(key, None)
+    el.set("site1", site1)
+    el.set("site2", site2)
+    return ET.tostring(root, encoding="unicode")
+
+
+def mrp_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Modified Rodrigues parameters ``sigma = e tan(theta / 4)`` of the body-to-world rotation
+    ``R`` (Basilisk's attitude ``sigma_BN``), the short one (``|sigma| <= 1``)."""
+    x, y, z, w = quat_xyzw_from_rotation(R)  # w >= 0
+    return np.array([x, y, z]) / (1.0 + w)
+
+
+class BasiliskPlant:
+    """Basilisk simulation of servicer and client (see the module docstring).
+
+    The arguments are those of :class:`~orbitgrasp.plant.MujocoPlant` (``substeps`` and the
+    MuJoCo integrator do not apply: Basilisk's RK4 takes one step per control period).
+    """
+
+    def __init__(
+        self,
+        servicer: ServicerDescription,
+        client: ClientDescription,
+        control_period: float = 1e-3,
+        thruster_force_limit=(np.inf,) * 3,
+        thruster_torque_limit=(np.inf,) * 3,
+        weld_time_constant: float = 0.003,
+        weld_damping_ratio: float = 5.0,
+    ):
+        messaging, reactions, integrators, bsk_mujoco, base_class = _basilisk()
+        self._messaging = messaging
+        self.servicer_desc, self.client_desc = servicer, client
+        self.n, self.r = servicer.n, servicer.r
+        self.control_period = float(control_period)
+        self._dt_ns = int(round(control_period * NS))
+        if abs(self._dt_ns - control_period * NS) > 1e-6 * control_period * NS:
+            raise ValueError(f"the control period {control_period} s is not a whole number of nanoseconds")
+        # the mirror: the MuJoCo plant of the same description, for the read-outs (never stepped)
+        self.mirror = MujocoPlant(
+            servicer, client, control_period=control_period, integrator="RK4",
+            thruster_force_limit=thruster_force_limit, thruster_torque_limit=thruster_torque_limit,
+            weld_time_constant=weld_time_constant, weld_damping_ratio=weld_damping_ratio,
+        )
+        self.xml = weld_at_sites(self.mirror.xml)
+
+        self.sim = base_class.SimBaseClass()
+        dyn = self.sim.CreateNewProcess("dynamics", DYNAMICS_PROCESS_PRIORITY)
+        dyn.addTask(self.sim.CreateNewTask("dynamics", self._dt_ns))
+        self.scene = bsk_mujoco.MJScene(self.xml)
+        self.scene.setIntegrator(integrators.svIntegratorRK4(self.scene))
+        self.scene.extraEoMCall = True  # output messages (state, forces) of the step's final state
+        self.sim.AddModelToTask("dynamics", self.scene, 200)
+        self.reactions = reactions.MJJointReactionForces()
+        self.reactions.scene = self.scene
+        self.sim.AddModelToTask("dynamics", self.reactions, 100)  # after the scene's step
+        self._integrator = self.scene.integrator  # (keep the Python reference alive)
+
+        # actuators and their input messages (stand-alone messages written by apply())
+        self._joint_msgs, self._joint_payloads = [], []
+        for name in [j.name for j in servicer.arm.joints] + [w.name for w in servicer.wheels]:
+            act = self.scene.addJointSingleActuator(f"motor_{name}", name)
+            msg = messaging.SingleActuatorMsg()
+            act.actuatorInMsg.subscribeTo(msg)
+            self._joint_msgs.append(msg)
+            self._joint_payloads.append(messaging.SingleActuatorMsgPayload())
+        thr = self.scene.addForceTorqueActuator("thrusters", "base")
+        self._force_msg, self._torque_msg = messaging.ForceAtSiteMsg(), messaging.TorqueAtSiteMsg()
+        thr.forceInMsg.subscribeTo(self._force_msg)
+        thr.torqueInMsg.subscribeTo(self._torque_msg)
+        self._force_payload, self._torque_payload = messaging.ForceAtSiteMsgPayload(), messaging.TorqueAtSiteMsgPayload()
+        self._weld = self.scene.getEquality("grasp")
+        self._fsw_task = None
+        self._initialized = False
+        self._t_ns = 0
+        self.grasped = False
+        self._nv = self.mirror.model.nv
+
+    # ----------------------------------------------------------------------------------------
+    # flight software and the clock
+    def add_flight_software(self, module, priority: int = 100) -> None:
+        """Run ``module`` (a Basilisk ``SysModel``) at the control rate in a flight-software
+        process that runs after the dynamics at every tick (it sees the state of that instant and
+        its commands act from that instant on). Call before :meth:`reset`."""
+        if self._initialized:
+            raise RuntimeError("add_flight_software must be called before reset()")
+        if self._fsw_task is None:
+            fsw = self.sim.CreateNewProcess("fsw", FSW_PROCESS_PRIORITY)
+            fsw.addTask(self.sim.CreateNewTask("fsw", self._dt_ns))
+            self._fsw_task = "fsw"
+        self.sim.AddModelToTask(self._fsw_task, module, priority)
+
+    def run_until(self, t: float) -> None:
+        """Let Basilisk's scheduler run every task up to time ``t`` (s) inclusive."""
+        self._require_reset()
+        self.sim.ConfigureStopTime(int(round(t * NS)))
+        self.sim.ExecuteSimulation()
+
+    # ----------------------------------------------------------------------------------------
+    def reset(self, base_rotation, base_position, q_arm, client_rotation, client_position, client_twist_local):
+        """Initial state (see :meth:`Plant.reset`). Basilisk takes initial states only after
+        ``InitializeSimulation``, so this initializes the simulation; a Basilisk simulation
+        starts once (time 0): a second reset raises ``RuntimeError`` (build a new plant)."""
+        if self._initialized:
+            raise RuntimeError("a BasiliskPlant is reset once (Basilisk's clock starts at 0): build a new plant")
+        self.sim.InitializeSimulation()
+        self._initialized = True
+        scene = self.scene
+        base = scene.getBody("base")
+        base.setPosition(np.asarray(base_position, float))
+        base.setAttitude(mrp_from_rotation(base_rotation))
+        for k, (joint, q) in enumerate(zip(self.servicer_desc.arm.joints, np.asarray(q_arm, float))):
+            scene.getBody(f"link{k + 1}").getScalarJoint(joint.name).setPosition(float(q))
+        client = scene.getBody("client")
+        client.setPosition(np.asarray(client_position, float))
+        client.setAttitude(mrp_from_rotation(client_rotation))
+        client.setVelocity(np.asarray(client_rotation) @ np.asarray(client_twist_local[:3], float))  # world axes
+        client.setAttitudeRate(np.asarray(client_twist_local[3:], float))  # body axes
+        self._weld.setActive(False)
+        self.grasped = False
+        # the mirror takes the same initial state (the same conversions as MuJoCo's qpos/qvel)
+        self.mirror.reset(base_rotation, base_position, q_arm, client_rotation, client_position, client_twist_local)
+        self.apply_zero()
+
+    def _require_reset(self):
+        if not self._initialized:
+            raise RuntimeError("reset() the BasiliskPlant first")
+
+    @property
+    def time(self) -> float:
+        return self._t_ns / NS
+
+    def sync(self, t_ns: int) -> None:
+        """Read Basilisk's state (and the constraint forces) of time ``t_ns`` (ns) into the mirror.
+        :meth:`step` calls it; flight software calls it at the start of its ``UpdateState``."""
+        st = self.scene.stateOutMsg.read()
+        d = self.mirror.data
+        d.qpos[:] = np.ravel(st.qpos)
+        d.qvel[:] = np.ravel(st.qvel)
+        d.time = t_ns / NS
+        self._t_ns = int(t_ns)
+        if not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):
+            raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {d.time:.6f} s")
+        mujoco.mj_forward(self.mirror.model, d)
+        if self.grasped:
+            d.qfrc_constraint[:] = np.ravel(self.reactions.reactionForcesOutMsg.read().constraintForces)[: self._nv]
+
+    def step(self) -> None:
+        """Advance one control period (Basilisk's RK4, one step), then read the new state."""
+        self._require_reset()
+        t_next = self._t_ns + self._dt_ns
+        self.sim.ConfigureStopTime(t_next)
+        self.sim.ExecuteSimulation()
+        self.sync(t_next)
+
+    # ----------------------------------------------------------------------------------------
+    def measure(self):
+        return self.mirror.measure()
+
+    def apply(self, cmd) -> None:
+        """Clip ``cmd`` as the MuJoCo plant does (its :meth:`~MujocoPlant.apply`, on the mirror) and
+        write the result to the actuators' messages (held until the next call)."""
+        self.mirror.apply(cmd)
+        self._write(self.mirror.applied)
+
+    def apply_zero(self) -> None:
+        """Thrusters, joints and wheels off."""
+        a = self.mirror.applied
+        self.mirror.applied = type(a)(np.zeros(3), np.zeros(3), np.zeros(self.n), np.zeros(self.r))
+        self._write(self.mirror.applied)
+
+    def _write(self, a) -> None:
+        t, mid = self._t_ns, 0
+        self._force_payload.force_S = [float(x) for x in a.base_force]
+        self._torque_payload.torque_S = [float(x) for x in a.base_torque]
+        self._force_msg.write(self._force_payload, t, mid)
+        self._torque_msg.write(self._torque_payload, t, mid)
+        for msg, payload, u in zip(self._joint_msgs, self._joint_payloads, np.concatenate([a.joint_torques, a.wheel_torques])):
+            payload.input = float(u)
+            msg.write(payload, t, mid)
+
+    @property
+    def applied(self):
+        return self.mirror.applied
+
+    @property
+    def saturated(self) -> bool:
+        return self.mirror.saturated
+
+    @property
+    def force_limit(self) -> np.ndarray:
+        return self.mirror.force_limit
+
+    @force_limit.setter
+    def force_limit(self, value) -> None:
+        self.mirror.force_limit = np.asarray(value, dtype=float)
+
+    @property
+    def torque_limit(self) -> np.ndarray:
+        return self.mirror.torque_limit
+
+    @torque_limit.setter
+    def torque_limit(self, value) -> None:
+        self.mirror.torque_limit = np.asarray(value, dtype=float)
+
+    # ----------------------------------------------------------------------------------------
+    def capture_check(self) -> CaptureCheck:
+        return self.mirror.capture_check()
+
+    def close_grasp(self) -> None:
+        """Activate Basilisk's site weld (E held on G). The wrench of this instant is MuJoCo's
+        evaluation of the relative-pose weld at the same state (module docstring); the mirror's
+        weld is switched off again at once (Basilisk's constraint forces replace it from the
+        next step on)."""
+        self._require_reset()
+        self._weld.setActive(True)
+        self.mirror.close_grasp()
+        self.mirror.data.eq_active[self.mirror.weld_id] = 0
+        self.grasped = True
+
+    def interface_wrench(self) -> np.ndarray:
+        return self.mirror.interface_wrench()
+
+    def momentum(self) -> dict[str, np.ndarray]:
+        return self.mirror.momentum()
+
+    def body_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        return self.mirror.body_poses()
+
+    def base_client_distance(self) -> float:
+        return self.mirror.base_client_distance()

@@ -1,0 +1,76 @@
+"""Relative translation of a free body (the client) near a chief (the servicer) in a circular
+orbit: the Clohessy-Wiltshire (Hill) equations and their closed-form state transition matrix.
+
+Hill frame H (also LVLH): origin at the chief's CoM; ``x`` radial (away from the central body),
+``y`` along-track (completing the triad, along the velocity for a circular orbit), ``z`` along
+the orbit normal ``r x v``. It rotates at the mean motion ``n = sqrt(mu / a^3)`` about ``z``. For a
+relative position ``rho = [x, y, z]`` small against the orbit radius, unforced,
+
+    x'' - 3 n^2 x - 2 n y' = 0,     y'' + 2 n x' = 0,     z'' + n^2 z = 0
+
+whose solution ``[rho; rho'](t) = Phi(t) [rho; rho'](0)`` is (``c = cos nt``, ``s = sin nt``)
+
+    x  = (4 - 3c) x0 + s/n x0' + 2/n (1 - c) y0'
+    y  = 6 (s - nt) x0 + y0 - 2/n (1 - c) x0' + (4s - 3nt)/n y0'
+    z  = c z0 + s/n z0'
+    x' = 3 n s x0 + c x0' + 2 s y0'
+    y' = -6 n (1 - c) x0 - 2 s x0' + (4c - 3) y0'
+    z' = -n s z0 + c z0'
+
+(Clohessy and Wiltshire 1960; Vallado, *Fundamentals of Astrodynamics*, sec. 6.8). Velocities
+``rho'`` are rates seen in the rotating frame H. Units: m, m/s, s, rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def mean_motion(mu: float, a: float) -> float:
+    """Mean motion ``n = sqrt(mu / a^3)`` (rad/s) of an orbit of semi-major axis ``a`` (m)."""
+    if not (mu > 0 and a > 0):
+        raise ValueError(f"mu and a must be positive (mu = {mu}, a = {a})")
+    return math.sqrt(mu / a**3)
+
+
+def cw_state_transition(n: float, t: float) -> np.ndarray:
+    """The 6x6 Clohessy-Wiltshire state transition matrix ``Phi(t)`` of ``[x, y, z, x', y', z']``
+    in the Hill frame (module docstring) for mean motion ``n`` (rad/s) and time ``t`` (s)."""
+    c, s, nt = math.cos(n * t), math.sin(n * t), n * t
+    return np.array([
+        [4 - 3 * c, 0, 0, s / n, 2 * (1 - c) / n, 0],
+        [6 * (s - nt), 1, 0, -2 * (1 - c) / n, (4 * s - 3 * nt) / n, 0],
+        [0, 0, c, 0, 0, s / n],
+        [3 * n * s, 0, 0, c, 2 * s, 0],
+        [-6 * n * (1 - c), 0, 0, -2 * s, 4 * c - 3, 0],
+        [0, 0, -n * s, 0, 0, c],
+    ])
+
+
+def cw_propagate(state: np.ndarray, n: float, t: float) -> np.ndarray:
+    """Relative state ``[rho; rho']`` (Hill frame, m, m/s) after ``t`` seconds of free motion."""
+    return cw_state_transition(n, t) @ np.asarray(state, dtype=float)
+
+
+def hill_frame(r: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotation ``R_IH`` whose columns are the Hill axes (radial, along-track, normal) in the
+    inertial frame, for the chief at ``r`` with velocity ``v`` (inertial, m, m/s)."""
+    r, v = np.asarray(r, float), np.asarray(v, float)
+    x = r / np.linalg.norm(r)
+    z = np.cross(r, v)
+    z /= np.linalg.norm(z)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def relative_state_hill(r_chief, v_chief, r_deputy, v_deputy) -> np.ndarray:
+    """The deputy's state ``[rho; rho']`` relative to the chief in the chief's Hill frame, from
+    inertial positions and velocities (m, m/s). ``rho' = R_IH^T (dv - omega x dr)`` with the
+    frame's rate ``omega = (r x v) / |r|^2`` (exact for any chief orbit)."""
+    r_c, v_c = np.asarray(r_chief, float), np.asarray(v_chief, float)
+    dr = np.asarray(r_deputy, float) - r_c
+    dv = np.asarray(v_deputy, float) - v_c
+    R = hill_frame(r_c, v_c)
+    omega = np.cross(r_c, v_c) / r_c.dot(r_c)
+    return np.concatenate([R.T @ dr, R.T @ (dv - np.cross(omega, dr))])

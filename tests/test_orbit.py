@@ -1,0 +1,110 @@
+"""The orbital environment: gravity-gradient torque against its analytic value and against the
+exact point-mass field; Clohessy-Wiltshire against a numerical two-body integration; [orbit]."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
+
+from orbitgrasp.orbit import (
+    CENTRAL_BODIES, OrbitSpec, cw_propagate, gravity_gradient_torque, hill_frame, mean_motion, relative_state_hill,
+)
+
+MU = CENTRAL_BODIES["earth"].mu
+R_LEO = CENTRAL_BODIES["earth"].radius + 500e3
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 10.0, 30.0, 45.0, 80.0])
+def test_gravity_gradient_pitch_torque_is_the_analytic_value(theta_deg):
+    """A body rotated by theta about the orbit normal from the local vertical in a circular orbit:
+    tau = 3 mu / (2 R^3) (I_x - I_y) sin(2 theta) about the normal (z), zero about the other axes."""
+    I = np.diag([1200.0, 450.0, 900.0])  # kg m^2 (principal, body axes)
+    th = math.radians(theta_deg)
+    R_WB = Rotation.from_euler("z", th).as_matrix()  # world: x radial, y along-track, z normal
+    tau = gravity_gradient_torque(MU, np.array([R_LEO, 0.0, 0.0]), I, rotation=R_WB)
+    expected = 3 * MU / (2 * R_LEO**3) * (I[0, 0] - I[1, 1]) * math.sin(2 * th)
+    np.testing.assert_allclose(tau, [0.0, 0.0, expected], rtol=1e-12, atol=1e-18)
+    # the torque turns the axis of least inertia (y) towards the vertical: with I_x > I_y, towards
+    # larger theta (the body's -y axis is sin(theta) along the radial direction)
+    if theta_deg != 0.0:
+        assert tau[2] > 0
+
+
+def test_gravity_gradient_equals_the_exact_field_on_point_masses():
+    """Six point masses with a known inertia, any attitude: the summed exact point-mass torques
+    equal the formula to the order of (size / R) neglected by it."""
+    rng = np.random.default_rng(3)
+    m, a = np.array([10.0, 10.0, 4.0, 4.0, 7.0, 7.0]), np.array([2.0, 1.0, 3.0])
+    pts = np.array([[a[0], 0, 0], [-a[0], 0, 0], [0, a[1], 0], [0, -a[1], 0], [0, 0, a[2]], [0, 0, -a[2]]])
+    I = sum(mi * (p.dot(p) * np.eye(3) - np.outer(p, p)) for mi, p in zip(m, pts))
+    for _ in range(5):
+        R_WB = Rotation.random(random_state=rng).as_matrix()
+        r_cm = rng.normal(size=3)
+        r_cm *= R_LEO / np.linalg.norm(r_cm)
+        tau_world = np.zeros(3)
+        for mi, p in zip(m, pts):
+            rho = R_WB @ p
+            ri = r_cm + rho
+            tau_world += np.cross(rho, -MU * mi * ri / np.linalg.norm(ri) ** 3)
+        tau = gravity_gradient_torque(MU, r_cm, I, rotation=R_WB)
+        np.testing.assert_allclose(R_WB @ tau, tau_world, rtol=0, atol=1e-5 * np.abs(tau_world).max())
+        assert np.abs(tau_world).max() > 1e-6  # a torque worth comparing
+
+
+def test_gravity_gradient_rejects_a_zero_distance():
+    with pytest.raises(ValueError):
+        gravity_gradient_torque(MU, np.zeros(3), np.eye(3))
+
+
+def _two_body(t, y):
+    r = y[:3]
+    return np.concatenate([y[3:], -MU * r / np.linalg.norm(r) ** 3])
+
+
+def test_clohessy_wiltshire_matches_two_body_integration():
+    """Chief in a 500 km circular orbit, deputy 2 m away drifting at cm/s: over 5 minutes the CW
+    prediction matches the numerically integrated relative motion to a small fraction of the
+    drift; a straight-line (inertial free drift) prediction does not."""
+    orbit = OrbitSpec(altitude_m=500e3, inclination_deg=51.6, raan_deg=20.0, true_anomaly_deg=35.0)
+    r_c, v_c = orbit.state_vectors()
+    n = mean_motion(MU, orbit.semi_major_axis)
+    rho0 = np.array([1.2, -1.5, 0.4, 0.01, -0.004, 0.006])  # Hill frame, m and m/s
+    R0 = hill_frame(r_c, v_c)
+    omega = np.cross(r_c, v_c) / r_c.dot(r_c)
+    dr = R0 @ rho0[:3]
+    r_d, v_d = r_c + dr, v_c + R0 @ rho0[3:] + np.cross(omega, dr)
+    np.testing.assert_allclose(relative_state_hill(r_c, v_c, r_d, v_d), rho0, atol=1e-12)
+    T = 300.0
+    ts = np.linspace(0.0, T, 7)
+    opts = dict(t_eval=ts, rtol=1e-12, atol=1e-9, method="DOP853")
+    chief = solve_ivp(_two_body, (0, T), np.concatenate([r_c, v_c]), **opts)
+    deputy = solve_ivp(_two_body, (0, T), np.concatenate([r_d, v_d]), **opts)
+    for k, t in enumerate(ts):
+        truth = relative_state_hill(chief.y[:3, k], chief.y[3:, k], deputy.y[:3, k], deputy.y[3:, k])
+        cw = cw_propagate(rho0, n, t)
+        straight = R0 @ (rho0[:3] + t * rho0[3:])  # inertial straight line, in the initial Hill axes ...
+        straight = hill_frame(chief.y[:3, k], chief.y[3:, k]).T @ (straight + 0.0)  # ... seen in today's
+        drift = np.linalg.norm(truth[:3] - rho0[:3])
+        assert np.linalg.norm(cw[:3] - truth[:3]) <= 1e-6 + 1e-6 * drift, (t, cw, truth)
+        assert np.linalg.norm(cw[3:] - truth[3:]) <= 1e-8
+        if t == T:
+            assert np.linalg.norm(straight - truth[:3]) > 100 * np.linalg.norm(cw[:3] - truth[:3])
+
+
+def test_orbit_spec_validates():
+    o = OrbitSpec.model_validate({"altitude_m": 500e3, "inclination_deg": 51.6, "epoch": "2026-03-01T12:00:00Z"})
+    r, v = o.state_vectors()
+    assert abs(np.linalg.norm(r) - R_LEO) < 1e-6
+    assert abs(np.linalg.norm(v) - math.sqrt(MU / R_LEO)) < 1e-9  # circular speed
+    assert abs(np.dot(r, v)) < 1e-6 * np.linalg.norm(r) * np.linalg.norm(v)
+    assert abs(o.period - 2 * math.pi * math.sqrt(R_LEO**3 / MU)) < 1e-9
+    for bad in ({}, {"altitude_m": 5e5, "semi_major_axis_m": 7e6}, {"semi_major_axis_m": 6e6},
+                {"altitude_m": 5e5, "eccentricity": 1.2}, {"altitude_m": 5e5, "central_body": "mars"},
+                {"altitude_m": 5e5, "epoch": "yesterday"}, {"altitude_m": 5e5, "typo": 1}):
+        with pytest.raises(ValidationError):
+            OrbitSpec.model_validate(bad)

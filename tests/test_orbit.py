@@ -108,3 +108,15 @@ def test_orbit_spec_validates():
                 {"altitude_m": 5e5, "epoch": "yesterday"}, {"altitude_m": 5e5, "typo": 1}):
         with pytest.raises(ValidationError):
             OrbitSpec.model_validate(bad)
+
+
+def test_keplerian_state_at_a_later_time_matches_integration():
+    o = OrbitSpec(altitude_m=700e3, eccentricity=0.05, inclination_deg=30.0, raan_deg=40.0,
+                  argument_of_periapsis_deg=60.0, true_anomaly_deg=100.0)
+    r0, v0 = o.state_vectors()
+    T = 2000.0
+    sol = solve_ivp(_two_body, (0, T), np.concatenate([r0, v0]), rtol=1e-12, atol=1e-6, method="DOP853")
+    r, v = o.state_vectors(T)
+    np.testing.assert_allclose(r, sol.y[:3, -1], atol=1e-3)
+    np.testing.assert_allclose(v, sol.y[3:, -1], atol=1e-6)
+    assert np.linalg.norm(r - r0) > 1e6  # (it did move)

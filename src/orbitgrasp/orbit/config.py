@@ -91,11 +91,23 @@ class OrbitSpec(BaseModel):
         """s."""
         return 2.0 * math.pi / self.mean_motion
 
-    def state_vectors(self) -> tuple[np.ndarray, np.ndarray]:
-        """Inertial position and velocity (m, m/s) at the epoch from the classical elements
-        (perifocal to inertial: ``R_z(raan) R_x(i) R_z(argp)``, active rotations)."""
+    def state_vectors(self, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Inertial position and velocity (m, m/s) on the unperturbed (Keplerian) orbit ``t``
+        seconds after the epoch, from the classical elements (perifocal to inertial:
+        ``R_z(raan) R_x(i) R_z(argp)``, active rotations; Kepler's equation
+        ``M = E - e sin E`` solved by Newton's method)."""
         a, e, mu = self.semi_major_axis, self.eccentricity, self.mu
         nu = math.radians(self.true_anomaly_deg)
+        if t != 0.0:
+            E0 = 2.0 * math.atan2(math.sqrt(1 - e) * math.sin(nu / 2), math.sqrt(1 + e) * math.cos(nu / 2))
+            M = E0 - e * math.sin(E0) + self.mean_motion * t
+            E = M
+            for _ in range(30):
+                dE = (E - e * math.sin(E) - M) / (1.0 - e * math.cos(E))
+                E -= dE
+                if abs(dE) < 1e-15:
+                    break
+            nu = 2.0 * math.atan2(math.sqrt(1 + e) * math.sin(E / 2), math.sqrt(1 - e) * math.cos(E / 2))
         p = a * (1.0 - e * e)
         r_pf = p / (1.0 + e * math.cos(nu)) * np.array([math.cos(nu), math.sin(nu), 0.0])
         v_pf = math.sqrt(mu / p) * np.array([-math.sin(nu), e + math.cos(nu), 0.0])

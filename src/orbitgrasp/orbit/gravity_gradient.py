@@ -27,12 +27,18 @@ def gravity_gradient_torque(mu: float, r: np.ndarray, inertia: np.ndarray, rotat
             or in world (inertial) axes if ``rotation`` is given.
         inertia: 3x3 inertia about the CoM in body axes, kg m^2.
         rotation: body-to-world rotation matrix ``R_WB`` (then ``r`` is in world axes).
+
+    Batches: ``r`` of shape ``(k, 3)``, ``inertia`` ``(k, 3, 3)`` (and ``rotation`` ``(k, 3, 3)``)
+    give the ``k`` torques at once, shape ``(k, 3)``. (With ``r`` and ``inertia`` both in world
+    axes and no ``rotation``, the torque is in world axes: the formula does not depend on the
+    axes it is written in.)
     """
     r = np.asarray(r, dtype=float)
     if rotation is not None:
-        r = np.asarray(rotation, dtype=float).T @ r
-    R = float(np.linalg.norm(r))
-    if not np.isfinite(R) or R <= 0.0:
+        r = np.einsum("...ji,...j->...i", np.asarray(rotation, dtype=float), r)  # R^T r
+    R = np.sqrt(np.einsum("...i,...i->...", r, r))
+    if not np.all(np.isfinite(R)) or np.any(R <= 0.0):
         raise ValueError(f"the distance to the central body must be positive and finite, not {R}")
-    u = r / R
-    return 3.0 * mu / R**3 * np.cross(u, np.asarray(inertia, dtype=float) @ u)
+    u = r / R[..., None]
+    Iu = np.einsum("...ij,...j->...i", np.asarray(inertia, dtype=float), u)
+    return (3.0 * mu / R**3)[..., None] * np.cross(u, Iu)

@@ -40,6 +40,20 @@ It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
   implementation of each read-out). The state message's ``qpos``/``qvel`` use MuJoCo's layout
   (free joints ``[p; quat w x y z]``, ``[v world; w body]``).
 
+* **Orbit** (optional, ``orbit=OrbitSpec``). Basilisk's ``NBodyGravity`` applies the central
+  body's point-mass gravity at the CoM of every body of the scene, whose frame is then the
+  central body's inertial frame (ECI). The scenario's world frame W becomes a **free-falling,
+  non-rotating frame**: its origin moves on the reference orbit ``r_ref(t)`` (the servicer's
+  orbit at the epoch, Keplerian, :meth:`~orbitgrasp.orbit.config.OrbitSpec.state_vectors`), its
+  axes are ECI's. Bodies start at ``r_ref(0) + p_W`` with ``v_ref(0) + v_W``; the mirror, the
+  measurements and the logs are in W (``p_W = p - r_ref(t)``, ``v_W = v - v_ref(t)``), so the
+  controller sees only what the orbit changes relative to that frame: the tidal (differential)
+  gravity and the gravity-gradient torques. ``NBodyGravity`` applies no gravity-gradient torque;
+  it is added on every body (:func:`~orbitgrasp.orbit.gravity_gradient.gravity_gradient_torque`
+  with the body's inertia, at its CoM, a torque actuator on the body's origin site), computed
+  from the state of each tick and held over the control period (it changes on the time scale of
+  the orbit and of the attitude, much longer than the period).
+
 Two ways to drive it: :meth:`step` (the :class:`~orbitgrasp.plants.interface.Plant` protocol,
 one ``ExecuteSimulation`` per control period), or flight software inside Basilisk's scheduler
 (:meth:`add_flight_software` before :meth:`reset`, then :meth:`run_until`; the flight-software
@@ -120,6 +134,8 @@ class BasiliskPlant:
         thruster_torque_limit=(np.inf,) * 3,
         weld_time_constant: float = 0.003,
         weld_damping_ratio: float = 5.0,
+        orbit=None,
+        gravity_gradient: bool = True,
     ):
         messaging, reactions, integrators, bsk_mujoco, base_class = _basilisk()
         self._messaging = messaging
@@ -163,6 +179,29 @@ class BasiliskPlant:
         thr.torqueInMsg.subscribeTo(self._torque_msg)
         self._force_payload, self._torque_payload = messaging.ForceAtSiteMsgPayload(), messaging.TorqueAtSiteMsgPayload()
         self._weld = self.scene.getEquality("grasp")
+        # orbit: point-mass gravity on every body, the gravity-gradient torque per body
+        self.orbit = orbit
+        self._gg_msgs, self._gg_payloads, self._gg_bodies = [], [], []
+        self.gg_torques = np.zeros((0, 3))  # last gravity-gradient torques (N m, world axes), per body
+        if orbit is not None:
+            from Basilisk.utilities import simIncludeGravBody
+
+            self._grav_factory = simIncludeGravBody.gravBodyFactory()
+            central = self._grav_factory.createEarth()  # (OrbitSpec.central_body is "earth")
+            central.isCentralBody = True
+            central.mu = orbit.mu  # orbitgrasp's value, the one of the reference orbit
+            self._gravity = self._grav_factory.addBodiesTo(self.scene)
+            if gravity_gradient:
+                m = self.mirror.model
+                for name in self.scene.getBodyNames():
+                    act = self.scene.addTorqueActuator(f"gravity_gradient_{name}", f"{name}_origin")
+                    msg = messaging.TorqueAtSiteMsg()
+                    act.torqueInMsg.subscribeTo(msg)
+                    self._gg_msgs.append(msg)
+                    self._gg_payloads.append(messaging.TorqueAtSiteMsgPayload())
+                    self._gg_bodies.append(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name))
+                self.gg_torques = np.zeros((len(self._gg_bodies), 3))
+                self._gg_body_index = np.array(self._gg_bodies, dtype=int)
         self._fsw_task = None
         self._initialized = False
         self._t_ns = 0
@@ -199,21 +238,32 @@ class BasiliskPlant:
         self.sim.InitializeSimulation()
         self._initialized = True
         scene = self.scene
+        r0, v0 = self.reference_orbit(0.0)
         base = scene.getBody("base")
-        base.setPosition(np.asarray(base_position, float))
+        base.setPosition(r0 + np.asarray(base_position, float))
         base.setAttitude(mrp_from_rotation(base_rotation))
+        if self.orbit is not None:
+            base.setVelocity(v0)
         for k, (joint, q) in enumerate(zip(self.servicer_desc.arm.joints, np.asarray(q_arm, float))):
             scene.getBody(f"link{k + 1}").getScalarJoint(joint.name).setPosition(float(q))
         client = scene.getBody("client")
-        client.setPosition(np.asarray(client_position, float))
+        client.setPosition(r0 + np.asarray(client_position, float))
         client.setAttitude(mrp_from_rotation(client_rotation))
-        client.setVelocity(np.asarray(client_rotation) @ np.asarray(client_twist_local[:3], float))  # world axes
+        client.setVelocity(v0 + np.asarray(client_rotation) @ np.asarray(client_twist_local[:3], float))  # world axes
         client.setAttitudeRate(np.asarray(client_twist_local[3:], float))  # body axes
         self._weld.setActive(False)
         self.grasped = False
         # the mirror takes the same initial state (the same conversions as MuJoCo's qpos/qvel)
         self.mirror.reset(base_rotation, base_position, q_arm, client_rotation, client_position, client_twist_local)
         self.apply_zero()
+        self._write_gravity_gradient(0)
+
+    def reference_orbit(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Origin of W in the simulation frame: ``(r_ref(t), v_ref(t))`` (m, m/s) on the reference
+        orbit, or zeros without an orbit."""
+        if self.orbit is None:
+            return np.zeros(3), np.zeros(3)
+        return self.orbit.state_vectors(t)
 
     def _require_reset(self):
         if not self._initialized:
@@ -231,12 +281,39 @@ class BasiliskPlant:
         d.qpos[:] = np.ravel(st.qpos)
         d.qvel[:] = np.ravel(st.qvel)
         d.time = t_ns / NS
+        if self.orbit is not None:  # into the free-falling frame W
+            r, v = self.reference_orbit(d.time)
+            c, cd = self.mirror.client_qpos, self.mirror.client_dof
+            d.qpos[0:3] -= r
+            d.qpos[c : c + 3] -= r
+            d.qvel[0:3] -= v
+            d.qvel[cd : cd + 3] -= v
         self._t_ns = int(t_ns)
         if not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):
             raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {d.time:.6f} s")
         mujoco.mj_forward(self.mirror.model, d)
         if self.grasped:
             d.qfrc_constraint[:] = np.ravel(self.reactions.reactionForcesOutMsg.read().constraintForces)[: self._nv]
+        if self._gg_msgs:
+            self._write_gravity_gradient(t_ns)
+
+    def _write_gravity_gradient(self, t_ns: int) -> None:
+        """Gravity-gradient torque of every body at the mirror's state (held until the next tick)."""
+        if not self._gg_msgs:
+            return
+        from ..orbit.gravity_gradient import gravity_gradient_torque
+
+        m, d = self.mirror.model, self.mirror.data
+        r_ref, _ = self.reference_orbit(t_ns / NS)
+        b = self._gg_body_index
+        Ri = d.ximat[b].reshape(-1, 3, 3)
+        I_world = (Ri * m.body_inertia[b][:, None, :]) @ Ri.transpose(0, 2, 1)  # principal inertia in world axes
+        tau = gravity_gradient_torque(self.orbit.mu, r_ref + d.xipos[b], I_world)  # world axes, (k, 3)
+        self.gg_torques[:] = tau
+        tau_body = np.einsum("kji,kj->ki", d.xmat[b].reshape(-1, 3, 3), tau)  # the origin sites' axes
+        for msg, payload, tb in zip(self._gg_msgs, self._gg_payloads, tau_body.tolist()):
+            payload.torque_S = tb
+            msg.write(payload, t_ns, 0)
 
     def step(self) -> None:
         """Advance one control period (Basilisk's RK4, one step), then read the new state."""

@@ -1,0 +1,241 @@
+"""The mission in Basilisk: orbitgrasp's controller as a Basilisk flight-software module.
+
+:func:`run_basilisk_mission` builds a :class:`~orbitgrasp.plants.basilisk.BasiliskPlant` and a
+Python ``SysModel`` (:class:`ControllerModule`) that runs at the control rate in a
+flight-software process of lower priority than the dynamics process: at every tick ``t_k``
+Basilisk first integrates the scene from ``t_{k-1}`` to ``t_k`` (RK4) with the command written
+at ``t_{k-1}``, then the module reads the state of ``t_k`` (state message, joint constraint
+forces), checks the capture, steps the controller and writes the new command to the actuator
+messages (zero-order hold until ``t_{k+1}``). This is the step of the MuJoCo mission loop
+(:func:`orbitgrasp.mission.run_mission`, its Python path) in Basilisk's scheduler, with the same
+sensors, capture test, logged columns (:func:`orbitgrasp.mission._record`) and metrics
+(:func:`orbitgrasp.analysis.metrics.compute_metrics`), so the result is a
+:class:`~orbitgrasp.mission.MissionResult` like the MuJoCo mission's.
+
+Not yet on Basilisk: injected thruster failures (``[faults]``), campaigns, the CLI's
+``--engine`` (a later step of issue 19).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import numpy as np
+
+from ..analysis.metrics import compute_metrics
+from ..control.unified import UnifiedController
+from ..errors import PlantDivergedError, ScenarioError
+from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance
+from ..scenario import Scenario
+from ..sensors import SensorModel
+from .basilisk import NS, BasiliskPlant
+
+log = logging.getLogger(__name__)
+
+
+def build_basilisk_plant(scenario: Scenario, client=None, orbit=None) -> BasiliskPlant:
+    """The Basilisk plant of a scenario (not yet reset: flight software may still be added).
+
+    ``client`` replaces the client description on the plant side only, as in
+    :func:`orbitgrasp.mission.build_plant`. ``orbit``: an
+    :class:`~orbitgrasp.orbit.config.OrbitSpec` (point-mass gravity and gravity-gradient torques;
+    see :mod:`orbitgrasp.plants.basilisk`), or None (no gravity, as the MuJoCo plant)."""
+    sim = scenario.spec.simulation
+    if sim.physics_substeps != 1:
+        raise ScenarioError(scenario.source, "simulation.physics_substeps",
+                            "1 on the Basilisk engine (Basilisk's RK4 takes one step per control period)")
+    return BasiliskPlant(
+        scenario.servicer, client or scenario.client, control_period=sim.control_period_s,
+        thruster_force_limit=scenario.thruster_force_limit, thruster_torque_limit=scenario.thruster_torque_limit,
+        weld_time_constant=sim.weld_time_constant_s, weld_damping_ratio=sim.weld_damping_ratio, orbit=orbit,
+    )
+
+
+def reset_to_initial_state(plant, scenario: Scenario) -> None:
+    """``plant.reset`` with the scenario's initial state."""
+    plant.reset(scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
+                scenario.client_rotation0, scenario.client_position0, scenario.client_twist0)
+
+
+def _sysmodel_base():
+    from Basilisk.architecture import sysModel  # (only with bsk installed; BasiliskPlant checked it)
+
+    return sysModel.SysModel
+
+
+class _MissionStep:
+    """One control step of the mission at a Basilisk tick (the body of run_mission's Python loop)."""
+
+    def __init__(self, scenario, ctrl, plant, steps, record_poses, pose_every):
+        self.scenario, self.ctrl, self.plant, self.steps = scenario, ctrl, plant, steps
+        sim = scenario.spec.simulation
+        self.every = sim.log_every
+        self.rec = Recorder(steps // self.every + 2, self.every)
+        self.pose_every = pose_every
+        self.poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
+        self.snapshots = {}
+        self.tol = capture_tolerance(scenario)
+        self.F_max = ctrl.config.F_c_max
+        self.t_check = scenario.approach_time - 1e-12
+        self.deadline = scenario.approach_time + scenario.spec.capture.window_s
+        self.sensors = SensorModel(scenario.spec.sensors)
+        self.k = 0
+        self.capture = None
+        self.outcome = "running"
+        self.done = False
+        self.error: BaseException | None = None
+        self.gg_peak = 0.0  # N m
+
+    def __call__(self, t_ns: int) -> None:
+        if self.done:
+            return
+        try:
+            self._step(t_ns)
+        except PlantDivergedError as exc:
+            self.outcome, self.done = "plant diverged", True
+            log.error("%s: the mission ends here", exc)
+        except BaseException as exc:  # raised again outside Basilisk's scheduler
+            self.error, self.done = exc, True
+
+    def _step(self, t_ns: int) -> None:
+        plant, ctrl, rec = self.plant, self.ctrl, self.rec
+        plant.sync(t_ns)
+        meas = plant.measure()
+        t = meas.t
+        if not plant.grasped and t >= self.t_check:
+            chk = plant.capture_check()
+            if chk.within(self.tol):
+                if self.poses is not None:
+                    self.snapshots["grasp"] = plant.body_poses()
+                plant.close_grasp()
+                self.capture = (t, chk)
+                meas = plant.measure()
+            elif t > self.deadline:
+                self.outcome = "no capture"
+                log.warning("no capture: the end effector did not reach the grasp frame within tolerance by t = %.1f s", t)
+        if self.k == 0 and self.poses is not None:
+            self.snapshots["start"] = plant.body_poses()
+        if self.outcome == "no capture" or self.k == self.steps:
+            self.done = True
+            return
+        cmd = ctrl.step(self.sensors.apply(meas))
+        plant.apply(cmd)
+        info = ctrl.info
+        rec.peak("peak_ee_position_error_m", info.position_error)
+        rec.peak("peak_ee_orientation_error_rad", info.orientation_error)
+        rec.peak("peak_joint_error_rad", np.abs(info.joint_error).max())
+        rec.peak("peak_thruster_torque_Nm", np.abs(plant.applied.base_torque).max())
+        if meas.grasped:
+            ratio = np.abs(meas.wrist_wrench) / self.F_max
+            rec.peak("peak_force_ratio", ratio[:3].max())
+            rec.peak("peak_torque_ratio", ratio[3:].max())
+        if self.k % self.every == 0:
+            _record(rec, plant, ctrl, meas, cmd)
+        if self.poses is not None and self.k % self.pose_every == 0:
+            _record_poses(self.poses, plant, t)
+        if len(plant.gg_torques):
+            self.gg_peak = max(self.gg_peak, float(np.sqrt((plant.gg_torques**2).sum(axis=1)).max()))
+        self.k += 1
+
+
+def controller_module(step) -> object:
+    """A Basilisk ``SysModel`` whose ``UpdateState(t_ns)`` calls ``step(t_ns)``."""
+
+    class ControllerModule(_sysmodel_base()):
+        """orbitgrasp's controller as Basilisk flight software (see the module docstring)."""
+
+        def __init__(self):
+            super().__init__()
+            self.ModelTag = "orbitgrasp_controller"
+
+        def Reset(self, CurrentSimNanos):  # noqa: N802 (Basilisk's names)
+            pass
+
+        def UpdateState(self, CurrentSimNanos):  # noqa: N802
+            step(int(CurrentSimNanos))
+
+    return ControllerModule()
+
+
+def run_basilisk_mission(
+    scenario: Scenario,
+    duration: float | None = None,
+    controller: UnifiedController | None = None,
+    client=None,
+    record_poses: bool = False,
+    pose_period: float = 0.05,
+    progress=None,
+    orbit=None,
+) -> MissionResult:
+    """Fly the mission of ``scenario`` in Basilisk (see the module docstring) for ``duration``
+    seconds (default: the scenario's ``simulation.duration_s``).
+
+    ``client``: the plant's client description (parameter uncertainty), as in
+    :func:`orbitgrasp.mission.build_plant`. ``record_poses``, ``pose_period``, ``progress``: as in
+    :func:`orbitgrasp.mission.run_mission`. ``orbit``: see :func:`build_basilisk_plant`; with an
+    orbit, ``metrics["orbit_max_gravity_gradient_torque_Nm"]`` is the largest gravity-gradient
+    torque on any body over the run. ``metrics["engine"]`` is ``"basilisk"``.
+    """
+    faults = scenario.spec.faults
+    if faults.thruster_torque_axis_failed >= 0:
+        raise ScenarioError(scenario.source, "faults.thruster_torque_axis_failed",
+                            "-1 on the Basilisk engine (thruster failures are not yet simulated there)")
+    sim = scenario.spec.simulation
+    dt = sim.control_period_s
+    t_end = duration if duration is not None else sim.duration_s
+    steps = int(round(t_end / dt))
+    ctrl = controller or UnifiedController.from_scenario(scenario)
+    plant = build_basilisk_plant(scenario, client, orbit)
+    mission = _MissionStep(scenario, ctrl, plant, steps, record_poses, max(1, int(round(pose_period / dt))))
+    module = controller_module(mission)
+    plant.add_flight_software(module)
+    reset_to_initial_state(plant, scenario)
+    wall0 = time.perf_counter()
+    t_stop = steps * dt
+    t_chunk = 0.0
+    while not mission.done:
+        t_chunk = min(t_chunk + 1.0, t_stop)
+        plant.run_until(t_chunk)
+        if mission.error is not None:
+            raise mission.error
+        if progress is not None:
+            progress(plant.time, t_end)
+        if t_chunk >= t_stop and not mission.done:  # (the last tick is at t_stop: done is set there)
+            break
+    wall = time.perf_counter() - wall0
+    outcome, capture = mission.outcome, mission.capture
+    if outcome == "running":
+        outcome = "captured" if capture is not None else "ended before capture"
+    poses = mission.poses
+    if record_poses:
+        mission.snapshots["end"] = plant.body_poses()
+        _record_poses(poses, plant, plant.time)
+    table = mission.rec.table()
+    metrics = compute_metrics(
+        table, F_c_max=mission.F_max, captured=capture is not None,
+        capture_time=None if capture is None else capture[0],
+        capture_position_error=None if capture is None else capture[1].position_error,
+        capture_relative_speed=None if capture is None else capture[1].relative_speed,
+        wall_time=wall,
+    )
+    metrics["outcome"] = outcome
+    metrics["engine"] = "basilisk"
+    if orbit is not None:
+        metrics["orbit_max_gravity_gradient_torque_Nm"] = mission.gg_peak
+    metrics["mission_loop"] = "basilisk flight software"
+    metrics["compiled_loop_steps"] = 0
+    metrics["python_loop_steps"] = ctrl.steps
+    metrics["controller_faults"] = ctrl.faults
+    metrics["force_qp_failures"] = ctrl.force_qp.failures
+    metrics["torque_qp_failures"] = ctrl.torque_qp.failures
+    metrics["force_qp_solves"] = ctrl.force_qp.solves
+    metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    return MissionResult(
+        scenario, table, metrics, capture is not None, outcome, wall, mission.snapshots,
+        poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
+        scene_xml=plant.xml,
+    )
+
+
+__all__ = ["run_basilisk_mission", "build_basilisk_plant", "controller_module", "NS"]

@@ -1,0 +1,279 @@
+"""The Basilisk engine (orbitgrasp.plants.basilisk): the same scene and state as the MuJoCo plant,
+the controller as flight software seeing the current state, engine parity on the approach and
+through the capture, the weld and its wrist wrench.
+
+These tests need Basilisk (``pip install -e ".[basilisk]"``). Without it they skip, or FAIL when
+``ORBITGRASP_REQUIRE_BASILISK=1`` (for CI that installs the extra).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+
+import numpy as np
+import pytest
+
+from orbitgrasp import load_scenario
+from orbitgrasp.control.unified import Command
+from orbitgrasp.mission import build_plant, run_mission
+from orbitgrasp.plant import MujocoPlant
+from orbitgrasp.plants import Plant
+from orbitgrasp.scenario import bundled_scenario
+
+HAVE_BASILISK = importlib.util.find_spec("Basilisk") is not None
+REQUIRE_BASILISK = os.environ.get("ORBITGRASP_REQUIRE_BASILISK") == "1"
+
+
+@pytest.fixture(autouse=True)
+def _basilisk_present():
+    if not HAVE_BASILISK:
+        if REQUIRE_BASILISK:
+            pytest.fail("ORBITGRASP_REQUIRE_BASILISK=1 but Basilisk (bsk) is not installed: pip install -e \".[basilisk]\"")
+        pytest.skip("Basilisk (bsk) is not installed: pip install -e \".[basilisk]\" "
+                    "(ORBITGRASP_REQUIRE_BASILISK=1 makes this a failure)")
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return load_scenario("sim")
+
+
+def _zero(n, r):
+    return Command(np.zeros(3), np.zeros(3), np.zeros(n), np.zeros(r))
+
+
+def _initial(plant, sc, client_rotation=None, client_position=None, client_twist=None):
+    plant.reset(sc.base_rotation0, sc.base_position0, sc.q0_arm,
+                sc.client_rotation0 if client_rotation is None else client_rotation,
+                sc.client_position0 if client_position is None else client_position,
+                sc.client_twist0 if client_twist is None else client_twist)
+
+
+def test_both_plants_implement_the_interface(sim):
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    assert isinstance(build_plant(sim), Plant)
+    assert isinstance(build_basilisk_plant(sim), Plant)
+    assert not isinstance(object(), Plant)
+
+
+def test_the_basilisk_scene_is_the_mujoco_plants_with_a_site_weld(sim):
+    import xml.etree.ElementTree as ET
+
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    bp, mp = build_basilisk_plant(sim), build_plant(sim)
+    a, b = ET.fromstring(bp.xml), ET.fromstring(mp.xml)
+    weld_a, weld_b = a.find("./equality/weld"), b.find("./equality/weld")
+    assert (weld_a.get("site1"), weld_a.get("site2"), weld_a.get("body1")) == ("ee", "grasp", None)
+    assert weld_a.get("solref") == weld_b.get("solref") and weld_a.get("active") == "false"
+    a.remove(a.find("./equality"))
+    b.remove(b.find("./equality"))
+    assert ET.tostring(a) == ET.tostring(b)  # everything else is the same text
+
+
+def test_same_initial_state_and_free_motion(sim):
+    """Reset to SIM's initial state, no commands for 0.5 s: Basilisk's RK4 and MuJoCo's agree."""
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    bp, mp = build_basilisk_plant(sim), build_plant(sim)
+    _initial(bp, sim)
+    m0b, m0m = bp.measure(), mp.measure()
+    for f in ("base_position", "base_quaternion", "joint_positions", "client_position", "client_quaternion", "client_twist"):
+        np.testing.assert_allclose(getattr(m0b, f), getattr(m0m, f), atol=1e-12, err_msg=f)
+    for _ in range(500):
+        bp.apply(_zero(bp.n, bp.r))
+        mp.apply(_zero(mp.n, mp.r))
+        bp.step()
+        mp.step()
+    assert bp.time == pytest.approx(0.5, abs=1e-12)
+    np.testing.assert_allclose(bp.mirror.data.qpos, mp.data.qpos, atol=1e-9)
+    np.testing.assert_allclose(bp.mirror.data.qvel, mp.data.qvel, atol=1e-9)
+    assert np.linalg.norm(mp.data.qpos - mp.model.qpos0) > 0.01  # (the client did move)
+
+
+def test_flight_software_sees_the_state_of_its_tick(sim):
+    """The controller module runs after the dynamics at every tick: what it reads at tick k is
+    the state after k control periods (with the priorities reversed it would be k - 1)."""
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant, controller_module
+
+    fsw_plant, step_plant = build_basilisk_plant(sim), build_basilisk_plant(sim)
+    seen = []
+
+    def module_step(t_ns):
+        fsw_plant.sync(t_ns)
+        seen.append((t_ns, fsw_plant.measure()))
+
+    fsw_plant.add_flight_software(controller_module(module_step))
+    _initial(fsw_plant, sim)
+    _initial(step_plant, sim)
+    fsw_plant.run_until(0.02)
+    assert [t for t, _ in seen] == [k * 1_000_000 for k in range(21)]
+    for k, (t_ns, m) in enumerate(seen):
+        if k:
+            step_plant.step()
+        ref = step_plant.measure()
+        assert m.t == pytest.approx(ref.t, abs=1e-12)
+        # (to rounding: one tick of lag would be 5e-5 in the client attitude)
+        np.testing.assert_allclose(m.client_quaternion, ref.client_quaternion, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(m.joint_positions, ref.joint_positions, rtol=0, atol=1e-13)
+    assert not np.allclose(seen[0][1].client_quaternion, seen[-1][1].client_quaternion)
+
+
+def test_engine_parity_on_the_approach(sim):
+    """2 s of SIM's approach, same initial state: the end-effector and joint error histories of the
+    two engines agree (to 1 % of their peaks; the issue asks for a factor 2)."""
+    from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
+
+    rb = run_basilisk_mission(sim, duration=2.0)
+    rm = run_mission(sim, duration=2.0, loop="python")
+    assert set(rb.log) == set(rm.log)
+    np.testing.assert_allclose(rb.log["t"], rm.log["t"], atol=1e-9)
+    for col in ("ee_position_error_m", "ee_orientation_error_rad"):
+        eb, em = rb.log[col], rm.log[col]
+        assert em.max() > 0
+        assert np.abs(eb - em).max() <= 0.01 * em.max(), col
+    for key in ("approach_max_ee_position_error_m", "approach_max_ee_orientation_error_deg",
+                "approach_max_joint_tracking_error_deg"):
+        assert 0.5 <= rb.metrics[key] / rm.metrics[key] <= 2.0, key
+    assert rb.metrics["engine"] == "basilisk" and rb.metrics["python_loop_steps"] == 2000
+
+
+def test_weld_holds_and_its_wrench_matches_mujoco(sim):
+    """The client placed with its grasp frame on the end effector, at rest; the grasp closed; the
+    base pushed by its thrusters for 0.3 s with the arm holding its joints. The site weld keeps G on
+    E, the client is carried along, and the wrist wrench from Basilisk's joint constraint forces
+    equals the MuJoCo plant's (its relative-pose weld is the same constraint here)."""
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    probe = build_plant(sim)
+    R_E = probe.data.site_xmat[probe.ee_site].reshape(3, 3).copy()
+    p_E = probe.data.site_xpos[probe.ee_site].copy()
+    R_C = R_E @ sim.client.grasp_rotation.T
+    p_C = p_E - R_C @ sim.client.grasp_translation
+    bp, mp = build_basilisk_plant(sim), build_plant(sim)
+    for p in (bp, mp):
+        _initial(p, sim, R_C, p_C, np.zeros(6))
+        assert p.capture_check().position_error < 1e-9
+        p.close_grasp()
+        assert p.grasped
+    Kp, Kd = 400.0, 40.0  # N m/rad, N m s/rad: a joint hold, so that the arm carries the client
+    wb, wm = [], []
+    for k in range(300):
+        for p, w in ((bp, wb), (mp, wm)):
+            m = p.measure()
+            w.append(m.wrist_wrench)
+            tau = -Kp * (m.joint_positions - sim.q0_arm) - Kd * m.joint_velocities
+            p.apply(Command(np.array([20.0, 0.0, 0.0]), np.zeros(3), tau, np.zeros(p.r)))
+            p.step()
+    chk = bp.capture_check()
+    assert chk.position_error < 1e-4 and chk.orientation_error < 1e-3
+    assert np.linalg.norm(bp.momentum()["client_linear"]) > 0.05 * 20.0 * 0.3  # carried along (N s; 6 N s applied)
+    wb, wm = np.array(wb[10:]), np.array(wm[10:])  # after the first 10 ms
+    assert np.abs(wm).max() > 1.0  # a wrench worth comparing (N, N m)
+    np.testing.assert_allclose(wb, wm, atol=0.02 * np.abs(wm).max())
+
+
+@pytest.mark.slow
+def test_capture_at_the_same_instant_on_both_engines(sim):
+    """SIM through the capture and 1.5 s of stabilization: the same capture step on both engines,
+    and post-grasp force and torque ratios within 5 %."""
+    from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
+
+    T = sim.approach_time + 1.5
+    rb = run_basilisk_mission(sim, duration=T)
+    rm = run_mission(sim, duration=T, loop="auto")
+    assert rb.captured and rm.captured
+    assert abs(rb.metrics["capture_time_s"] - rm.metrics["capture_time_s"]) <= sim.spec.simulation.control_period_s + 1e-9
+    for key in ("post_grasp_max_force_ratio", "post_grasp_max_torque_ratio"):
+        assert rb.metrics[key] == pytest.approx(rm.metrics[key], rel=0.05), key
+
+
+def test_unsupported_settings_are_clear_errors(sim):
+    from orbitgrasp.errors import ScenarioError
+    from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
+
+    hard = load_scenario(bundled_scenario("hard/thruster_failure"))
+    with pytest.raises(ScenarioError, match="faults.thruster_torque_axis_failed"):
+        run_basilisk_mission(hard, duration=0.01)
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    plant = build_basilisk_plant(sim)
+    with pytest.raises(RuntimeError, match="reset"):
+        plant.step()
+    _initial(plant, sim)
+    with pytest.raises(RuntimeError, match="once"):
+        _initial(plant, sim)
+
+
+def test_mujoco_plant_is_untouched_by_the_mirror(sim):
+    """The Basilisk plant's MuJoCo mirror is its own MujocoPlant (no shared state)."""
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    bp = build_basilisk_plant(sim)
+    assert isinstance(bp.mirror, MujocoPlant)
+    mp = build_plant(sim)
+    assert bp.mirror.data is not mp.data
+
+
+# ------------------------------------------------------------------------------------------------
+# In orbit: point-mass gravity on every body (NBodyGravity), the free-falling frame W, and the
+# gravity-gradient torque on every body
+
+
+def _coast(plant, seconds):
+    zero = _zero(plant.n, plant.r)
+    for _ in range(int(round(seconds / plant.control_period))):
+        plant.apply(zero)
+        plant.step()
+
+
+def test_in_orbit_the_client_follows_two_body_motion_in_the_free_falling_frame(sim):
+    """SIM in a 500 km orbit, no commands for 1 s: the (free) client moves as the two-body
+    integration of its initial inertial state; in W it departs from the no-gravity motion by the
+    tidal drift only (micrometres, not the metres of free fall)."""
+    from scipy.integrate import solve_ivp
+
+    from orbitgrasp.orbit import OrbitSpec
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    orbit = OrbitSpec(altitude_m=500e3, inclination_deg=51.6, true_anomaly_deg=20.0)
+    bo, bn = build_basilisk_plant(sim, orbit=orbit), build_basilisk_plant(sim)
+    _initial(bo, sim)
+    _initial(bn, sim)
+    T = 1.0
+    _coast(bo, T)
+    _coast(bn, T)
+    r0, v0 = orbit.state_vectors(0.0)
+    c0 = np.concatenate([r0 + sim.client_position0, v0 + sim.client_rotation0 @ sim.client_twist0[:3]])
+    mu = orbit.mu
+    sol = solve_ivp(lambda t, y: np.concatenate([y[3:], -mu * y[:3] / np.linalg.norm(y[:3]) ** 3]), (0, T), c0,
+                    rtol=1e-13, atol=1e-10, method="DOP853")
+    expected_w = sol.y[:3, -1] - orbit.state_vectors(T)[0]
+    got_w = bo.measure().client_position
+    tidal = expected_w - bn.measure().client_position
+    assert 1e-7 < np.linalg.norm(tidal) < 1e-4  # the effect being measured (m)
+    np.testing.assert_allclose(got_w, expected_w, rtol=0, atol=0.01 * np.linalg.norm(tidal))
+
+
+def test_in_orbit_the_gravity_gradient_torque_acts_on_the_servicer(sim):
+    """With and without the gravity-gradient torques, 0.5 s: the difference of the total angular
+    momentum (world axes) is the integral of the torques (the bodies' torques, N m s)."""
+    from orbitgrasp.orbit import OrbitSpec
+    from orbitgrasp.plants.basilisk import BasiliskPlant
+
+    orbit = OrbitSpec(altitude_m=500e3, inclination_deg=51.6)
+    plants = [BasiliskPlant(sim.servicer, sim.client, 1e-3, orbit=orbit, gravity_gradient=g) for g in (True, False)]
+    for p in plants:
+        _initial(p, sim)
+    impulse = np.zeros(3)
+    zero = _zero(sim.servicer.n, sim.servicer.r)
+    for _ in range(500):
+        impulse += plants[0].gg_torques.sum(axis=0) * 1e-3  # held over the coming step
+        for p in plants:
+            p.apply(zero)
+            p.step()
+    dL = plants[0].momentum()["angular"] - plants[1].momentum()["angular"]
+    assert np.linalg.norm(impulse) > 1e-5  # (N m s: the base's 2e-4 N m over 0.5 s)
+    np.testing.assert_allclose(dL, impulse, rtol=0, atol=0.01 * np.linalg.norm(impulse))

@@ -58,7 +58,7 @@ def test_both_plants_implement_the_interface(sim):
     assert not isinstance(object(), Plant)
 
 
-def test_the_basilisk_scene_is_the_mujoco_plants_with_a_site_weld(sim):
+def test_the_basilisk_scene_is_the_mujoco_plants_with_the_capture_pose_on_the_weld(sim):
     import xml.etree.ElementTree as ET
 
     from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
@@ -66,11 +66,33 @@ def test_the_basilisk_scene_is_the_mujoco_plants_with_a_site_weld(sim):
     bp, mp = build_basilisk_plant(sim), build_plant(sim)
     a, b = ET.fromstring(bp.xml), ET.fromstring(mp.xml)
     weld_a, weld_b = a.find("./equality/weld"), b.find("./equality/weld")
-    assert (weld_a.get("site1"), weld_a.get("site2"), weld_a.get("body1")) == ("ee", "grasp", None)
+    assert (weld_a.get("body1"), weld_a.get("body2"), weld_a.get("anchor")) == (f"link{sim.servicer.n}", "client", "0 0 0")
     assert weld_a.get("solref") == weld_b.get("solref") and weld_a.get("active") == "false"
-    a.remove(a.find("./equality"))
-    b.remove(b.find("./equality"))
+    for w in (weld_a, weld_b):
+        for key in ("relpose", "anchor"):
+            w.attrib.pop(key, None)
     assert ET.tostring(a) == ET.tostring(b)  # everything else is the same text
+
+
+def test_the_compiled_weld_pose_is_what_the_mujoco_plant_sets_at_a_perfect_capture(sim):
+    """With the client placed exactly on E (E = G), MujocoPlant.close_grasp writes the relative
+    pose that the Basilisk scene's weld was compiled with."""
+    import mujoco as mj
+
+    from orbitgrasp.plants.basilisk import weld_at_predicted_capture
+
+    mp = build_plant(sim)
+    R_E = mp.data.site_xmat[mp.ee_site].reshape(3, 3).copy()
+    p_E = mp.data.site_xpos[mp.ee_site].copy()
+    R_C = R_E @ sim.client.grasp_rotation.T
+    _initial(mp, sim, R_C, p_E - R_C @ sim.client.grasp_translation, np.zeros(6))
+    mp.close_grasp()
+    compiled = mj.MjModel.from_xml_string(weld_at_predicted_capture(mp.xml, sim.servicer, sim.client))
+    wid = mj.mj_name2id(compiled, mj.mjtObj.mjOBJ_EQUALITY, "grasp")
+    data_run, data_compiled = mp.model.eq_data[mp.weld_id], compiled.eq_data[wid]
+    np.testing.assert_allclose(data_compiled[0:6], data_run[0:6], atol=1e-12)
+    q1, q2 = data_compiled[6:10], data_run[6:10]
+    assert min(np.abs(q1 - q2).max(), np.abs(q1 + q2).max()) < 1e-12
 
 
 def test_same_initial_state_and_free_motion(sim):
@@ -142,7 +164,7 @@ def test_engine_parity_on_the_approach(sim):
 
 def test_weld_holds_and_its_wrench_matches_mujoco(sim):
     """The client placed with its grasp frame on the end effector, at rest; the grasp closed; the
-    base pushed by its thrusters for 0.3 s with the arm holding its joints. The site weld keeps G on
+    base pushed by its thrusters for 0.3 s with the arm holding its joints. The weld keeps G on
     E, the client is carried along, and the wrist wrench from Basilisk's joint constraint forces
     equals the MuJoCo plant's (its relative-pose weld is the same constraint here)."""
     from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
@@ -175,18 +197,19 @@ def test_weld_holds_and_its_wrench_matches_mujoco(sim):
     np.testing.assert_allclose(wb, wm, atol=0.02 * np.abs(wm).max())
 
 
-@pytest.mark.slow
-def test_capture_at_the_same_instant_on_both_engines(sim):
-    """SIM through the capture and 1.5 s of stabilization: the same capture step on both engines,
-    and post-grasp force and torque ratios within 5 %."""
+def test_capture_at_the_same_instant_on_both_engines():
+    """SIM with a 6 s approach (for speed) through the capture and 1.5 s of stabilization: the
+    same capture step on both engines, post-grasp force and torque ratios within 5 %."""
     from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
 
-    T = sim.approach_time + 1.5
-    rb = run_basilisk_mission(sim, duration=T)
-    rm = run_mission(sim, duration=T, loop="auto")
+    fast = load_scenario("sim", {"approach": {"duration_s": 6.0}})
+    T = fast.approach_time + 1.5
+    rb = run_basilisk_mission(fast, duration=T)
+    rm = run_mission(fast, duration=T, loop="auto")
     assert rb.captured and rm.captured
-    assert abs(rb.metrics["capture_time_s"] - rm.metrics["capture_time_s"]) <= sim.spec.simulation.control_period_s + 1e-9
+    assert abs(rb.metrics["capture_time_s"] - rm.metrics["capture_time_s"]) <= fast.spec.simulation.control_period_s + 1e-9
     for key in ("post_grasp_max_force_ratio", "post_grasp_max_torque_ratio"):
+        assert rm.metrics[key] > 0.1  # a load worth comparing
         assert rb.metrics[key] == pytest.approx(rm.metrics[key], rel=0.05), key
 
 

@@ -17,14 +17,18 @@ It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
   below) and held for one control period.
 * **Grasp.** Basilisk can switch an equality on at run time (``MJEquality.setActive``) but cannot
   set a weld's relative pose then (it is fixed when the model compiles). The MuJoCo plant welds
-  the client at the relative pose it has at the capture instant. Here the weld is defined
-  between the **sites** ``ee`` (E, on the last link) and ``grasp`` (G, on the client): MuJoCo's
-  site weld holds the two frames together, i.e. exactly the relative pose of the *predicted*
-  capture (E = G, the definition of capture, ``docs/conventions.md``). At capture the sites
+  the client at the relative pose it has at the capture instant. Here the weld between the last
+  link and the client is compiled with the relative pose of the **predicted** capture, E = G
+  (the definition of capture, ``docs/conventions.md``): ``link_T_C = link_T_E (C_T_G)^-1``
+  from the ``ee`` site and the client's grasp frame (:func:`capture_relative_pose`), with the
+  MuJoCo plant's anchor (the client's origin), solref and solimp. At capture the two frames
   coincide within the capture tolerance (SIM: 1e-7 m), so activating the weld pulls them
   together by at most that tolerance (1 cm, 2 deg by default) through the weld's stiff,
-  overdamped constraint (``weld_time_constant``, ``weld_damping_ratio``); the MuJoCo plant's
-  relative-pose weld and this one then differ by that residual only.
+  overdamped constraint (``weld_time_constant``, ``weld_damping_ratio``); with a residual of
+  zero it is the MuJoCo plant's constraint exactly. (A weld between the *sites* ``ee`` and
+  ``grasp`` holds the same frames together, but MuJoCo then measures the constraint at the grasp
+  point rather than at the client's CoM, which changes the soft constraint's transient: on SIM
+  the first post-grasp wrench samples differed threefold from the MuJoCo plant's.)
 * **Wrist wrench.** ``MJJointReactionForces`` gives MuJoCo's joint-space constraint force
   ``qfrc_constraint`` at the end of each Basilisk step; its client free-joint block is mapped to
   the wrench on the end effector by the MuJoCo plant's :meth:`MujocoPlant.interface_wrench`
@@ -75,7 +79,7 @@ import numpy as np
 from ..errors import BasiliskUnavailableError, PlantDivergedError
 from ..model.description import ClientDescription, ServicerDescription
 from ..plant import CaptureCheck, MujocoPlant
-from ..spatial import quat_xyzw_from_rotation
+from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
 
 NS = 1_000_000_000  # Basilisk's clock counts nanoseconds
 DYNAMICS_PROCESS_PRIORITY = 200  # higher runs first at a tick: the dynamics, then ...
@@ -96,18 +100,27 @@ def _basilisk():
     return messaging, MJJointReactionForces, svIntegrators, bsk_mujoco, SimulationBaseClass
 
 
-def weld_at_sites(xml: str, weld: str = "grasp", site1: str = "ee", site2: str = "grasp") -> str:
-    """``xml`` with the weld equality ``weld`` redefined between the sites ``site1`` and
-    ``site2`` (its frames held together) instead of between two bodies at a relative pose
-    (see the module docstring: Basilisk cannot set a weld's relative pose at run time)."""
+def capture_relative_pose(servicer: ServicerDescription, client: ClientDescription) -> tuple[np.ndarray, np.ndarray]:
+    """Pose ``(R, p)`` of the client frame C in the last link's frame at the predicted capture,
+    E = G: ``link_T_C = link_T_E (C_T_G)^-1``, so ``R = R_E R_G^T`` and ``p = p_E - R g``
+    (``link_T_E``: the ``ee`` site on the last link; ``C_T_G``: the grasp frame on the client)."""
+    R = servicer.arm.ee_rotation @ client.grasp_rotation.T
+    return R, servicer.arm.ee_translation - R @ client.grasp_translation
+
+
+def weld_at_predicted_capture(xml: str, servicer: ServicerDescription, client: ClientDescription, weld: str = "grasp") -> str:
+    """``xml`` with the weld equality ``weld`` given the relative pose of the predicted capture
+    (:func:`capture_relative_pose`; MJCF ``relpose``, anchor at the client's origin as the MuJoCo
+    plant's :meth:`~orbitgrasp.plant.MujocoPlant.close_grasp` sets it at run time; see the
+    module docstring: Basilisk cannot set a weld's relative pose at run time)."""
     root = ET.fromstring(xml)
     el = root.find(f"./equality/weld[@name='{weld}']")
     if el is None:
         raise ValueError(f"the scene has no weld equality named {weld!r}")
-    for key in ("body1", "body2", "relpose", "anchor"):
-        el.attrib.pop(key, None)
-    el.set("site1", site1)
-    el.set("site2", site2)
+    R, p = capture_relative_pose(servicer, client)
+    q = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(R))
+    el.set("anchor", "0 0 0")
+    el.set("relpose", " ".join(f"{float(x):.17g}" for x in np.concatenate([p, q])))
     return ET.tostring(root, encoding="unicode")
 
 
@@ -151,7 +164,7 @@ class BasiliskPlant:
             thruster_force_limit=thruster_force_limit, thruster_torque_limit=thruster_torque_limit,
             weld_time_constant=weld_time_constant, weld_damping_ratio=weld_damping_ratio,
         )
-        self.xml = weld_at_sites(self.mirror.xml)
+        self.xml = weld_at_predicted_capture(self.mirror.xml, servicer, client)
 
         self.sim = base_class.SimBaseClass()
         dyn = self.sim.CreateNewProcess("dynamics", DYNAMICS_PROCESS_PRIORITY)
@@ -378,7 +391,7 @@ class BasiliskPlant:
         return self.mirror.capture_check()
 
     def close_grasp(self) -> None:
-        """Activate Basilisk's site weld (E held on G). The wrench of this instant is MuJoCo's
+        """Activate Basilisk's weld (the client held at the predicted capture pose). The wrench of this instant is MuJoCo's
         evaluation of the relative-pose weld at the same state (module docstring); the mirror's
         weld is switched off again at once (Basilisk's constraint forces replace it from the
         next step on)."""

@@ -170,13 +170,13 @@ class BasiliskPlant:
         dyn = self.sim.CreateNewProcess("dynamics", DYNAMICS_PROCESS_PRIORITY)
         dyn.addTask(self.sim.CreateNewTask("dynamics", self._dt_ns))
         self.scene = bsk_mujoco.MJScene(self.xml)
-        self.scene.setIntegrator(integrators.svIntegratorRK4(self.scene))
+        self._integrator = integrators.svIntegratorRK4(self.scene)  # (kept: the scene does not own it)
+        self.scene.setIntegrator(self._integrator)
         self.scene.extraEoMCall = True  # output messages (state, forces) of the step's final state
         self.sim.AddModelToTask("dynamics", self.scene, 200)
         self.reactions = reactions.MJJointReactionForces()
         self.reactions.scene = self.scene
         self.sim.AddModelToTask("dynamics", self.reactions, 100)  # after the scene's step
-        self._integrator = self.scene.integrator  # (keep the Python reference alive)
 
         # actuators and their input messages (stand-alone messages written by apply())
         self._joint_msgs, self._joint_payloads = [], []
@@ -354,12 +354,12 @@ class BasiliskPlant:
 
     def _write(self, a) -> None:
         t, mid = self._t_ns, 0
-        self._force_payload.force_S = [float(x) for x in a.base_force]
-        self._torque_payload.torque_S = [float(x) for x in a.base_torque]
+        self._force_payload.force_S = a.base_force.tolist()
+        self._torque_payload.torque_S = a.base_torque.tolist()
         self._force_msg.write(self._force_payload, t, mid)
         self._torque_msg.write(self._torque_payload, t, mid)
-        for msg, payload, u in zip(self._joint_msgs, self._joint_payloads, np.concatenate([a.joint_torques, a.wheel_torques])):
-            payload.input = float(u)
+        for msg, payload, u in zip(self._joint_msgs, self._joint_payloads, a.joint_torques.tolist() + a.wheel_torques.tolist()):
+            payload.input = u
             msg.write(payload, t, mid)
 
     @property

@@ -194,6 +194,7 @@ class BasiliskPlant:
         self._weld = self.scene.getEquality("grasp")
         # orbit: point-mass gravity on every body, the gravity-gradient torque per body
         self.orbit = orbit
+        self._ref_cache = (None, None)  # (t, (r_ref, v_ref))
         self._gg_msgs, self._gg_payloads, self._gg_bodies = [], [], []
         self.gg_torques = np.zeros((0, 3))  # last gravity-gradient torques (N m, world axes), per body
         if orbit is not None:
@@ -276,7 +277,9 @@ class BasiliskPlant:
         orbit, or zeros without an orbit."""
         if self.orbit is None:
             return np.zeros(3), np.zeros(3)
-        return self.orbit.state_vectors(t)
+        if self._ref_cache[0] != t:
+            self._ref_cache = (t, self.orbit.state_vectors(t))
+        return self._ref_cache[1]
 
     def _require_reset(self):
         if not self._initialized:

@@ -26,8 +26,8 @@ REQUIRE_BASILISK = os.environ.get("ORBITGRASP_REQUIRE_BASILISK") == "1"
 
 
 @pytest.fixture(autouse=True)
-def _basilisk_present():
-    if not HAVE_BASILISK:
+def _basilisk_present(request):
+    if not HAVE_BASILISK and not request.node.name.startswith("test_without_basilisk"):
         if REQUIRE_BASILISK:
             pytest.fail("ORBITGRASP_REQUIRE_BASILISK=1 but Basilisk (bsk) is not installed: pip install -e \".[basilisk]\"")
         pytest.skip("Basilisk (bsk) is not installed: pip install -e \".[basilisk]\" "
@@ -48,6 +48,21 @@ def _initial(plant, sc, client_rotation=None, client_position=None, client_twist
                 sc.client_rotation0 if client_rotation is None else client_rotation,
                 sc.client_position0 if client_position is None else client_position,
                 sc.client_twist0 if client_twist is None else client_twist)
+
+
+def test_without_basilisk_the_plant_raises_a_clear_error(sim, monkeypatch):
+    """(Runs with or without bsk: Basilisk's import is made to fail.)"""
+    import sys
+
+    from orbitgrasp.errors import BasiliskUnavailableError, OrbitgraspError
+    from orbitgrasp.plants.basilisk import BasiliskPlant
+
+    for name in [m for m in sys.modules if m == "Basilisk" or m.startswith("Basilisk.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "Basilisk", None)  # import Basilisk... raises ImportError
+    with pytest.raises(BasiliskUnavailableError, match=r'pip install -e "\.\[basilisk\]"') as exc:
+        BasiliskPlant(sim.servicer, sim.client)
+    assert isinstance(exc.value, OrbitgraspError)
 
 
 def test_both_plants_implement_the_interface(sim):

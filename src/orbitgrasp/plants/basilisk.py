@@ -43,7 +43,6 @@ It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
   :meth:`body_poses`, :meth:`base_client_distance` with the MuJoCo plant's own code (one
   implementation of each read-out). The state message's ``qpos``/``qvel`` use MuJoCo's layout
   (free joints ``[p; quat w x y z]``, ``[v world; w body]``).
-
 * **Orbit** (optional, ``orbit=OrbitSpec``). Basilisk's ``NBodyGravity`` applies the central
   body's point-mass gravity at the CoM of every body of the scene, whose frame is then the
   central body's inertial frame (ECI). The scenario's world frame W becomes a **free-falling,

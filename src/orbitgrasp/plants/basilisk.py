@@ -71,6 +71,7 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
+from itertools import chain
 
 import mujoco
 import numpy as np
@@ -219,7 +220,7 @@ class BasiliskPlant:
         self._initialized = False
         self._t_ns = 0
         self.grasped = False
-        self._nv = self.mirror.model.nv
+        self._nq, self._nv = self.mirror.model.nq, self.mirror.model.nv
 
     # ----------------------------------------------------------------------------------------
     # flight software and the clock
@@ -293,8 +294,12 @@ class BasiliskPlant:
         :meth:`step` calls it; flight software calls it at the start of its ``UpdateState``."""
         st = self.scene.stateOutMsg.read()
         d = self.mirror.data
-        d.qpos[:] = np.ravel(st.qpos)
-        d.qvel[:] = np.ravel(st.qvel)
+        qpos, qvel = st.qpos, st.qvel  # (column vectors: lists of 1-lists)
+        if len(qpos) != self._nq or len(qvel) != self._nv:
+            raise RuntimeError(f"Basilisk's scene has nq = {len(qpos)}, nv = {len(qvel)}; the MuJoCo mirror "
+                               f"{self._nq}, {self._nv}: not the same model")
+        d.qpos[:] = np.fromiter(chain.from_iterable(qpos), float, self._nq)
+        d.qvel[:] = np.fromiter(chain.from_iterable(qvel), float, self._nv)
         d.time = t_ns / NS
         if self.orbit is not None:  # into the free-falling frame W
             r, v = self.reference_orbit(d.time)
@@ -308,7 +313,7 @@ class BasiliskPlant:
             raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {d.time:.6f} s")
         mujoco.mj_forward(self.mirror.model, d)
         if self.grasped:
-            d.qfrc_constraint[:] = np.ravel(self.reactions.reactionForcesOutMsg.read().constraintForces)[: self._nv]
+            d.qfrc_constraint[:] = np.fromiter(self.reactions.reactionForcesOutMsg.read().constraintForces, float, self._nv)
         if self._gg_msgs:
             self._write_gravity_gradient(t_ns)
 

@@ -315,3 +315,29 @@ def test_in_orbit_the_gravity_gradient_torque_acts_on_the_servicer(sim):
     dL = plants[0].momentum()["angular"] - plants[1].momentum()["angular"]
     assert np.linalg.norm(impulse) > 1e-5  # (N m s: the base's 2e-4 N m over 0.5 s)
     np.testing.assert_allclose(dL, impulse, rtol=0, atol=0.01 * np.linalg.norm(impulse))
+
+
+def test_a_basilisk_run_replays_and_reports_like_a_mujoco_run(sim, tmp_path):
+    """A Basilisk result written with the run folder's writers (log, bodies, scene, metrics) gives
+    the replay page and the summary of a MuJoCo run: every body of the scene has its poses."""
+    from orbitgrasp.analysis.logio import read_log, write_log
+    from orbitgrasp.analysis.replay import write_replay
+    from orbitgrasp.cli import run_meta
+    from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
+    from orbitgrasp.runio import mark, write_json
+
+    res = run_basilisk_mission(sim, duration=0.3, record_poses=True)
+    write_log(tmp_path / "log.parquet", res.log, run_meta(sim, res.metrics, variant="basilisk"))
+    write_log(tmp_path / "bodies.parquet", res.poses, {"scenario": sim.name, "what": "world poses of every body"})
+    (tmp_path / "scene.xml").write_text(res.scene_xml)
+    write_json(tmp_path / "snapshots.json", res.snapshots)
+    write_json(tmp_path / "metrics.json", res.metrics)
+    mark(tmp_path, "complete")
+    page = write_replay(tmp_path)
+    html = page.read_text()
+    assert page.stat().st_size > 10_000 and "client" in html and f"link{sim.servicer.n}" in html
+    log, meta = read_log(tmp_path / "log.parquet")
+    assert meta["variant"] == "basilisk"
+    np.testing.assert_allclose(log["t"], res.log["t"])
+    np.testing.assert_allclose(log["ee_position_error_m"], res.log["ee_position_error_m"])
+    assert {"base.p", "client.p", f"link{sim.servicer.n}.q"} <= set(res.poses)

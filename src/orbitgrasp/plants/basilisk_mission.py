@@ -221,6 +221,7 @@ def run_basilisk_mission(
     )
     metrics["outcome"] = outcome
     metrics["engine"] = "basilisk"
+    metrics["controller_core"] = ctrl.core  # as run_mission: "compiled" or "reference"
     if orbit is not None:
         metrics["orbit_max_gravity_gradient_torque_Nm"] = mission.gg_peak
     metrics["mission_loop"] = "basilisk flight software"

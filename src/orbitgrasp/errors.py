@@ -90,6 +90,22 @@ class EstimatorError(OrbitgraspError):
     backwards in time."""
 
 
+class Terminated(KeyboardInterrupt):
+    """The process received SIGTERM or SIGHUP (a scheduler, ``timeout``, CI, a closed terminal).
+
+    A :class:`KeyboardInterrupt`, so that every clean-up written for Ctrl-C also runs for it; the
+    command line marks the run folder ``incomplete: terminated`` and exits with 128 + the signal
+    number. Attributes: ``signum``, ``signame``.
+    """
+
+    def __init__(self, signum: int):
+        import signal
+
+        self.signum = int(signum)
+        self.signame = signal.Signals(signum).name
+        super().__init__(self.signame)
+
+
 class BasiliskUnavailableError(OrbitgraspError):
     """The Basilisk engine was asked for but Basilisk (PyPI ``bsk``, the optional extra
     ``basilisk``) is not installed."""

@@ -341,3 +341,15 @@ def test_a_basilisk_run_replays_and_reports_like_a_mujoco_run(sim, tmp_path):
     np.testing.assert_allclose(log["t"], res.log["t"])
     np.testing.assert_allclose(log["ee_position_error_m"], res.log["ee_position_error_m"])
     assert {"base.p", "client.p", f"link{sim.servicer.n}.q"} <= set(res.poses)
+
+
+def test_the_mission_flies_in_orbit(sim):
+    """run_basilisk_mission with an orbit: the approach starts as without (the free-falling frame),
+    and the metrics report the gravity-gradient torque (the base's, about 2e-4 N m at 500 km)."""
+    from orbitgrasp.orbit import OrbitSpec
+    from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
+
+    res = run_basilisk_mission(sim, duration=0.5, orbit=OrbitSpec(altitude_m=500e3, inclination_deg=51.6))
+    assert 1e-5 < res.metrics["orbit_max_gravity_gradient_torque_Nm"] < 1e-2
+    assert res.metrics["approach_max_ee_position_error_m"] < 1e-5
+    assert np.all(np.isfinite(res.log["base_position"])) and np.abs(res.log["base_position"]).max() < 10.0  # W, not ECI

@@ -10,6 +10,7 @@ import tomllib
 import tomli_w
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from scenario_invariants import assert_physically_possible
 
 from orbitgrasp.errors import ScenarioError
 from orbitgrasp.scenario import Scenario, bundled_scenario, load_scenario
@@ -92,6 +93,7 @@ def test_every_generated_file_loads_or_fails_cleanly(tmp_path, muts):
     COUNTS["loaded"] += 1
     assert isinstance(sc, Scenario)
     assert all(math.isfinite(x) for x in sc.q0_arm) and sc.client.body.mass > 0
+    assert_physically_possible(sc)  # what a loaded file satisfies, not only that it loaded
 
 
 def test_fuzz_exercised_both_outcomes():

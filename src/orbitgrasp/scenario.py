@@ -42,6 +42,8 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+Vec3NonNegative = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]  # limits (0: none)
+Vec6Positive = Annotated[list[Positive], Field(min_length=6, max_length=6)]
 
 
 class _Strict(BaseModel):
@@ -69,6 +71,13 @@ class WheelSpec(_Strict):
     axis: Vec3
     position_m: Vec3
 
+    @field_validator("axis")
+    @classmethod
+    def _nonzero(cls, v):
+        if np.linalg.norm(v) == 0:
+            raise ValueError("the wheel axis must not be the zero vector")
+        return v
+
 
 class WheelsSpec(_Strict):
     layout: Literal["pyramid", "orthogonal", "custom"]
@@ -92,8 +101,8 @@ class WheelsSpec(_Strict):
 
 
 class ThrusterSpec(_Strict):
-    force_limit_N: Vec3
-    torque_limit_Nm: Vec3
+    force_limit_N: Vec3NonNegative
+    torque_limit_Nm: Vec3NonNegative
 
 
 class ServicerSpec(_Strict):
@@ -165,9 +174,9 @@ class GainsSpec(_Strict):
 class QPSpec(_Strict):
     force: bool = True
     force_model: Literal["full", "first-order", "robust"] = "full"
-    F_c_max: Vec6
+    F_c_max: Vec6Positive
     torque: bool = True
-    tau_b_max_Nm: Vec3
+    tau_b_max_Nm: Vec3NonNegative
     approach_Q_tau_b: NonNegative = 1.0
     approach_Q_tau_r: NonNegative = 0.0
     post_grasp_Q_tau_b: NonNegative = 0.0

@@ -1,0 +1,158 @@
+"""Table III metrics pinned to hand-computed values on synthetic logs with known, non-zero errors
+(issue 20): every metric equals the number worked out below, in the unit its key names.
+
+Not pinned here: the post-grasp settling time (its definition is issue 14's).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from orbitgrasp.analysis.metrics import compute_metrics
+
+F_C_MAX = np.array([10.0, 10.0, 10.0, 7.0, 7.0, 7.0])  # N, Nm
+
+
+def synthetic_log(peaks: bool) -> dict:
+    """11 samples at 1 Hz, approach for t < 4 s, post-grasp from 4 s; 3 joints.
+
+    With ``peaks`` the log has the ``peak_*`` columns of a mission log (maxima over the control
+    steps since the previous row); they differ from the sampled columns, so a metric that reads
+    the wrong one gives another number.
+    """
+    t = np.arange(11.0)
+    post = (t >= 4.0).astype(float)
+    n = 3
+    q = np.zeros((11, n))
+    q_des = np.zeros((11, n))
+    q_des[1, 2] = -0.003  # rad: |q_des - q| = 0.003 rad = 0.171887 deg (approach)
+    q_des[2, 0] = 0.002
+    q_des[6, 1] = 0.5  # post-grasp: must not count
+    ee_pos = np.array([1e-5, 3e-5, -2e-5, 0.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0])  # m
+    ee_rot = np.array([0.0, 0.004, 0.002, 0.001, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0])  # rad
+    base_torque = np.zeros((11, 3))
+    base_torque[2] = [0.1, -0.7, 0.2]  # approach: max |.| 0.7 Nm
+    base_torque[5] = [3.0, 1.0, -14.5]  # post-grasp: max |.| 14.5 Nm
+    F_c = np.zeros((11, 6))
+    F_c[1, 0] = 50.0  # approach: must not count
+    F_c[5] = [-12.0, 3.0, 0.0, 0.5, -4.9, 1.0]  # |f| / 10 = 1.2; |tau| / 7 = 0.7
+    F_c[7] = [0.0, 9.0, 0.0, 0.0, 0.0, 2.1]
+    lin = np.zeros((11, 3))
+    lin[5] = [3.0, 4.0, 0.0]  # 5 N s, the post-grasp peak
+    lin[1] = [30.0, 0.0, 0.0]  # approach: must not count
+    lin[-1] = [0.0, 0.6, 0.8]  # 1 N s at the end
+    ang = np.zeros((11, 3))
+    ang[-1] = [2.0, 0.0, 0.0]
+    wheels = np.zeros((11, 3))
+    wheels[-1] = [1.0, 2.0, 2.0]  # 3 N m s
+    log = {
+        "t": t, "post_grasp": post, "q": q, "q_des": q_des, "dq": np.zeros((11, n)),
+        "ee_position_error_m": ee_pos, "ee_orientation_error_rad": ee_rot, "base_torque": base_torque,
+        "F_c": F_c, "momentum_linear": lin, "momentum_angular": ang, "momentum_wheels": wheels,
+        "manipulability": np.array([0.3, 0.2, 0.25, 0.26, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01]),
+        "base_client_distance_m": np.array([2.0, 1.5, 0.4, 0.3, 0.35, 0.5, 0.6, 0.6, 0.6, 0.6, 0.6]),
+    }
+    if peaks:
+        log["peak_ee_position_error_m"] = ee_pos * 2.0  # approach max 6e-5 m
+        log["peak_ee_orientation_error_rad"] = ee_rot * 2.0  # approach max 0.008 rad
+        pj = np.full(11, 0.001)
+        pj[3] = 0.005  # rad, approach max 0.286479 deg
+        pj[8] = 1.0
+        log["peak_joint_error_rad"] = pj
+        pt = np.full(11, 0.2)
+        pt[0] = 0.9  # Nm, approach max
+        pt[9] = 15.5  # Nm, post-grasp max
+        log["peak_thruster_torque_Nm"] = pt
+        pf = np.zeros(11)
+        pf[[1, 6]] = [3.0, 1.03]  # approach value must not count
+        log["peak_force_ratio"] = pf
+        ptr = np.zeros(11)
+        ptr[[2, 10]] = [4.0, 0.97]
+        log["peak_torque_ratio"] = ptr
+    return log
+
+
+def test_metrics_of_a_log_without_peak_columns_equal_the_hand_computed_values():
+    m = compute_metrics(synthetic_log(False), F_C_MAX, True, 4.0, 2e-3, 3e-3, wall_time=4.0)
+    assert m["approach_max_ee_position_error_m"] == pytest.approx(3e-5, rel=1e-12)
+    assert m["approach_max_ee_orientation_error_deg"] == pytest.approx(0.004 * 180 / math.pi, rel=1e-12)
+    assert m["approach_max_ee_orientation_error_deg"] == pytest.approx(0.229183, rel=1e-5)
+    assert m["approach_max_joint_tracking_error_deg"] == pytest.approx(0.003 * 180 / math.pi, rel=1e-12)
+    assert m["approach_max_joint_tracking_error_deg"] == pytest.approx(0.171887, rel=1e-5)
+    assert m["approach_max_thruster_torque_Nm"] == pytest.approx(0.7, rel=1e-12)
+    assert m["captured"] is True and m["capture_time_s"] == 4.0
+    assert m["capture_position_error_m"] == 2e-3 and m["capture_relative_speed_m_s"] == 3e-3
+    assert m["post_grasp_max_force_ratio"] == pytest.approx(1.2, rel=1e-12)
+    assert m["post_grasp_max_torque_ratio"] == pytest.approx(0.7, rel=1e-12)
+    assert m["post_grasp_max_thruster_torque_Nm"] == pytest.approx(14.5, rel=1e-12)
+    assert m["post_grasp_peak_linear_momentum_Ns"] == pytest.approx(5.0, rel=1e-12)
+    assert m["final_linear_momentum_Ns"] == pytest.approx(1.0, rel=1e-12)
+    assert m["final_angular_momentum_Nms"] == pytest.approx(2.0, rel=1e-12)
+    assert m["final_wheel_momentum_Nms"] == pytest.approx(3.0, rel=1e-12)
+    assert m["approach_min_manipulability"] == pytest.approx(0.2, rel=1e-12)
+    assert m["approach_final_manipulability"] == pytest.approx(0.26, rel=1e-12)
+    assert m["min_base_client_distance_m"] == pytest.approx(0.3, rel=1e-12)
+    assert m["sim_time_s"] == 10.0 and m["wall_time_s"] == 4.0
+    assert m["realtime_factor"] == pytest.approx(2.5, rel=1e-12)
+
+
+def test_metrics_of_a_mission_log_read_its_peak_columns():
+    m = compute_metrics(synthetic_log(True), F_C_MAX, True, 4.0, 2e-3, 3e-3, wall_time=4.0)
+    assert m["approach_max_ee_position_error_m"] == pytest.approx(6e-5, rel=1e-12)
+    assert m["approach_max_ee_orientation_error_deg"] == pytest.approx(0.458366, rel=1e-5)
+    assert m["approach_max_joint_tracking_error_deg"] == pytest.approx(0.286479, rel=1e-5)
+    assert m["approach_max_thruster_torque_Nm"] == pytest.approx(0.9, rel=1e-12)
+    assert m["post_grasp_max_thruster_torque_Nm"] == pytest.approx(15.5, rel=1e-12)
+    assert m["post_grasp_max_force_ratio"] == pytest.approx(1.03, rel=1e-12)
+    assert m["post_grasp_max_torque_ratio"] == pytest.approx(0.97, rel=1e-12)
+
+
+def test_vector_error_columns_count_their_largest_component():
+    log = synthetic_log(False)
+    e = np.zeros((11, 3))
+    e[2] = [1e-4, -7e-4, 2e-4]  # m
+    e[6] = [0.0, 9.0, 0.0]  # post-grasp
+    log["ee_position_error_m"] = e
+    m = compute_metrics(log, F_C_MAX, True, 4.0)
+    assert m["approach_max_ee_position_error_m"] == pytest.approx(7e-4, rel=1e-12)
+
+
+def test_a_missed_capture_has_no_post_grasp_metrics_and_no_wall_time_no_rate():
+    log = synthetic_log(False)
+    log["post_grasp"] = np.zeros(11)
+    m = compute_metrics(log, F_C_MAX, False, None, None, None)
+    for k in ("post_grasp_settling_time_s", "post_grasp_max_force_ratio", "post_grasp_max_torque_ratio",
+              "post_grasp_max_thruster_torque_Nm", "post_grasp_peak_linear_momentum_Ns"):
+        assert m[k] is None, k
+    assert m["captured"] is False and m["capture_time_s"] is None
+    # every sample is approach now: the maxima take the later samples too
+    assert m["approach_max_ee_position_error_m"] == pytest.approx(5.0)
+    assert m["approach_max_thruster_torque_Nm"] == pytest.approx(14.5)
+    assert m["approach_final_manipulability"] == pytest.approx(0.01)
+    assert m["realtime_factor"] is None and math.isnan(m["wall_time_s"])
+    # captured but the log ends at the capture (no post-grasp sample): no post-grasp numbers either
+    m2 = compute_metrics(log, F_C_MAX, True, 10.0)
+    assert m2["post_grasp_max_force_ratio"] is None
+
+
+def test_a_log_without_approach_samples_reports_nan_not_zero():
+    log = synthetic_log(False)
+    log["post_grasp"] = np.ones(11)
+    m = compute_metrics(log, F_C_MAX, True, 0.0, wall_time=0.0)
+    assert math.isnan(m["approach_max_ee_position_error_m"])
+    assert math.isnan(m["approach_max_ee_orientation_error_deg"])
+    assert math.isnan(m["approach_max_joint_tracking_error_deg"])
+    assert math.isnan(m["approach_max_thruster_torque_Nm"])
+    assert "approach_min_manipulability" not in m
+    assert m["realtime_factor"] is None
+    # a log without the optional columns
+    for k in ("manipulability", "base_client_distance_m", "ee_position_error_m"):
+        log.pop(k)
+    m = compute_metrics(log, F_C_MAX, True, 0.0)
+    assert m["min_base_client_distance_m"] is None and math.isnan(m["approach_max_ee_position_error_m"])
+    # the first post-grasp sample is the capture when no capture time is given
+    m = compute_metrics(synthetic_log(False), F_C_MAX, True, None)
+    assert m["post_grasp_max_force_ratio"] == pytest.approx(1.2)

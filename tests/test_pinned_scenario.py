@@ -1,0 +1,279 @@
+"""Scenario validation pinned field by field, unit conversions pinned to their values, and the
+wheel axes against ``elevation_deg`` (issue 20).
+
+Every geometric and physical field of a scenario has a bad value here that must be rejected with
+one :class:`~orbitgrasp.errors.ScenarioError` naming that field; every bundled scenario and every
+fuzzed file that loads satisfies :func:`scenario_invariants.assert_physically_possible`.
+"""
+
+from __future__ import annotations
+
+import glob
+import math
+import tomllib
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from scenario_invariants import assert_physically_possible
+
+from orbitgrasp.errors import ScenarioError
+from orbitgrasp.mission import build_plant
+from orbitgrasp.scenario import bundled_scenario, load_scenario, merge, parse_scenario
+from orbitgrasp.spatial import rotation_from_euler_xyz_deg
+
+SIM = tomllib.loads(bundled_scenario("sim").read_text())
+SIM_DIR = bundled_scenario("sim").parent
+SEVEN = [0.0] * 7
+
+
+def _bad(over: dict, field: str, match: str) -> None:
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(merge(SIM, over), "bad.toml", SIM_DIR)
+    assert exc.value.field.startswith(field), exc.value.field
+    assert match in str(exc.value), str(exc.value)
+    assert "bad.toml" in str(exc.value) and "\n" not in str(exc.value)
+
+
+W = {"servicer": {"wheels": {}}}
+
+BAD_FIELDS = [
+    # base
+    ({"servicer": {"base": {"mass_kg": 0.0}}}, "servicer.base.mass_kg", "greater than 0"),
+    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}}, "servicer.base.principal_moi_kg_m2", "triangle"),
+    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 0.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "positive definite"),
+    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "at least 3"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.0, 0.5]}}}, "servicer.base.half_extents_m", "positive"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.5, -0.5]}}}, "servicer.base.half_extents_m", "positive"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.5, 0.5, 0.5]}}}, "servicer.base.half_extents_m", "at most 3"),
+    # arm mount
+    ({"servicer": {"arm": {"mount": {"position_m": [0.0, 0.6]}}}}, "servicer.arm.mount.position_m", "at least 3"),
+    ({"servicer": {"arm": {"mount": {"euler_xyz_deg": [0.0, float("inf"), 0.0]}}}}, "servicer.arm.mount.euler_xyz_deg", "finite"),
+    ({"servicer": {"arm": {"file": "arms/nope.urdf"}}}, "servicer.arm.file", "not found"),
+    # wheels
+    ({"servicer": {"wheels": {"count": -1}}}, "servicer.wheels.count", "greater than or equal to 0"),
+    ({"servicer": {"wheels": {"count": 65}}}, "servicer.wheels.count", "less than or equal to 64"),
+    ({"servicer": {"wheels": {"elevation_deg": float("nan")}}}, "servicer.wheels.elevation_deg", "finite"),
+    ({"servicer": {"wheels": {"radius_m": -0.1}}}, "servicer.wheels.radius_m", "greater than or equal to 0"),
+    ({"servicer": {"wheels": {"offset_m": -0.1}}}, "servicer.wheels.offset_m", "greater than or equal to 0"),
+    ({"servicer": {"wheels": {"height_m": float("inf")}}}, "servicer.wheels.height_m", "finite"),
+    ({"servicer": {"wheels": {"mass_kg": 0.0}}}, "servicer.wheels.mass_kg", "greater than 0"),
+    ({"servicer": {"wheels": {"axial_inertia_kg_m2": 0.0}}}, "servicer.wheels.axial_inertia_kg_m2", "greater than 0"),
+    ({"servicer": {"wheels": {"transverse_inertia_kg_m2": -0.07}}}, "servicer.wheels.transverse_inertia_kg_m2", "greater than 0"),
+    ({"servicer": {"wheels": {"axial_inertia_kg_m2": 1.0, "transverse_inertia_kg_m2": 0.1}}}, "servicer.wheels", "triangle"),
+    ({"servicer": {"wheels": {"torque_limit_Nm": 0.0}}}, "servicer.wheels.torque_limit_Nm", "greater than 0"),
+    ({"servicer": {"wheels": {"speed_limit_rad_s": -1.0}}}, "servicer.wheels.speed_limit_rad_s", "greater than 0"),
+    ({"servicer": {"wheels": {"layout": "custom", "wheel": []}}}, "servicer.wheels", "needs"),
+    ({"servicer": {"wheels": {"layout": "custom", "wheel": [{"axis": [0.0, 0.0, 0.0], "position_m": [0.0, 0.0, 0.0]}]}}},
+     "servicer.wheels.wheel.0.axis", "zero vector"),
+    ({"servicer": {"wheels": {"layout": "custom", "wheel": [{"axis": [0.0, 1.0], "position_m": [0.0, 0.0, 0.0]}]}}},
+     "servicer.wheels.wheel.0.axis", "at least 3"),
+    ({"servicer": {"wheels": {"layout": "tetrahedron"}}}, "servicer.wheels.layout", "pyramid"),
+    # thrusters
+    ({"servicer": {"thrusters": {"force_limit_N": [10.0, -1.0, 10.0]}}}, "servicer.thrusters.force_limit_N", "greater than or equal to 0"),
+    ({"servicer": {"thrusters": {"torque_limit_Nm": [-15.0, 15.0, 15.0]}}}, "servicer.thrusters.torque_limit_Nm", "greater than or equal to 0"),
+    ({"servicer": {"thrusters": {"torque_limit_Nm": [15.0, 15.0]}}}, "servicer.thrusters.torque_limit_Nm", "at least 3"),
+    # client
+    ({"client": {"mass_kg": 0.0}}, "client.mass_kg", "greater than 0"),
+    ({"client": {"mass_kg": float("inf")}}, "client.mass_kg", "finite"),
+    ({"client": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}, "client.principal_moi_kg_m2", "triangle"),
+    ({"client": {"principal_moi_kg_m2": [-1.0, 1.0, 1.0]}}, "client.principal_moi_kg_m2", "positive definite"),
+    ({"client": {"half_extents_m": [0.5, 0.0, 0.5]}}, "client.half_extents_m", "positive"),
+    ({"client": {"half_extents_m": [-0.5, 0.5, 0.5]}}, "client.half_extents_m", "positive"),
+    ({"client": {"grasp_position_m": [0.0, float("nan"), 0.0]}}, "client.grasp_position_m", "finite"),
+    ({"client": {"grasp_euler_xyz_deg": [0.0, 0.0]}}, "client.grasp_euler_xyz_deg", "at least 3"),
+    # initial state
+    ({"initial": {"joint_angles_deg": [90.0, 60.0]}}, "initial.joint_angles_deg", "7 angles"),
+    ({"initial": {"joint_angles_deg": [90.0, 60.0, 0.0, 179.0, 90.0, -90.0, 50.0]}}, "initial.joint_angles_deg[3]", "joint limits"),
+    ({"initial": {"ee_position_m": [1.0, 2.0]}}, "initial.ee_position_m", "at least 3"),
+    ({"initial": {"ee_euler_xyz_deg": [0.0, float("nan"), 0.0]}}, "initial.ee_euler_xyz_deg", "finite"),
+    ({"initial": {"client_grasp_position_m": [100.0, 0.0, 0.0]}}, "initial.client_grasp_position_m", "reach"),
+    ({"initial": {"client_grasp_euler_xyz_deg": [0.0, 0.0, 0.0, 0.0]}}, "initial.client_grasp_euler_xyz_deg", "at most 3"),
+    ({"initial": {"client_spin_rate_deg_s": -1.0}}, "initial.client_spin_rate_deg_s", "greater than or equal to 0"),
+    ({"initial": {"client_spin_axis": [0.0, 0.0, 0.0]}}, "initial.client_spin_axis", "zero vector"),
+    ({"initial": {"client_velocity_m_s": [0.0, float("inf"), 0.0]}}, "initial.client_velocity_m_s", "finite"),
+    # approach
+    ({"approach": {"duration_s": 0.0}}, "approach.duration_s", "greater than 0"),
+    ({"approach": {"grasp_joint_angles_deg": [0.0] * 6}}, "approach.grasp_joint_angles_deg", "7 angles"),
+    ({"approach": {"grasp_joint_angles_deg": [0.0, 0.0, 0.0, 500.0, 0.0, 0.0, 0.0]}}, "approach.grasp_joint_angles_deg[3]", "joint limits"),
+    ({"approach": {"safe_joint_angles_deg": [0.0] * 8}}, "approach.safe_joint_angles_deg", "7 angles"),
+    ({"approach": {"safe_joint_angles_deg": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -500.0]}}, "approach.safe_joint_angles_deg[6]", "joint limits"),
+    # capture
+    ({"capture": {"position_tolerance_m": 0.0}}, "capture.position_tolerance_m", "greater than 0"),
+    ({"capture": {"orientation_tolerance_deg": -2.0}}, "capture.orientation_tolerance_deg", "greater than 0"),
+    ({"capture": {"velocity_tolerance_m_s": 0.0}}, "capture.velocity_tolerance_m_s", "greater than 0"),
+    ({"capture": {"angular_velocity_tolerance_deg_s": 0.0}}, "capture.angular_velocity_tolerance_deg_s", "greater than 0"),
+    ({"capture": {"window_s": 0.0}}, "capture.window_s", "greater than 0"),
+    # gains
+    ({"gains": {"approach": {"K_Pe": [-1.0, 1.0, 1.0, 1.0, 1.0, 1.0]}}}, "gains.approach.K_Pe", "non-negative"),
+    ({"gains": {"post_grasp": {"K_De": [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]}}}, "gains.post_grasp.K_De", "non-negative"),
+    ({"gains": {"approach": {"K_Pe": [1.0] * 5}}}, "gains.approach.K_Pe", "at least 6"),
+    ({"gains": {"approach": {"K_Pn": [1.0, 2.0]}}}, "gains.approach.K_Pn", "7 entries"),
+    ({"gains": {"post_grasp": {"K_Pn": [1.0] * 6 + [-1.0]}}}, "gains.post_grasp.K_Pn", "non-negative"),
+    ({"gains": {"approach": {"K_Dn": [1.0] * 6 + [-1.0]}}}, "gains.approach.K_Dn", "non-negative"),
+    ({"gains": {"approach": {"K_Dn": [1.0] * 6}}}, "gains.approach.K_Dn", "7 non-negative"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.0}}}}, "gains.post_grasp.K_Dn", "greater than 0"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6 + [0.0]}}}}, "gains.post_grasp.K_Dn.scale", "7 positive"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6}}}}, "gains.post_grasp.K_Dn.scale", "7 positive"),
+    ({"gains": {"approach": {"base_damping": [0.0] * 5 + [-1.0]}}}, "gains.approach.base_damping", "non-negative"),
+    # QPs
+    ({"qp": {"F_c_max": [10.0, 10.0, 10.0, 7.0, 7.0, float("nan")]}}, "qp.F_c_max", "finite"),
+    ({"qp": {"F_c_max": [10.0, 0.0, 10.0, 7.0, 7.0, 7.0]}}, "qp.F_c_max", "greater than 0"),
+    ({"qp": {"F_c_max": [10.0, 10.0, 10.0, -7.0, 7.0, 7.0]}}, "qp.F_c_max", "greater than 0"),
+    ({"qp": {"tau_b_max_Nm": [15.0, -15.0, 15.0]}}, "qp.tau_b_max_Nm", "greater than or equal to 0"),
+    ({"qp": {"approach_Q_tau_b": -1.0}}, "qp.approach_Q_tau_b", "greater than or equal to 0"),
+    ({"qp": {"post_grasp_Q_tau_r": -1.0}}, "qp.post_grasp_Q_tau_r", "greater than or equal to 0"),
+    ({"qp": {"wheel_speed_horizon_s": 0.0}}, "qp.wheel_speed_horizon_s", "greater than 0"),
+    ({"qp": {"force_model": "exact"}}, "qp.force_model", "full"),
+    # simulation
+    ({"simulation": {"duration_s": 0.0}}, "simulation.duration_s", "greater than 0"),
+    ({"simulation": {"control_period_s": 1e-6}}, "simulation.control_period_s", "greater than or equal to"),
+    ({"simulation": {"control_period_s": 0.5}}, "simulation.control_period_s", "less than or equal to"),
+    ({"simulation": {"physics_substeps": 0}}, "simulation.physics_substeps", "greater than or equal to 1"),
+    ({"simulation": {"weld_time_constant_s": 0.0}}, "simulation.weld_time_constant_s", "greater than 0"),
+    ({"simulation": {"weld_damping_ratio": -5.0}}, "simulation.weld_damping_ratio", "greater than 0"),
+    ({"simulation": {"log_every": 0}}, "simulation.log_every", "greater than or equal to 1"),
+    ({"simulation": {"integrator": "Verlet"}}, "simulation.integrator", "RK4"),
+    # sensors and faults
+    ({"sensors": {"joint_position_noise_deg": -0.1}}, "sensors.joint_position_noise_deg", "greater than or equal to 0"),
+    ({"sensors": {"delay_steps": -1}}, "sensors.delay_steps", "greater than or equal to 0"),
+    ({"sensors": {"client_rate_scale": 0.0}}, "sensors.client_rate_scale", "greater than 0"),
+    ({"faults": {"thruster_torque_axis_failed": 3}}, "faults.thruster_torque_axis_failed", "-1"),
+]
+
+
+@pytest.mark.parametrize("over, field, match", BAD_FIELDS, ids=[b[1] + ":" + b[2] for b in BAD_FIELDS])
+def test_every_geometric_and_physical_field_rejects_a_bad_value(over, field, match):
+    _bad(over, field, match)
+
+
+def test_several_problems_are_named_in_one_line_value_errors_first():
+    data = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0]}, "servicer": {"base": {"mass_kg": -2.0}}})
+    del data["qp"]
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data, "bad.toml", SIM_DIR)
+    text = str(exc.value)
+    assert "\n" not in text
+    assert exc.value.field != "qp"  # a value error comes first, the missing table after
+    assert "also" in text and "qp: required field is missing" in text
+    # more than four problems: the count of the rest
+    many = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0], "grasp_position_m": [1.0]},
+                       "servicer": {"base": {"mass_kg": -2.0, "half_extents_m": [1.0]}},
+                       "simulation": {"log_every": 0}})
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(many, "bad.toml", SIM_DIR)
+    assert "(and 2 more)" in str(exc.value)
+
+
+@pytest.mark.parametrize("name", ["sim", "hil", *sorted(glob.glob(str(SIM_DIR / "hard" / "*.toml")))])
+def test_bundled_scenarios_are_physically_possible(name):
+    assert_physically_possible(load_scenario(name))
+
+
+def test_unit_conversions_at_the_edge(sim):
+    s = sim.spec
+    np.testing.assert_allclose(sim.q0_arm, np.array(s.initial.joint_angles_deg) * math.pi / 180, rtol=1e-15)
+    np.testing.assert_allclose(sim.q_grasp, np.array(s.approach.grasp_joint_angles_deg) * math.pi / 180, rtol=1e-15)
+    axis = np.array(s.initial.client_spin_axis, float)
+    np.testing.assert_allclose(sim.client_twist0[3:], s.initial.client_spin_rate_deg_s * math.pi / 180 * axis / np.linalg.norm(axis), rtol=1e-12)
+    # the base is placed so that the initial joint angles put the end effector on the given pose
+    from orbitgrasp.model import build_servicer_model
+    sm = build_servicer_model(sim.servicer)
+    data = sm.model.createData()
+    q = sm.configuration(sim.base_position0, pin.Quaternion(sim.base_rotation0).coeffs(), sim.q0_arm)
+    pin.framesForwardKinematics(sm.model, data, q)
+    ee = data.oMf[sm.ee_frame]
+    np.testing.assert_allclose(ee.translation, s.initial.ee_position_m, atol=1e-12)
+    np.testing.assert_allclose(ee.rotation, rotation_from_euler_xyz_deg(s.initial.ee_euler_xyz_deg), atol=1e-12)
+    # the client's grasp frame is on the given initial grasp pose
+    Rg = sim.client_rotation0 @ sim.client.grasp_rotation
+    pg = sim.client_position0 + sim.client_rotation0 @ sim.client.grasp_translation
+    np.testing.assert_allclose(pg, s.initial.client_grasp_position_m, atol=1e-12)
+    np.testing.assert_allclose(Rg, rotation_from_euler_xyz_deg(s.initial.client_grasp_euler_xyz_deg), atol=1e-12)
+    # a client velocity given in world axes becomes the local twist
+    v = [0.01, -0.02, 0.03]
+    moving = load_scenario("sim", {"initial": {"client_velocity_m_s": v}})
+    np.testing.assert_allclose(moving.client_rotation0 @ moving.client_twist0[:3], v, atol=1e-15)
+    # thruster limits and the approach time pass through unchanged, in SI
+    np.testing.assert_array_equal(sim.thruster_force_limit, s.servicer.thrusters.force_limit_N)
+    np.testing.assert_array_equal(sim.thruster_torque_limit, s.servicer.thrusters.torque_limit_Nm)
+    assert sim.approach_time == s.approach.duration_s
+    np.testing.assert_allclose(sim.servicer.mount_rotation, rotation_from_euler_xyz_deg(s.servicer.arm.mount.euler_xyz_deg))
+    np.testing.assert_array_equal(sim.servicer.mount_translation, s.servicer.arm.mount.position_m)
+    np.testing.assert_array_equal(np.diag(sim.servicer.base.body.inertia), s.servicer.base.principal_moi_kg_m2)
+    np.testing.assert_array_equal(sim.servicer.base.half_extents, s.servicer.base.half_extents_m)
+    np.testing.assert_array_equal(sim.client.half_extents, s.client.half_extents_m)
+    assert sim.client.body.mass == s.client.mass_kg and sim.servicer.base.body.mass == s.servicer.base.mass_kg
+
+
+def test_safe_posture_and_dd_gains_resolve(sim):
+    safe = [10.0, 20.0, -30.0, 40.0, 0.0, -10.0, 5.0]
+    sc = load_scenario("sim", {"approach": {"safe_joint_angles_deg": safe},
+                               "gains": {"approach": {"K_Dn": {"damping_ratio": 0.9, "scale": [1, 2, 3, 4, 5, 6, 7]}}}})
+    np.testing.assert_allclose(sc.q_safe, np.radians(safe), rtol=1e-15)
+    g = sc.gains_approach
+    assert g.K_Dn is None and g.dd_ratio == 0.9
+    np.testing.assert_array_equal(g.dd_scale, [1, 2, 3, 4, 5, 6, 7])
+    assert sim.q_safe is None
+    # explicit joint damping: the DD ratio is unused and the scale is ones
+    h = load_scenario("hil").gains_post
+    assert h.K_Dn is not None and np.array_equal(h.dd_scale, np.ones(7))
+    # Gains.scaled: every stiffness and damping times the factor; the DD scale times its root
+    s2 = g.scaled(4.0)
+    np.testing.assert_allclose(s2.K_Pe, 4.0 * g.K_Pe)
+    np.testing.assert_allclose(s2.K_De, 4.0 * g.K_De)
+    np.testing.assert_allclose(s2.K_Pn, 4.0 * g.K_Pn)
+    np.testing.assert_allclose(s2.dd_scale, 2.0 * g.dd_scale)
+    np.testing.assert_allclose(s2.base_damping, 4.0 * g.base_damping)
+    assert s2.dd_ratio == g.dd_ratio and s2.K_Dn is None
+    np.testing.assert_allclose(h.scaled(0.25).K_Dn, 0.25 * h.K_Dn)
+
+
+# ----------------------------------------------------------------------------------------------
+# The wheels against elevation_deg
+
+
+@pytest.mark.parametrize("elevation, count", [(30.0, 4), (50.0, 4), (-20.0, 5)])
+def test_pyramid_wheel_axes_follow_elevation_deg(elevation, count):
+    sc = load_scenario("sim", {"servicer": {"wheels": {"elevation_deg": elevation, "count": count}}})
+    e = math.radians(elevation)
+    w = sc.servicer.wheels
+    assert len(w) == count
+    radius = sc.spec.servicer.wheels.radius_m
+    height = sc.spec.servicer.wheels.height_m
+    for i, wheel in enumerate(w):
+        az = math.pi / 4 + 2 * math.pi * i / count
+        expected = np.array([math.cos(e) * math.cos(az), math.cos(e) * math.sin(az), math.sin(e)])
+        np.testing.assert_allclose(wheel.axis, expected, atol=1e-15)
+        # the axis is elevation_deg above the base xy-plane
+        assert math.degrees(math.asin(wheel.axis[2])) == pytest.approx(elevation, abs=1e-9)
+        np.testing.assert_allclose(wheel.position, [radius * math.cos(az), radius * math.sin(az), height], atol=1e-15)
+        assert wheel.name == f"wheel{i + 1}"
+        assert wheel.axial_inertia == sc.spec.servicer.wheels.axial_inertia_kg_m2
+        assert wheel.transverse_inertia == sc.spec.servicer.wheels.transverse_inertia_kg_m2
+        assert wheel.mass == sc.spec.servicer.wheels.mass_kg
+        assert wheel.torque_limit == sc.spec.servicer.wheels.torque_limit_Nm
+        assert wheel.speed_limit == sc.spec.servicer.wheels.speed_limit_rad_s
+    # and the plant spins its rotors about those axes (MuJoCo's joint axes in base axes)
+    plant = build_plant(sc)
+    R_b = plant.data.xmat[plant.base_id].reshape(3, 3)
+    for wheel in w:
+        j = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_JOINT, wheel.name)
+        np.testing.assert_allclose(R_b.T @ plant.data.xanchor[j] - R_b.T @ plant.data.xpos[plant.base_id], wheel.position, atol=1e-9)
+        np.testing.assert_allclose(R_b.T @ plant.data.xaxis[j], wheel.axis, atol=1e-9)
+
+
+def test_orthogonal_and_custom_wheels():
+    sc = load_scenario("hil")
+    off = sc.spec.servicer.wheels.offset_m
+    np.testing.assert_allclose([w.axis for w in sc.servicer.wheels], np.eye(3), atol=0)
+    np.testing.assert_allclose([w.position for w in sc.servicer.wheels], off * np.eye(3), atol=0)
+    custom = load_scenario("sim", {"servicer": {"wheels": {"layout": "custom", "wheel": [
+        {"axis": [0.0, 3.0, 4.0], "position_m": [0.1, 0.2, 0.3]}, {"axis": [2.0, 0.0, 0.0], "position_m": [0.0, 0.0, 0.0]}]}}})
+    w = custom.servicer.wheels
+    assert len(w) == 2 and w[1].name == "wheel2"
+    np.testing.assert_allclose(w[0].axis, [0.0, 0.6, 0.8], atol=1e-15)
+    np.testing.assert_allclose(w[1].axis, [1.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(w[0].position, [0.1, 0.2, 0.3])
+    assert w[0].torque_limit == custom.spec.servicer.wheels.torque_limit_Nm

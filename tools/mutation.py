@@ -114,6 +114,7 @@ def prepare(name: str, mod: dict, cfg: dict) -> Path:
         pytest_add_cli_args_test_selection = {q(mod["tests"])}
         timeout_multiplier = {float(cfg.get("timeout_multiplier", 10.0))}
         timeout_constant = 5.0
+        disable_mutation_types = {q(cfg.get("disable_mutation_types", []))}
         use_git_change_detection = false
         use_setproctitle = false
 
@@ -157,7 +158,9 @@ def verdicts(wd: Path, mod: dict) -> dict[str, int | None]:
         if meta.is_file():
             out.update(json.loads(meta.read_text())["exit_code_by_key"])
     pats = mutant_patterns(mod)
-    return {k: v for k, v in out.items() if any(fnmatch.fnmatchcase(k, p) for p in pats)}
+    skip = mutant_patterns({"files": mod["files"], "functions": mod["exclude_functions"]}) if mod.get("exclude_functions") else []
+    return {k: v for k, v in out.items()
+            if any(fnmatch.fnmatchcase(k, p) for p in pats) and not any(fnmatch.fnmatchcase(k, p) for p in skip)}
 
 
 def status(code: int | None) -> str:
@@ -171,22 +174,21 @@ def status(code: int | None) -> str:
 def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equivalent: dict) -> dict:
     wd = prepare(name, mod, cfg)
     t0 = time.monotonic()
+    generate(wd)
+    selected = sorted(verdicts(wd, mod))
+    if not selected:
+        raise MutationToolError(f"module {name}: no mutants match its files and functions")
     if quick:
-        generate(wd)
-        names = sorted(verdicts(wd, mod))
         rng = random.Random(f"{cfg.get('quick_seed', 0)}:{name}")
         # a sample of the mutants that are not known equivalents
-        pool = [n for n in names if n not in equivalent]
+        pool = [n for n in selected if n not in equivalent]
         selected = sorted(rng.sample(pool, min(int(cfg.get("quick_sample", 10)), len(pool))))
-    else:
-        selected = None
-    args = ["run", *(selected if selected is not None else mutant_patterns(mod))]
+    args = ["run", *selected]
     r = mutmut(wd, args, workers, capture=True)
     log = wd / "last_run.log"
     log.write_text(r.stdout + "\n" + r.stderr)
     v = verdicts(wd, mod)
-    if selected is not None:
-        v = {k: v.get(k) for k in selected}
+    v = {k: v.get(k) for k in selected}
     if r.returncode != 0 and not any(c is not None for c in v.values()):
         tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
         raise MutationToolError(f"mutmut failed for module {name} (see {log}): {tail[0]}")

@@ -166,3 +166,28 @@ def test_a_wheel_at_its_speed_limit_gets_no_torque_that_speeds_it_up(scenario):
     # the limit: kept; wheel 4 beyond +limit braked: kept
     np.testing.assert_array_equal(plant.applied.wheel_torques, [0.0, 1.0, 1.0, -1.0][:r])
     assert plant.saturated
+
+
+def test_common_motion_is_no_relative_motion(scenario):
+    """Servicer and client moving together (the base translating and turning, the client with
+    the same rigid motion), the grasp frame turned 30 deg from the end effector: the relative
+    speeds are zero in world axes, whatever the frames' orientations."""
+    plant = build_plant(scenario)
+    place_client(plant, rot=np.radians([0.0, 30.0, 10.0]))
+    m, d = plant.model, plant.data
+    u, w = np.array([0.05, -0.02, 0.03]), np.array([0.01, 0.02, -0.015])  # m/s, rad/s (world)
+    R_b = d.xmat[plant.base_id].reshape(3, 3)
+    d.qvel[0:3] = u  # MuJoCo: linear velocity of the base origin, world axes
+    d.qvel[3:6] = R_b.T @ w  # angular, base axes
+    mujoco.mj_forward(m, d)
+    # the client as a rigid extension of the base: v_c = u + w x (p_c - p_b)
+    p_b, p_c = d.xpos[plant.base_id], d.xpos[plant.client_id]
+    R_c = d.xmat[plant.client_id].reshape(3, 3)
+    cd = plant.client_dof
+    d.qvel[cd : cd + 3] = u + np.cross(w, p_c - p_b)
+    d.qvel[cd + 3 : cd + 6] = R_c.T @ w
+    mujoco.mj_forward(m, d)
+    chk = plant.capture_check()
+    assert chk.relative_speed < 1e-12 and chk.relative_angular_speed < 1e-12
+    assert chk.orientation_error == pytest.approx(np.linalg.norm(np.radians([0.0, 30.0, 10.0])), rel=1e-9)
+    assert chk.position_error < 1e-12

@@ -26,11 +26,11 @@ def synthetic_log(peaks: bool) -> dict:
     t = np.arange(11.0)
     post = (t >= 4.0).astype(float)
     n = 3
-    q = np.zeros((11, n))
-    q_des = np.zeros((11, n))
-    q_des[1, 2] = -0.003  # rad: |q_des - q| = 0.003 rad = 0.171887 deg (approach)
-    q_des[2, 0] = 0.002
-    q_des[6, 1] = 0.5  # post-grasp: must not count
+    q = np.full((11, n), 0.4)  # rad; q_des - q is the error, not q_des + q
+    q_des = q.copy()
+    q_des[1, 2] -= 0.003  # rad: |q_des - q| = 0.003 rad = 0.171887 deg (approach)
+    q_des[2, 0] += 0.002
+    q_des[6, 1] += 0.5  # post-grasp: must not count
     ee_pos = np.array([1e-5, 3e-5, -2e-5, 0.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0])  # m
     ee_rot = np.array([0.0, 0.004, 0.002, 0.001, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0, 3.0])  # rad
     base_torque = np.zeros((11, 3))
@@ -39,7 +39,7 @@ def synthetic_log(peaks: bool) -> dict:
     F_c = np.zeros((11, 6))
     F_c[1, 0] = 50.0  # approach: must not count
     F_c[5] = [-12.0, 3.0, 0.0, 0.5, -4.9, 1.0]  # |f| / 10 = 1.2; |tau| / 7 = 0.7
-    F_c[7] = [0.0, 9.0, 0.0, 0.0, 0.0, 2.1]
+    F_c[7] = [0.0, 9.0, 0.0, 9.1, 0.0, 2.1]  # tau_x / 7 = 1.3: a torque, not a force
     lin = np.zeros((11, 3))
     lin[5] = [3.0, 4.0, 0.0]  # 5 N s, the post-grasp peak
     lin[1] = [30.0, 0.0, 0.0]  # approach: must not count
@@ -86,7 +86,7 @@ def test_metrics_of_a_log_without_peak_columns_equal_the_hand_computed_values():
     assert m["captured"] is True and m["capture_time_s"] == 4.0
     assert m["capture_position_error_m"] == 2e-3 and m["capture_relative_speed_m_s"] == 3e-3
     assert m["post_grasp_max_force_ratio"] == pytest.approx(1.2, rel=1e-12)
-    assert m["post_grasp_max_torque_ratio"] == pytest.approx(0.7, rel=1e-12)
+    assert m["post_grasp_max_torque_ratio"] == pytest.approx(1.3, rel=1e-12)
     assert m["post_grasp_max_thruster_torque_Nm"] == pytest.approx(14.5, rel=1e-12)
     assert m["post_grasp_peak_linear_momentum_Ns"] == pytest.approx(5.0, rel=1e-12)
     assert m["final_linear_momentum_Ns"] == pytest.approx(1.0, rel=1e-12)
@@ -97,6 +97,23 @@ def test_metrics_of_a_log_without_peak_columns_equal_the_hand_computed_values():
     assert m["min_base_client_distance_m"] == pytest.approx(0.3, rel=1e-12)
     assert m["sim_time_s"] == 10.0 and m["wall_time_s"] == 4.0
     assert m["realtime_factor"] == pytest.approx(2.5, rel=1e-12)
+    # faster than realtime or slower: sim time over wall time
+    assert compute_metrics(synthetic_log(False), F_C_MAX, True, 4.0, wall_time=0.5)["realtime_factor"] == pytest.approx(20.0)
+
+
+def test_the_settling_time_is_taken_from_the_capture_time_or_the_first_post_grasp_sample():
+    """Whatever the definition of settling (issue 14), compute_metrics measures it from the
+    capture time given, or from the first post-grasp sample."""
+    from orbitgrasp.analysis.metrics import settling_time
+
+    log = synthetic_log(False)
+    log["dq"][:, 0] = np.where(log["t"] < 7.0, 1.0, 0.0)  # rad/s: moving until 7 s
+    t = log["t"]
+    m = compute_metrics(log, F_C_MAX, True, 3.5)
+    assert m["post_grasp_settling_time_s"] == settling_time(t, log["dq"], 3.5)
+    m = compute_metrics(log, F_C_MAX, True, None)
+    assert m["post_grasp_settling_time_s"] == settling_time(t, log["dq"], 4.0)
+    assert settling_time(t, log["dq"], 4.0) != settling_time(t, log["dq"], 5.0)
 
 
 def test_metrics_of_a_mission_log_read_its_peak_columns():

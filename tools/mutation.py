@@ -26,6 +26,7 @@ import fnmatch
 import json
 import os
 import random
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -57,16 +58,33 @@ def load_config() -> dict:
     return cfg
 
 
-def load_equivalent() -> dict[str, dict]:
-    """``{mutant name: {"change": ..., "reason": ...}}`` from ``tools/mutation_equivalent.toml``."""
+def load_equivalent() -> list[dict]:
+    """The entries of ``tools/mutation_equivalent.toml``: ``function`` (mutmut's name of the
+    function, e.g. ``orbitgrasp.analysis.metrics.x__peak``), ``change`` (the mutated line as
+    ``mutmut show`` prints it, stripped) and ``reason``. Keyed by the change, not by mutmut's
+    mutant number, so that an edit elsewhere in the file does not shift the list."""
     if not EQUIVALENT.is_file():
-        return {}
-    out = {}
-    for e in tomllib.loads(EQUIVALENT.read_text()).get("equivalent", []):
-        if not e.get("reason"):
-            raise MutationToolError(f"{EQUIVALENT}: {e.get('mutant')}: every equivalent mutant needs a reason")
-        out[e["mutant"]] = e
+        return []
+    out = tomllib.loads(EQUIVALENT.read_text()).get("equivalent", [])
+    for e in out:
+        for key in ("function", "change", "reason"):
+            if not e.get(key):
+                raise MutationToolError(f"{EQUIVALENT}: {e.get('function')}: every entry needs {key!r}")
     return out
+
+
+def added_lines(diff: str) -> set[str]:
+    return {ln[1:].strip() for ln in diff.splitlines() if ln.startswith("+") and not ln.startswith("+++")}
+
+
+def equivalent_entry(name: str, diff: str, equivalent: list[dict]) -> dict | None:
+    """The entry that lists this mutant (its function and its mutated line), or None."""
+    func = name.rsplit("__mutmut_", 1)[0]
+    added = added_lines(diff)
+    for e in equivalent:
+        if e["function"] == func and e["change"].strip() in added:
+            return e
+    return None
 
 
 def module_name(path: str) -> str:
@@ -100,7 +118,7 @@ def prepare(name: str, mod: dict, cfg: dict) -> Path:
     """The module's mutmut project folder, with its generated configuration."""
     wd = WORK / name
     wd.mkdir(parents=True, exist_ok=True)
-    for link in ("src", "tests"):
+    for link in ("src", "tests", *mod.get("also_copy", [])):
         p = wd / link
         if not p.exists():
             p.symlink_to(ROOT / link, target_is_directory=True)
@@ -110,6 +128,7 @@ def prepare(name: str, mod: dict, cfg: dict) -> Path:
         [tool.mutmut]
         source_paths = ["src/"]
         only_mutate = {q(mod["files"])}
+        also_copy = {q(mod.get("also_copy", []))}
         pytest_add_cli_args = ["-p", "no:xdist", "-p", "no:cacheprovider", "-q", "-x"]
         pytest_add_cli_args_test_selection = {q(mod["tests"])}
         timeout_multiplier = {float(cfg.get("timeout_multiplier", 10.0))}
@@ -124,6 +143,8 @@ def prepare(name: str, mod: dict, cfg: dict) -> Path:
         """)
     cfg_path = wd / "pyproject.toml"
     if not cfg_path.is_file() or cfg_path.read_text() != text:
+        # another configuration: mutmut's mutants and verdicts of the old one are void
+        shutil.rmtree(wd / "mutants", ignore_errors=True)
         cfg_path.write_text(text)
     return wd
 
@@ -171,36 +192,40 @@ def status(code: int | None) -> str:
     return {0: "survived", 5: "no tests", 33: "no tests", 34: "skipped"}.get(code, f"suspicious ({code})")
 
 
-def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equivalent: dict) -> dict:
+def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equivalent: dict,
+               report_only: bool = False) -> dict:
     wd = prepare(name, mod, cfg)
     t0 = time.monotonic()
-    generate(wd)
+    if not report_only:
+        generate(wd)
     selected = sorted(verdicts(wd, mod))
     if not selected:
         raise MutationToolError(f"module {name}: no mutants match its files and functions")
     if quick:
         rng = random.Random(f"{cfg.get('quick_seed', 0)}:{name}")
-        # a sample of the mutants that are not known equivalents
-        pool = [n for n in selected if n not in equivalent]
-        selected = sorted(rng.sample(pool, min(int(cfg.get("quick_sample", 10)), len(pool))))
-    args = ["run", *selected]
-    r = mutmut(wd, args, workers, capture=True)
+        selected = sorted(rng.sample(selected, min(int(cfg.get("quick_sample", 10)), len(selected))))
     log = wd / "last_run.log"
-    log.write_text(r.stdout + "\n" + r.stderr)
+    if not report_only:
+        r = mutmut(wd, ["run", *selected], workers, capture=True)
+        log.write_text(r.stdout + "\n" + r.stderr)
     v = verdicts(wd, mod)
     v = {k: v.get(k) for k in selected}
-    if r.returncode != 0 and not any(c is not None for c in v.values()):
+    if not report_only and r.returncode != 0 and not any(c is not None for c in v.values()):
         tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
         raise MutationToolError(f"mutmut failed for module {name} (see {log}): {tail[0]}")
     rows = {k: status(c) for k, c in sorted(v.items())}
-    eq = [k for k in rows if k in equivalent]
-    counted = {k: s for k, s in rows.items() if k not in equivalent}
+    diffs, eq = {}, {}
+    for k, st in rows.items():
+        if st not in ("killed", "timeout"):
+            d = mutmut(wd, ["show", k], workers, capture=True).stdout.strip()
+            e = equivalent_entry(k, d, equivalent)
+            if e is not None and st == "survived":
+                eq[k] = e["reason"]
+            else:
+                diffs[k] = d
+    counted = {k: s for k, s in rows.items() if k not in eq}
     killed = sum(s in ("killed", "timeout") for s in counted.values())
-    survivors = [k for k, s in counted.items() if s not in ("killed", "timeout")]
-    diffs = {}
-    for k in survivors:
-        d = mutmut(wd, ["show", k], workers, capture=True)
-        diffs[k] = d.stdout.strip()
+    survivors = list(diffs)
     n = len(counted)
     return {
         "module": name,
@@ -213,6 +238,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
         "seconds": round(time.monotonic() - t0, 1),
         "verdicts": rows,
         "survivors": diffs,
+        "equivalent_mutants": eq,
     }
 
 
@@ -231,6 +257,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=1, help="mutmut's parallel children (default 1)")
     ap.add_argument("--out", type=Path, default=WORK / "results.json", help="JSON verdicts (default build/mutation/results.json)")
     ap.add_argument("--list", action="store_true", help="list the modules and exit")
+    ap.add_argument("--report", action="store_true", help="run nothing: the table and survivors of the last runs")
     a = ap.parse_args(argv)
     try:
         cfg = load_config()
@@ -249,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
         results = []
         for name in chosen:
             print(f"== {name}: {', '.join(mods[name]['files'])}", flush=True)
-            r = run_module(name, mods[name], cfg, a.quick, a.workers, equivalent)
+            r = run_module(name, mods[name], cfg, a.quick, a.workers, equivalent, report_only=a.report)
             print(f"   {r['killed']} killed of {r['mutants'] - r['equivalent']} ({r['equivalent']} equivalent), {r['seconds']} s", flush=True)
             results.append(r)
     except MutationToolError as exc:

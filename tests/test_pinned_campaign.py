@@ -162,3 +162,28 @@ def test_resume_runs_exactly_the_cases_without_a_valid_result(tmp_path, monkeypa
     rows = finished_rows(out)
     assert json.loads((out / "cases" / f"{ids[1]}.json").read_text()) == rows[ids[1]]
     assert finished_rows(tmp_path / "nowhere") == {}
+
+
+def test_progress_and_the_campaign_s_own_executor(tmp_path, monkeypatch):
+    """Without an executor the campaign makes its own (make_executor) and closes it; progress
+    gets (done, of, row) once per case run."""
+    monkeypatch.setattr(campaign, "run_case", lambda path, base, p: {**p, "status": "ok", "error": ""})
+    made = []
+
+    def fake_make_executor(dask, workers):
+        made.append((dask, workers))
+        return _Inline(), lambda: made.append("closed")
+
+    monkeypatch.setattr(campaign, "make_executor", fake_make_executor)
+    c = _campaign(tmp_path, CAMPAIGN.format(samples=3, a=0.2))
+    seen = []
+    table = run_campaign(c, tmp_path / "o", progress=lambda k, n, row: seen.append((k, n, row["id"])))
+    assert made == [(None, None), "closed"]
+    ids = [p["id"] for p in cases(c)]
+    assert [s[:2] for s in seen] == [(1, 3), (2, 3), (3, 3)] and sorted(s[2] for s in seen) == sorted(ids)
+    assert [r["id"] for r in table] == ids
+    # an executor given by the caller is the caller's to close
+    made.clear()
+    (tmp_path / "o" / "cases" / f"{ids[0]}.json").unlink()
+    run_campaign(c, tmp_path / "o", executor=_Inline())
+    assert made == []

@@ -277,3 +277,93 @@ def test_orthogonal_and_custom_wheels():
     np.testing.assert_allclose(w[1].axis, [1.0, 0.0, 0.0], atol=1e-15)
     np.testing.assert_allclose(w[0].position, [0.1, 0.2, 0.3])
     assert w[0].torque_limit == custom.spec.servicer.wheels.torque_limit_Nm
+
+
+# ----------------------------------------------------------------------------------------------
+# extends = "...": a variant states only what differs
+
+
+def _write(p, text):
+    p.write_text(text)
+    return p
+
+
+def test_extends_merges_over_the_base_and_names_bad_bases(tmp_path):
+    v = _write(tmp_path / "v.toml", 'extends = "sim"\nname = "v"\n[client]\nmass_kg = 400.0\n')
+    sc = load_scenario(v)
+    assert sc.name == "v" and sc.client.body.mass == 400.0 and sc.spec.extends == "sim"
+    assert sc.servicer.n == 7  # the rest from the base, its arm file found from the base's folder
+    # a chain: w extends v (a path relative to w), v extends sim
+    w = _write(tmp_path / "w.toml", 'extends = "v.toml"\nname = "w"\n[initial]\nclient_spin_rate_deg_s = 1.0\n')
+    sw = load_scenario(w)
+    assert sw.client.body.mass == 400.0 and np.linalg.norm(sw.client_twist0[3:]) == pytest.approx(math.radians(1.0))
+    # a base given by relative path, with a relative arm file next to it
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    arm = (SIM_DIR.parent / "arms" / "caesar_like.urdf").read_text()
+    (sub / "arm.urdf").write_text(arm)
+    base_text = bundled_scenario("sim").read_text().replace('file = "arms/caesar_like.urdf"', 'file = "arm.urdf"')
+    _write(sub / "base.toml", base_text)
+    rel = _write(tmp_path / "rel.toml", 'extends = "sub/base.toml"\nname = "rel"\n')
+    assert load_scenario(rel).servicer.n == 7
+
+    def fails(text, match):
+        p = _write(tmp_path / "bad.toml", text)
+        with pytest.raises(ScenarioError) as exc:
+            load_scenario(p)
+        assert exc.value.field == "extends" and str(p) in str(exc.value) and match in str(exc.value), str(exc.value)
+
+    fails('extends = 3\nname = "x"\n', "the name of a bundled scenario")
+    fails('extends = "nope"\nname = "x"\n', "got 'nope'")
+    _write(tmp_path / "loop.toml", 'extends = "loop.toml"\nname = "x"\n')
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(tmp_path / "loop.toml")
+    assert exc.value.field == "extends" and "at most 8" in str(exc.value)
+    # a chain of exactly 8 bases loads
+    prev = "sim"
+    for i in range(8):
+        _write(tmp_path / f"c{i}.toml", f'extends = "{prev}"\nname = "c{i}"\n')
+        prev = f"c{i}.toml"
+    assert load_scenario(tmp_path / "c7.toml").name == "c7"
+    _write(tmp_path / "c8.toml", 'extends = "c7.toml"\nname = "c8"\n')
+    with pytest.raises(ScenarioError, match="at most 8"):
+        load_scenario(tmp_path / "c8.toml")
+
+
+def test_merge_is_recursive_and_does_not_touch_its_inputs():
+    a = {"x": {"y": 1, "z": {"w": 2}}, "k": 1}
+    b = {"x": {"z": {"w": 3}, "n": 4}, "k": {"new": 1}}
+    out = merge(a, b)
+    assert out == {"x": {"y": 1, "z": {"w": 3}, "n": 4}, "k": {"new": 1}}
+    assert a == {"x": {"y": 1, "z": {"w": 2}}, "k": 1} and b == {"x": {"z": {"w": 3}, "n": 4}, "k": {"new": 1}}
+
+
+def test_scaled_gains_scale_the_base_damping_too():
+    sc = load_scenario("sim", {"gains": {"post_grasp": {"base_damping": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]}}})
+    np.testing.assert_allclose(sc.gains_post.scaled(3.0).base_damping, [3.0, 6.0, 9.0, 12.0, 15.0, 18.0])
+    np.testing.assert_allclose(sc.gains_post.base_damping, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+
+
+def test_files_that_cannot_be_read(tmp_path):
+    with pytest.raises(ScenarioError, match="no such scenario") as exc:
+        load_scenario(tmp_path / "nope.toml")
+    assert str(tmp_path / "nope.toml") in str(exc.value)
+    p = tmp_path / "bin.toml"
+    p.write_bytes(b"\xff\xfe\x00name")
+    with pytest.raises(ScenarioError, match="cannot read the file") as exc:
+        load_scenario(p)
+    assert exc.value.field == "" and str(p) in str(exc.value)
+    q = _write(tmp_path / "broken.toml", "name = \n")
+    with pytest.raises(ScenarioError, match="not valid TOML") as exc:
+        load_scenario(q)
+    assert exc.value.field == "" and str(q) in str(exc.value)
+    assert bundled_scenario("nope") is None and bundled_scenario("sim").name == "sim.toml"
+
+
+def test_an_absolute_arm_file_and_a_scenario_next_to_its_arm(tmp_path):
+    arm = SIM_DIR.parent / "arms" / "caesar_like.urdf"
+    data = merge(SIM, {"servicer": {"arm": {"file": str(arm)}}})
+    assert parse_scenario(data, "abs.toml", tmp_path).servicer.arm.source.endswith("caesar_like.urdf")
+    (tmp_path / "mine.urdf").write_text(arm.read_text())
+    data = merge(SIM, {"servicer": {"arm": {"file": "mine.urdf"}}})
+    assert parse_scenario(data, "mine.toml", tmp_path).servicer.arm.source == str(tmp_path / "mine.urdf")

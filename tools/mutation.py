@@ -114,9 +114,11 @@ def mutant_patterns(mod: dict) -> list[str]:
     return pats
 
 
-def prepare(name: str, mod: dict, cfg: dict) -> Path:
+def prepare(name: str, mod: dict, cfg: dict, report_only: bool = False) -> Path:
     """The module's mutmut project folder, with its generated configuration."""
     wd = WORK / name
+    if report_only:
+        return wd
     wd.mkdir(parents=True, exist_ok=True)
     for link in ("src", "tests", *mod.get("also_copy", [])):
         p = wd / link
@@ -194,7 +196,7 @@ def status(code: int | None) -> str:
 
 def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equivalent: dict,
                report_only: bool = False) -> dict:
-    wd = prepare(name, mod, cfg)
+    wd = prepare(name, mod, cfg, report_only)
     t0 = time.monotonic()
     if not report_only:
         generate(wd)

@@ -562,7 +562,7 @@ def _extend(data: dict, p: Path, depth: int) -> dict:
         return data
     if not isinstance(base_name, str):
         raise ScenarioError(str(p), "extends", "the name of a bundled scenario or a path to a scenario file")
-    if depth > 8:
+    if depth >= 8:  # this file is the depth-th base, so its base would be the 9th
         raise ScenarioError(str(p), "extends", "a chain of at most 8 base scenarios (is there a cycle?)")
     cand = p.parent / base_name
     base_path = cand if cand.is_file() else bundled_scenario(base_name)

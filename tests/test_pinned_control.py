@@ -28,9 +28,12 @@ from scipy.spatial.transform import Rotation
 from orbitgrasp import UnifiedController
 from orbitgrasp.control.law import TaskReference
 from orbitgrasp.mission import build_plant
-from orbitgrasp.scenario import load_scenario
+from orbitgrasp.scenario import load_scenario, merge
 
 CORES = ["reference", "compiled"]
+SIM_OVERRIDES = {"qp": {"torque": False}, "gains": {"approach": {
+    "K_Pe": [250.0, 180.0, 120.0, 60.0, 35.0, 15.0], "K_De": [200.0, 170.0, 150.0, 125.0, 110.0, 90.0],
+    "K_Pn": [120.0, 110.0, 100.0, 90.0, 50.0, 45.0, 40.0], "K_Dn": [30.0, 28.0, 25.0, 20.0, 12.0, 10.0, 8.0]}}}
 
 
 @pytest.fixture(scope="module")
@@ -38,9 +41,7 @@ def scenario():
     # the nominal law: the torque QP would redistribute F'_r (it does not change F'_e, F'_n);
     # anisotropic gains: with SIM's equal rotational stiffnesses E^T K eps = E K eps (S(eps) eps
     # = 0), so a transposed E would pass
-    return load_scenario("sim", {"qp": {"torque": False}, "gains": {"approach": {
-        "K_Pe": [250.0, 180.0, 120.0, 60.0, 35.0, 15.0], "K_De": [200.0, 170.0, 150.0, 125.0, 110.0, 90.0],
-        "K_Pn": [120.0, 110.0, 100.0, 90.0, 50.0, 45.0, 40.0]}}})
+    return load_scenario("sim", SIM_OVERRIDES)
 
 
 def _skew(a):
@@ -149,10 +150,16 @@ def _set_state(plant, sc, rng, moving: bool):
     mujoco.mj_forward(plant.model, d)
 
 
+@pytest.fixture(scope="module")
+def no_wheels(scenario):
+    """The same servicer without reaction wheels (r = 0: thrusters only)."""
+    return load_scenario("sim", merge(SIM_OVERRIDES, {"servicer": {"wheels": {"count": 0}}}))
+
+
 @pytest.mark.parametrize("core", CORES)
-@pytest.mark.parametrize("seed", [0, 1])
-def test_gamma_at_rest_equals_the_law_derived_from_mujocos_model(scenario, core, seed):
-    sc = scenario
+@pytest.mark.parametrize("seed, wheels", [(0, True), (1, True), (5, False)])
+def test_gamma_at_rest_equals_the_law_derived_from_mujocos_model(scenario, no_wheels, core, seed, wheels):
+    sc = scenario if wheels else no_wheels
     rng = np.random.default_rng(seed)
     plant = build_plant(sc)
     _set_state(plant, sc, rng, moving=False)
@@ -163,7 +170,7 @@ def test_gamma_at_rest_equals_the_law_derived_from_mujocos_model(scenario, core,
     R_d = Rotation.from_rotvec(rng.uniform(-1, 1, 3) * np.radians(8.0)).as_matrix() @ R
     p_d = p + rng.uniform(-0.02, 0.02, 3)
     ref = TaskReference(R_e=R_d, p_e=p_d, v_e=rng.normal(size=6) * 0.01, a_e=rng.normal(size=6) * 0.02,
-                        q_n=plant.measure().joint_positions + rng.uniform(-0.05, 0.05, n), dq_n=np.zeros(n),
+                        q_n=plant.measure().joint_positions + rng.uniform(-0.05, 0.05, n), dq_n=rng.normal(size=n) * 0.02,
                         ddq_n=rng.normal(size=n) * 0.05)
     ctrl = UnifiedController.from_scenario(sc, core=core)
     assert ctrl.core == core
@@ -186,7 +193,7 @@ def test_gamma_at_rest_equals_the_law_derived_from_mujocos_model(scenario, core,
     g = sc.gains_approach
     a_T = np.concatenate([ref.a_e, ref.ddq_n, np.zeros(r)])
     q_err = ref.q_n - plant.measure().joint_positions
-    fb = np.concatenate([E @ (g.K_Pe * dx) + g.K_De * ref.v_e, g.K_Pn * q_err, np.zeros(r)])
+    fb = np.concatenate([E @ (g.K_Pe * dx) + g.K_De * ref.v_e, g.K_Pn * q_err + g.K_Dn * ref.dq_n, np.zeros(r)])
     F = Lam @ JN @ np.linalg.solve(JT, a_T) + fb
     expected = JN.T @ F
     scale = np.abs(expected).max()
@@ -213,15 +220,27 @@ def test_moving_end_effector_on_its_reference_gets_exactly_the_desired_accelerat
     assert np.abs(v_e).max() > 0.01  # really moving
     a_des = rng.normal(size=6) * 0.05
     m = plant.measure()
-    # the joint task is off its reference: it must not disturb the end effector (hierarchy)
-    ref = TaskReference(R_e=R, p_e=p, v_e=v_e, a_e=a_des, q_n=m.joint_positions + 0.05,
-                        dq_n=m.joint_velocities - 0.1, ddq_n=np.full(n, 0.2))
+    # the joint task off its reference in position: it must not disturb the end effector
+    # (hierarchy), and its own row of eq. (13) (lower block triangular Lambda', mu'; joint speeds
+    # on their reference) gives Lambda'_nn (ddq_n - ddq_n^d) = K_Pn dq_n
+    dq_off, dv_off = rng.uniform(-0.05, 0.05, n), np.zeros(n)
+    ref = TaskReference(R_e=R, p_e=p, v_e=v_e, a_e=a_des, q_n=m.joint_positions + dq_off,
+                        dq_n=m.joint_velocities + dv_off, ddq_n=rng.normal(size=n) * 0.2)
     ctrl = UnifiedController.from_scenario(sc, core=core)
     ctrl.set_reference(lambda t: ref)
     cmd = ctrl.step(m)
     assert ctrl.info.fault in (None, ""), ctrl.info.fault
+    M, Je = mj.M(), mj.J_e()
     acc = mj.ee_acceleration(cmd.generalized())
     np.testing.assert_allclose(acc, a_des, rtol=0, atol=2e-6)
+    JN, JT = generic_extended_jacobian(Je, M, n, plant.r)
+    JN_inv = np.linalg.inv(JN)
+    Lam_task = JN_inv.T @ M @ JN_inv @ JN @ np.linalg.inv(JT)  # Lambda' of eq. (14)
+    sn = slice(6, 6 + n)
+    g = sc.gains_approach
+    ddq_expected = ref.ddq_n + np.linalg.solve(Lam_task[sn, sn], g.K_Pn * dq_off)
+    ddq = plant.data.qacc[plant.arm_dof]
+    np.testing.assert_allclose(ddq, ddq_expected, rtol=0, atol=1e-5 * np.abs(ddq_expected).max())
     # without the Coriolis decoupling of eq. (12) (or with its sign flipped) the end effector is
     # pushed off its path: the check above is sensitive to it
     G = cmd.generalized()
@@ -231,3 +250,47 @@ def test_moving_end_effector_on_its_reference_gets_exactly_the_desired_accelerat
     bump = np.abs(G).max() * 1e-3
     G2 = G + JN.T @ np.concatenate([np.full(6, bump), np.zeros(n + plant.r)])
     assert np.abs(mj.ee_acceleration(G2) - a_des).max() > 100 * 2e-6
+
+
+def test_double_diagonalization_damping_against_commuting_matrices():
+    """For Lambda and K with the same eigenvectors the damping is known in closed form:
+    D = R diag(2 zeta sqrt(k_i lambda_i)) R^T, including a zero stiffness (no damping there)."""
+    from orbitgrasp.control.law import double_diagonalization_damping
+
+    R = Rotation.from_rotvec([0.3, -0.5, 0.8]).as_matrix()
+    lam, k = np.array([2.0, 3.0, 0.5]), np.array([0.0, 0.25, 4.0])
+    Lam, K = R @ np.diag(lam) @ R.T, R @ np.diag(k) @ R.T
+    for zeta in (0.7, np.array([0.5, 1.0, 2.0])):
+        D = double_diagonalization_damping(Lam, K, zeta)
+        # the generalized eigenvalues come sorted: k / lambda = 0, 1/12, 8
+        z = np.broadcast_to(zeta, 3)
+        expected = R @ np.diag(2 * z[[0, 1, 2]] * np.sqrt(k * lam)) @ R.T
+        np.testing.assert_allclose(D, expected, atol=1e-12)
+        assert np.all(np.isfinite(D))
+
+
+def test_projected_dynamics_fields_of_the_reference_path(scenario):
+    """The numpy path's Lambda (eq. 11) equals the one from MuJoCo's model, and mu_bar is the
+    block-diagonal part of mu (eq. 12)."""
+    from orbitgrasp.control.coordinates import projected_coordinates
+    from orbitgrasp.control.decoupling import block_diagonal_part, projected_dynamics
+
+    sc = scenario
+    rng = np.random.default_rng(8)
+    plant = build_plant(sc)
+    _set_state(plant, sc, rng, moving=True)
+    ctrl = UnifiedController.from_scenario(sc, core="reference")
+    q, v = ctrl.state(plant.measure())
+    t = ctrl._dyn_s.evaluate(q, v)
+    n, r = plant.n, plant.r
+    pc = projected_coordinates(t, n, r)
+    pd = projected_dynamics(t, pc, v)
+    mj = MujocoTerms(plant)
+    M = mj.M()
+    JN, _ = generic_extended_jacobian(mj.J_e(), M, n, r)
+    JN_inv = np.linalg.inv(JN)
+    Lam = JN_inv.T @ M @ JN_inv
+    np.testing.assert_allclose(pd.Lambda, Lam, atol=1e-8 * np.abs(Lam).max())
+    np.testing.assert_allclose(pd.mu_bar, block_diagonal_part(pd.mu, n, r), atol=0)
+    assert np.abs(pd.mu - pd.mu_bar).max() > 1e-3  # the coupling the decoupling removes is there
+    np.testing.assert_allclose(pd.F_mu, (pd.mu - pd.mu_bar) @ pd.v_N, atol=1e-12)

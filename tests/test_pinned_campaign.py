@@ -60,6 +60,15 @@ def test_samples_are_seeded_and_ids_stable(tmp_path):
     p = {k: v for k, v in a[0].items() if k != "id"}
     assert case_id(p, "x") != case_id(p, "y") and case_id(p, "x") == case_id(dict(p, id="ignored"), "x")
     assert case_id({**p, "mass_rel": 0.0}, "x") != case_id(p, "x")
+    assert case_id(p) == case_id(p, "")
+    # the id does not depend on the order of the keys (of the case, or of the file's overrides)
+    assert case_id(dict(reversed(list(p.items()))), "x") == case_id(p, "x")
+    one = _campaign(tmp_path, CAMPAIGN.format(samples=1, a=0.2) + "[overrides.qp]\nforce = false\ntorque = true\n")
+    two = _campaign(tmp_path, CAMPAIGN.format(samples=1, a=0.2) + "[overrides.qp]\ntorque = true\nforce = false\n")
+    assert cases(one)[0]["id"] == cases(two)[0]["id"] != a[0]["id"]
+    # seeded: the k-th sample is the k-th draw of 7 from the campaign's seed
+    d = np.random.default_rng(11).uniform(-0.2, 0.2, size=(3, 7))
+    np.testing.assert_array_equal([[q["mass_rel"], *q["inertia_rel"], *q["com_rel"]] for q in a], d)
     longer = _campaign(tmp_path, CAMPAIGN.format(samples=3, a=0.2).replace("duration_s = 0.3", "duration_s = 0.4"))
     assert {q["id"] for q in cases(longer)}.isdisjoint(q["id"] for q in a)
 
@@ -106,7 +115,7 @@ def test_perturbed_client_is_the_hand_computed_body(sim):
     # the lever has a floor of 1 mm (a grasp frame at the CoM)
     np.testing.assert_allclose(q.body.com, np.array([0.01, -0.02, 0.03]) * 1e-3, rtol=1e-14)
     from orbitgrasp.errors import DescriptionError
-    with pytest.raises(DescriptionError, match="perturbed client"):
+    with pytest.raises(DescriptionError, match=r"^perturbed client \(an inertia sample that no rigid body has\)"):
         perturbed_client(full, {**p, "mass_rel": -1.0})
 
 
@@ -126,6 +135,7 @@ def test_resume_runs_exactly_the_cases_without_a_valid_result(tmp_path, monkeypa
     ran = []
 
     def fake_run_case(path, base, params):
+        assert path == c.scenario_path and base == {"simulation": {"duration_s": 0.3}}
         ran.append(params["id"])
         if params.get("sample") == 2 and fake_run_case.fail:
             return {**params, "status": "failed", "error": "boom"}
@@ -137,7 +147,7 @@ def test_resume_runs_exactly_the_cases_without_a_valid_result(tmp_path, monkeypa
     monkeypatch.setattr(campaign, "run_case", fake_run_case)
     c = _campaign(tmp_path, CAMPAIGN.format(samples=5, a=0.2))
     ids = [p["id"] for p in cases(c)]
-    out = tmp_path / "out"
+    out = tmp_path / "runs" / "out"  # a folder whose parent does not exist yet
     table = run_campaign(c, out, executor=_Inline())
     assert sorted(ran) == sorted(ids) and [r["id"] for r in table] == ids
     assert table[2]["status"] == "failed" and table[3]["status"] == "failed" and "RuntimeError: worker died" in table[3]["error"]
@@ -147,12 +157,12 @@ def test_resume_runs_exactly_the_cases_without_a_valid_result(tmp_path, monkeypa
     ran.clear()
     run_campaign(c, out, executor=_Inline())
     assert ran == []
-    # a lost and a torn result file: exactly those two run again
+    # a lost and a torn result file (the torn one before good ones): exactly those two run again
     (out / "cases" / f"{ids[0]}.json").unlink()
-    (out / "cases" / f"{ids[4]}.json").write_text('{"id": ')
-    assert set(finished_rows(out)) == set(ids[1:4])
+    (out / "cases" / f"{ids[1]}.json").write_text('{"id": ')
+    assert set(finished_rows(out)) == set(ids[2:])
     run_campaign(c, out, executor=_Inline())
-    assert sorted(ran) == sorted([ids[0], ids[4]])
+    assert sorted(ran) == sorted([ids[0], ids[1]])
     # retry_failed: the failed cases run again, the good ones do not
     ran.clear()
     fake_run_case.fail = False
@@ -175,13 +185,14 @@ def test_progress_and_the_campaign_s_own_executor(tmp_path, monkeypatch):
         return _Inline(), lambda: made.append("closed")
 
     monkeypatch.setattr(campaign, "make_executor", fake_make_executor)
-    c = _campaign(tmp_path, CAMPAIGN.format(samples=3, a=0.2))
+    # case order (gain 1.0 first) is not the sorted order of the ids: the table keeps case order
+    c = _campaign(tmp_path, CAMPAIGN.format(samples=3, a=0.2).replace("gain_scale = [1.0]", "gain_scale = [1.0, 0.5]"))
     seen = []
     table = run_campaign(c, tmp_path / "o", progress=lambda k, n, row: seen.append((k, n, row["id"])))
     assert made == [(None, None), "closed"]
     ids = [p["id"] for p in cases(c)]
-    assert [s[:2] for s in seen] == [(1, 3), (2, 3), (3, 3)] and sorted(s[2] for s in seen) == sorted(ids)
-    assert [r["id"] for r in table] == ids
+    assert [s[:2] for s in seen] == [(k, 6) for k in range(1, 7)] and sorted(s[2] for s in seen) == sorted(ids)
+    assert [r["id"] for r in table] == ids and ids != sorted(ids)
     # an executor given by the caller is the caller's to close
     made.clear()
     (tmp_path / "o" / "cases" / f"{ids[0]}.json").unlink()

@@ -29,11 +29,18 @@ SEVEN = [0.0] * 7
 
 
 def _bad(over: dict, field: str, match: str) -> None:
+    """``match``: a part of the message (pydantic's wording), or, for orbitgrasp's own messages,
+    ``"=text"`` (the whole of what was expected) or ``"^text"`` (how it begins)."""
     with pytest.raises(ScenarioError) as exc:
         parse_scenario(merge(SIM, over), "bad.toml", SIM_DIR)
     assert exc.value.field.startswith(field), exc.value.field
-    assert match in str(exc.value), str(exc.value)
-    assert "bad.toml" in str(exc.value) and "\n" not in str(exc.value)
+    if match.startswith("="):
+        assert exc.value.field == field and exc.value.expected == match[1:], str(exc.value)
+    elif match.startswith("^"):
+        assert exc.value.field == field and exc.value.expected.startswith(match[1:]), str(exc.value)
+    else:
+        assert match in str(exc.value), str(exc.value)
+    assert str(exc.value).startswith("bad.toml: ") and "\n" not in str(exc.value)
 
 
 W = {"servicer": {"wheels": {}}}
@@ -44,8 +51,8 @@ BAD_FIELDS = [
     ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}}, "servicer.base.principal_moi_kg_m2", "triangle"),
     ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 0.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "positive definite"),
     ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "at least 3"),
-    ({"servicer": {"base": {"half_extents_m": [0.5, 0.0, 0.5]}}}, "servicer.base.half_extents_m", "positive"),
-    ({"servicer": {"base": {"half_extents_m": [0.5, 0.5, -0.5]}}}, "servicer.base.half_extents_m", "positive"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.0, 0.5]}}}, "servicer.base.half_extents_m", "=positive numbers"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.5, -0.5]}}}, "servicer.base.half_extents_m", "=positive numbers"),
     ({"servicer": {"base": {"half_extents_m": [0.5, 0.5, 0.5, 0.5]}}}, "servicer.base.half_extents_m", "at most 3"),
     # arm mount
     ({"servicer": {"arm": {"mount": {"position_m": [0.0, 0.6]}}}}, "servicer.arm.mount.position_m", "at least 3"),
@@ -79,26 +86,26 @@ BAD_FIELDS = [
     ({"client": {"mass_kg": float("inf")}}, "client.mass_kg", "finite"),
     ({"client": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}, "client.principal_moi_kg_m2", "triangle"),
     ({"client": {"principal_moi_kg_m2": [-1.0, 1.0, 1.0]}}, "client.principal_moi_kg_m2", "positive definite"),
-    ({"client": {"half_extents_m": [0.5, 0.0, 0.5]}}, "client.half_extents_m", "positive"),
-    ({"client": {"half_extents_m": [-0.5, 0.5, 0.5]}}, "client.half_extents_m", "positive"),
+    ({"client": {"half_extents_m": [0.5, 0.0, 0.5]}}, "client.half_extents_m", "=positive numbers"),
+    ({"client": {"half_extents_m": [-0.5, 0.5, 0.5]}}, "client.half_extents_m", "=positive numbers"),
     ({"client": {"grasp_position_m": [0.0, float("nan"), 0.0]}}, "client.grasp_position_m", "finite"),
     ({"client": {"grasp_euler_xyz_deg": [0.0, 0.0]}}, "client.grasp_euler_xyz_deg", "at least 3"),
     # initial state
-    ({"initial": {"joint_angles_deg": [90.0, 60.0]}}, "initial.joint_angles_deg", "7 angles"),
-    ({"initial": {"joint_angles_deg": [90.0, 60.0, 0.0, 179.0, 90.0, -90.0, 50.0]}}, "initial.joint_angles_deg[3]", "joint limits"),
+    ({"initial": {"joint_angles_deg": [90.0, 60.0]}}, "initial.joint_angles_deg", "=7 angles, one per arm joint (got 2)"),
+    ({"initial": {"joint_angles_deg": [90.0, 60.0, 0.0, 179.0, 90.0, -90.0, 50.0]}}, "initial.joint_angles_deg[3]", "=an angle within the joint limits [-175.0, 175.0] deg of joint4"),
     ({"initial": {"ee_position_m": [1.0, 2.0]}}, "initial.ee_position_m", "at least 3"),
     ({"initial": {"ee_euler_xyz_deg": [0.0, float("nan"), 0.0]}}, "initial.ee_euler_xyz_deg", "finite"),
-    ({"initial": {"client_grasp_position_m": [100.0, 0.0, 0.0]}}, "initial.client_grasp_position_m", "reach"),
+    ({"initial": {"client_grasp_position_m": [100.0, 0.0, 0.0]}}, "initial.client_grasp_position_m", "^a grasp point the servicer can reach (it is "),
     ({"initial": {"client_grasp_euler_xyz_deg": [0.0, 0.0, 0.0, 0.0]}}, "initial.client_grasp_euler_xyz_deg", "at most 3"),
     ({"initial": {"client_spin_rate_deg_s": -1.0}}, "initial.client_spin_rate_deg_s", "greater than or equal to 0"),
     ({"initial": {"client_spin_axis": [0.0, 0.0, 0.0]}}, "initial.client_spin_axis", "zero vector"),
     ({"initial": {"client_velocity_m_s": [0.0, float("inf"), 0.0]}}, "initial.client_velocity_m_s", "finite"),
     # approach
     ({"approach": {"duration_s": 0.0}}, "approach.duration_s", "greater than 0"),
-    ({"approach": {"grasp_joint_angles_deg": [0.0] * 6}}, "approach.grasp_joint_angles_deg", "7 angles"),
-    ({"approach": {"grasp_joint_angles_deg": [0.0, 0.0, 0.0, 500.0, 0.0, 0.0, 0.0]}}, "approach.grasp_joint_angles_deg[3]", "joint limits"),
-    ({"approach": {"safe_joint_angles_deg": [0.0] * 8}}, "approach.safe_joint_angles_deg", "7 angles"),
-    ({"approach": {"safe_joint_angles_deg": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -500.0]}}, "approach.safe_joint_angles_deg[6]", "joint limits"),
+    ({"approach": {"grasp_joint_angles_deg": [0.0] * 6}}, "approach.grasp_joint_angles_deg", "=7 angles (got 6)"),
+    ({"approach": {"grasp_joint_angles_deg": [0.0, 0.0, 0.0, 500.0, 0.0, 0.0, 0.0]}}, "approach.grasp_joint_angles_deg[3]", "=an angle within the joint limits"),
+    ({"approach": {"safe_joint_angles_deg": [0.0] * 8}}, "approach.safe_joint_angles_deg", "=7 angles (got 8)"),
+    ({"approach": {"safe_joint_angles_deg": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -500.0]}}, "approach.safe_joint_angles_deg[6]", "=an angle within the joint limits"),
     # capture
     ({"capture": {"position_tolerance_m": 0.0}}, "capture.position_tolerance_m", "greater than 0"),
     ({"capture": {"orientation_tolerance_deg": -2.0}}, "capture.orientation_tolerance_deg", "greater than 0"),
@@ -106,17 +113,17 @@ BAD_FIELDS = [
     ({"capture": {"angular_velocity_tolerance_deg_s": 0.0}}, "capture.angular_velocity_tolerance_deg_s", "greater than 0"),
     ({"capture": {"window_s": 0.0}}, "capture.window_s", "greater than 0"),
     # gains
-    ({"gains": {"approach": {"K_Pe": [-1.0, 1.0, 1.0, 1.0, 1.0, 1.0]}}}, "gains.approach.K_Pe", "non-negative"),
-    ({"gains": {"post_grasp": {"K_De": [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]}}}, "gains.post_grasp.K_De", "non-negative"),
+    ({"gains": {"approach": {"K_Pe": [-1.0, 1.0, 1.0, 1.0, 1.0, 1.0]}}}, "gains.approach.K_Pe", "=non-negative diagonal entries (a positive semi-definite gain)"),
+    ({"gains": {"post_grasp": {"K_De": [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]}}}, "gains.post_grasp.K_De", "=non-negative diagonal entries (a positive semi-definite gain)"),
     ({"gains": {"approach": {"K_Pe": [1.0] * 5}}}, "gains.approach.K_Pe", "at least 6"),
-    ({"gains": {"approach": {"K_Pn": [1.0, 2.0]}}}, "gains.approach.K_Pn", "7 entries"),
-    ({"gains": {"post_grasp": {"K_Pn": [1.0] * 6 + [-1.0]}}}, "gains.post_grasp.K_Pn", "non-negative"),
-    ({"gains": {"approach": {"K_Dn": [1.0] * 6 + [-1.0]}}}, "gains.approach.K_Dn", "non-negative"),
-    ({"gains": {"approach": {"K_Dn": [1.0] * 6}}}, "gains.approach.K_Dn", "7 non-negative"),
+    ({"gains": {"approach": {"K_Pn": [1.0, 2.0]}}}, "gains.approach.K_Pn", "=7 entries, one per arm joint (got 2)"),
+    ({"gains": {"post_grasp": {"K_Pn": [1.0] * 6 + [-1.0]}}}, "gains.post_grasp.K_Pn", "=non-negative entries"),
+    ({"gains": {"approach": {"K_Dn": [1.0] * 6 + [-1.0]}}}, "gains.approach.K_Dn", "=7 non-negative entries or a table {damping_ratio, scale}"),
+    ({"gains": {"approach": {"K_Dn": [1.0] * 6}}}, "gains.approach.K_Dn", "=7 non-negative entries or a table {damping_ratio, scale}"),
     ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.0}}}}, "gains.post_grasp.K_Dn", "greater than 0"),
-    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6 + [0.0]}}}}, "gains.post_grasp.K_Dn.scale", "7 positive"),
-    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6}}}}, "gains.post_grasp.K_Dn.scale", "7 positive"),
-    ({"gains": {"approach": {"base_damping": [0.0] * 5 + [-1.0]}}}, "gains.approach.base_damping", "non-negative"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6 + [0.0]}}}}, "gains.post_grasp.K_Dn.scale", "=7 positive entries"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6}}}}, "gains.post_grasp.K_Dn.scale", "=7 positive entries"),
+    ({"gains": {"approach": {"base_damping": [0.0] * 5 + [-1.0]}}}, "gains.approach.base_damping", "=non-negative entries"),
     # QPs
     ({"qp": {"F_c_max": [10.0, 10.0, 10.0, 7.0, 7.0, float("nan")]}}, "qp.F_c_max", "finite"),
     ({"qp": {"F_c_max": [10.0, 0.0, 10.0, 7.0, 7.0, 7.0]}}, "qp.F_c_max", "greater than 0"),
@@ -307,18 +314,24 @@ def test_extends_merges_over_the_base_and_names_bad_bases(tmp_path):
     rel = _write(tmp_path / "rel.toml", 'extends = "sub/base.toml"\nname = "rel"\n')
     assert load_scenario(rel).servicer.n == 7
 
-    def fails(text, match):
+    def fails(text, expected):
         p = _write(tmp_path / "bad.toml", text)
         with pytest.raises(ScenarioError) as exc:
             load_scenario(p)
-        assert exc.value.field == "extends" and str(p) in str(exc.value) and match in str(exc.value), str(exc.value)
+        assert exc.value.field == "extends" and exc.value.source == str(p) and exc.value.expected == expected, str(exc.value)
 
-    fails('extends = 3\nname = "x"\n', "the name of a bundled scenario")
-    fails('extends = "nope"\nname = "x"\n', "got 'nope'")
+    fails('extends = 3\nname = "x"\n', "the name of a bundled scenario or a path to a scenario file")
+    fails('extends = "nope"\nname = "x"\n', "a bundled scenario or an existing file (got 'nope')")
     _write(tmp_path / "loop.toml", 'extends = "loop.toml"\nname = "x"\n')
     with pytest.raises(ScenarioError) as exc:
         load_scenario(tmp_path / "loop.toml")
-    assert exc.value.field == "extends" and "at most 8" in str(exc.value)
+    assert exc.value.field == "extends" and exc.value.source == str(tmp_path / "loop.toml")
+    assert exc.value.expected == "a chain of at most 8 base scenarios (is there a cycle?)"
+    # a base without a [servicer] table: the missing table is named, no raw exception
+    _write(tmp_path / "partial.toml", 'name = "partial"\n')
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(_write(tmp_path / "uses_partial.toml", 'extends = "partial.toml"\nname = "u"\n'))
+    assert "required field is missing" in str(exc.value)
     # a chain of exactly 8 bases loads
     prev = "sim"
     for i in range(8):
@@ -345,9 +358,10 @@ def test_scaled_gains_scale_the_base_damping_too():
 
 
 def test_files_that_cannot_be_read(tmp_path):
-    with pytest.raises(ScenarioError, match="no such scenario") as exc:
+    with pytest.raises(ScenarioError) as exc:
         load_scenario(tmp_path / "nope.toml")
-    assert str(tmp_path / "nope.toml") in str(exc.value)
+    assert exc.value.source == str(tmp_path / "nope.toml") and exc.value.field == ""
+    assert exc.value.expected == "no such scenario file, and no bundled scenario of that name (try 'sim' or 'hil')"
     p = tmp_path / "bin.toml"
     p.write_bytes(b"\xff\xfe\x00name")
     with pytest.raises(ScenarioError, match="cannot read the file") as exc:
@@ -358,6 +372,19 @@ def test_files_that_cannot_be_read(tmp_path):
         load_scenario(q)
     assert exc.value.field == "" and str(q) in str(exc.value)
     assert bundled_scenario("nope") is None and bundled_scenario("sim").name == "sim.toml"
+
+
+def test_a_scenario_file_is_named_in_its_errors_and_finds_its_arm_next_to_it(tmp_path):
+    arm = SIM_DIR.parent / "arms" / "caesar_like.urdf"
+    (tmp_path / "arm.urdf").write_text(arm.read_text())
+    text = bundled_scenario("sim").read_text().replace('file = "arms/caesar_like.urdf"', 'file = "arm.urdf"')
+    p = _write(tmp_path / "mine.toml", text)
+    sc = load_scenario(p)
+    assert sc.source == str(p) and sc.spec_dir == tmp_path and sc.servicer.arm.source == str(tmp_path / "arm.urdf")
+    q = _write(tmp_path / "bad.toml", text.replace("mass_kg = 350.0", "mass_kg = -350.0"))
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(q)
+    assert exc.value.source == str(q) and exc.value.field == "client.mass_kg"
 
 
 def test_an_absolute_arm_file_and_a_scenario_next_to_its_arm(tmp_path):

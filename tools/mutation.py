@@ -11,7 +11,7 @@ its files, optionally only some functions, and its tests). Each module is one mu
 Mutants listed in ``tools/mutation_equivalent.toml`` (each with the reason it cannot change
 behaviour) are left out of the score::
 
-    score = killed / (mutants - equivalent)        (timeouts count as killed)
+    score = killed / (mutants - equivalent - not run)        (timeouts count as killed)
 
 ``--quick`` runs a seeded sample of ``quick_sample`` mutants per module (the CI run, a few
 minutes) and exits 1 if the sampled kill rate is below ``quick_threshold``; a full run exits 1 if
@@ -218,14 +218,18 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
     rows = {k: status(c) for k, c in sorted(v.items())}
     diffs, eq = {}, {}
     for k, st in rows.items():
-        if st not in ("killed", "timeout"):
+        if st not in ("killed", "timeout", "not run"):
             d = mutmut(wd, ["show", k], workers, capture=True).stdout.strip()
             e = equivalent_entry(k, d, equivalent)
             if e is not None and st == "survived":
                 eq[k] = e["reason"]
             else:
                 diffs[k] = d
-    counted = {k: s for k, s in rows.items() if k not in eq}
+    # mutants not run yet (an interrupted run) are reported, not scored
+    not_run = [k for k, st in rows.items() if st == "not run"]
+    for k in not_run:
+        diffs.pop(k, None)
+    counted = {k: s for k, s in rows.items() if k not in eq and s != "not run"}
     killed = sum(s in ("killed", "timeout") for s in counted.values())
     survivors = list(diffs)
     n = len(counted)
@@ -234,6 +238,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
         "files": mod["files"],
         "mutants": len(rows),
         "equivalent": len(eq),
+        "not_run": len(not_run),
         "killed": killed,
         "survived": len(survivors),
         "score": killed / n if n else None,
@@ -245,10 +250,12 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
 
 
 def table(results: list[dict]) -> str:
-    lines = ["| module | mutants | equivalent | killed | survived | score |", "| --- | --- | --- | --- | --- | --- |"]
+    lines = ["| module | mutants | equivalent | killed | survived | not run | score |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
     for r in results:
         s = "-" if r["score"] is None else f"{100 * r['score']:.1f} %"
-        lines.append(f"| {r['module']} | {r['mutants']} | {r['equivalent']} | {r['killed']} | {r['survived']} | {s} |")
+        lines.append(f"| {r['module']} | {r['mutants']} | {r['equivalent']} | {r['killed']} | {r['survived']} "
+                     f"| {r['not_run']} | {s} |")
     return "\n".join(lines)
 
 
@@ -279,14 +286,15 @@ def main(argv: list[str] | None = None) -> int:
         for name in chosen:
             print(f"== {name}: {', '.join(mods[name]['files'])}", flush=True)
             r = run_module(name, mods[name], cfg, a.quick, a.workers, equivalent, report_only=a.report)
-            print(f"   {r['killed']} killed of {r['mutants'] - r['equivalent']} ({r['equivalent']} equivalent), {r['seconds']} s", flush=True)
+            print(f"   {r['killed']} killed of {r['mutants'] - r['equivalent'] - r['not_run']} ({r['equivalent']} equivalent, "
+                  f"{r['not_run']} not run), {r['seconds']} s", flush=True)
             results.append(r)
     except MutationToolError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     a.out.parent.mkdir(parents=True, exist_ok=True)
     total_k = sum(r["killed"] for r in results)
-    total_n = sum(r["mutants"] - r["equivalent"] for r in results)
+    total_n = sum(r["mutants"] - r["equivalent"] - r["not_run"] for r in results)
     summary = {"quick": a.quick, "killed": total_k, "counted": total_n,
                "score": total_k / total_n if total_n else None, "modules": results}
     a.out.write_text(json.dumps(summary, indent=1))

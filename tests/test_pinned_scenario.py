@@ -394,3 +394,15 @@ def test_an_absolute_arm_file_and_a_scenario_next_to_its_arm(tmp_path):
     (tmp_path / "mine.urdf").write_text(arm.read_text())
     data = merge(SIM, {"servicer": {"arm": {"file": "mine.urdf"}}})
     assert parse_scenario(data, "mine.toml", tmp_path).servicer.arm.source == str(tmp_path / "mine.urdf")
+
+
+def test_zero_and_fractional_gains_are_valid():
+    """Gains are non-negative: 0 (a task axis left free) and values below 1 load as given."""
+    sc = load_scenario("sim", {"gains": {"approach": {
+        "K_Pe": [0.0, 0.5, 250.0, 50.0, 50.0, 50.0], "K_De": [0.0, 0.25, 200.0, 125.0, 125.0, 125.0],
+        "K_Pn": [0.0, 0.5, 100.0, 100.0, 50.0, 40.0, 40.0], "K_Dn": [0.0, 0.3, 20.0, 20.0, 10.0, 8.0, 8.0]}}})
+    g = sc.gains_approach
+    np.testing.assert_array_equal(g.K_Pe[:2], [0.0, 0.5])
+    np.testing.assert_array_equal(g.K_De[:2], [0.0, 0.25])
+    np.testing.assert_array_equal(g.K_Pn[:2], [0.0, 0.5])
+    np.testing.assert_array_equal(g.K_Dn[:2], [0.0, 0.3])

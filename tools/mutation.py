@@ -145,8 +145,12 @@ def prepare(name: str, mod: dict, cfg: dict, report_only: bool = False) -> Path:
         """)
     cfg_path = wd / "pyproject.toml"
     if not cfg_path.is_file() or cfg_path.read_text() != text:
-        # another configuration: mutmut's mutants and verdicts of the old one are void
-        shutil.rmtree(wd / "mutants", ignore_errors=True)
+        # other files or mutation types: the generated mutants are void (mutmut itself re-runs
+        # the mutants whose tests or selection changed)
+        keys = ("only_mutate", "disable_mutation_types")
+        old = cfg_path.read_text().splitlines() if cfg_path.is_file() else []
+        if [ln for ln in old if ln.startswith(keys)] != [ln for ln in text.splitlines() if ln.startswith(keys)]:
+            shutil.rmtree(wd / "mutants", ignore_errors=True)
         cfg_path.write_text(text)
     return wd
 
@@ -260,14 +264,18 @@ def table(results: list[dict]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    global WORK
     ap = argparse.ArgumentParser(prog="python tools/mutation.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a seeded sample of each module's mutants (the CI run)")
     ap.add_argument("--module", action="append", metavar="M", help="only this module of tools/mutation.toml (repeatable)")
     ap.add_argument("--workers", type=int, default=1, help="mutmut's parallel children (default 1)")
-    ap.add_argument("--out", type=Path, default=WORK / "results.json", help="JSON verdicts (default build/mutation/results.json)")
+    ap.add_argument("--out", type=Path, default=None, help="JSON verdicts (default WORK/results.json)")
+    ap.add_argument("--work", type=Path, default=None, help="mutmut's project folders (default build/mutation)")
     ap.add_argument("--list", action="store_true", help="list the modules and exit")
     ap.add_argument("--report", action="store_true", help="run nothing: the table and survivors of the last runs")
     a = ap.parse_args(argv)
+    WORK = (a.work or WORK).resolve()
+    a.out = a.out or WORK / "results.json"
     try:
         cfg = load_config()
         equivalent = load_equivalent()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import glob
 import math
 import tomllib
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -48,7 +49,8 @@ W = {"servicer": {"wheels": {}}}
 BAD_FIELDS = [
     # base
     ({"servicer": {"base": {"mass_kg": 0.0}}}, "servicer.base.mass_kg", "greater than 0"),
-    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}}, "servicer.base.principal_moi_kg_m2", "triangle"),
+    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}}, "servicer.base.principal_moi_kg_m2",
+     "=principal moments [1. 1. 3.] violate the triangle inequality I1 + I2 >= I3"),
     ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 0.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "positive definite"),
     ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "at least 3"),
     ({"servicer": {"base": {"half_extents_m": [0.5, 0.0, 0.5]}}}, "servicer.base.half_extents_m", "=positive numbers"),
@@ -68,7 +70,9 @@ BAD_FIELDS = [
     ({"servicer": {"wheels": {"mass_kg": 0.0}}}, "servicer.wheels.mass_kg", "greater than 0"),
     ({"servicer": {"wheels": {"axial_inertia_kg_m2": 0.0}}}, "servicer.wheels.axial_inertia_kg_m2", "greater than 0"),
     ({"servicer": {"wheels": {"transverse_inertia_kg_m2": -0.07}}}, "servicer.wheels.transverse_inertia_kg_m2", "greater than 0"),
-    ({"servicer": {"wheels": {"axial_inertia_kg_m2": 1.0, "transverse_inertia_kg_m2": 0.1}}}, "servicer.wheels", "triangle"),
+    ({"servicer": {"wheels": {"axial_inertia_kg_m2": 1.0, "transverse_inertia_kg_m2": 0.1}}}, "servicer.wheels",
+     "=principal moments [0.1 0.1 1. ] violate the triangle inequality I1 + I2 >= I3"),
+    ({"servicer": {"arm": {"ee_frame": "nope"}}}, "servicer.arm.file", "no frame named 'nope' (the end-effector)"),
     ({"servicer": {"wheels": {"torque_limit_Nm": 0.0}}}, "servicer.wheels.torque_limit_Nm", "greater than 0"),
     ({"servicer": {"wheels": {"speed_limit_rad_s": -1.0}}}, "servicer.wheels.speed_limit_rad_s", "greater than 0"),
     ({"servicer": {"wheels": {"layout": "custom", "wheel": []}}}, "servicer.wheels", "needs"),
@@ -85,7 +89,8 @@ BAD_FIELDS = [
     ({"client": {"mass_kg": 0.0}}, "client.mass_kg", "greater than 0"),
     ({"client": {"mass_kg": float("inf")}}, "client.mass_kg", "finite"),
     ({"client": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}, "client.principal_moi_kg_m2", "triangle"),
-    ({"client": {"principal_moi_kg_m2": [-1.0, 1.0, 1.0]}}, "client.principal_moi_kg_m2", "positive definite"),
+    ({"client": {"principal_moi_kg_m2": [-1.0, 1.0, 1.0]}}, "client.principal_moi_kg_m2",
+     "=inertia must be positive definite, principal moments [-1.  1.  1.]"),
     ({"client": {"half_extents_m": [0.5, 0.0, 0.5]}}, "client.half_extents_m", "=positive numbers"),
     ({"client": {"half_extents_m": [-0.5, 0.5, 0.5]}}, "client.half_extents_m", "=positive numbers"),
     ({"client": {"grasp_position_m": [0.0, float("nan"), 0.0]}}, "client.grasp_position_m", "finite"),
@@ -406,3 +411,24 @@ def test_zero_and_fractional_gains_are_valid():
     np.testing.assert_array_equal(g.K_De[:2], [0.0, 0.25])
     np.testing.assert_array_equal(g.K_Pn[:2], [0.0, 0.5])
     np.testing.assert_array_equal(g.K_Dn[:2], [0.0, 0.3])
+
+
+def test_resolve_defaults_and_the_described_parts(tmp_path, monkeypatch):
+    from orbitgrasp.scenario import ScenarioSpec, resolve
+
+    spec = ScenarioSpec.model_validate(merge(SIM, {"client": {"half_extents_m": [0.4, 0.7, 0.9]}}))
+    sc = resolve(spec)
+    assert sc.source == "<string>" and sc.spec_dir == Path(".")
+    assert sc.servicer.name == "sim"
+    np.testing.assert_array_equal(sc.client.half_extents, [0.4, 0.7, 0.9])
+    with pytest.raises(ScenarioError) as exc:
+        resolve(ScenarioSpec.model_validate(merge(SIM, {"client": {"half_extents_m": [0.4, 0.0, 0.9]}})))
+    assert str(exc.value).startswith("<string>: client.half_extents_m: ")
+    # a relative arm file is looked up next to the scenario, not in the working directory
+    (tmp_path / "arm.urdf").write_text((SIM_DIR.parent / "arms" / "caesar_like.urdf").read_text())
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    (elsewhere / "arm.urdf").write_text("<robot name='broken'/>")
+    monkeypatch.chdir(elsewhere)
+    data = merge(SIM, {"servicer": {"arm": {"file": "arm.urdf"}}})
+    assert parse_scenario(data, "s.toml", tmp_path).servicer.arm.source == str(tmp_path / "arm.urdf")

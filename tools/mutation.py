@@ -199,7 +199,7 @@ def status(code: int | None) -> str:
 
 
 def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equivalent: dict,
-               report_only: bool = False) -> dict:
+               report_only: bool = False, earlier: dict | None = None) -> dict:
     wd = prepare(name, mod, cfg, report_only)
     t0 = time.monotonic()
     if not report_only:
@@ -207,6 +207,13 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
     selected = sorted(verdicts(wd, mod))
     if not selected:
         raise MutationToolError(f"module {name}: no mutants match its files and functions")
+    if earlier is not None:
+        # --survivors-of: only what an earlier run left alive, against today's tests
+        keep = {k: v for k, v in earlier["verdicts"].items() if k in selected}
+        selected = sorted(k for k, v in keep.items() if v not in ("killed", "timeout"))
+        if not selected:
+            r = dict(earlier, seconds=0.0)
+            return r
     if quick:
         rng = random.Random(f"{cfg.get('quick_seed', 0)}:{name}")
         selected = sorted(rng.sample(selected, min(int(cfg.get("quick_sample", 10)), len(selected))))
@@ -216,10 +223,15 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
         log.write_text(r.stdout + "\n" + r.stderr)
     v = verdicts(wd, mod)
     v = {k: v.get(k) for k in selected}
+    if earlier is not None:
+        later = {k: status(c) for k, c in v.items()}
     if not report_only and r.returncode != 0 and not any(c is not None for c in v.values()):
         tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
         raise MutationToolError(f"mutmut failed for module {name} (see {log}): {tail[0]}")
     rows = {k: status(c) for k, c in sorted(v.items())}
+    if earlier is not None:
+        rows = {**{k: st for k, st in keep.items()}, **later}
+        rows = dict(sorted(rows.items()))
     diffs, eq = {}, {}
     for k, st in rows.items():
         if st not in ("killed", "timeout", "not run"):
@@ -272,6 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="JSON verdicts (default WORK/results.json)")
     ap.add_argument("--work", type=Path, default=None, help="mutmut's project folders (default build/mutation)")
     ap.add_argument("--list", action="store_true", help="list the modules and exit")
+    ap.add_argument("--survivors-of", type=Path, metavar="RESULTS", help="run again only the mutants that survived in RESULTS (a results JSON), against the current tests")
     ap.add_argument("--report", action="store_true", help="run nothing: the table and survivors of the last runs")
     a = ap.parse_args(argv)
     WORK = (a.work or WORK).resolve()
@@ -293,7 +306,13 @@ def main(argv: list[str] | None = None) -> int:
         results = []
         for name in chosen:
             print(f"== {name}: {', '.join(mods[name]['files'])}", flush=True)
-            r = run_module(name, mods[name], cfg, a.quick, a.workers, equivalent, report_only=a.report)
+            earlier = None
+            if a.survivors_of:
+                old = {m["module"]: m for m in json.loads(a.survivors_of.read_text())["modules"]}
+                if name not in old:
+                    continue
+                earlier = old[name]
+            r = run_module(name, mods[name], cfg, a.quick, a.workers, equivalent, report_only=a.report, earlier=earlier)
             print(f"   {r['killed']} killed of {r['mutants'] - r['equivalent'] - r['not_run']} ({r['equivalent']} equivalent, "
                   f"{r['not_run']} not run), {r['seconds']} s", flush=True)
             results.append(r)

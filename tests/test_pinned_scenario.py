@@ -169,6 +169,12 @@ def test_several_problems_are_named_in_one_line_value_errors_first():
     assert "\n" not in text
     assert exc.value.field != "qp"  # a value error comes first, the missing table after
     assert "also" in text and "qp: required field is missing" in text
+    # up to four problems: all named, nothing appended
+    two = merge(SIM, {"client": {"mass_kg": -1.0}})
+    del two["qp"]
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(two, "bad.toml", SIM_DIR)
+    assert str(exc.value) == "bad.toml: client.mass_kg: Input should be greater than 0; also qp: required field is missing"
     # more than four problems: the count of the rest
     many = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0], "grasp_position_m": [1.0]},
                        "servicer": {"base": {"mass_kg": -2.0, "half_extents_m": [1.0]}},

@@ -1,6 +1,7 @@
 """Mutation testing of orbitgrasp with mutmut: one command, a score per module.
 
-    python tools/mutation.py [--quick] [--module M ...] [--workers N] [--out FILE]
+    python tools/mutation.py [--quick] [--module M ...] [--workers N] [--out FILE] [--work DIR]
+                             [--report] [--survivors-of RESULTS] [--list]
 
 What is mutated and which tests run is data, in ``tools/mutation.toml`` (one table per module:
 its files, optionally only some functions, and its tests). Each module is one mutmut project in
@@ -17,6 +18,8 @@ behaviour) are left out of the score::
 minutes) and exits 1 if the sampled kill rate is below ``quick_threshold``; a full run exits 1 if
 any module is below ``threshold``. Both write the verdicts to ``--out`` (JSON, default
 ``build/mutation/results.json``) and print the score table and every survivor's diff.
+``--survivors-of RESULTS`` runs again only the mutants that survived in an earlier results file
+(after writing tests for them) and merges the verdicts; ``--report`` runs nothing.
 """
 
 from __future__ import annotations

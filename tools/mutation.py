@@ -213,7 +213,10 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
     if earlier is not None:
         # --survivors-of: only what an earlier run left alive, against today's tests
         keep = {k: v for k, v in earlier["verdicts"].items() if k in selected}
-        selected = sorted(k for k, v in keep.items() if v not in ("killed", "timeout"))
+        # (survivors now listed as equivalent need no run: their diff is in the earlier file)
+        known = {k for k, d in earlier.get("survivors", {}).items() if equivalent_entry(k, d, equivalent)}
+        known |= set(earlier.get("equivalent_mutants", {}))
+        selected = sorted(k for k, v in keep.items() if v not in ("killed", "timeout") and k not in known)
         if not selected:
             r = dict(earlier, seconds=0.0)
             return r
@@ -238,7 +241,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
     diffs, eq = {}, {}
     for k, st in rows.items():
         if st not in ("killed", "timeout", "not run"):
-            d = mutmut(wd, ["show", k], workers, capture=True).stdout.strip()
+            d = (earlier or {}).get("survivors", {}).get(k) or mutmut(wd, ["show", k], workers, capture=True).stdout.strip()
             e = equivalent_entry(k, d, equivalent)
             if e is not None and st == "survived":
                 eq[k] = e["reason"]

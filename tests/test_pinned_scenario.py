@@ -1,0 +1,440 @@
+"""Scenario validation pinned field by field, unit conversions pinned to their values, and the
+wheel axes against ``elevation_deg`` (issue 20).
+
+Every geometric and physical field of a scenario has a bad value here that must be rejected with
+one :class:`~orbitgrasp.errors.ScenarioError` naming that field; every bundled scenario and every
+fuzzed file that loads satisfies :func:`scenario_invariants.assert_physically_possible`.
+"""
+
+from __future__ import annotations
+
+import glob
+import math
+import tomllib
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+import pytest
+from scenario_invariants import assert_physically_possible
+
+from orbitgrasp.errors import ScenarioError
+from orbitgrasp.mission import build_plant
+from orbitgrasp.scenario import bundled_scenario, load_scenario, merge, parse_scenario
+from orbitgrasp.spatial import rotation_from_euler_xyz_deg
+
+SIM = tomllib.loads(bundled_scenario("sim").read_text())
+SIM_DIR = bundled_scenario("sim").parent
+SEVEN = [0.0] * 7
+
+
+def _bad(over: dict, field: str, match: str) -> None:
+    """``match``: a part of the message (pydantic's wording), or, for orbitgrasp's own messages,
+    ``"=text"`` (the whole of what was expected) or ``"^text"`` (how it begins)."""
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(merge(SIM, over), "bad.toml", SIM_DIR)
+    assert exc.value.field.startswith(field), exc.value.field
+    if match.startswith("="):
+        assert exc.value.field == field and exc.value.expected == match[1:], str(exc.value)
+    elif match.startswith("^"):
+        assert exc.value.field == field and exc.value.expected.startswith(match[1:]), str(exc.value)
+    else:
+        assert match in str(exc.value), str(exc.value)
+    assert str(exc.value).startswith("bad.toml: ") and "\n" not in str(exc.value)
+
+
+W = {"servicer": {"wheels": {}}}
+
+BAD_FIELDS = [
+    # base
+    ({"servicer": {"base": {"mass_kg": 0.0}}}, "servicer.base.mass_kg", "greater than 0"),
+    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}}, "servicer.base.principal_moi_kg_m2",
+     "=principal moments [1. 1. 3.] violate the triangle inequality I1 + I2 >= I3"),
+    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 0.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "positive definite"),
+    ({"servicer": {"base": {"principal_moi_kg_m2": [1.0, 1.0]}}}, "servicer.base.principal_moi_kg_m2", "at least 3"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.0, 0.5]}}}, "servicer.base.half_extents_m", "=positive numbers"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.5, -0.5]}}}, "servicer.base.half_extents_m", "=positive numbers"),
+    ({"servicer": {"base": {"half_extents_m": [0.5, 0.5, 0.5, 0.5]}}}, "servicer.base.half_extents_m", "at most 3"),
+    # arm mount
+    ({"servicer": {"arm": {"mount": {"position_m": [0.0, 0.6]}}}}, "servicer.arm.mount.position_m", "at least 3"),
+    ({"servicer": {"arm": {"mount": {"euler_xyz_deg": [0.0, float("inf"), 0.0]}}}}, "servicer.arm.mount.euler_xyz_deg", "finite"),
+    ({"servicer": {"arm": {"file": "arms/nope.urdf"}}}, "servicer.arm.file", "not found"),
+    # wheels
+    ({"servicer": {"wheels": {"count": -1}}}, "servicer.wheels.count", "greater than or equal to 0"),
+    ({"servicer": {"wheels": {"count": 65}}}, "servicer.wheels.count", "less than or equal to 64"),
+    ({"servicer": {"wheels": {"elevation_deg": float("nan")}}}, "servicer.wheels.elevation_deg", "finite"),
+    ({"servicer": {"wheels": {"radius_m": -0.1}}}, "servicer.wheels.radius_m", "greater than or equal to 0"),
+    ({"servicer": {"wheels": {"offset_m": -0.1}}}, "servicer.wheels.offset_m", "greater than or equal to 0"),
+    ({"servicer": {"wheels": {"height_m": float("inf")}}}, "servicer.wheels.height_m", "finite"),
+    ({"servicer": {"wheels": {"mass_kg": 0.0}}}, "servicer.wheels.mass_kg", "greater than 0"),
+    ({"servicer": {"wheels": {"axial_inertia_kg_m2": 0.0}}}, "servicer.wheels.axial_inertia_kg_m2", "greater than 0"),
+    ({"servicer": {"wheels": {"transverse_inertia_kg_m2": -0.07}}}, "servicer.wheels.transverse_inertia_kg_m2", "greater than 0"),
+    ({"servicer": {"wheels": {"axial_inertia_kg_m2": 1.0, "transverse_inertia_kg_m2": 0.1}}}, "servicer.wheels",
+     "=principal moments [0.1 0.1 1. ] violate the triangle inequality I1 + I2 >= I3"),
+    ({"servicer": {"arm": {"ee_frame": "nope"}}}, "servicer.arm.file", "no frame named 'nope' (the end-effector)"),
+    ({"servicer": {"wheels": {"torque_limit_Nm": 0.0}}}, "servicer.wheels.torque_limit_Nm", "greater than 0"),
+    ({"servicer": {"wheels": {"speed_limit_rad_s": -1.0}}}, "servicer.wheels.speed_limit_rad_s", "greater than 0"),
+    ({"servicer": {"wheels": {"layout": "custom", "wheel": []}}}, "servicer.wheels", "needs"),
+    ({"servicer": {"wheels": {"layout": "custom", "wheel": [{"axis": [0.0, 0.0, 0.0], "position_m": [0.0, 0.0, 0.0]}]}}},
+     "servicer.wheels.wheel.0.axis", "zero vector"),
+    ({"servicer": {"wheels": {"layout": "custom", "wheel": [{"axis": [0.0, 1.0], "position_m": [0.0, 0.0, 0.0]}]}}},
+     "servicer.wheels.wheel.0.axis", "at least 3"),
+    ({"servicer": {"wheels": {"layout": "tetrahedron"}}}, "servicer.wheels.layout", "pyramid"),
+    # thrusters
+    ({"servicer": {"thrusters": {"force_limit_N": [10.0, -1.0, 10.0]}}}, "servicer.thrusters.force_limit_N", "greater than or equal to 0"),
+    ({"servicer": {"thrusters": {"torque_limit_Nm": [-15.0, 15.0, 15.0]}}}, "servicer.thrusters.torque_limit_Nm", "greater than or equal to 0"),
+    ({"servicer": {"thrusters": {"torque_limit_Nm": [15.0, 15.0]}}}, "servicer.thrusters.torque_limit_Nm", "at least 3"),
+    # client
+    ({"client": {"mass_kg": 0.0}}, "client.mass_kg", "greater than 0"),
+    ({"client": {"mass_kg": float("inf")}}, "client.mass_kg", "finite"),
+    ({"client": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}, "client.principal_moi_kg_m2", "triangle"),
+    ({"client": {"principal_moi_kg_m2": [-1.0, 1.0, 1.0]}}, "client.principal_moi_kg_m2",
+     "=inertia must be positive definite, principal moments [-1.  1.  1.]"),
+    ({"client": {"half_extents_m": [0.5, 0.0, 0.5]}}, "client.half_extents_m", "=positive numbers"),
+    ({"client": {"half_extents_m": [-0.5, 0.5, 0.5]}}, "client.half_extents_m", "=positive numbers"),
+    ({"client": {"grasp_position_m": [0.0, float("nan"), 0.0]}}, "client.grasp_position_m", "finite"),
+    ({"client": {"grasp_euler_xyz_deg": [0.0, 0.0]}}, "client.grasp_euler_xyz_deg", "at least 3"),
+    # initial state
+    ({"initial": {"joint_angles_deg": [90.0, 60.0]}}, "initial.joint_angles_deg", "=7 angles, one per arm joint (got 2)"),
+    ({"initial": {"joint_angles_deg": [90.0, 60.0, 0.0, 179.0, 90.0, -90.0, 50.0]}}, "initial.joint_angles_deg[3]", "=an angle within the joint limits [-175.0, 175.0] deg of joint4"),
+    ({"initial": {"ee_position_m": [1.0, 2.0]}}, "initial.ee_position_m", "at least 3"),
+    ({"initial": {"ee_euler_xyz_deg": [0.0, float("nan"), 0.0]}}, "initial.ee_euler_xyz_deg", "finite"),
+    ({"initial": {"client_grasp_position_m": [100.0, 0.0, 0.0]}}, "initial.client_grasp_position_m", "^a grasp point the servicer can reach (it is "),
+    ({"initial": {"client_grasp_euler_xyz_deg": [0.0, 0.0, 0.0, 0.0]}}, "initial.client_grasp_euler_xyz_deg", "at most 3"),
+    ({"initial": {"client_spin_rate_deg_s": -1.0}}, "initial.client_spin_rate_deg_s", "greater than or equal to 0"),
+    ({"initial": {"client_spin_axis": [0.0, 0.0, 0.0]}}, "initial.client_spin_axis", "zero vector"),
+    ({"initial": {"client_velocity_m_s": [0.0, float("inf"), 0.0]}}, "initial.client_velocity_m_s", "finite"),
+    # approach
+    ({"approach": {"duration_s": 0.0}}, "approach.duration_s", "greater than 0"),
+    ({"approach": {"grasp_joint_angles_deg": [0.0] * 6}}, "approach.grasp_joint_angles_deg", "=7 angles (got 6)"),
+    ({"approach": {"grasp_joint_angles_deg": [0.0, 0.0, 0.0, 500.0, 0.0, 0.0, 0.0]}}, "approach.grasp_joint_angles_deg[3]", "=an angle within the joint limits"),
+    ({"approach": {"safe_joint_angles_deg": [0.0] * 8}}, "approach.safe_joint_angles_deg", "=7 angles (got 8)"),
+    ({"approach": {"safe_joint_angles_deg": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -500.0]}}, "approach.safe_joint_angles_deg[6]", "=an angle within the joint limits"),
+    # capture
+    ({"capture": {"position_tolerance_m": 0.0}}, "capture.position_tolerance_m", "greater than 0"),
+    ({"capture": {"orientation_tolerance_deg": -2.0}}, "capture.orientation_tolerance_deg", "greater than 0"),
+    ({"capture": {"velocity_tolerance_m_s": 0.0}}, "capture.velocity_tolerance_m_s", "greater than 0"),
+    ({"capture": {"angular_velocity_tolerance_deg_s": 0.0}}, "capture.angular_velocity_tolerance_deg_s", "greater than 0"),
+    ({"capture": {"window_s": 0.0}}, "capture.window_s", "greater than 0"),
+    # gains
+    ({"gains": {"approach": {"K_Pe": [-1.0, 1.0, 1.0, 1.0, 1.0, 1.0]}}}, "gains.approach.K_Pe", "=non-negative diagonal entries (a positive semi-definite gain)"),
+    ({"gains": {"post_grasp": {"K_De": [1.0, 1.0, 1.0, 1.0, 1.0, -1.0]}}}, "gains.post_grasp.K_De", "=non-negative diagonal entries (a positive semi-definite gain)"),
+    ({"gains": {"approach": {"K_Pe": [1.0] * 5}}}, "gains.approach.K_Pe", "at least 6"),
+    ({"gains": {"approach": {"K_Pn": [1.0, 2.0]}}}, "gains.approach.K_Pn", "=7 entries, one per arm joint (got 2)"),
+    ({"gains": {"post_grasp": {"K_Pn": [1.0] * 6 + [-1.0]}}}, "gains.post_grasp.K_Pn", "=non-negative entries"),
+    ({"gains": {"approach": {"K_Dn": [1.0] * 6 + [-1.0]}}}, "gains.approach.K_Dn", "=7 non-negative entries or a table {damping_ratio, scale}"),
+    ({"gains": {"approach": {"K_Dn": [1.0] * 6}}}, "gains.approach.K_Dn", "=7 non-negative entries or a table {damping_ratio, scale}"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.0}}}}, "gains.post_grasp.K_Dn", "greater than 0"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6 + [0.0]}}}}, "gains.post_grasp.K_Dn.scale", "=7 positive entries"),
+    ({"gains": {"post_grasp": {"K_Dn": {"damping_ratio": 0.7, "scale": [1.0] * 6}}}}, "gains.post_grasp.K_Dn.scale", "=7 positive entries"),
+    ({"gains": {"approach": {"base_damping": [0.0] * 5 + [-1.0]}}}, "gains.approach.base_damping", "=non-negative entries"),
+    # QPs
+    ({"qp": {"F_c_max": [10.0, 10.0, 10.0, 7.0, 7.0, float("nan")]}}, "qp.F_c_max", "finite"),
+    ({"qp": {"F_c_max": [10.0, 0.0, 10.0, 7.0, 7.0, 7.0]}}, "qp.F_c_max", "greater than 0"),
+    ({"qp": {"F_c_max": [10.0, 10.0, 10.0, -7.0, 7.0, 7.0]}}, "qp.F_c_max", "greater than 0"),
+    ({"qp": {"tau_b_max_Nm": [15.0, -15.0, 15.0]}}, "qp.tau_b_max_Nm", "greater than or equal to 0"),
+    ({"qp": {"approach_Q_tau_b": -1.0}}, "qp.approach_Q_tau_b", "greater than or equal to 0"),
+    ({"qp": {"post_grasp_Q_tau_r": -1.0}}, "qp.post_grasp_Q_tau_r", "greater than or equal to 0"),
+    ({"qp": {"wheel_speed_horizon_s": 0.0}}, "qp.wheel_speed_horizon_s", "greater than 0"),
+    ({"qp": {"force_model": "exact"}}, "qp.force_model", "full"),
+    # simulation
+    ({"simulation": {"duration_s": 0.0}}, "simulation.duration_s", "greater than 0"),
+    ({"simulation": {"control_period_s": 1e-6}}, "simulation.control_period_s", "greater than or equal to"),
+    ({"simulation": {"control_period_s": 0.5}}, "simulation.control_period_s", "less than or equal to"),
+    ({"simulation": {"physics_substeps": 0}}, "simulation.physics_substeps", "greater than or equal to 1"),
+    ({"simulation": {"weld_time_constant_s": 0.0}}, "simulation.weld_time_constant_s", "greater than 0"),
+    ({"simulation": {"weld_damping_ratio": -5.0}}, "simulation.weld_damping_ratio", "greater than 0"),
+    ({"simulation": {"log_every": 0}}, "simulation.log_every", "greater than or equal to 1"),
+    ({"simulation": {"integrator": "Verlet"}}, "simulation.integrator", "RK4"),
+    # sensors and faults
+    ({"sensors": {"joint_position_noise_deg": -0.1}}, "sensors.joint_position_noise_deg", "greater than or equal to 0"),
+    ({"sensors": {"delay_steps": -1}}, "sensors.delay_steps", "greater than or equal to 0"),
+    ({"sensors": {"client_rate_scale": 0.0}}, "sensors.client_rate_scale", "greater than 0"),
+    ({"faults": {"thruster_torque_axis_failed": 3}}, "faults.thruster_torque_axis_failed", "-1"),
+]
+
+
+@pytest.mark.parametrize("over, field, match", BAD_FIELDS, ids=[b[1] + ":" + b[2] for b in BAD_FIELDS])
+def test_every_geometric_and_physical_field_rejects_a_bad_value(over, field, match):
+    _bad(over, field, match)
+
+
+def test_several_problems_are_named_in_one_line_value_errors_first():
+    data = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0]}, "servicer": {"base": {"mass_kg": -2.0}}})
+    del data["qp"]
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data, "bad.toml", SIM_DIR)
+    text = str(exc.value)
+    assert "\n" not in text
+    assert exc.value.field != "qp"  # a value error comes first, the missing table after
+    assert "also" in text and "qp: required field is missing" in text
+    # up to four problems: all named, nothing appended
+    two = merge(SIM, {"client": {"mass_kg": -1.0}})
+    del two["qp"]
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(two, "bad.toml", SIM_DIR)
+    assert str(exc.value) == "bad.toml: client.mass_kg: Input should be greater than 0; also qp: required field is missing"
+    # more than four problems: the count of the rest
+    many = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0], "grasp_position_m": [1.0]},
+                       "servicer": {"base": {"mass_kg": -2.0, "half_extents_m": [1.0]}},
+                       "simulation": {"log_every": 0}})
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(many, "bad.toml", SIM_DIR)
+    assert "(and 2 more)" in str(exc.value)
+
+
+@pytest.mark.parametrize("name", ["sim", "hil", *sorted(glob.glob(str(SIM_DIR / "hard" / "*.toml")))])
+def test_bundled_scenarios_are_physically_possible(name):
+    assert_physically_possible(load_scenario(name))
+
+
+def test_unit_conversions_at_the_edge(sim):
+    s = sim.spec
+    np.testing.assert_allclose(sim.q0_arm, np.array(s.initial.joint_angles_deg) * math.pi / 180, rtol=1e-15)
+    np.testing.assert_allclose(sim.q_grasp, np.array(s.approach.grasp_joint_angles_deg) * math.pi / 180, rtol=1e-15)
+    axis = np.array(s.initial.client_spin_axis, float)
+    np.testing.assert_allclose(sim.client_twist0[3:], s.initial.client_spin_rate_deg_s * math.pi / 180 * axis / np.linalg.norm(axis), rtol=1e-12)
+    # the base is placed so that the initial joint angles put the end effector on the given pose
+    from orbitgrasp.model import build_servicer_model
+    sm = build_servicer_model(sim.servicer)
+    data = sm.model.createData()
+    q = sm.configuration(sim.base_position0, pin.Quaternion(sim.base_rotation0).coeffs(), sim.q0_arm)
+    pin.framesForwardKinematics(sm.model, data, q)
+    ee = data.oMf[sm.ee_frame]
+    np.testing.assert_allclose(ee.translation, s.initial.ee_position_m, atol=1e-12)
+    np.testing.assert_allclose(ee.rotation, rotation_from_euler_xyz_deg(s.initial.ee_euler_xyz_deg), atol=1e-12)
+    # the client's grasp frame is on the given initial grasp pose
+    Rg = sim.client_rotation0 @ sim.client.grasp_rotation
+    pg = sim.client_position0 + sim.client_rotation0 @ sim.client.grasp_translation
+    np.testing.assert_allclose(pg, s.initial.client_grasp_position_m, atol=1e-12)
+    np.testing.assert_allclose(Rg, rotation_from_euler_xyz_deg(s.initial.client_grasp_euler_xyz_deg), atol=1e-12)
+    # a client velocity given in world axes becomes the local twist
+    v = [0.01, -0.02, 0.03]
+    moving = load_scenario("sim", {"initial": {"client_velocity_m_s": v}})
+    np.testing.assert_allclose(moving.client_rotation0 @ moving.client_twist0[:3], v, atol=1e-15)
+    # thruster limits and the approach time pass through unchanged, in SI
+    np.testing.assert_array_equal(sim.thruster_force_limit, s.servicer.thrusters.force_limit_N)
+    np.testing.assert_array_equal(sim.thruster_torque_limit, s.servicer.thrusters.torque_limit_Nm)
+    assert sim.approach_time == s.approach.duration_s
+    np.testing.assert_allclose(sim.servicer.mount_rotation, rotation_from_euler_xyz_deg(s.servicer.arm.mount.euler_xyz_deg))
+    np.testing.assert_array_equal(sim.servicer.mount_translation, s.servicer.arm.mount.position_m)
+    np.testing.assert_array_equal(np.diag(sim.servicer.base.body.inertia), s.servicer.base.principal_moi_kg_m2)
+    np.testing.assert_array_equal(sim.servicer.base.half_extents, s.servicer.base.half_extents_m)
+    np.testing.assert_array_equal(sim.client.half_extents, s.client.half_extents_m)
+    assert sim.client.body.mass == s.client.mass_kg and sim.servicer.base.body.mass == s.servicer.base.mass_kg
+
+
+def test_safe_posture_and_dd_gains_resolve(sim):
+    safe = [10.0, 20.0, -30.0, 40.0, 0.0, -10.0, 5.0]
+    sc = load_scenario("sim", {"approach": {"safe_joint_angles_deg": safe},
+                               "gains": {"approach": {"K_Dn": {"damping_ratio": 0.9, "scale": [1, 2, 3, 4, 5, 6, 7]}}}})
+    np.testing.assert_allclose(sc.q_safe, np.radians(safe), rtol=1e-15)
+    g = sc.gains_approach
+    assert g.K_Dn is None and g.dd_ratio == 0.9
+    np.testing.assert_array_equal(g.dd_scale, [1, 2, 3, 4, 5, 6, 7])
+    assert sim.q_safe is None
+    # explicit joint damping: the DD ratio is unused and the scale is ones
+    h = load_scenario("hil").gains_post
+    assert h.K_Dn is not None and np.array_equal(h.dd_scale, np.ones(7))
+    # Gains.scaled: every stiffness and damping times the factor; the DD scale times its root
+    s2 = g.scaled(4.0)
+    np.testing.assert_allclose(s2.K_Pe, 4.0 * g.K_Pe)
+    np.testing.assert_allclose(s2.K_De, 4.0 * g.K_De)
+    np.testing.assert_allclose(s2.K_Pn, 4.0 * g.K_Pn)
+    np.testing.assert_allclose(s2.dd_scale, 2.0 * g.dd_scale)
+    np.testing.assert_allclose(s2.base_damping, 4.0 * g.base_damping)
+    assert s2.dd_ratio == g.dd_ratio and s2.K_Dn is None
+    np.testing.assert_allclose(h.scaled(0.25).K_Dn, 0.25 * h.K_Dn)
+
+
+# ----------------------------------------------------------------------------------------------
+# The wheels against elevation_deg
+
+
+@pytest.mark.parametrize("elevation, count", [(30.0, 4), (50.0, 4), (-20.0, 5)])
+def test_pyramid_wheel_axes_follow_elevation_deg(elevation, count):
+    sc = load_scenario("sim", {"servicer": {"wheels": {"elevation_deg": elevation, "count": count}}})
+    e = math.radians(elevation)
+    w = sc.servicer.wheels
+    assert len(w) == count
+    radius = sc.spec.servicer.wheels.radius_m
+    height = sc.spec.servicer.wheels.height_m
+    for i, wheel in enumerate(w):
+        az = math.pi / 4 + 2 * math.pi * i / count
+        expected = np.array([math.cos(e) * math.cos(az), math.cos(e) * math.sin(az), math.sin(e)])
+        np.testing.assert_allclose(wheel.axis, expected, atol=1e-15)
+        # the axis is elevation_deg above the base xy-plane
+        assert math.degrees(math.asin(wheel.axis[2])) == pytest.approx(elevation, abs=1e-9)
+        np.testing.assert_allclose(wheel.position, [radius * math.cos(az), radius * math.sin(az), height], atol=1e-15)
+        assert wheel.name == f"wheel{i + 1}"
+        assert wheel.axial_inertia == sc.spec.servicer.wheels.axial_inertia_kg_m2
+        assert wheel.transverse_inertia == sc.spec.servicer.wheels.transverse_inertia_kg_m2
+        assert wheel.mass == sc.spec.servicer.wheels.mass_kg
+        assert wheel.torque_limit == sc.spec.servicer.wheels.torque_limit_Nm
+        assert wheel.speed_limit == sc.spec.servicer.wheels.speed_limit_rad_s
+    # and the plant spins its rotors about those axes (MuJoCo's joint axes in base axes)
+    plant = build_plant(sc)
+    R_b = plant.data.xmat[plant.base_id].reshape(3, 3)
+    for wheel in w:
+        j = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_JOINT, wheel.name)
+        np.testing.assert_allclose(R_b.T @ plant.data.xanchor[j] - R_b.T @ plant.data.xpos[plant.base_id], wheel.position, atol=1e-9)
+        np.testing.assert_allclose(R_b.T @ plant.data.xaxis[j], wheel.axis, atol=1e-9)
+
+
+def test_orthogonal_and_custom_wheels():
+    sc = load_scenario("hil")
+    off = sc.spec.servicer.wheels.offset_m
+    np.testing.assert_allclose([w.axis for w in sc.servicer.wheels], np.eye(3), atol=0)
+    np.testing.assert_allclose([w.position for w in sc.servicer.wheels], off * np.eye(3), atol=0)
+    custom = load_scenario("sim", {"servicer": {"wheels": {"layout": "custom", "wheel": [
+        {"axis": [0.0, 3.0, 4.0], "position_m": [0.1, 0.2, 0.3]}, {"axis": [2.0, 0.0, 0.0], "position_m": [0.0, 0.0, 0.0]}]}}})
+    w = custom.servicer.wheels
+    assert len(w) == 2 and w[1].name == "wheel2"
+    np.testing.assert_allclose(w[0].axis, [0.0, 0.6, 0.8], atol=1e-15)
+    np.testing.assert_allclose(w[1].axis, [1.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(w[0].position, [0.1, 0.2, 0.3])
+    assert w[0].torque_limit == custom.spec.servicer.wheels.torque_limit_Nm
+
+
+# ----------------------------------------------------------------------------------------------
+# extends = "...": a variant states only what differs
+
+
+def _write(p, text):
+    p.write_text(text)
+    return p
+
+
+def test_extends_merges_over_the_base_and_names_bad_bases(tmp_path):
+    v = _write(tmp_path / "v.toml", 'extends = "sim"\nname = "v"\n[client]\nmass_kg = 400.0\n')
+    sc = load_scenario(v)
+    assert sc.name == "v" and sc.client.body.mass == 400.0 and sc.spec.extends == "sim"
+    assert sc.servicer.n == 7  # the rest from the base, its arm file found from the base's folder
+    # a chain: w extends v (a path relative to w), v extends sim
+    w = _write(tmp_path / "w.toml", 'extends = "v.toml"\nname = "w"\n[initial]\nclient_spin_rate_deg_s = 1.0\n')
+    sw = load_scenario(w)
+    assert sw.client.body.mass == 400.0 and np.linalg.norm(sw.client_twist0[3:]) == pytest.approx(math.radians(1.0))
+    # a base given by relative path, with a relative arm file next to it
+    sub = tmp_path / "sub"
+    sub.mkdir()
+    arm = (SIM_DIR.parent / "arms" / "caesar_like.urdf").read_text()
+    (sub / "arm.urdf").write_text(arm)
+    base_text = bundled_scenario("sim").read_text().replace('file = "arms/caesar_like.urdf"', 'file = "arm.urdf"')
+    _write(sub / "base.toml", base_text)
+    rel = _write(tmp_path / "rel.toml", 'extends = "sub/base.toml"\nname = "rel"\n')
+    assert load_scenario(rel).servicer.n == 7
+
+    def fails(text, expected):
+        p = _write(tmp_path / "bad.toml", text)
+        with pytest.raises(ScenarioError) as exc:
+            load_scenario(p)
+        assert exc.value.field == "extends" and exc.value.source == str(p) and exc.value.expected == expected, str(exc.value)
+
+    fails('extends = 3\nname = "x"\n', "the name of a bundled scenario or a path to a scenario file")
+    fails('extends = "nope"\nname = "x"\n', "a bundled scenario or an existing file (got 'nope')")
+    _write(tmp_path / "loop.toml", 'extends = "loop.toml"\nname = "x"\n')
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(tmp_path / "loop.toml")
+    assert exc.value.field == "extends" and exc.value.source == str(tmp_path / "loop.toml")
+    assert exc.value.expected == "a chain of at most 8 base scenarios (is there a cycle?)"
+    # a base without a [servicer] table: the missing table is named, no raw exception
+    _write(tmp_path / "partial.toml", 'name = "partial"\n')
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(_write(tmp_path / "uses_partial.toml", 'extends = "partial.toml"\nname = "u"\n'))
+    assert "required field is missing" in str(exc.value)
+    # a chain of exactly 8 bases loads
+    prev = "sim"
+    for i in range(8):
+        _write(tmp_path / f"c{i}.toml", f'extends = "{prev}"\nname = "c{i}"\n')
+        prev = f"c{i}.toml"
+    assert load_scenario(tmp_path / "c7.toml").name == "c7"
+    _write(tmp_path / "c8.toml", 'extends = "c7.toml"\nname = "c8"\n')
+    with pytest.raises(ScenarioError, match="at most 8"):
+        load_scenario(tmp_path / "c8.toml")
+
+
+def test_merge_is_recursive_and_does_not_touch_its_inputs():
+    a = {"x": {"y": 1, "z": {"w": 2}}, "k": 1}
+    b = {"x": {"z": {"w": 3}, "n": 4}, "k": {"new": 1}}
+    out = merge(a, b)
+    assert out == {"x": {"y": 1, "z": {"w": 3}, "n": 4}, "k": {"new": 1}}
+    assert a == {"x": {"y": 1, "z": {"w": 2}}, "k": 1} and b == {"x": {"z": {"w": 3}, "n": 4}, "k": {"new": 1}}
+
+
+def test_scaled_gains_scale_the_base_damping_too():
+    sc = load_scenario("sim", {"gains": {"post_grasp": {"base_damping": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]}}})
+    np.testing.assert_allclose(sc.gains_post.scaled(3.0).base_damping, [3.0, 6.0, 9.0, 12.0, 15.0, 18.0])
+    np.testing.assert_allclose(sc.gains_post.base_damping, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+
+
+def test_files_that_cannot_be_read(tmp_path):
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(tmp_path / "nope.toml")
+    assert exc.value.source == str(tmp_path / "nope.toml") and exc.value.field == ""
+    assert exc.value.expected == "no such scenario file, and no bundled scenario of that name (try 'sim' or 'hil')"
+    p = tmp_path / "bin.toml"
+    p.write_bytes(b"\xff\xfe\x00name")
+    with pytest.raises(ScenarioError, match="cannot read the file") as exc:
+        load_scenario(p)
+    assert exc.value.field == "" and str(p) in str(exc.value)
+    q = _write(tmp_path / "broken.toml", "name = \n")
+    with pytest.raises(ScenarioError, match="not valid TOML") as exc:
+        load_scenario(q)
+    assert exc.value.field == "" and str(q) in str(exc.value)
+    assert bundled_scenario("nope") is None and bundled_scenario("sim").name == "sim.toml"
+
+
+def test_a_scenario_file_is_named_in_its_errors_and_finds_its_arm_next_to_it(tmp_path):
+    arm = SIM_DIR.parent / "arms" / "caesar_like.urdf"
+    (tmp_path / "arm.urdf").write_text(arm.read_text())
+    text = bundled_scenario("sim").read_text().replace('file = "arms/caesar_like.urdf"', 'file = "arm.urdf"')
+    p = _write(tmp_path / "mine.toml", text)
+    sc = load_scenario(p)
+    assert sc.source == str(p) and sc.spec_dir == tmp_path and sc.servicer.arm.source == str(tmp_path / "arm.urdf")
+    q = _write(tmp_path / "bad.toml", text.replace("mass_kg = 350.0", "mass_kg = -350.0"))
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(q)
+    assert exc.value.source == str(q) and exc.value.field == "client.mass_kg"
+
+
+def test_an_absolute_arm_file_and_a_scenario_next_to_its_arm(tmp_path):
+    arm = SIM_DIR.parent / "arms" / "caesar_like.urdf"
+    data = merge(SIM, {"servicer": {"arm": {"file": str(arm)}}})
+    assert parse_scenario(data, "abs.toml", tmp_path).servicer.arm.source.endswith("caesar_like.urdf")
+    (tmp_path / "mine.urdf").write_text(arm.read_text())
+    data = merge(SIM, {"servicer": {"arm": {"file": "mine.urdf"}}})
+    assert parse_scenario(data, "mine.toml", tmp_path).servicer.arm.source == str(tmp_path / "mine.urdf")
+
+
+def test_zero_and_fractional_gains_are_valid():
+    """Gains are non-negative: 0 (a task axis left free) and values below 1 load as given."""
+    sc = load_scenario("sim", {"gains": {"approach": {
+        "K_Pe": [0.0, 0.5, 250.0, 50.0, 50.0, 50.0], "K_De": [0.0, 0.25, 200.0, 125.0, 125.0, 125.0],
+        "K_Pn": [0.0, 0.5, 100.0, 100.0, 50.0, 40.0, 40.0], "K_Dn": [0.0, 0.3, 20.0, 20.0, 10.0, 8.0, 8.0]}}})
+    g = sc.gains_approach
+    np.testing.assert_array_equal(g.K_Pe[:2], [0.0, 0.5])
+    np.testing.assert_array_equal(g.K_De[:2], [0.0, 0.25])
+    np.testing.assert_array_equal(g.K_Pn[:2], [0.0, 0.5])
+    np.testing.assert_array_equal(g.K_Dn[:2], [0.0, 0.3])
+
+
+def test_resolve_defaults_and_the_described_parts(tmp_path, monkeypatch):
+    from orbitgrasp.scenario import ScenarioSpec, resolve
+
+    spec = ScenarioSpec.model_validate(merge(SIM, {"client": {"half_extents_m": [0.4, 0.7, 0.9]}}))
+    sc = resolve(spec)
+    assert sc.source == "<string>" and sc.spec_dir == Path(".")
+    assert sc.servicer.name == "sim"
+    np.testing.assert_array_equal(sc.client.half_extents, [0.4, 0.7, 0.9])
+    with pytest.raises(ScenarioError) as exc:
+        resolve(ScenarioSpec.model_validate(merge(SIM, {"client": {"half_extents_m": [0.4, 0.0, 0.9]}})))
+    assert str(exc.value).startswith("<string>: client.half_extents_m: ")
+    # a relative arm file is looked up next to the scenario, not in the working directory
+    (tmp_path / "arm.urdf").write_text((SIM_DIR.parent / "arms" / "caesar_like.urdf").read_text())
+    elsewhere = tmp_path / "cwd"
+    elsewhere.mkdir()
+    (elsewhere / "arm.urdf").write_text("<robot name='broken'/>")
+    monkeypatch.chdir(elsewhere)
+    data = merge(SIM, {"servicer": {"arm": {"file": "arm.urdf"}}})
+    assert parse_scenario(data, "s.toml", tmp_path).servicer.arm.source == str(tmp_path / "arm.urdf")

@@ -104,3 +104,8 @@ class Terminated(KeyboardInterrupt):
         self.signum = int(signum)
         self.signame = signal.Signals(signum).name
         super().__init__(self.signame)
+
+
+class BasiliskUnavailableError(OrbitgraspError):
+    """The Basilisk engine was asked for but Basilisk (PyPI ``bsk``, the optional extra
+    ``basilisk``) is not installed."""

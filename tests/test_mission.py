@@ -77,7 +77,7 @@ def test_missed_grasp_ends_with_no_capture():
 
 
 def test_metrics_on_a_synthetic_log():
-    t = np.arange(0, 10.0, 0.01)
+    t = np.arange(0, 12.0, 0.01)  # (settled from 6.5 s: 5.5 s held, more than SETTLING_HOLD)
     post = (t >= 4.0).astype(float)
     n = 3
     dq = np.zeros((len(t), n))
@@ -100,11 +100,11 @@ def test_metrics_on_a_synthetic_log():
     assert m["post_grasp_max_force_ratio"] == pytest.approx(1.2)
     assert m["post_grasp_max_torque_ratio"] == pytest.approx(0.5)
     assert m["final_linear_momentum_Ns"] == pytest.approx(np.sqrt(3))
-    assert m["realtime_factor"] == pytest.approx(9.99 / 2.0)
-    # never settling: NaN
+    assert m["realtime_factor"] == pytest.approx(11.99 / 2.0)
+    # never settling: None
     dq2 = dq.copy()
     dq2[-1, 0] = 1.0
-    assert np.isnan(settling_time(t, dq2, 4.0))
+    assert settling_time(t, dq2, 4.0) is None
 
 
 # ----------------------------------------------------------------------------------------------

@@ -178,6 +178,7 @@ class CompiledLoop:
         if done:
             plant.applied = Command.from_generalized(loop.applied, ctrl.n)
             plant.saturated = bool(loop.saturated)
+            plant._monitor(self._h * plant.substeps)  # contacts, clearance, limits at the block's end
         if status == BEFORE_PLANT:
             ctrl.steps += steps - 1  # finish_compiled_step counts the last one
             cmd = ctrl.finish_compiled_step(post, last_ref, loop.F_e, loop.force_ok, loop.force_active, loop.torque_ok,

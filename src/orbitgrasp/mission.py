@@ -7,6 +7,7 @@ the controller's public API and returns a :class:`MissionResult` (time series an
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -27,13 +28,14 @@ log = logging.getLogger(__name__)
 def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
     """The MuJoCo plant of a scenario, reset to its initial state.
 
-    ``client`` replaces the client description on the plant side only (parameter uncertainty:
-    the controller keeps the nominal client).
+    The plant's client is the scenario's ``[plant.client]`` (:attr:`Scenario.plant_client`: the
+    ``[client]`` table with the keys given there replaced); ``client`` replaces it (parameter
+    uncertainty: the controller keeps the nominal client either way).
     """
     sim = scenario.spec.simulation
     plant = MujocoPlant(
         scenario.servicer,
-        client or scenario.client,
+        client or scenario.plant_client,
         control_period=sim.control_period_s,
         substeps=sim.physics_substeps,
         integrator=sim.integrator,
@@ -170,6 +172,9 @@ def run_mission(
     if faults.thruster_torque_axis_failed >= 0 and faults.thruster_failure == "start":
         fail_thruster()
         thruster_failed = True
+    stop_on_collision = scenario.spec.contact.on_collision == "stop"
+    collision = None
+    limit_reported: set[str] = set()
     pose_every = max(1, int(round(pose_period / dt)))
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
@@ -186,13 +191,29 @@ def run_mission(
         outcome = "plant diverged"
         log.error("%s: the mission ends here", exc)
 
-    def step_plant() -> bool:  # False if the plant diverged
+    def events() -> bool:  # after plant steps: False if an unplanned contact ends the mission
+        nonlocal outcome, collision
+        if len(plant.limit_hits) > len(limit_reported):
+            for name, h in plant.limit_hits.items():
+                if name not in limit_reported:
+                    limit_reported.add(name)
+                    log.warning("joint %s reached its %s limit at t = %.3f s", name, h["side"], h["first_t_s"])
+        ev = plant.contact_event
+        if ev is not None and collision is None:
+            collision = ev
+            log.warning("%s%s", ev.describe(), ": the mission ends here" if stop_on_collision else " (on_collision = continue)")
+            if stop_on_collision:
+                outcome = "collision"
+                return False
+        return True
+
+    def step_plant() -> bool:  # False if the plant diverged or collided
         try:
             plant.step()
-            return True
         except PlantDivergedError as exc:
             plant_diverged(exc)
             return False
+        return events()
 
     def next_logged(k):  # the first step after k with a log row or a replay frame
         j = (k // every + 1) * every
@@ -215,6 +236,9 @@ def run_mission(
                     continue
                 if status == fastloop.DIVERGED:
                     plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
+                    break
+                if not events():  # (the loop's contacts, clearance, limits: fastloop.CompiledLoop.run)
+                    _record(rec, plant, ctrl, plant.measure(), cmd if cmd is not None else plant.applied)
                     break
                 if status == fastloop.BEFORE_PLANT:
                     log_rows(k - 1, plant.measure(), cmd)
@@ -257,6 +281,8 @@ def run_mission(
             rec.peak("peak_torque_ratio", ratio[3:].max())
         log_rows(k, meas, cmd)
         if not step_plant():
+            if outcome == "collision":  # the row of the state the contact was found in
+                _record(rec, plant, ctrl, plant.measure(), cmd)
             break
         if progress is not None and t >= next_progress:
             progress(t, t_end)
@@ -279,6 +305,7 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
     metrics["mission_loop"] = "python" if fast is None else "compiled"
     metrics["compiled_loop_steps"] = 0 if fast is None else fast.steps
     metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]
@@ -292,6 +319,22 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:
+    """What the plant saw at every control step: clearance, contacts, joint-limit hits."""
+    pair = plant.min_clearance_pair
+    x = plant.min_clearance
+    return {
+        "min_clearance_m": float(x) if math.isfinite(x) else None,
+        "min_clearance_pair": f"{pair[0]} / {pair[1]}" if pair[0] else None,
+        "min_clearance_time_s": plant.min_clearance_time if math.isfinite(plant.min_clearance_time) else None,
+        "clearance_margin_m": float(margin),
+        "clearance_ok": bool(math.isfinite(x) and x >= margin),
+        "collision": None if collision is None else collision.as_dict(),
+        "contact_steps": int(plant.contact_events),
+        "joint_limit_hits": [{"joint": k, **v} for k, v in plant.limit_hits.items()],
+    }
 
 
 def _compiled_loop(which: str, ctrl, plant, sensors, F_max):
@@ -366,5 +409,8 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
     rec.put("momentum_client_linear", mom["client_linear"])
     rec.put("momentum_client_angular", mom["client_angular"])
     rec.put("base_client_distance_m", plant.base_client_distance())
+    rec.put("clearance_m", plant.clearance()[0])
+    for name, value in plant.take_impulse().items():  # since the previous row (plant.py)
+        rec.put(name, value)
     rec.put("manipulability", info.manipulability)
     rec.commit()

@@ -10,6 +10,17 @@ controller API (:class:`~orbitgrasp.control.unified.Measurement` in,
   last arm link and the client at their current relative pose.
 * Ground truth: :meth:`MujocoPlant.interface_wrench` is the weld's constraint wrench, as the
   client exerts it on the end effector (end-effector axes, about its origin).
+* Contact and clearance (:mod:`orbitgrasp.model.mjcf` has the collision geometry): MuJoCo's
+  contact model acts in every step; after every step :meth:`MujocoPlant.step` measures the
+  clearance of every colliding pair (``mj_geomDistance``: the signed distance, negative when the
+  geoms overlap; :attr:`MujocoPlant.clearance_pairs`), keeps its minimum, notes the first
+  unplanned contact (:class:`ContactEvent`) and every joint at its position limit
+  (:attr:`MujocoPlant.limit_hits`).
+* Impulses: :attr:`MujocoPlant.impulse` accumulates, step by step, what the actuators applied
+  (the thruster force and torque in world axes, the moment of the thruster force about the
+  system CoM, the joint and wheel motor impulses), so that a log can close the momentum balance
+  between its rows: ``P(t2) - P(t1) = int f dt`` and ``L_c(t2) - L_c(t1) = int (tau + (p_b - c) x f) dt``
+  (everything else is internal: arm and wheel torques, the grasp weld, contacts).
 
 Conventions (see ``docs/conventions.md``): MuJoCo's free joint has ``qpos = [p, quat (w x y z)]``
 and ``qvel = [linear velocity of the body origin in world axes, angular velocity in body axes]``;
@@ -58,6 +69,50 @@ class CaptureCheck:
             and self.relative_speed <= tol.velocity
             and self.relative_angular_speed <= tol.angular_velocity
         )
+
+
+@dataclass
+class ContactEvent:
+    """An unplanned contact: the two geoms (and their bodies), when, how deep, and the normal
+    impulse of the contact forces over the step that found it (N s)."""
+
+    t: float
+    geom1: str
+    geom2: str
+    body1: str
+    body2: str
+    penetration: float  # m (> 0)
+    impulse: float  # N s
+
+    def as_dict(self) -> dict:
+        return {"t_s": self.t, "geoms": [self.geom1, self.geom2], "bodies": [self.body1, self.body2],
+                "penetration_m": self.penetration, "contact_impulse_Ns": self.impulse}
+
+    def describe(self) -> str:
+        return (f"collision of {self.body1} ({self.geom1}) and {self.body2} ({self.geom2}) at t = {self.t:.3f} s, "
+                f"penetration {self.penetration * 1e3:.2f} mm, contact impulse {self.impulse:.3g} N s")
+
+
+IMPULSE_COLUMNS = ("impulse_base_force", "impulse_base_torque", "impulse_angular_com", "impulse_joint", "impulse_wheel")
+
+
+def collision_pairs(model) -> list[tuple[int, int]]:
+    """The geom pairs MuJoCo's contact model checks in this scene: contype/conaffinity match,
+    different bodies, not parent and child (MuJoCo's ``filterparent``)."""
+    ids = [i for i in range(model.ngeom) if model.geom_contype[i] or model.geom_conaffinity[i]]
+    out = []
+    for i, a in enumerate(ids):
+        for b in ids[i + 1 :]:
+            if not (model.geom_contype[a] & model.geom_conaffinity[b] or model.geom_contype[b] & model.geom_conaffinity[a]):
+                continue
+            ba, bb = model.geom_bodyid[a], model.geom_bodyid[b]
+            if ba == bb or model.body_parentid[ba] == bb or model.body_parentid[bb] == ba:
+                continue
+            out.append((int(a), int(b)))
+    return out
+
+
+CLEARANCE_RANGE = 10.0  # m: mj_geomDistance's distmax (a clearance beyond it reads as this)
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
@@ -136,6 +191,14 @@ class MujocoPlant:
         self._v_ee, self._v_grasp = np.zeros(6), np.zeros(6)  # mj_objectVelocity outputs
         self._wheel_h = [(w.axial_inertia, np.asarray(w.axis)) for w in servicer.wheels]  # kg m^2, unit axis
         self._geoms = tuple(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in ("base", "client"))
+        # contact, clearance, joint limits, impulses (see the module docstring)
+        self.clearance_pairs = collision_pairs(m)
+        self._pair_names = [(self.geom_name(a), self.geom_name(b)) for a, b in self.clearance_pairs]
+        self.joint_lower = np.array([j.lower for j in servicer.arm.joints])
+        self.joint_upper = np.array([j.upper for j in servicer.arm.joints])
+        self.joint_names = [j.name for j in servicer.arm.joints]
+        self.monitor_clearance = True  # the per-step clearance and contact check (step())
+        self.reset_monitor()
 
     # ----------------------------------------------------------------------------------------
     def reset(self, base_rotation, base_position, q_arm, client_rotation, client_position, client_twist_local):
@@ -155,6 +218,104 @@ class MujocoPlant:
         d.eq_active[self.weld_id] = 0
         self.grasped = False
         mujoco.mj_forward(self.model, d)
+        self.reset_monitor()
+
+    def reset_monitor(self) -> None:
+        """Forget the clearance minimum, the contacts, the limit hits and the impulses."""
+        self.min_clearance = math.inf
+        self.min_clearance_pair = ("", "")
+        self.min_clearance_time = math.nan
+        self.contact_event: ContactEvent | None = None  # the first unplanned contact
+        self.contact_events = 0  # control steps with an unplanned contact
+        self.limit_hits: dict[str, dict] = {}  # joint -> {"first_t_s", "steps", "side"}
+        self.impulse = {k: np.zeros(3) for k in IMPULSE_COLUMNS[:3]}
+        self.impulse["impulse_joint"] = np.zeros(self.n)
+        self.impulse["impulse_wheel"] = np.zeros(self.r)
+
+    def take_impulse(self) -> dict[str, np.ndarray]:
+        """The actuator impulses since the previous call (world axes; N s, N m s), then zeroed."""
+        out = self.impulse
+        self.impulse = {k: np.zeros_like(v) for k, v in out.items()}
+        return out
+
+    def geom_name(self, g: int) -> str:
+        m = self.model
+        return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+
+    def body_of_geom(self, g: int) -> str:
+        m = self.model
+        return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, int(m.geom_bodyid[g])) or "world"
+
+    def clearance(self) -> tuple[float, int]:
+        """The smallest signed distance over :attr:`clearance_pairs` (m; negative: overlap) and
+        the index of its pair. The pair the grasp closes (tool and handle) is not among them."""
+        m, d = self.model, self.data
+        best, arg = math.inf, -1
+        for i, (a, b) in enumerate(self.clearance_pairs):
+            x = mujoco.mj_geomDistance(m, d, a, b, CLEARANCE_RANGE, None)
+            if x < best:
+                best, arg = x, i
+        return best, arg
+
+    def clearance_report(self) -> list[tuple[float, str, str]]:
+        """Every pair's signed distance (m) with the two bodies' names, smallest first."""
+        m, d = self.model, self.data
+        out = [(float(mujoco.mj_geomDistance(m, d, a, b, CLEARANCE_RANGE, None)), self.body_of_geom(a), self.body_of_geom(b))
+               for a, b in self.clearance_pairs]
+        return sorted(out)
+
+    def contacts(self) -> list[tuple[int, int, float, float]]:
+        """MuJoCo's active contacts now: ``(geom1, geom2, distance (m, < 0 in penetration), normal force (N))``."""
+        m, d = self.model, self.data
+        out = []
+        f = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            if c.exclude != 0:
+                continue
+            mujoco.mj_contactForce(m, d, i, f)
+            out.append((int(c.geom1), int(c.geom2), float(c.dist), float(f[0])))
+        return out
+
+    def _monitor(self, dt: float) -> None:
+        """After a step of ``dt`` seconds: the clearance minimum, unplanned contacts, joint limits."""
+        t = float(self.data.time)
+        q = self._qpos[self._arm_q]
+        lo, hi = q <= self.joint_lower, q >= self.joint_upper
+        if lo.any() or hi.any():
+            for j in np.flatnonzero(lo | hi):
+                h = self.limit_hits.setdefault(self.joint_names[j], {"first_t_s": t, "steps": 0,
+                                                                      "side": "lower" if lo[j] else "upper"})
+                h["steps"] += 1
+        if not self.monitor_clearance:
+            return
+        x, i = self.clearance()
+        if x < self.min_clearance:
+            self.min_clearance, self.min_clearance_pair, self.min_clearance_time = x, self._pair_names[i], t
+        if x < 0.0 or self.data.ncon:
+            cs = self.contacts()
+            if cs:
+                self.contact_events += 1
+                if self.contact_event is None:
+                    g1, g2, dist, _ = min(cs, key=lambda c: c[2])
+                    self.contact_event = ContactEvent(t, self.geom_name(g1), self.geom_name(g2), self.body_of_geom(g1),
+                                                      self.body_of_geom(g2), -dist, sum(c[3] for c in cs) * dt)
+
+    def _accumulate_impulse(self, dt: float, end: bool) -> None:
+        """Add half of this step's actuator impulses, evaluated at the step's start (``end``
+        False) or end (True): the trapezoidal rule for what turns with the base (the command is
+        held in base axes, the force is fixed in world axes over the step, ``qfrc_applied``)."""
+        a, R, imp = self.applied, self._R_base, self.impulse
+        h = 0.5 * dt
+        f_w = self._qfrc_applied[0:3]
+        tau_w = R.dot(a.base_torque)
+        r = self.data.xpos[self.base_id] - self.data.subtree_com[0]
+        imp["impulse_base_torque"] += tau_w * h
+        imp["impulse_angular_com"] += (tau_w + cross3(r, f_w)) * h
+        if not end:
+            imp["impulse_base_force"] += f_w * dt
+            imp["impulse_joint"] += a.joint_torques * dt
+            imp["impulse_wheel"] += a.wheel_torques * dt
 
     @property
     def time(self) -> float:
@@ -217,6 +378,7 @@ class MujocoPlant:
         :class:`~orbitgrasp.errors.PlantDivergedError`.
         """
         m, d = self.model, self.data
+        self._accumulate_impulse(self.control_period, False)
         for _ in range(self.substeps):
             if self._rk4:
                 mujoco.mj_forwardSkip(m, d, _STAGE_VEL, 1)
@@ -228,6 +390,8 @@ class MujocoPlant:
             mujoco.mj_forward(m, d)
         if not (math.isfinite(float(self._qpos.sum())) and math.isfinite(float(self._qvel.sum()))):
             raise PlantDivergedError(f"the plant state is not finite at t = {d.time:.6f} s")
+        self._accumulate_impulse(self.control_period, True)
+        self._monitor(self.control_period)
 
     # ----------------------------------------------------------------------------------------
     def capture_check(self) -> CaptureCheck:

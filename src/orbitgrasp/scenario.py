@@ -11,6 +11,7 @@ unknown keys are rejected, so a typo cannot silently fall back to a default.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass
@@ -109,6 +110,32 @@ class ClientSpec(_Strict):
     half_extents_m: Vec3
     grasp_position_m: Vec3 = Field(description="grasp frame origin in the client CoM frame")
     grasp_euler_xyz_deg: Vec3 = [0.0, 0.0, 0.0]
+
+
+class PlantClientSpec(_Strict):
+    """``[plant.client]``: the keys of ``[client]`` that differ in the plant (model error); the
+    controller keeps ``[client]``."""
+
+    mass_kg: Positive | None = None
+    principal_moi_kg_m2: Vec3 | None = None
+    half_extents_m: Vec3 | None = None
+    grasp_position_m: Vec3 | None = None
+    grasp_euler_xyz_deg: Vec3 | None = None
+    com_offset_m: Vec3 | None = Field(None, description="the plant client's CoM, client frame (default: its origin)")
+
+
+class PlantSpec(_Strict):
+    client: PlantClientSpec = PlantClientSpec()
+
+
+class ContactSpec(_Strict):
+    """Contact and clearance (plant.py): what an unplanned contact does, and the clearance the
+    report asks for."""
+
+    on_collision: Literal["stop", "continue"] = "stop"
+    clearance_margin_m: NonNegative = 0.05
+    # the load-time posture check refuses bodies closer than this (m; 0: overlapping only)
+    posture_min_clearance_m: float = 0.0
 
 
 class InitialSpec(_Strict):
@@ -230,6 +257,8 @@ class ScenarioSpec(_Strict):
     simulation: SimulationSpec
     sensors: SensorSpec = SensorSpec()
     faults: FaultSpec = FaultSpec()
+    plant: PlantSpec = PlantSpec()
+    contact: ContactSpec = ContactSpec()
 
 
 # --------------------------------------------------------------------------------------------
@@ -273,7 +302,8 @@ class Scenario:
     source: str
     spec: ScenarioSpec
     servicer: ServicerDescription
-    client: ClientDescription
+    client: ClientDescription  # the controller's client ([client])
+    plant_client: ClientDescription  # the plant's client ([client] with [plant.client] over it)
     thruster_force_limit: np.ndarray
     thruster_torque_limit: np.ndarray
     q0_arm: np.ndarray
@@ -354,6 +384,15 @@ def _gains(g: PhaseGains, n: int, source: str, where: str) -> Gains:
     )
 
 
+def _client(c: ClientSpec) -> ClientDescription:
+    return ClientDescription(
+        body=RigidBody(c.mass_kg, np.zeros(3), np.diag(c.principal_moi_kg_m2)),
+        grasp_rotation=rotation_from_euler_xyz_deg(c.grasp_euler_xyz_deg),
+        grasp_translation=np.array(c.grasp_position_m),
+        half_extents=np.array(c.half_extents_m),
+    )
+
+
 def _wheels(w: WheelsSpec) -> tuple[WheelDescription, ...]:
     common = dict(
         mass=w.mass_kg,
@@ -413,12 +452,19 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
         wheels=wheels,
         name=s.name,
     )
-    client = ClientDescription(
-        body=RigidBody(s.client.mass_kg, np.zeros(3), np.diag(s.client.principal_moi_kg_m2)),
-        grasp_rotation=rotation_from_euler_xyz_deg(s.client.grasp_euler_xyz_deg),
-        grasp_translation=np.array(s.client.grasp_position_m),
-        half_extents=np.array(s.client.half_extents_m),
-    )
+    client = _client(s.client)
+    pc = {k: v for k, v in s.plant.client.model_dump().items() if v is not None}
+    com = np.array(pc.pop("com_offset_m", [0.0, 0.0, 0.0]))
+    plant_client = _client(s.client.model_copy(update=pc))
+    if np.any(com != 0.0):
+        plant_client = dataclasses.replace(plant_client, body=RigidBody(plant_client.body.mass, com, plant_client.body.inertia))
+    if pc or np.any(com != 0.0):
+        try:
+            check_inertia("plant.client", plant_client.body.mass, plant_client.body.inertia)
+        except DescriptionError as e:
+            _fail(source, "plant.client.principal_moi_kg_m2", str(e).split(": ", 1)[-1])
+        if np.any(plant_client.half_extents <= 0):
+            _fail(source, "plant.client.half_extents_m", "positive numbers")
 
     # Initial state
     init = s.initial
@@ -470,12 +516,13 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
               f"a grasp point the servicer can reach (it is {reach:.2f} m from the base, the arm is {arm_len:.2f} m long)")
 
     g = s.gains
-    return Scenario(
+    scenario = Scenario(
         name=s.name,
         source=source,
         spec=s,
         servicer=servicer,
         client=client,
+        plant_client=plant_client,
         thruster_force_limit=np.array(s.servicer.thrusters.force_limit_N),
         thruster_torque_limit=np.array(s.servicer.thrusters.torque_limit_Nm),
         q0_arm=q0,
@@ -491,6 +538,10 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
         gains_post=_gains(g.post_grasp, n, source, "gains.post_grasp"),
         spec_dir=spec_dir,
     )
+    from .postures import check_postures  # (imports the plant: MuJoCo)
+
+    check_postures(scenario)
+    return scenario
 
 
 def parse_scenario(data: dict, source: str = "<string>", spec_dir: Path | None = None) -> Scenario:

@@ -37,21 +37,51 @@ def _peak(log, name, mask) -> float:
     return float(np.max(col[mask])) if np.any(mask) else float("nan")
 
 
-def settling_time(t: np.ndarray, dq: np.ndarray, t_grasp: float, threshold: float = SETTLING_SPEED) -> float:
-    """Time after ``t_grasp`` until every joint speed stays below ``threshold`` (Table III).
+STACK_RATE = math.radians(0.01)  # rad/s: the grasped stack at rest (client angular rate, inertial frame)
+STACK_SPEED = 1e-3  # m/s: and its CoM speed
+SETTLING_HOLD = 5.0  # s: a settled quantity must stay below its threshold at least this long before the end
 
-    NaN if the speeds have not settled by the end of the log (the last sample is above).
+
+def settled_since(t: np.ndarray, above: np.ndarray, t0: float, hold: float = SETTLING_HOLD) -> float | None:
+    """The settling instant of a quantity that holds to the end of the run.
+
+    ``above[i]`` says whether row ``i`` is at or above its threshold. The settling time is the
+    first instant after ``t0`` after which every row stays below until the end, measured from
+    ``t0``: ``t[last row above + 1] - t0`` (0 if no row after ``t0`` is above). It is ``None``
+    (not settled within the run) if the last row is above, if there is no row after ``t0``, or if
+    the quantity stayed below for less than ``hold`` seconds before the end (a gap between two
+    excursions is not evidence of rest).
     """
-    post = t >= t_grasp
-    above = np.any(np.abs(dq) >= threshold, axis=1) & post
+    post = t >= t0
     if not np.any(post):
-        return float("nan")
-    if not np.any(above):
-        return 0.0
-    last = np.flatnonzero(above)[-1]
-    if last == len(t) - 1:
-        return float("nan")
-    return float(t[last + 1] - t_grasp)
+        return None
+    idx = np.flatnonzero(above & post)
+    if len(idx) == 0:
+        start = t0
+    elif idx[-1] == len(t) - 1:
+        return None
+    else:
+        start = float(t[idx[-1] + 1])
+    if t[-1] - start < hold - 1e-9:
+        return None
+    return float(start - t0)
+
+
+def settling_time(t: np.ndarray, dq: np.ndarray, t_grasp: float, threshold: float = SETTLING_SPEED,
+                  hold: float = SETTLING_HOLD) -> float | None:
+    """Time after ``t_grasp`` from which every joint speed stays below ``threshold`` until the end
+    (Table III's criterion, :func:`settled_since`); ``None`` if that never happens in the run."""
+    return settled_since(t, np.any(np.abs(dq) >= threshold, axis=1), t_grasp, hold)
+
+
+def stack_settling_time(t: np.ndarray, client_twist: np.ndarray, t_grasp: float, rate: float = STACK_RATE,
+                        speed: float = STACK_SPEED, hold: float = SETTLING_HOLD) -> float | None:
+    """Time after ``t_grasp`` from which the grasped stack is at rest until the end: the client's
+    angular rate below ``rate`` and its CoM speed below ``speed``, both relative to the inertial
+    frame (norms of the local twist ``[v; w]``, the same in any axes); ``None`` if never."""
+    w = np.linalg.norm(client_twist[:, 3:6], axis=1)
+    v = np.linalg.norm(client_twist[:, 0:3], axis=1)
+    return settled_since(t, (w >= rate) | (v >= speed), t_grasp, hold)
 
 
 def compute_metrics(
@@ -90,6 +120,14 @@ def compute_metrics(
     if captured and post.any():
         t_g = float(capture_time) if capture_time is not None else float(t[post][0])
         m["post_grasp_settling_time_s"] = settling_time(t, log["dq"], t_g)
+        m["post_grasp_settled"] = m["post_grasp_settling_time_s"] is not None
+        m["post_grasp_stack_settling_time_s"] = (stack_settling_time(t, log["client_twist"], t_g)
+                                                 if "client_twist" in log else None)
+        m["post_grasp_stack_settled"] = m["post_grasp_stack_settling_time_s"] is not None
+        body = np.linalg.norm(log["momentum_angular"] - log["momentum_wheels"], axis=1)
+        m["post_grasp_peak_body_angular_momentum_Nms"] = float(body[post].max())
+        m["final_body_angular_momentum_Nms"] = float(body[-1])
+        m["final_body_momentum_fraction"] = float(body[-1] / body[post].max()) if body[post].max() > 0 else 0.0
         if "peak_force_ratio" in log:
             m["post_grasp_max_force_ratio"] = float(np.max(log["peak_force_ratio"][post]))
             m["post_grasp_max_torque_ratio"] = float(np.max(log["peak_torque_ratio"][post]))
@@ -103,11 +141,16 @@ def compute_metrics(
         m["post_grasp_peak_linear_momentum_Ns"] = float(lin.max())
     else:
         for k in ("post_grasp_settling_time_s", "post_grasp_max_force_ratio", "post_grasp_max_torque_ratio",
-                  "post_grasp_max_thruster_torque_Nm", "post_grasp_peak_linear_momentum_Ns"):
+                  "post_grasp_max_thruster_torque_Nm", "post_grasp_peak_linear_momentum_Ns",
+                  "post_grasp_stack_settling_time_s", "post_grasp_peak_body_angular_momentum_Nms",
+                  "final_body_momentum_fraction"):
             m[k] = None
+        m["post_grasp_settled"] = m["post_grasp_stack_settled"] = False
     m["final_linear_momentum_Ns"] = float(np.linalg.norm(log["momentum_linear"][-1]))
     m["final_angular_momentum_Nms"] = float(np.linalg.norm(log["momentum_angular"][-1]))
     m["final_wheel_momentum_Nms"] = float(np.linalg.norm(log["momentum_wheels"][-1]))
+    if "final_body_angular_momentum_Nms" not in m:
+        m["final_body_angular_momentum_Nms"] = float(np.linalg.norm(log["momentum_angular"][-1] - log["momentum_wheels"][-1]))
     if "manipulability" in log and appr.any():
         m["approach_min_manipulability"] = float(np.min(log["manipulability"][appr]))
         m["approach_final_manipulability"] = float(log["manipulability"][appr][-1])

@@ -4,9 +4,19 @@ Body frames coincide with Pinocchio's joint frames (MuJoCo puts a body's joint a
 origin), inertias are written as ``fullinertia`` about the CoM in the body frame like
 ``pin.Inertia``, so kinetic energy and end-effector pose agree to machine precision (tested).
 
-Zero gravity; contacts are disabled (the grasp is a weld equality switched on at capture); the
-joint order of the tree is the same as Pinocchio's: base free joint, arm joints, wheel joints,
-then the client's free joint.
+Zero gravity; the grasp is a weld equality switched on at capture; the joint order of the tree
+is the same as Pinocchio's: base free joint, arm joints, wheel joints, then the client's free
+joint. Arm joints carry the description's position limits (``range``), which MuJoCo enforces as
+joint-limit constraints.
+
+Collision geometry (MuJoCo's own contact model, soft constraints with its default solref) comes
+from the descriptions: the base box and the pedestal, one capsule per arm link (joint origin to
+the next joint origin), the tool (the last link's capsule and the two fingers), the client box
+and its handle. Which pairs collide is set by ``contype``/``conaffinity`` bits
+(:data:`COLLISION_BITS`): servicer against client, and the arm and tool against the base; not
+link against link (the capsules of a serial chain meet at every joint), not the wheels (inside the
+base box) and not the tool against the handle (the pair the grasp closes: its approach is the
+capture check's business). MuJoCo also drops every parent-child pair (the base and link 1).
 """
 
 from __future__ import annotations
@@ -38,6 +48,23 @@ def _inertial(parent: ET.Element, body: RigidBody) -> None:
     )
 
 
+# contype/conaffinity bits: a pair collides if (contype1 & conaffinity2) or (contype2 & conaffinity1)
+CLIENT, BASE, ARM, HANDLE, TOOL = 1, 2, 4, 8, 16
+COLLISION_BITS = {
+    "client": (CLIENT, BASE | ARM | TOOL),
+    "base": (BASE, CLIENT | ARM | TOOL | HANDLE),
+    "arm": (ARM, CLIENT | BASE | HANDLE),
+    "handle": (HANDLE, BASE | ARM),
+    "tool": (TOOL, CLIENT | BASE),
+    "none": (0, 0),
+}
+
+
+def _bits(kind: str) -> dict:
+    ct, ca = COLLISION_BITS[kind]
+    return dict(contype=str(ct), conaffinity=str(ca))
+
+
 def build_mjcf(
     servicer: ServicerDescription,
     client: ClientDescription,
@@ -49,8 +76,7 @@ def build_mjcf(
     """MJCF text of the scene: servicer (base, arm, tool, wheels) + free client + grasp weld."""
     root = ET.Element("mujoco", model=servicer.name or "orbitgrasp")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
-    opt = ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator=integrator, gravity="0 0 0")
-    ET.SubElement(opt, "flag", contact="disable")
+    ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator=integrator, gravity="0 0 0")
     visual = ET.SubElement(root, "visual")
     ET.SubElement(visual, "global", offwidth="1280", offheight="960")
     asset = ET.SubElement(root, "asset")
@@ -69,8 +95,9 @@ def build_mjcf(
     if servicer.arm.mount_body is not None:
         base_body = merge_bodies(base_body, servicer.arm.mount_body, servicer.mount_rotation, servicer.mount_translation)
     _inertial(base, base_body)
-    common = dict(contype="0", conaffinity="0", group="1")
-    ET.SubElement(base, "geom", name="base", type="box", size=_f(servicer.base.half_extents), material="base", mass="0", **common)
+    common = dict(group="1")
+    ET.SubElement(base, "geom", name="base", type="box", size=_f(servicer.base.half_extents), material="base", mass="0",
+                  **common, **_bits("base"))
     ET.SubElement(base, "site", name="base", pos="0 0 0", size="0.02")
 
     parent = base
@@ -81,37 +108,45 @@ def build_mjcf(
             p = servicer.mount_rotation @ p + servicer.mount_translation
             R = servicer.mount_rotation @ R
             # visual pedestal from the mount to joint 1
-            ET.SubElement(base, "geom", type="capsule", fromto=_f(np.concatenate([servicer.mount_translation, p])),
-                          size=f"{link_scale:.4g}", material="arm", mass="0", **common)
+            if np.linalg.norm(p - servicer.mount_translation) > 1e-6:
+                ET.SubElement(base, "geom", name="pedestal", type="capsule",
+                              fromto=_f(np.concatenate([servicer.mount_translation, p])),
+                              size=f"{link_scale:.4g}", material="arm", mass="0", **common, **_bits("base"))
         body = ET.SubElement(parent, "body", name=f"link{k + 1}", pos=_f(p), quat=_quat(R))
-        ET.SubElement(body, "joint", name=joint.name, type="hinge", axis=_f(joint.axis), damping="0", armature="0")
+        limits = {}
+        if np.isfinite(joint.lower) and np.isfinite(joint.upper) and joint.upper - joint.lower < 2 * np.pi - 1e-9:
+            limits = dict(limited="true", range=f"{joint.lower:.17g} {joint.upper:.17g}")
+        ET.SubElement(body, "joint", name=joint.name, type="hinge", axis=_f(joint.axis), damping="0", armature="0", **limits)
         _inertial(body, joint.body)
         nxt = servicer.arm.joints[k + 1].translation if k + 1 < servicer.n else servicer.arm.ee_translation
         if np.linalg.norm(nxt) > 1e-6:
-            ET.SubElement(body, "geom", type="capsule", fromto=_f(np.concatenate([np.zeros(3), nxt])),
-                          size=f"{link_scale * (0.9 if k < servicer.n - 1 else 0.8):.4g}",
-                          material="tool" if k == servicer.n - 1 else "arm", mass="0", **common)
+            last = k == servicer.n - 1
+            ET.SubElement(body, "geom", name="tool" if last else f"link{k + 1}", type="capsule",
+                          fromto=_f(np.concatenate([np.zeros(3), nxt])),
+                          size=f"{link_scale * (0.8 if last else 0.9):.4g}",
+                          material="tool" if last else "arm", mass="0", **common, **_bits("tool" if last else "arm"))
         parent = body
     ee = ET.SubElement(parent, "site", name="ee", pos=_f(servicer.arm.ee_translation), quat=_quat(servicer.arm.ee_rotation), size="0.02")
     del ee
-    # gripper fingers at the end effector (visual only)
+    # gripper fingers at the end effector (part of the tool)
     R_ee, p_ee = servicer.arm.ee_rotation, servicer.arm.ee_translation
-    for sgn in (-1, 1):
+    for i, sgn in enumerate((-1, 1)):
         a = p_ee + R_ee @ np.array([sgn * link_scale * 1.5, 0, -link_scale])
         b = p_ee + R_ee @ np.array([sgn * link_scale * 1.0, 0, 0.0])
-        ET.SubElement(parent, "geom", type="capsule", fromto=_f(np.concatenate([a, b])), size=f"{link_scale * 0.35:.4g}",
-                      material="tool", mass="0", **common)
+        ET.SubElement(parent, "geom", name=f"finger{i + 1}", type="capsule", fromto=_f(np.concatenate([a, b])),
+                      size=f"{link_scale * 0.35:.4g}", material="tool", mass="0", **common, **_bits("tool"))
 
     for w in servicer.wheels:
         body = ET.SubElement(base, "body", name=w.name, pos=_f(w.position), quat=_quat(w.joint_rotation()))
         ET.SubElement(body, "joint", name=w.name, type="hinge", axis="0 0 1", damping="0", armature="0")
         _inertial(body, w.rotor())
-        ET.SubElement(body, "geom", type="cylinder", size="0.12 0.03", material="wheel", mass="0", **common)
+        ET.SubElement(body, "geom", type="cylinder", size="0.12 0.03", material="wheel", mass="0", **common, **_bits("none"))
 
     cbody = ET.SubElement(world, "body", name="client", pos="0 0 0")
     ET.SubElement(cbody, "freejoint", name="client")
     _inertial(cbody, client.body)
-    ET.SubElement(cbody, "geom", name="client", type="box", size=_f(client.half_extents), material="client", mass="0", **common)
+    ET.SubElement(cbody, "geom", name="client", type="box", size=_f(client.half_extents), material="client", mass="0",
+                  **common, **_bits("client"))
     g = client.grasp_translation
     Rg = client.grasp_rotation
     # handle: a bar from the grasp point towards the CoM, ending on the client's box surface
@@ -119,7 +154,7 @@ def build_mjcf(
     t_face = 1.0 / max(np.max(np.abs(u) / np.asarray(client.half_extents)), 1e-9)
     start = g + u * max(0.0, np.linalg.norm(g) - t_face)
     ET.SubElement(cbody, "geom", name="handle", type="capsule", fromto=_f(np.concatenate([g, start])),
-                  size="0.03", material="handle", mass="0", **common)
+                  size="0.03", material="handle", mass="0", **common, **_bits("handle"))
     ET.SubElement(cbody, "site", name="grasp", pos=_f(g), quat=_quat(Rg), size="0.02")
 
     eq = ET.SubElement(root, "equality")

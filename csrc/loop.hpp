@@ -12,7 +12,11 @@
 //   apply     MujocoPlant.apply: clip to the actuator limits, wheel speed limit, qfrc_applied;
 //   peaks     the Recorder's peak_* columns;
 //   plant     MujocoPlant.step: MuJoCo's RK4 (or its own step) through the C functions of the
-//             libmujoco the Python bindings loaded, then the finiteness check.
+//             libmujoco the Python bindings loaded, then the finiteness check;
+//   monitor   MujocoPlant.step's bookkeeping: the actuator impulses (trapezoidal in the base's
+//             rotation), the clearance of every colliding pair (mj_geomDistance) and its
+//             minimum, and the joint limits. An overlapping pair or a joint at its limit ends
+//             the block after that step (LOOP_EVENT): Python reads the contacts and records it.
 // The loop never decides anything the Python loop decides differently: whatever is not a plain
 // step (the first step of a phase, the capture window, a bad measurement, a failed torque QP, an
 // unbounded command) returns to Python before anything of that step is applied, with the QPs'
@@ -33,16 +37,18 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdint>
+#include <limits>
 
 namespace {
 
 using MjFn = void (*)(const void*, void*);
 using MjSkipFn = void (*)(const void*, void*, int, int);
 using MjRKFn = void (*)(const void*, void*, int);
+using MjDistFn = double (*)(const void*, const void*, int, int, double, double*);
 using DArray = py::array_t<double, py::array::c_style>;
 using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
-enum LoopStatus { LOOP_DONE = 0, LOOP_PYTHON = 1, LOOP_DIVERGED = 2, LOOP_BEFORE_PLANT = 3 };
+enum LoopStatus { LOOP_DONE = 0, LOOP_PYTHON = 1, LOOP_DIVERGED = 2, LOOP_BEFORE_PLANT = 3, LOOP_EVENT = 4 };
 
 class Loop {
  public:
@@ -94,6 +100,22 @@ class Loop {
     stage_vel_ = plant["stage_vel"].cast<int>();
     rk4_ = plant["rk4"].cast<bool>();
     substeps_ = plant["substeps"].cast<int>();
+    // monitor (MujocoPlant.step): impulses, clearance, joint limits
+    subtree_com_ = arr(plant, "subtree_com");
+    control_period_ = plant["control_period"].cast<double>();
+    mj_geom_distance_ = reinterpret_cast<MjDistFn>(plant["geom_distance"].cast<std::uintptr_t>());
+    pairs_ = plant["pairs"].cast<std::vector<int>>();
+    distmax_ = plant["distmax"].cast<double>();
+    joint_lower_ = plant["joint_lower"].cast<VectorXd>();
+    joint_upper_ = plant["joint_upper"].cast<VectorXd>();
+    monitor_clearance_ = plant["monitor_clearance"].cast<bool>();
+    if (pairs_.size() % 2 != 0 || joint_lower_.size() != n_ || joint_upper_.size() != n_)
+      throw std::invalid_argument("loop: clearance pairs or joint limits of the wrong size");
+    imp_f_.setZero();
+    imp_tau_.setZero();
+    imp_L_.setZero();
+    imp_joint_.setZero(n_);
+    imp_wheel_.setZero(r_);
     if (static_cast<int>(arm_qpos_.size()) != n_ || static_cast<int>(arm_dof_.size()) != n_ ||
         static_cast<int>(wheel_qpos_.size()) != r_ || static_cast<int>(wheel_dof_.size()) != r_ ||
         static_cast<int>(tau_dof_.size()) != 3 + n_ + r_ || joint_limit_.size() != n_ || wheel_limit_.size() != r_ ||
@@ -166,18 +188,38 @@ class Loop {
           status = LOOP_DIVERGED;
           break;
         }
+        ++since_take_;
+        if (monitor()) {
+          ++done;
+          status = LOOP_EVENT;
+          break;
+        }
       }
     }
     return py::make_tuple(done, status);
   }
 
   // Peaks since the last call (position, orientation, joint, thruster torque, force ratio,
-  // torque ratio) and counters (steps, force solves, force failures, torque solves), then zeroed.
+  // torque ratio), counters (steps, force solves, force failures, torque solves), then the
+  // monitor's: impulses (thruster force, thruster torque, angular about the system CoM: world
+  // axes; joints; wheels), the smallest clearance (m; inf if not measured), its pair index
+  // (-1) and the plant step after which it occurred (1 = the first since the last call); all
+  // then zeroed.
   py::tuple take() {
     py::tuple out = py::make_tuple(peaks_(0), peaks_(1), peaks_(2), peaks_(3), peaks_(4), peaks_(5), steps_,
-                                   force_solves_, force_failures_, torque_solves_);
+                                   force_solves_, force_failures_, torque_solves_, Eigen::Vector3d(imp_f_),
+                                   Eigen::Vector3d(imp_tau_), Eigen::Vector3d(imp_L_), VectorXd(imp_joint_),
+                                   VectorXd(imp_wheel_), min_clear_, min_pair_, min_step_);
     peaks_.setZero();
     steps_ = force_solves_ = force_failures_ = torque_solves_ = 0;
+    imp_f_.setZero();
+    imp_tau_.setZero();
+    imp_L_.setZero();
+    imp_joint_.setZero();
+    imp_wheel_.setZero();
+    min_clear_ = std::numeric_limits<double>::infinity();
+    min_pair_ = -1;
+    min_step_ = since_take_ = 0;
     return out;
   }
 
@@ -217,6 +259,17 @@ class Loop {
   MjRKFn mj_runge_kutta_;
   int stage_vel_, substeps_;
   bool rk4_;
+  // monitor
+  double* subtree_com_;
+  double control_period_ = 0.0, distmax_ = 10.0;
+  MjDistFn mj_geom_distance_;
+  std::vector<int> pairs_;
+  VectorXd joint_lower_, joint_upper_;
+  bool monitor_clearance_ = true;
+  Eigen::Vector3d imp_f_, imp_tau_, imp_L_;
+  VectorXd imp_joint_, imp_wheel_;
+  double min_clear_ = std::numeric_limits<double>::infinity();
+  long min_pair_ = -1, min_step_ = 0, since_take_ = 0;
   Vec6 F_c_max_, F_max_;
   int force_model_;
   bool force_qp_on_, torque_qp_on_;
@@ -379,8 +432,50 @@ class Loop {
     }
   }
 
+  // MujocoPlant._accumulate_impulse: half of this step's impulses, at its start or end
+  void impulse(bool end) {
+    const double dt = control_period_, h = 0.5 * dt;
+    const Mat3R R = Eigen::Map<const Mat3R>(xmat_ + 9 * base_id_);
+    const Vector3d f_w = Eigen::Map<const Vector3d>(qfrc_applied_);
+    const Vector3d tau_w = R * applied_.segment<3>(3);
+    const Vector3d r = Eigen::Map<const Vector3d>(xpos_ + 3 * base_id_) - Eigen::Map<const Vector3d>(subtree_com_);
+    imp_tau_ += tau_w * h;
+    imp_L_ += (tau_w + r.cross(f_w)) * h;
+    if (!end) {
+      imp_f_ += f_w * dt;
+      imp_joint_ += applied_.segment(6, n_) * dt;
+      imp_wheel_ += applied_.segment(6 + n_, r_) * dt;
+    }
+  }
+
+  // MujocoPlant._monitor's per-step part: true if Python must look (overlap, joint limit)
+  bool monitor() {
+    bool event = false;
+    for (int j = 0; j < n_; ++j) {
+      const double q = qpos_[arm_qpos_[j]];
+      if (q <= joint_lower_(j) || q >= joint_upper_(j)) event = true;
+    }
+    if (!monitor_clearance_) return event;
+    double best = std::numeric_limits<double>::infinity();
+    long arg = -1;
+    for (std::size_t i = 0; i + 1 < pairs_.size(); i += 2) {
+      const double x = mj_geom_distance_(mj_model_, mj_data_, pairs_[i], pairs_[i + 1], distmax_, nullptr);
+      if (x < best) {
+        best = x;
+        arg = static_cast<long>(i / 2);
+      }
+    }
+    if (best < min_clear_) {
+      min_clear_ = best;
+      min_pair_ = arg;
+      min_step_ = since_take_;
+    }
+    return event || best < 0.0;
+  }
+
   // MujocoPlant.step
   bool plant_step() {
+    impulse(false);
     for (int s = 0; s < substeps_; ++s) {
       if (rk4_) {
         mj_forward_skip_(mj_model_, mj_data_, stage_vel_, 1);
@@ -390,7 +485,9 @@ class Loop {
       }
       mj_forward_(mj_model_, mj_data_);
     }
-    return finite(qpos_, nq_) && finite(qvel_, nv_);
+    if (!(finite(qpos_, nq_) && finite(qvel_, nv_))) return false;
+    impulse(true);
+    return true;
   }
 };
 

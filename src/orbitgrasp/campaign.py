@@ -176,19 +176,30 @@ def case_id(params: dict, base: str = "") -> str:
     return f"{label}-{h}"
 
 
-def perturbed_client(client, params: dict):
-    """The plant's client with the sample's relative errors (mass, principal moments, CoM)."""
-    from .model.description import RigidBody
-
+def uncertainty_table(client, params: dict) -> dict:
+    """The sample's client errors as a scenario's ``[plant.client]`` table: mass and principal
+    moments times ``1 + rel``, the CoM moved by ``com_rel`` times the grasp lever (the distance of
+    the grasp point from the CoM). Empty without errors. ``client``: the nominal description."""
     if "mass_rel" not in params:
-        return client
+        return {}
     body = client.body
     lever = max(float(np.linalg.norm(client.grasp_translation)), 1e-3)
-    new = RigidBody(
-        body.mass * (1 + params["mass_rel"]),
-        body.com + np.asarray(params["com_rel"]) * lever,
-        body.inertia * np.sqrt(np.outer(1 + np.asarray(params["inertia_rel"]), 1 + np.asarray(params["inertia_rel"]))),
-    )
+    return {
+        "mass_kg": float(body.mass * (1 + params["mass_rel"])),
+        "principal_moi_kg_m2": [float(x) for x in np.diag(body.inertia) * (1 + np.asarray(params["inertia_rel"]))],
+        "com_offset_m": [float(x) for x in body.com + np.asarray(params["com_rel"]) * lever],
+    }
+
+
+def perturbed_client(client, params: dict):
+    """The plant's client of a sample (:func:`uncertainty_table` applied to ``client``); raises
+    :class:`~orbitgrasp.errors.DescriptionError` for an inertia no rigid body has."""
+    from .model.description import RigidBody
+
+    table = uncertainty_table(client, params)
+    if not table:
+        return client
+    new = RigidBody(table["mass_kg"], np.array(table["com_offset_m"]), np.diag(table["principal_moi_kg_m2"]))
     new.check("perturbed client (an inertia sample that no rigid body has)")  # DescriptionError
     return dataclasses.replace(client, body=new)
 
@@ -219,6 +230,9 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
         if init:
             over = merge(over, {"initial": init})
         sc = load_scenario(scenario_path, over)
+        table = uncertainty_table(sc.client, params)
+        if table:  # the plant's client, as a scenario's [plant.client] would give it
+            sc = load_scenario(scenario_path, merge(over, {"plant": {"client": table}}))
         scale = params["gain_scale"]
         if scale != 1.0:
             sc = dataclasses.replace(sc, gains_approach=sc.gains_approach.scaled(scale), gains_post=sc.gains_post.scaled(scale))
@@ -229,8 +243,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
             raise ValueError("free-floating and parallel-posture cannot be combined")
         cfg_variant = laws.pop() if laws else "unified"
         ctrl = UnifiedController.from_scenario(sc, variant=cfg_variant)
-        plant = build_plant(sc, client=perturbed_client(sc.client, params))
-        res = run_mission(sc, controller=ctrl, plant=plant)
+        res = run_mission(sc, controller=ctrl, plant=build_plant(sc))
         row.update({k: v for k, v in res.metrics.items() if not isinstance(v, (dict, list))})
         row["status"] = "ok"
         row["error"] = ""

@@ -31,6 +31,10 @@ SUMMARY_ROWS = [
     ("final_linear_momentum_Ns", "final linear momentum", "Ns", 1.0),
     ("final_angular_momentum_Nms", "final angular momentum", "Nms", 1.0),
     ("final_wheel_momentum_Nms", "final wheel momentum", "Nms", 1.0),
+    ("post_grasp_stack_settling_time_s", "stack at rest after grasp", "s", 1.0),
+    ("post_grasp_peak_body_angular_momentum_Nms", "peak body momentum, post-grasp", "Nms", 1.0),
+    ("final_body_angular_momentum_Nms", "final body momentum (total - wheels)", "Nms", 1.0),
+    ("min_clearance_m", "min clearance", "m", 1.0),
     ("realtime_factor", "simulated s per wall s", "-", 1.0),
 ]
 
@@ -55,7 +59,21 @@ def summary_table(metrics: dict, scenario_name: str) -> str:
     w = max(len(r[1]) for r in SUMMARY_ROWS)
     lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
     for key, label, unit, _ in SUMMARY_ROWS:
-        lines.append(f"{label.ljust(w)}  {unit:>4}  {_fmt(metrics.get(key)):>10}  {_fmt(paper.get(key)):>8}")
+        v = metrics.get(key)
+        text = _fmt(v)
+        if v is None and metrics.get("captured") and key in ("post_grasp_settling_time_s", "post_grasp_stack_settling_time_s"):
+            text = "not settled within the run"
+        lines.append(f"{label.ljust(w)}  {unit:>4}  {text:>10}  {_fmt(paper.get(key)):>8}")
+    if metrics.get("min_clearance_m") is not None:
+        ok = metrics["min_clearance_m"] >= metrics.get("clearance_margin_m", 0.05)
+        lines.append(f"closest pair: {metrics.get('min_clearance_pair')} "
+                     f"({'at least' if ok else 'BELOW'} the {_fmt(metrics.get('clearance_margin_m', 0.05))} m margin)")
+    if metrics.get("collision"):
+        c = metrics["collision"]
+        lines.append(f"COLLISION: {' / '.join(c['bodies'])} at t = {_fmt(c['t_s'])} s, penetration "
+                     f"{_fmt(c['penetration_m'])} m, contact impulse {_fmt(c['contact_impulse_Ns'])} N s")
+    for h in metrics.get("joint_limit_hits") or []:
+        lines.append(f"JOINT LIMIT: {h['joint']} at its {h['side']} limit from t = {_fmt(h['first_t_s'])} s")
     return "\n".join(lines)
 
 
@@ -115,7 +133,9 @@ def cmd_run(args) -> int:
             save_all(res.log, meta, out)
         if not args.no_replay:
             write_visuals(out, report=False)
-        mark(out, "complete")
+        c = res.metrics.get("collision")
+        mark(out, "complete" if res.outcome != "collision" else
+             f"complete: the mission ended in a collision of {' and '.join(c['bodies'])} at t = {c['t_s']:.3f} s")
         if not args.no_replay:  # last: the page describes the folder, STATUS included
             from .analysis.report import write_report
 

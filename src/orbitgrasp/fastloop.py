@@ -31,9 +31,9 @@ import numpy as np
 from .control import compiled
 from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, Command, UnifiedController
 from .errors import LoopUnavailableError
-from .plant import MujocoPlant
+from .plant import CLEARANCE_RANGE, IMPULSE_COLUMNS as IMPULSES, MujocoPlant
 
-DONE, PYTHON, DIVERGED, BEFORE_PLANT = 0, 1, 2, 3  # statuses of _core.Loop.run
+DONE, PYTHON, DIVERGED, BEFORE_PLANT, EVENT = 0, 1, 2, 3, 4  # statuses of _core.Loop.run
 # the log's peak columns (mission.Recorder.PEAKS), in the order of Loop.take
 PEAKS = ("peak_ee_position_error_m", "peak_ee_orientation_error_rad", "peak_joint_error_rad",
          "peak_thruster_torque_Nm", "peak_force_ratio", "peak_torque_ratio")
@@ -67,7 +67,7 @@ def _mujoco_functions() -> dict[str, int]:
     lib = ctypes.CDLL(libs[0])
     return {k: ctypes.cast(getattr(lib, f), ctypes.c_void_p).value
             for k, f in (("forward", "mj_forward"), ("step", "mj_step"), ("forward_skip", "mj_forwardSkip"),
-                         ("runge_kutta", "mj_RungeKutta"))}
+                         ("runge_kutta", "mj_RungeKutta"), ("geom_distance", "mj_geomDistance"))}
 
 
 def _buffer(a: np.ndarray, name: str) -> np.ndarray:
@@ -95,6 +95,11 @@ class CompiledLoop:
             wheel_speed_limit=np.asarray(plant.wheel_speed_limit, float),
             model=m._address, data=d._address, stage_vel=int(mujoco.mjtStage.mjSTAGE_VEL), rk4=plant._rk4,
             substeps=plant.substeps, **_mujoco_functions(),
+            # the monitor of MujocoPlant.step (impulses, clearance, joint limits)
+            subtree_com=_buffer(d.subtree_com, "MjData.subtree_com"), control_period=float(plant.control_period),
+            pairs=[int(g) for pair in plant.clearance_pairs for g in pair], distmax=float(CLEARANCE_RANGE),
+            joint_lower=np.asarray(plant.joint_lower, float), joint_upper=np.asarray(plant.joint_upper, float),
+            monitor_clearance=bool(plant.monitor_clearance),
         )
         fq, tq, cfg = ctrl.force_qp, ctrl.torque_qp, ctrl.config
         t_rows = 3 + len(tq.wheel_rows) + (ctrl.r if cfg.wheel_speed_max is not None else 0)  # eq. (25) and more
@@ -165,12 +170,19 @@ class CompiledLoop:
         ctrl, plant, loop = self.ctrl, self.plant, self._loop
         post = ctrl.phase == POST_GRASP
         refs, last_ref = self._references(count)
+        t_start = plant.data.time
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
                                 before_plant)
         taken = loop.take()
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)
-        steps, f_solves, f_failures, t_solves = taken[6:]
+        steps, f_solves, f_failures, t_solves = taken[6:10]
+        for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
+            plant.impulse[name] += value
+        x, pair, after = taken[15:18]
+        if x < plant.min_clearance:
+            plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
+            plant.min_clearance_time = t_start + after * self._h * plant.substeps
         ctrl.force_qp.solves += f_solves
         ctrl.force_qp.failures += f_failures
         ctrl.torque_qp.solves += t_solves
@@ -178,7 +190,8 @@ class CompiledLoop:
         if done:
             plant.applied = Command.from_generalized(loop.applied, ctrl.n)
             plant.saturated = bool(loop.saturated)
-            plant._monitor(self._h * plant.substeps)  # contacts, clearance, limits at the block's end
+        if status == EVENT:  # an overlap or a joint at its limit after the last step: the plant records it
+            plant._monitor(self._h * plant.substeps)
         if status == BEFORE_PLANT:
             ctrl.steps += steps - 1  # finish_compiled_step counts the last one
             cmd = ctrl.finish_compiled_step(post, last_ref, loop.F_e, loop.force_ok, loop.force_active, loop.torque_ok,

@@ -6,7 +6,8 @@ Layout of ``DIR``::
     metrics.json       the Table III metrics and more (see analysis/metrics.py)
     scenario.toml      the scenario file as given; scenario.json: as resolved (validated, overrides)
     fig5_tasks.png, fig6_momentum.png
-    STATUS             "complete", or "incomplete: <reason>" while writing / after a failure
+    STATUS             "complete" (or "complete: <why the mission ended early>", e.g. a collision),
+                       or "incomplete: <reason>" while writing / after a failure
 """
 
 from __future__ import annotations

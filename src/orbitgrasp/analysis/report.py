@@ -62,6 +62,10 @@ METRIC_ROWS = [
     ("final_angular_momentum_Nms", "final angular momentum", "N m s"),
     ("final_wheel_momentum_Nms", "final wheel momentum", "N m s"),
     ("min_base_client_distance_m", "min distance base box to client box", "m"),
+    ("min_clearance_m", "min clearance, any servicer body to the client and arm to base", "m"),
+    ("post_grasp_stack_settling_time_s", "stack at rest after grasp (client < 0.01 deg/s and < 1 mm/s)", "s"),
+    ("post_grasp_peak_body_angular_momentum_Nms", "peak body angular momentum (total minus wheels), post-grasp", "N m s"),
+    ("final_body_angular_momentum_Nms", "final body angular momentum (total minus wheels)", "N m s"),
     ("approach_min_manipulability", "min manipulability, approach", "-"),
     ("approach_final_manipulability", "manipulability at the end of the approach", "-"),
     ("force_qp_failures", "force-limit QP failures", "-"),
@@ -193,7 +197,13 @@ def _scenario_section(run_dir: Path, scen: dict | None, scen_err: str | None, pr
               + (f" (model: {masses['base']:.1f} kg with the arm mount)" if masses else "")),
              ("arm (7 links)", f"{masses['arm']:.1f} kg" if masses else "&ndash; (scene.xml missing)"),
              ("reaction wheels", f"{_v(wheels.get('count'))} &times; {_v(wheels.get('mass_kg'))} kg"),
-             ("client", f"{_v(cl.get('mass_kg'))} kg, principal MOI {_v(cl.get('principal_moi_kg_m2'))} kg m&sup2;")]
+             ("client (controller's model)", f"{_v(cl.get('mass_kg'))} kg, principal MOI {_v(cl.get('principal_moi_kg_m2'))} kg m&sup2;")]
+    pc = {k: v for k, v in ((spec.get("plant") or {}).get("client") or {}).items() if v is not None}
+    pcl = {**cl, **pc}
+    mrows.append(("client (plant)", (f"{_v(pcl.get('mass_kg'))} kg, principal MOI {_v(pcl.get('principal_moi_kg_m2'))} kg m&sup2;"
+                                     f", CoM offset ({_v(pcl.get('com_offset_m', [0.0, 0.0, 0.0]))}) m"
+                                     + (f" &mdash; differs from the controller's in {html.escape(', '.join(sorted(pc)))}"
+                                        if pc else " &mdash; the same as the controller's"))))
     if masses:
         mrows.append(("servicer total", f"{masses['base'] + masses['arm'] + masses['wheels']:.1f} kg"))
     parts.append("<h3>Masses</h3>" + _kv_table(mrows))
@@ -221,7 +231,8 @@ def _scenario_section(run_dir: Path, scen: dict | None, scen_err: str | None, pr
                 f"torque distribution: {_v(qp.get('torque'))}"),
         ("simulation", f"{_v(sim.get('duration_s'))} s, control period {_v(sim.get('control_period_s'))} s, "
                        f"{_html(sim.get('integrator'))}, grasp weld time constant {_v(sim.get('weld_time_constant_s'))} s; "
-                       "zero gravity, no contacts (the grasp is a weld)"),
+                       "zero gravity, MuJoCo contacts between servicer and client and arm vs base (the grasp is a weld); "
+                       f"on collision: {_html((spec.get('contact') or {}).get('on_collision', 'stop'))}"),
     ]
     ov = (scen or {}).get("overrides") or {}
     if ov:
@@ -249,9 +260,32 @@ def _outcome_section(run_dir: Path, metrics: dict | None, m_err: str | None) -> 
     if metrics.get("capture_time_s") is not None:
         rows.append(("grasp at", f"t = {_fmt(metrics.get('capture_time_s'))} s"))
     if metrics.get("post_grasp_settling_time_s") is not None:
-        rows.append(("stabilized", f"{_fmt(metrics.get('post_grasp_settling_time_s'))} s after the grasp"))
+        rows.append(("joints settled", f"{_fmt(metrics.get('post_grasp_settling_time_s'))} s after the grasp"))
     elif metrics.get("captured"):
-        rows.append(("stabilized", "not by the end of the run"))
+        rows.append(("joints settled", '<span class="badge bad">not settled within the run</span>'))
+    if metrics.get("post_grasp_stack_settling_time_s") is not None:
+        rows.append(("stack at rest", f"{_fmt(metrics.get('post_grasp_stack_settling_time_s'))} s after the grasp; body momentum "
+                                      f"{_fmt(metrics.get('final_body_angular_momentum_Nms'))} N m s at the end, "
+                                      f"{_fmt(metrics.get('post_grasp_peak_body_angular_momentum_Nms'))} at its peak"))
+    elif metrics.get("captured"):
+        rows.append(("stack at rest", '<span class="badge bad">not settled within the run</span> (body momentum '
+                                      f"{_fmt(metrics.get('final_body_angular_momentum_Nms'))} of "
+                                      f"{_fmt(metrics.get('post_grasp_peak_body_angular_momentum_Nms'))} N m s at the end)"))
+    if metrics.get("min_clearance_m") is not None:
+        margin = metrics.get("clearance_margin_m", 0.05)
+        ok = metrics["min_clearance_m"] >= margin
+        rows.append(("min clearance", f'<span class="badge {"good" if ok else "bad"}" id="clearance">'
+                                      f"{_fmt(metrics['min_clearance_m'])} m</span> ({html.escape(str(metrics.get('min_clearance_pair')))}, "
+                                      f"t = {_fmt(metrics.get('min_clearance_time_s'))} s; margin {_fmt(margin)} m)"))
+    if metrics.get("collision"):
+        c = metrics["collision"]
+        rows.append(("collision", f'<span class="badge bad">{html.escape(" / ".join(c.get("bodies", [])))}</span> at t = '
+                                  f"{_fmt(c.get('t_s'))} s, penetration {_fmt(c.get('penetration_m'))} m, contact impulse "
+                                  f"{_fmt(c.get('contact_impulse_Ns'))} N s"))
+    for h in metrics.get("joint_limit_hits") or []:
+        rows.append(("joint limit", f'<span class="badge bad">{html.escape(str(h.get("joint")))}</span> at its '
+                                    f"{html.escape(str(h.get('side')))} limit from t = {_fmt(h.get('first_t_s'))} s "
+                                    f"({_fmt(h.get('steps'))} control steps)"))
     if metrics.get("post_grasp_max_force_ratio") is not None:
         rows.append(("interaction wrench", f"peak {_fmt(metrics.get('post_grasp_max_force_ratio'))} &times; the force limit, "
                                            f"{_fmt(metrics.get('post_grasp_max_torque_ratio'))} &times; the torque limit"))
@@ -344,7 +378,7 @@ def report_html(run_dir: str | Path) -> str:
         problems.append(f"metrics.json {m_err}")
     st = run_dir / "STATUS"
     status = st.read_text().strip() if st.is_file() else None
-    if status is not None and status != "complete":
+    if status is not None and status != "complete" and not status.startswith("complete: "):
         problems.append(f"run status: {status}")
     notice = ""
     if missing or problems:

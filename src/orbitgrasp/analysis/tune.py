@@ -50,6 +50,7 @@ import scipy.linalg as sl
 
 from ..control.coordinates import projected_coordinates
 from ..control.law import double_diagonalization_damping
+from ..control.unified import largest_damping
 from ..model.dynamics import ServicerDynamics
 from ..model.pinocchio_model import ServicerModel, attach_client, build_servicer_model
 
@@ -533,6 +534,10 @@ def _format_task(ta: TaskAnalysis, dt: float) -> list[str]:
     ok = "ok" if ta.rho < 1 else ("RINGS" if ta.rho < 2 else "UNSTABLE")
     out = [f"  {_task_title(ta)}",
            f"    rho = dt * max eig(Lambda^-1 D) = {ta.rho:.3f} at dt = {dt * 1e3:g} ms ({ok}; limit 2)"]
+    if ta.task == "T1" and ta.rho > 0:  # rho is linear in D = diag(K_De)
+        K_De = np.diag(ta.D)
+        out.append(f"    largest K_De at this period: below {largest_damping(K_De, ta.rho)} (rho = 2); "
+                   f"{largest_damping(K_De, ta.rho, 1.0)} without ringing (rho = 1)")
     m = len(ta.labels)
     if ta.step is not None:
         s = ta.step

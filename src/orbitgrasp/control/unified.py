@@ -573,6 +573,13 @@ class UnifiedController:
         return Gamma
 
 
+def largest_damping(K_De, rho: float, limit: float = 2.0) -> str:
+    """The end-effector damping ``K_De`` scaled to the sampling limit ``rho = limit`` (``rho`` is
+    linear in ``K_De``: ``rho(s K_De) = s rho(K_De)``), formatted as a list."""
+    s = limit / rho if rho > 0 else math.inf
+    return "[" + ", ".join(f"{x:.4g}" for x in np.asarray(K_De, float) * s) + "]"
+
+
 def check_sampling_stability(terms, K_De, dt: float, phase: str, hard: bool = True) -> float:
     """Check the end-effector damping against the sampling period; return ``rho``.
 
@@ -591,7 +598,8 @@ def check_sampling_stability(terms, K_De, dt: float, phase: str, hard: bool = Tr
     elif rho >= 2.0:
         raise GainError(
             f"{phase}: K_De is too stiff for the control period: dt * max eig(Lambda_ee^-1 K_De) = {rho:.2f} >= 2; "
-            "the end effector is too light (add a tool body) or K_De too large"
+            "the end effector is too light (add a tool body) or K_De too large: the largest K_De that passes at "
+            f"dt = {dt:g} s is below {largest_damping(K_De, rho)} (K_De x 2/rho; x 1/rho for no ringing)"
         )
     if rho > 1.0:
         log.warning("%s: dt * max eig(Lambda_ee^-1 K_De) = %.2f > 1: the end-effector loop will ring", phase, rho)

@@ -1,0 +1,231 @@
+"""Issue 14: the plant and the metrics tell the truth (contact, clearance, joint limits, settling
+that holds to the end, the stack at rest, a log that balances, model error, every arm flies)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+from orbitgrasp.analysis.logio import read_log, write_log
+from orbitgrasp.analysis.metrics import settled_since, settling_time, stack_settling_time
+from orbitgrasp.control.unified import UnifiedController
+from orbitgrasp.errors import GainError, ScenarioError
+from orbitgrasp.mission import build_plant, run_mission
+from orbitgrasp.scenario import load_scenario
+
+# ----------------------------------------------------------------------------------------------
+# Settling definitions on synthetic logs
+
+
+def _t():
+    return np.arange(0.0, 30.0, 0.01)
+
+
+def test_settles_and_holds():
+    t = _t()
+    dq = np.zeros((len(t), 2))
+    dq[(t >= 10) & (t < 14.0), 0] = math.radians(0.5)
+    assert settling_time(t, dq, 10.0) == pytest.approx(4.0, abs=0.011)
+
+
+def test_settles_then_leaves_is_the_last_entry():
+    t = _t()
+    dq = np.zeros((len(t), 2))
+    dq[(t >= 10) & (t < 12.0), 0] = math.radians(0.5)
+    dq[(t >= 18) & (t < 19.0), 1] = -math.radians(0.5)  # leaves again: settled only from 19 s
+    assert settling_time(t, dq, 10.0) == pytest.approx(9.0, abs=0.011)
+
+
+def test_never_settles_or_settles_too_late_is_none():
+    t = _t()
+    dq = np.full((len(t), 2), math.radians(0.5))
+    assert settling_time(t, dq, 10.0) is None  # never below
+    dq[t >= 29.97, :] = 0.0  # below for the last 30 ms only: no evidence of rest
+    assert settling_time(t, dq, 10.0) is None
+    dq[t >= 24.0, :] = 0.0  # below for 6 s (> SETTLING_HOLD): settled
+    assert settling_time(t, dq, 10.0) == pytest.approx(14.0, abs=0.011)
+    # intermittent excursions (12.5 % of rows, as with noise) until the end: never settled
+    above = (np.arange(len(t)) % 8 == 0) & (t >= 10)
+    assert settled_since(t, above, 10.0) is None
+
+
+def test_stack_settling_uses_both_rate_and_speed():
+    t = _t()
+    tw = np.zeros((len(t), 6))
+    tw[:, 4] = np.where(t < 15.0, math.radians(0.05), math.radians(0.005))  # below 0.01 deg/s from 15 s
+    tw[:, 0] = np.where(t < 20.0, 2e-3, 5e-4)  # below 1 mm/s from 20 s
+    assert stack_settling_time(t, tw, 10.0) == pytest.approx(10.0, abs=0.011)
+    tw[-1, 2] = 0.01  # moving at the end: not settled
+    assert stack_settling_time(t, tw, 10.0) is None
+
+
+# ----------------------------------------------------------------------------------------------
+# Load-time posture checks, [plant.client], joint limits, the sampling-check message
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_overlapping_bodies_are_refused_naming_both(tmp_path):
+    # a client box so large that it swallows the base at t = 0
+    p = _write(tmp_path, "overlap.toml", 'extends = "sim"\nname = "overlap"\n[client]\n'
+               "mass_kg = 350.0\nprincipal_moi_kg_m2 = [58.33, 58.33, 58.33]\nhalf_extents_m = [1.6, 1.6, 1.6]\n"
+               "grasp_position_m = [0.0, 0.0, -2.1]\n")
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(p)
+    msg = str(exc.value)
+    assert "initial posture" in msg and "client" in msg and "inside each other" in msg
+    assert any(b in msg for b in ("base", "link")), msg
+    r = subprocess.run([sys.executable, "-m", "orbitgrasp.cli", "run", str(p), "--out", str(tmp_path / "o")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert "client" in line and "inside each other" in line and "Traceback" not in r.stderr
+
+
+def test_plant_client_changes_the_plant_only(tmp_path):
+    p = _write(tmp_path, "model_error.toml", 'extends = "sim"\nname = "model_error"\n'
+               "[plant.client]\nmass_kg = 420.0\ncom_offset_m = [0.0, 0.02, 0.0]\n")
+    sc = load_scenario(p)
+    assert sc.client.body.mass == 350.0 and np.allclose(sc.client.body.com, 0.0)
+    assert sc.plant_client.body.mass == 420.0 and np.allclose(sc.plant_client.body.com, [0, 0.02, 0])
+    np.testing.assert_allclose(sc.plant_client.body.inertia, sc.client.body.inertia)
+    plant = build_plant(sc)
+    cid = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_BODY, "client")
+    assert plant.model.body_mass[cid] == pytest.approx(420.0)
+    np.testing.assert_allclose(plant.model.body_ipos[cid], [0, 0.02, 0])
+    ctrl = UnifiedController.from_scenario(sc)
+    assert ctrl.client_desc.body.mass == 350.0
+    # without the table the plant's client is the controller's
+    nominal = load_scenario("sim")
+    assert nominal.plant_client == nominal.client
+
+
+def test_a_bad_plant_client_is_refused(tmp_path):
+    p = _write(tmp_path, "bad.toml", 'extends = "sim"\nname = "bad"\n[plant.client]\nprincipal_moi_kg_m2 = [1.0, 1.0, 10.0]\n')
+    with pytest.raises(ScenarioError, match="plant.client"):
+        load_scenario(p)
+
+
+def test_joint_limits_are_enforced_and_reported():
+    sc = load_scenario("sim")
+    plant = build_plant(sc)
+    q0 = plant.data.qpos[plant.arm_qpos].copy()
+    upper = plant.joint_upper[0]
+    from orbitgrasp.control.unified import Command
+
+    cmd = Command(np.zeros(3), np.zeros(3), np.zeros(plant.n), np.zeros(plant.r))
+    cmd.joint_torques[0] = plant.joint_torque_limit[0]  # drive joint 1 into its upper limit
+    for _ in range(6000):
+        plant.apply(cmd)
+        plant.step()
+    q = plant.data.qpos[plant.arm_qpos]
+    assert q[0] > q0[0] + 0.5 and q[0] <= upper + 0.02  # it moved, and the limit held (soft constraint)
+    hit = plant.limit_hits[plant.joint_names[0]]
+    assert hit["side"] == "upper" and hit["steps"] > 0 and hit["first_t_s"] < 6.0
+
+
+def test_sampling_check_names_the_largest_damping(tmp_path):
+    p = _write(tmp_path, "light.toml", 'extends = "sim_lwr4"\nname = "light"\n[gains.approach]\n'
+               "K_Pe = [250.0, 250.0, 250.0, 50.0, 50.0, 50.0]\nK_De = [200.0, 200.0, 200.0, 125.0, 125.0, 125.0]\n"
+               "K_Pn = [120.0, 120.0, 100.0, 100.0, 50.0, 40.0, 40.0]\nK_Dn = { damping_ratio = 0.7 }\n")
+    sc = load_scenario(p)
+    with pytest.raises(GainError) as exc:
+        run_mission(sc, duration=0.01)
+    msg = str(exc.value)
+    assert "largest K_De" in msg
+    bound = json.loads(msg.split("below ")[1].split(" (")[0])
+    assert len(bound) == 6 and bound[3] < 125.0  # the rotational damping must come down
+    from orbitgrasp.analysis.tune import analyse, format_report
+
+    text = format_report(analyse(sc, step_duration=1.0, impulse_duration=1.0, samples=64))
+    assert "largest K_De at this period" in text
+
+
+# ----------------------------------------------------------------------------------------------
+# A collision ends the mission, with its log
+
+
+def test_an_approach_into_the_client_ends_in_collision(tmp_path):
+    # the grasp frame 0.1 m inside the client's -z face: the tool hits the client box on the way.
+    # (posture_min_clearance_m = -1 lets such a scenario load: the check would refuse it.)
+    text = ('extends = "sim"\nname = "into_client"\n[client]\nmass_kg = 350.0\n'
+            "principal_moi_kg_m2 = [58.33, 58.33, 58.33]\nhalf_extents_m = [0.5, 0.5, 0.5]\n"
+            "grasp_position_m = [0.0, 0.0, -0.4]\n[contact]\nposture_min_clearance_m = -1.0\n")
+    sc = load_scenario(_write(tmp_path, "into.toml", text))
+    r = run_mission(sc, duration=25.0)
+    m = r.metrics
+    assert m["outcome"] == "collision" and not m["captured"]
+    c = m["collision"]
+    assert "client" in c["bodies"] and c["penetration_m"] > 0 and c["contact_impulse_Ns"] >= 0
+    assert m["min_clearance_m"] < 0
+    t = r.log["t"]
+    assert t[-1] == pytest.approx(c["t_s"], abs=0.011)  # the log runs up to the contact
+    assert np.all(np.diff(t) > 0) and t[-1] < 25.0
+    # ... and continues with on_collision = "continue"
+    sc2 = load_scenario(_write(tmp_path, "into2.toml", text + 'on_collision = "continue"\n'))
+    r2 = run_mission(sc2, duration=c["t_s"] + 0.5)
+    assert r2.metrics["outcome"] != "collision" and r2.metrics["collision"] is not None
+    assert r2.log["t"][-1] > c["t_s"] + 0.4 and r2.metrics["contact_steps"] > 0
+
+
+# ----------------------------------------------------------------------------------------------
+# SIM and HIL end to end: clearance, the stack at rest, the momentum balance from log.parquet
+
+
+@pytest.fixture(scope="module")
+def sim_run():
+    return run_mission(load_scenario("sim"))
+
+
+@pytest.mark.slow
+def test_sim_clearance_and_stack_at_rest(sim_run):
+    m = sim_run.metrics
+    assert m["captured"] and m["collision"] is None and m["joint_limit_hits"] == []
+    assert m["min_clearance_m"] >= 0.05
+    assert m["post_grasp_settled"] and m["post_grasp_stack_settled"]
+    assert m["final_body_angular_momentum_Nms"] <= 0.01 * m["post_grasp_peak_body_angular_momentum_Nms"]
+
+
+@pytest.mark.slow
+def test_sim_momentum_balance_from_the_log(sim_run, tmp_path):
+    path = tmp_path / "log.parquet"
+    write_log(path, sim_run.log, {"scenario": "sim"})
+    log = read_log(path)
+    log = log[0] if isinstance(log, tuple) else log
+    P, L = log["momentum_linear"], log["momentum_angular"]
+    dP = np.diff(P, axis=0)
+    dL = np.diff(L, axis=0)
+    JP, JL = log["impulse_base_force"][1:], log["impulse_angular_com"][1:]
+    peak_P = np.linalg.norm(P, axis=1).max()
+    peak_L = np.linalg.norm(L, axis=1).max()
+    assert np.abs(dP - JP).max() <= 1e-4 * peak_P
+    assert np.abs(dL - JL).max() <= 1e-4 * peak_L
+    # summed over the run too (no drift)
+    assert np.linalg.norm((P[-1] - P[0]) - JP.sum(axis=0)) <= 1e-4 * peak_P
+    assert np.linalg.norm((L[-1] - L[0]) - JL.sum(axis=0)) <= 1e-4 * peak_L
+
+
+@pytest.mark.slow
+def test_hil_stack_at_rest():
+    m = run_mission(load_scenario("hil")).metrics
+    assert m["captured"] and m["collision"] is None
+    assert m["post_grasp_settled"] and m["post_grasp_stack_settled"]
+    assert m["final_body_angular_momentum_Nms"] <= 0.01 * m["post_grasp_peak_body_angular_momentum_Nms"]
+
+
+@pytest.mark.slow
+def test_sim_lwr4_flies():
+    m = run_mission(load_scenario("sim_lwr4"), duration=45.0).metrics
+    assert m["captured"] and m["collision"] is None and m["joint_limit_hits"] == []
+    assert m["post_grasp_settled"] and m["post_grasp_stack_settled"]
+    assert m["min_clearance_m"] >= 0.04

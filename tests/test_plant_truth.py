@@ -76,10 +76,10 @@ def _write(tmp_path, name, text):
 
 
 def test_overlapping_bodies_are_refused_naming_both(tmp_path):
-    # a client box so large that it swallows the base at t = 0
+    # a client box so large that it swallows part of the base at t = 0 (0.375 m deep)
     p = _write(tmp_path, "overlap.toml", 'extends = "sim"\nname = "overlap"\n[client]\n'
-               "mass_kg = 350.0\nprincipal_moi_kg_m2 = [58.33, 58.33, 58.33]\nhalf_extents_m = [1.6, 1.6, 1.6]\n"
-               "grasp_position_m = [0.0, 0.0, -2.1]\n")
+               "mass_kg = 350.0\nprincipal_moi_kg_m2 = [1458.0, 1458.0, 1458.0]\nhalf_extents_m = [2.5, 2.5, 2.5]\n"
+               "grasp_position_m = [0.0, 0.0, -2.6]\n")
     with pytest.raises(ScenarioError) as exc:
         load_scenario(p)
     msg = str(exc.value)
@@ -90,6 +90,12 @@ def test_overlapping_bodies_are_refused_naming_both(tmp_path):
     assert r.returncode == 2, r.stderr
     line = r.stderr.strip().splitlines()[-1]
     assert "client" in line and "inside each other" in line and "Traceback" not in r.stderr
+    # clear at t = 0 (1.8 cm) but 0.15 m inside each other at the grasp
+    p = _write(tmp_path, "overlap_at_grasp.toml", 'extends = "sim"\nname = "overlap2"\n[client]\n'
+               "mass_kg = 350.0\nprincipal_moi_kg_m2 = [58.33, 58.33, 58.33]\nhalf_extents_m = [1.0, 1.0, 1.0]\n"
+               "grasp_position_m = [0.0, 0.0, -1.05]\n")
+    with pytest.raises(ScenarioError, match="grasp posture base and client are 0.150 m inside each other"):
+        load_scenario(p)
 
 
 def test_plant_client_changes_the_plant_only(tmp_path):
@@ -107,7 +113,9 @@ def test_plant_client_changes_the_plant_only(tmp_path):
     assert ctrl.client_desc.body.mass == 350.0
     # without the table the plant's client is the controller's
     nominal = load_scenario("sim")
-    assert nominal.plant_client == nominal.client
+    assert nominal.plant_client.body.mass == nominal.client.body.mass
+    np.testing.assert_array_equal(nominal.plant_client.body.inertia, nominal.client.body.inertia)
+    np.testing.assert_array_equal(nominal.plant_client.body.com, nominal.client.body.com)
 
 
 def test_a_bad_plant_client_is_refused(tmp_path):
@@ -125,11 +133,14 @@ def test_joint_limits_are_enforced_and_reported():
 
     cmd = Command(np.zeros(3), np.zeros(3), np.zeros(plant.n), np.zeros(plant.r))
     cmd.joint_torques[0] = plant.joint_torque_limit[0]  # drive joint 1 into its upper limit
+    peak = -np.inf
     for _ in range(6000):
         plant.apply(cmd)
         plant.step()
+        peak = max(peak, plant.data.qpos[plant.arm_qpos[0]])
     q = plant.data.qpos[plant.arm_qpos]
-    assert q[0] > q0[0] + 0.5 and q[0] <= upper + 0.02  # it moved, and the limit held (soft constraint)
+    assert q[0] > q0[0] + 1.0  # it moved all the way ...
+    assert peak <= upper + 0.05 and q[0] <= upper + 0.005  # ... and the limit held (a stiff soft constraint)
     hit = plant.limit_hits[plant.joint_names[0]]
     assert hit["side"] == "upper" and hit["steps"] > 0 and hit["first_t_s"] < 6.0
 

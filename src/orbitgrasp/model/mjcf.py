@@ -7,7 +7,8 @@ origin), inertias are written as ``fullinertia`` about the CoM in the body frame
 Zero gravity; the grasp is a weld equality switched on at capture; the joint order of the tree
 is the same as Pinocchio's: base free joint, arm joints, wheel joints, then the client's free
 joint. Arm joints carry the description's position limits (``range``), which MuJoCo enforces as
-joint-limit constraints.
+joint-limit constraints (``solreflimit`` 2 ms: a joint driven into its limit at its rated torque
+overshoots by 0.04 rad and rests 0.002 rad past it; MuJoCo's default 20 ms gave 0.5 and 0.18).
 
 Collision geometry (MuJoCo's own contact model, soft constraints with its default solref) comes
 from the descriptions: the base box and the pedestal, one capsule per arm link (joint origin to
@@ -115,7 +116,10 @@ def build_mjcf(
         body = ET.SubElement(parent, "body", name=f"link{k + 1}", pos=_f(p), quat=_quat(R))
         limits = {}
         if np.isfinite(joint.lower) and np.isfinite(joint.upper) and joint.upper - joint.lower < 2 * np.pi - 1e-9:
-            limits = dict(limited="true", range=f"{joint.lower:.17g} {joint.upper:.17g}")
+            # a stiff limit (MuJoCo's default solref 0.02 s let a joint driven at its rated torque
+            # overshoot by 0.5 rad and rest 0.18 rad past it); two time steps is MuJoCo's floor
+            limits = dict(limited="true", range=f"{joint.lower:.17g} {joint.upper:.17g}",
+                          solreflimit=f"{max(0.002, 2.0 * timestep):.6g} 1")
         ET.SubElement(body, "joint", name=joint.name, type="hinge", axis=_f(joint.axis), damping="0", armature="0", **limits)
         _inertial(body, joint.body)
         nxt = servicer.arm.joints[k + 1].translation if k + 1 < servicer.n else servicer.arm.ee_translation
@@ -153,8 +157,9 @@ def build_mjcf(
     u = -g / max(np.linalg.norm(g), 1e-9)
     t_face = 1.0 / max(np.max(np.abs(u) / np.asarray(client.half_extents)), 1e-9)
     start = g + u * max(0.0, np.linalg.norm(g) - t_face)
-    ET.SubElement(cbody, "geom", name="handle", type="capsule", fromto=_f(np.concatenate([g, start])),
-                  size="0.03", material="handle", mass="0", **common, **_bits("handle"))
+    if np.linalg.norm(g - start) > 1e-3:  # (no handle for a grasp point on or inside the box)
+        ET.SubElement(cbody, "geom", name="handle", type="capsule", fromto=_f(np.concatenate([g, start])),
+                      size="0.03", material="handle", mass="0", **common, **_bits("handle"))
     ET.SubElement(cbody, "site", name="grasp", pos=_f(g), quat=_quat(Rg), size="0.02")
 
     eq = ET.SubElement(root, "equality")

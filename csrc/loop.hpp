@@ -102,6 +102,8 @@ class Loop {
     substeps_ = plant["substeps"].cast<int>();
     // monitor (MujocoPlant.step): impulses, clearance, joint limits
     subtree_com_ = arr(plant, "subtree_com");
+    geom_xpos_ = arr(plant, "geom_xpos");
+    geom_rbound_ = plant["geom_rbound"].cast<VectorXd>();
     control_period_ = plant["control_period"].cast<double>();
     mj_geom_distance_ = reinterpret_cast<MjDistFn>(plant["geom_distance"].cast<std::uintptr_t>());
     pairs_ = plant["pairs"].cast<std::vector<int>>();
@@ -109,6 +111,10 @@ class Loop {
     joint_lower_ = plant["joint_lower"].cast<VectorXd>();
     joint_upper_ = plant["joint_upper"].cast<VectorXd>();
     monitor_clearance_ = plant["monitor_clearance"].cast<bool>();
+    lower_bound_.resize(pairs_.size() / 2);
+    order_.resize(pairs_.size() / 2);
+    for (int g : pairs_)
+      if (g < 0 || g >= geom_rbound_.size()) throw std::invalid_argument("loop: clearance pair of an unknown geom");
     if (pairs_.size() % 2 != 0 || joint_lower_.size() != n_ || joint_upper_.size() != n_)
       throw std::invalid_argument("loop: clearance pairs or joint limits of the wrong size");
     imp_f_.setZero();
@@ -209,7 +215,7 @@ class Loop {
     py::tuple out = py::make_tuple(peaks_(0), peaks_(1), peaks_(2), peaks_(3), peaks_(4), peaks_(5), steps_,
                                    force_solves_, force_failures_, torque_solves_, Eigen::Vector3d(imp_f_),
                                    Eigen::Vector3d(imp_tau_), Eigen::Vector3d(imp_L_), VectorXd(imp_joint_),
-                                   VectorXd(imp_wheel_), min_clear_, min_pair_, min_step_);
+                                   VectorXd(imp_wheel_), min_clear_, min_pair_, min_step_, last_clear_);
     peaks_.setZero();
     steps_ = force_solves_ = force_failures_ = torque_solves_ = 0;
     imp_f_.setZero();
@@ -260,7 +266,11 @@ class Loop {
   int stage_vel_, substeps_;
   bool rk4_;
   // monitor
-  double* subtree_com_;
+  double *subtree_com_, *geom_xpos_;
+  VectorXd geom_rbound_;
+  std::vector<double> lower_bound_;
+  std::vector<int> order_;
+  double last_clear_ = std::numeric_limits<double>::infinity();
   double control_period_ = 0.0, distmax_ = 10.0;
   MjDistFn mj_geom_distance_;
   std::vector<int> pairs_;
@@ -456,15 +466,27 @@ class Loop {
       if (q <= joint_lower_(j) || q >= joint_upper_(j)) event = true;
     }
     if (!monitor_clearance_) return event;
+    // the pairs in the order of a lower bound of their distance (centre distance minus both
+    // bounding-sphere radii): a pair whose bound is above the best distance so far cannot be closer
+    const int np = static_cast<int>(order_.size());
+    for (int k = 0; k < np; ++k) {
+      const int a = pairs_[2 * k], b = pairs_[2 * k + 1];
+      const Vector3d d = Eigen::Map<const Vector3d>(geom_xpos_ + 3 * a) - Eigen::Map<const Vector3d>(geom_xpos_ + 3 * b);
+      lower_bound_[k] = d.norm() - geom_rbound_(a) - geom_rbound_(b);
+      order_[k] = k;
+    }
+    std::sort(order_.begin(), order_.end(), [&](int i, int j) { return lower_bound_[i] < lower_bound_[j]; });
     double best = std::numeric_limits<double>::infinity();
     long arg = -1;
-    for (std::size_t i = 0; i + 1 < pairs_.size(); i += 2) {
-      const double x = mj_geom_distance_(mj_model_, mj_data_, pairs_[i], pairs_[i + 1], distmax_, nullptr);
+    for (int k : order_) {
+      if (lower_bound_[k] >= best) break;
+      const double x = mj_geom_distance_(mj_model_, mj_data_, pairs_[2 * k], pairs_[2 * k + 1], distmax_, nullptr);
       if (x < best) {
         best = x;
-        arg = static_cast<long>(i / 2);
+        arg = k;
       }
     }
+    last_clear_ = best;
     if (best < min_clear_) {
       min_clear_ = best;
       min_pair_ = arg;

@@ -97,6 +97,7 @@ class CompiledLoop:
             substeps=plant.substeps, **_mujoco_functions(),
             # the monitor of MujocoPlant.step (impulses, clearance, joint limits)
             subtree_com=_buffer(d.subtree_com, "MjData.subtree_com"), control_period=float(plant.control_period),
+            geom_xpos=_buffer(d.geom_xpos, "MjData.geom_xpos"), geom_rbound=np.asarray(m.geom_rbound, float),
             pairs=[int(g) for pair in plant.clearance_pairs for g in pair], distmax=float(CLEARANCE_RANGE),
             joint_lower=np.asarray(plant.joint_lower, float), joint_upper=np.asarray(plant.joint_upper, float),
             monitor_clearance=bool(plant.monitor_clearance),
@@ -179,7 +180,8 @@ class CompiledLoop:
         steps, f_solves, f_failures, t_solves = taken[6:10]
         for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
             plant.impulse[name] += value
-        x, pair, after = taken[15:18]
+        x, pair, after, plant.last_clearance = taken[15:19]
+        plant.switch_contacts()
         if x < plant.min_clearance:
             plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
             plant.min_clearance_time = t_start + after * self._h * plant.substeps

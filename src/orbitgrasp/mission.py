@@ -409,7 +409,7 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
     rec.put("momentum_client_linear", mom["client_linear"])
     rec.put("momentum_client_angular", mom["client_angular"])
     rec.put("base_client_distance_m", plant.base_client_distance())
-    rec.put("clearance_m", plant.clearance()[0])
+    rec.put("clearance_m", plant.last_clearance)  # (after the last step; plant.py)
     for name, value in plant.take_impulse().items():  # since the previous row (plant.py)
         rec.put(name, value)
     rec.put("manipulability", info.manipulability)

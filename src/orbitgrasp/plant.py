@@ -15,7 +15,9 @@ controller API (:class:`~orbitgrasp.control.unified.Measurement` in,
   clearance of every colliding pair (``mj_geomDistance``: the signed distance, negative when the
   geoms overlap; :attr:`MujocoPlant.clearance_pairs`), keeps its minimum, notes the first
   unplanned contact (:class:`ContactEvent`) and every joint at its position limit
-  (:attr:`MujocoPlant.limit_hits`).
+  (:attr:`MujocoPlant.limit_hits`). MuJoCo's contact detection is switched off while every pair
+  is farther apart than :data:`CONTACT_SWITCH_DISTANCE` (no contact can act then: the motion is
+  the same), which saves most of its cost.
 * Impulses: :attr:`MujocoPlant.impulse` accumulates, step by step, what the actuators applied
   (the thruster force and torque in world axes, the moment of the thruster force about the
   system CoM, the joint and wheel motor impulses), so that a log can close the momentum balance
@@ -43,6 +45,7 @@ from .model.mjcf import build_mjcf
 from .spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
 
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
+_DSBL_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 
 
 @dataclass
@@ -113,6 +116,11 @@ def collision_pairs(model) -> list[tuple[int, int]]:
 
 
 CLEARANCE_RANGE = 10.0  # m: mj_geomDistance's distmax (a clearance beyond it reads as this)
+# m: MuJoCo's contact detection runs while some pair is closer than this, and is switched off
+# (mjDSBL_CONTACT) while every pair is farther: no contact can act then (they act below 0 m), so
+# the motion is the same to the bit. A pair closes at most 0.05 m in the 10 ms between two
+# checks of the compiled loop only at 5 m/s; the missions' relative speeds are below 0.2 m/s.
+CONTACT_SWITCH_DISTANCE = 0.05
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
@@ -198,6 +206,11 @@ class MujocoPlant:
         self.joint_upper = np.array([j.upper for j in servicer.arm.joints])
         self.joint_names = [j.name for j in servicer.arm.joints]
         self.monitor_clearance = True  # the per-step clearance and contact check (step())
+        self._pair_a = np.array([a for a, _ in self.clearance_pairs], dtype=int)
+        self._pair_b = np.array([b for _, b in self.clearance_pairs], dtype=int)
+        self._pair_rb = m.geom_rbound[self._pair_a] + m.geom_rbound[self._pair_b]
+        self._geom_xpos = self.data.geom_xpos
+        self.last_clearance = -math.inf  # the clearance after the last step (-inf: not measured)
         self.reset_monitor()
 
     # ----------------------------------------------------------------------------------------
@@ -219,6 +232,8 @@ class MujocoPlant:
         self.grasped = False
         mujoco.mj_forward(self.model, d)
         self.reset_monitor()
+        self.last_clearance = self.clearance()[0]
+        self.switch_contacts()
 
     def reset_monitor(self) -> None:
         """Forget the clearance minimum, the contacts, the limit hits and the impulses."""
@@ -248,14 +263,33 @@ class MujocoPlant:
 
     def clearance(self) -> tuple[float, int]:
         """The smallest signed distance over :attr:`clearance_pairs` (m; negative: overlap) and
-        the index of its pair. The pair the grasp closes (tool and handle) is not among them."""
+        the index of its pair. The pair the grasp closes (tool and handle) is not among them.
+
+        Pairs are measured in the order of a lower bound of their distance (centre distance
+        minus both bounding-sphere radii) until that bound exceeds the best distance found."""
         m, d = self.model, self.data
+        xp = self._geom_xpos
+        dx = xp[self._pair_a] - xp[self._pair_b]
+        bound = np.sqrt(np.einsum("ij,ij->i", dx, dx)) - self._pair_rb
         best, arg = math.inf, -1
-        for i, (a, b) in enumerate(self.clearance_pairs):
+        pairs = self.clearance_pairs
+        for i in np.argsort(bound).tolist():
+            if bound[i] >= best:
+                break
+            a, b = pairs[i]
             x = mujoco.mj_geomDistance(m, d, a, b, CLEARANCE_RANGE, None)
             if x < best:
                 best, arg = x, i
         return best, arg
+
+    def switch_contacts(self) -> None:
+        """MuJoCo's contact detection on while some pair is within :data:`CONTACT_SWITCH_DISTANCE`
+        (or the clearance is unknown), off otherwise (see there)."""
+        opt = self.model.opt
+        off = self.monitor_clearance and self.last_clearance > CONTACT_SWITCH_DISTANCE
+        flags = opt.disableflags | _DSBL_CONTACT if off else opt.disableflags & ~_DSBL_CONTACT
+        if flags != opt.disableflags:
+            opt.disableflags = flags
 
     def clearance_report(self) -> list[tuple[float, str, str]]:
         """Every pair's signed distance (m) with the two bodies' names, smallest first."""
@@ -290,9 +324,13 @@ class MujocoPlant:
         if not self.monitor_clearance:
             return
         x, i = self.clearance()
+        self.last_clearance = x
+        self.switch_contacts()
         if x < self.min_clearance:
             self.min_clearance, self.min_clearance_pair, self.min_clearance_time = x, self._pair_names[i], t
         if x < 0.0 or self.data.ncon:
+            if not self.data.ncon:  # overlapping while the detection was off (switch_contacts): detect now
+                mujoco.mj_forward(self.model, self.data)
             cs = self.contacts()
             if cs:
                 self.contact_events += 1

@@ -306,6 +306,7 @@ def run_mission(
     )
     metrics["outcome"] = outcome
     metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
+    metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
     metrics["compiled_loop_steps"] = 0 if fast is None else fast.steps
     metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]

@@ -26,6 +26,7 @@ void bind_loop(py::module_& m) {
       .def(py::init<Core&, const py::dict&, const py::dict&>(), py::keep_alive<1, 2>())
       .def("run", &Loop::run)
       .def("take", &Loop::take)
+      .def("plant_step", &Loop::plant_step_only)
       .def("record_timing", &Loop::record_timing, py::arg("capacity"))
       .def("timing", &Loop::timing)
       .def_readonly("F_e", &Loop::F_e_)

@@ -210,6 +210,15 @@ class Loop {
     return py::make_tuple(done, status);
   }
 
+  // The plant step (and its monitor) of a step stopped with LOOP_BEFORE_PLANT, after the caller
+  // logged it: LOOP_DONE, LOOP_DIVERGED or LOOP_EVENT (as run()).
+  int plant_step_only() {
+    py::gil_scoped_release release;
+    if (!plant_step()) return LOOP_DIVERGED;
+    ++since_take_;
+    return monitor() ? LOOP_EVENT : LOOP_DONE;
+  }
+
   // Peaks since the last call (position, orientation, joint, thruster torque, force ratio,
   // torque ratio), counters (steps, force solves, force failures, torque solves), then the
   // monitor's: impulses (thruster force, thruster torque, angular about the system CoM: world

@@ -163,6 +163,28 @@ class CompiledLoop:
                 a[i] = x
         return out, ref
 
+    def _monitored(self, taken: tuple, t_start: float) -> None:
+        """The monitor's part of ``Loop.take`` (impulses, clearance) into the plant's bookkeeping."""
+        plant = self.plant
+        for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
+            plant.impulse[name] += value
+        x, pair, after, plant.last_clearance = taken[15:19]
+        plant.switch_contacts()
+        if x < plant.min_clearance:
+            plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
+            plant.min_clearance_time = t_start + after * self._h * plant.substeps
+
+    def plant_step(self) -> int:
+        """The plant step of a step that :meth:`run` stopped before it (``BEFORE_PLANT``), with the
+        same bookkeeping as :meth:`MujocoPlant.step`: ``DONE``, ``DIVERGED`` or ``EVENT``."""
+        plant = self.plant
+        t_start = plant.data.time
+        status = self._loop.plant_step()
+        self._monitored(self._loop.take(), t_start)  # (no control step: no peaks, no counters)
+        if status == EVENT:
+            plant._monitor(self._h * plant.substeps)
+        return status
+
     def run(self, count: int, before_plant: bool, rec) -> tuple[int, int, Command | None]:
         """Run ``count`` plain steps (see :meth:`plain_steps`); with ``before_plant`` the last one
         stops before its plant step and its command is returned (``ctrl.info`` is set), for its
@@ -178,13 +200,7 @@ class CompiledLoop:
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)
         steps, f_solves, f_failures, t_solves = taken[6:10]
-        for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
-            plant.impulse[name] += value
-        x, pair, after, plant.last_clearance = taken[15:19]
-        plant.switch_contacts()
-        if x < plant.min_clearance:
-            plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
-            plant.min_clearance_time = t_start + after * self._h * plant.substeps
+        self._monitored(taken, t_start)
         ctrl.force_qp.solves += f_solves
         ctrl.force_qp.failures += f_failures
         ctrl.torque_qp.solves += t_solves

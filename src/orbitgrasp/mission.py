@@ -240,9 +240,13 @@ def run_mission(
                 if not events():  # (the loop's contacts, clearance, limits: fastloop.CompiledLoop.run)
                     _record(rec, plant, ctrl, plant.measure(), cmd if cmd is not None else plant.applied)
                     break
-                if status == fastloop.BEFORE_PLANT:
+                if status == fastloop.BEFORE_PLANT:  # log, then its plant step (in the compiled loop)
                     log_rows(k - 1, plant.measure(), cmd)
-                    if not step_plant():
+                    if fast.plant_step() == fastloop.DIVERGED:
+                        plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
+                        break
+                    if not events():
+                        _record(rec, plant, ctrl, plant.measure(), cmd)
                         break
                 if progress is not None and plant.time >= next_progress:
                     progress(plant.time, t_end)

@@ -163,12 +163,17 @@ class CompiledLoop:
                 a[i] = x
         return out, ref
 
-    def _monitored(self, taken: tuple, t_start: float) -> None:
-        """The monitor's part of ``Loop.take`` (impulses, clearance) into the plant's bookkeeping."""
+    def _monitored(self, taken: tuple, t_start: float, plant_steps: int) -> None:
+        """The monitor's part of ``Loop.take`` (impulses, clearance) into the plant's bookkeeping;
+        ``plant_steps``: how many plant steps the loop took (none: its last clearance is older
+        than the plant's)."""
         plant = self.plant
         for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
             plant.impulse[name] += value
-        x, pair, after, plant.last_clearance = taken[15:19]
+        x, pair, after, last = taken[15:19]
+        if plant_steps <= 0:
+            return
+        plant.last_clearance = last
         plant.switch_contacts()
         if x < plant.min_clearance:
             plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
@@ -180,7 +185,7 @@ class CompiledLoop:
         plant = self.plant
         t_start = plant.data.time
         status = self._loop.plant_step()
-        self._monitored(self._loop.take(), t_start)  # (no control step: no peaks, no counters)
+        self._monitored(self._loop.take(), t_start, 1)  # (no control step: no peaks, no counters)
         if status == EVENT:
             plant._monitor(self._h * plant.substeps)
         return status
@@ -200,7 +205,7 @@ class CompiledLoop:
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)
         steps, f_solves, f_failures, t_solves = taken[6:10]
-        self._monitored(taken, t_start)
+        self._monitored(taken, t_start, done - (status == BEFORE_PLANT))
         ctrl.force_qp.solves += f_solves
         ctrl.force_qp.failures += f_failures
         ctrl.torque_qp.solves += t_solves

@@ -168,12 +168,12 @@ class CompiledLoop:
         """The monitor's part of ``Loop.take`` (impulses, clearance) into the plant's bookkeeping;
         ``plant_steps``: how many plant steps the loop took (none: its last clearance is older
         than the plant's)."""
+        if plant_steps <= 0:  # (nothing stepped: no impulse, no clearance)
+            return
         plant = self.plant
         for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
             plant.impulse[name] += value
         x, pair, after, last = taken[15:19]
-        if plant_steps <= 0:
-            return
         plant.last_clearance = last
         plant.switch_contacts()
         if x < plant.min_clearance:

@@ -415,7 +415,8 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
     rec.put("momentum_client_angular", mom["client_angular"])
     rec.put("base_client_distance_m", plant.base_client_distance())
     rec.put("clearance_m", plant.last_clearance)  # (after the last step; plant.py)
-    for name, value in plant.take_impulse().items():  # since the previous row (plant.py)
+    for name, value in plant.impulse.items():  # since the previous row (plant.py), then zeroed
         rec.put(name, value)
+        value.fill(0.0)
     rec.put("manipulability", info.manipulability)
     rec.commit()

@@ -43,6 +43,8 @@ Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
 Positive = Annotated[float, Field(gt=0)]
 NonNegative = Annotated[float, Field(ge=0)]
+Vec3NonNegative = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]  # limits (0: none)
+Vec6Positive = Annotated[list[Positive], Field(min_length=6, max_length=6)]
 
 
 class _Strict(BaseModel):
@@ -70,6 +72,13 @@ class WheelSpec(_Strict):
     axis: Vec3
     position_m: Vec3
 
+    @field_validator("axis")
+    @classmethod
+    def _nonzero(cls, v):
+        if np.linalg.norm(v) == 0:
+            raise ValueError("the wheel axis must not be the zero vector")
+        return v
+
 
 class WheelsSpec(_Strict):
     layout: Literal["pyramid", "orthogonal", "custom"]
@@ -93,8 +102,8 @@ class WheelsSpec(_Strict):
 
 
 class ThrusterSpec(_Strict):
-    force_limit_N: Vec3
-    torque_limit_Nm: Vec3
+    force_limit_N: Vec3NonNegative
+    torque_limit_Nm: Vec3NonNegative
 
 
 class ServicerSpec(_Strict):
@@ -234,9 +243,9 @@ class GainsSpec(_Strict):
 class QPSpec(_Strict):
     force: bool = True
     force_model: Literal["full", "first-order", "robust", "robust-set"] = "full"
-    F_c_max: Vec6
+    F_c_max: Vec6Positive
     torque: bool = True
-    tau_b_max_Nm: Vec3
+    tau_b_max_Nm: Vec3NonNegative
     approach_Q_tau_b: NonNegative = 1.0
     approach_Q_tau_r: NonNegative = 0.0
     post_grasp_Q_tau_b: NonNegative = 0.0
@@ -646,7 +655,7 @@ def _extend(data: dict, p: Path, depth: int) -> dict:
         return data
     if not isinstance(base_name, str):
         raise ScenarioError(str(p), "extends", "the name of a bundled scenario or a path to a scenario file")
-    if depth > 8:
+    if depth >= 8:  # this file is the depth-th base, so its base would be the 9th
         raise ScenarioError(str(p), "extends", "a chain of at most 8 base scenarios (is there a cycle?)")
     cand = p.parent / base_name
     base_path = cand if cand.is_file() else bundled_scenario(base_name)

@@ -95,11 +95,21 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
     lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
     for key, label, unit in rows:
         v = m.get(key)
-        if key == "post_grasp_settling_time_s" and m.get("captured") and (v is None or (isinstance(v, float) and not math.isfinite(v))):
-            cell = "not settled"
+        if key in ("post_grasp_settling_time_s", "post_grasp_stack_settling_time_s") and m.get("captured") and (v is None or (isinstance(v, float) and not math.isfinite(v))):
+            cell = "not settled within the run"
         else:
             cell = _fmt(v)
         lines.append(f"{label.ljust(w)}  {unit:>4}  {cell:>10}  {_fmt(paper.get(key)):>8}")
+    if m.get("min_clearance_m") is not None:
+        ok = m["min_clearance_m"] >= m.get("clearance_margin_m", 0.05)
+        lines.append(f"closest pair: {m.get('min_clearance_pair')} "
+                     f"({'at least' if ok else 'BELOW'} the {_fmt(m.get('clearance_margin_m', 0.05))} m margin)")
+    if m.get("collision"):
+        c = m["collision"]
+        lines.append(f"COLLISION: {' / '.join(c['bodies'])} at t = {_fmt(c['t_s'])} s, penetration "
+                     f"{_fmt(c['penetration_m'])} m, contact impulse {_fmt(c['contact_impulse_Ns'])} N s")
+    for h in m.get("joint_limit_hits") or []:
+        lines.append(f"JOINT LIMIT: {h['joint']} at its {h['side']} limit from t = {_fmt(h['first_t_s'])} s")
     force_qp, torque_qp = qp_switches(meta)
     checks = paper_verdict(m, scenario_name, tau_b_max=tau, force_qp=force_qp, torque_qp=torque_qp)
     lines.append(f"verdict against the paper's claims: {overall(checks)}")
@@ -182,7 +192,9 @@ def cmd_run(args) -> int:
             save_all(res.log, meta, out)
         if not args.no_replay:
             write_visuals(out, report=False, say=_say)
-        mark(out, "complete")
+        c = res.metrics.get("collision")
+        mark(out, "complete" if res.outcome != "collision" else
+             f"complete: the mission ended in a collision of {' and '.join(c['bodies'])} at t = {c['t_s']:.3f} s")
         if not args.no_replay:  # last: the page describes the folder, STATUS included
             from .analysis.report import write_report
 

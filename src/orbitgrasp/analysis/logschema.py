@@ -106,6 +106,15 @@ LOG_ENTRIES: tuple[Entry, ...] = (
     Entry("momentum_client_angular", "N m s", "W axes, about the client CoM", "the client's angular momentum", _XYZ),
     Entry("base_client_distance_m", "m", "-", "minimum distance between the base box and the client box (negative: overlap)"),
     Entry("manipulability", "-", "-", "sqrt(det(J_m J_m^T)) of the arm Jacobian"),
+    Entry("clearance_m", "m", "-", "smallest signed distance over every colliding body pair (servicer vs client, arm vs base; "
+          "negative: overlap) after the last plant step"),
+    Entry("impulse_base_force", "N s", "W", "thruster force impulse since the previous row (= change of total linear momentum)", _XYZ),
+    Entry("impulse_base_torque", "N m s", "W", "thruster torque impulse since the previous row", _XYZ),
+    Entry("impulse_angular_com", "N m s", "W axes, about the system CoM",
+          "thruster torque plus the moment of the thruster force about the system CoM, integrated since the previous row "
+          "(= change of momentum_angular)", _XYZ),
+    Entry("impulse_joint", "N m s", "joint", "arm motor impulses since the previous row"),
+    Entry("impulse_wheel", "N m s", "wheel axis", "wheel motor impulses since the previous row"),
     Entry("peak_ee_position_error_m", "m", "-", "max of ee_position_error_m over the control steps since the previous row (exact control-rate peak)"),
     Entry("peak_ee_orientation_error_rad", "rad", "-", "max of ee_orientation_error_rad over the control steps since the previous row"),
     Entry("peak_joint_error_rad", "rad", "-", "max over joints and control steps since the previous row of |q_des - q|"),

@@ -217,7 +217,10 @@ def perturbed_client(client, params: dict):
     table = uncertainty_table(client, params)
     if not table:
         return client
-    new = RigidBody(table["mass_kg"], np.array(table["com_offset_m"]), np.diag(table["principal_moi_kg_m2"]))
+    # the whole inertia tensor: I_ij sqrt((1 + d_i)(1 + d_j)), which is the table's principal
+    # moments for a diagonal one (a scenario's client) and keeps the products of inertia of a full one
+    s = np.sqrt(1 + np.asarray(params["inertia_rel"], dtype=float))
+    new = RigidBody(table["mass_kg"], np.array(table["com_offset_m"]), client.body.inertia * np.outer(s, s))
     new.check("perturbed client (an inertia sample that no rigid body has)")  # DescriptionError
     return dataclasses.replace(client, body=new)
 

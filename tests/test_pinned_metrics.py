@@ -107,7 +107,7 @@ def test_the_settling_time_is_taken_from_the_capture_time_or_the_first_post_gras
     from orbitgrasp.analysis.metrics import settling_time
 
     log = synthetic_log(False)
-    log["dq"][:, 0] = np.where(log["t"] < 7.0, 1.0, 0.0)  # rad/s: moving until 7 s
+    log["dq"][:, 0] = np.where(log["t"] < 5.0, 1.0, 0.0)  # rad/s: moving until 5 s (then at rest for the 5 s hold)
     t = log["t"]
     m = compute_metrics(log, F_C_MAX, True, 3.5)
     assert m["post_grasp_settling_time_s"] == settling_time(t, log["dq"], 3.5)

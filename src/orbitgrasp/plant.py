@@ -39,7 +39,7 @@ import mujoco
 import numpy as np
 
 from .control.unified import Command, Measurement
-from .errors import PlantDivergedError
+from .errors import DescriptionError, PlantDivergedError
 from .model.description import ClientDescription, ServicerDescription
 from .model.mjcf import build_mjcf
 from .spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
@@ -152,7 +152,11 @@ class MujocoPlant:
         self.substeps = int(substeps)
         self._rk4 = integrator == "RK4"
         self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant, weld_damping_ratio)
-        self.model = mujoco.MjModel.from_xml_string(self.xml)
+        try:
+            self.model = mujoco.MjModel.from_xml_string(self.xml)
+        except ValueError as exc:  # MuJoCo's compiler refused the scene the descriptions make
+            why = " ".join(str(exc).split())
+            raise DescriptionError(f"MuJoCo cannot build the scene: {why}") from None
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.base_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base")
@@ -218,12 +222,7 @@ class MujocoPlant:
         """Servicer at rest at the given pose and posture; client with the given local twist."""
         d = self.data
         mujoco.mj_resetData(self.model, d)
-        d.qpos[0:3] = base_position
-        d.qpos[3:7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(base_rotation))
-        d.qpos[self.arm_qpos] = q_arm
-        c = self.client_qpos
-        d.qpos[c : c + 3] = client_position
-        d.qpos[c + 3 : c + 7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(client_rotation))
+        self.set_configuration(base_rotation, base_position, q_arm, client_rotation, client_position)
         cd = self.client_dof
         d.qvel[cd : cd + 3] = np.asarray(client_rotation) @ np.asarray(client_twist_local[:3])
         d.qvel[cd + 3 : cd + 6] = client_twist_local[3:]
@@ -234,6 +233,17 @@ class MujocoPlant:
         self.reset_monitor()
         self.last_clearance = self.clearance()[0]
         self.switch_contacts()
+
+    def set_configuration(self, base_rotation, base_position, q_arm, client_rotation, client_position) -> None:
+        """Write a configuration into ``qpos`` (base pose, arm angles, client pose; world frame,
+        rotation matrices), nothing else: velocities and derived quantities are left as they are."""
+        d = self.data
+        d.qpos[0:3] = base_position
+        d.qpos[3:7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(base_rotation))
+        d.qpos[self.arm_qpos] = q_arm
+        c = self.client_qpos
+        d.qpos[c : c + 3] = client_position
+        d.qpos[c + 3 : c + 7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(client_rotation))
 
     def reset_monitor(self) -> None:
         """Forget the clearance minimum, the contacts, the limit hits and the impulses."""

@@ -21,20 +21,14 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .errors import ScenarioError
+from .errors import DescriptionError, ScenarioError
 from .reference import ClientMotionPredictor
-from .spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
+from .spatial import quat_xyzw_from_rotation
 
 
 def _place(plant, R_b, p_b, q_arm, R_c, p_c) -> None:
-    d = plant.data
-    d.qpos[0:3] = p_b
-    d.qpos[3:7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(R_b))
-    d.qpos[plant.arm_qpos] = q_arm
-    c = plant.client_qpos
-    d.qpos[c : c + 3] = p_c
-    d.qpos[c + 3 : c + 7] = quat_xyzw_to_wxyz(quat_xyzw_from_rotation(R_c))
-    mujoco.mj_kinematics(plant.model, d)
+    plant.set_configuration(R_b, p_b, q_arm, R_c, p_c)
+    mujoco.mj_kinematics(plant.model, plant.data)
 
 
 def _ee_in_base(plant, q_arm) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +78,12 @@ def check_postures(scenario) -> dict[str, tuple[float, str, str]]:
              "post-grasp goal": "approach.safe_joint_angles_deg" if scenario.q_safe is not None
              else "approach.grasp_joint_angles_deg"}
     closest = {}
-    for name, pairs in posture_clearances(scenario).items():
+    try:
+        clearances = posture_clearances(scenario)
+    except DescriptionError as exc:  # the scene itself (e.g. a body below MuJoCo's floor)
+        field_ = "client" if "'client'" in str(exc) else "servicer"
+        raise ScenarioError(scenario.source, field_, f"a scene the plant can build: {exc}") from None
+    for name, pairs in clearances.items():
         x, b1, b2 = pairs[0]
         closest[name] = pairs[0]
         if x < limit:

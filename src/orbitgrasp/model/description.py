@@ -20,14 +20,22 @@ from ..errors import DescriptionError
 from ..spatial import rotation_aligning_z
 
 
+#: the smallest mass (kg) and principal moment (kg m^2) of a moving body: MuJoCo's mjMINVAL,
+#: below which the plant's engine refuses the scene
+MIN_BODY_VALUE = 1e-15
+
+
 def check_inertia(name: str, mass: float, inertia: np.ndarray) -> None:
     """Raise :class:`DescriptionError` unless the body is physically possible.
 
     A rigid body needs ``mass > 0`` and a symmetric positive-definite inertia about its CoM whose
-    principal moments satisfy the triangle inequality ``I1 + I2 >= I3`` (for every ordering).
+    principal moments satisfy the triangle inequality ``I1 + I2 >= I3`` (for every ordering); mass
+    and principal moments must also reach :data:`MIN_BODY_VALUE`, the floor of the plant's engine.
     """
     if not np.isfinite(mass) or mass <= 0.0:
         raise DescriptionError(f"{name}: mass must be a finite number > 0 kg, got {mass}")
+    if mass < MIN_BODY_VALUE:
+        raise DescriptionError(f"{name}: mass must be at least {MIN_BODY_VALUE:g} kg (the plant's floor), got {mass:g}")
     inertia = np.asarray(inertia, dtype=float)
     if inertia.shape != (3, 3) or not np.all(np.isfinite(inertia)):
         raise DescriptionError(f"{name}: inertia must be a finite 3x3 matrix")
@@ -36,6 +44,9 @@ def check_inertia(name: str, mass: float, inertia: np.ndarray) -> None:
     eig = np.linalg.eigvalsh(inertia)
     if eig[0] <= 0.0:
         raise DescriptionError(f"{name}: inertia must be positive definite, principal moments {eig}")
+    if eig[0] < MIN_BODY_VALUE:
+        raise DescriptionError(f"{name}: principal moments must be at least {MIN_BODY_VALUE:g} kg m^2 "
+                               f"(the plant's floor), got {eig}")
     tol = 1e-9 * eig.sum()
     if eig[0] + eig[1] < eig[2] - tol:
         raise DescriptionError(

@@ -3,8 +3,9 @@ compiler, and a run without the core says so.
 
 The wheel test builds ``pip wheel .`` from this tree (the build cache of setup.py under
 build/core-cache makes that a copy when the core was built before with the same sources and
-flags), installs it with ``--no-deps`` into a fresh venv that sees the installed dependencies
-(``--system-site-packages``) but not this source tree, hides every compiler (PATH without gcc/g++,
+flags; the build requirements come with the ``test`` extra), installs it with ``--no-deps`` into a
+fresh venv that sees the installed dependencies (``--system-site-packages``, and the running
+venv's site-packages as a plain path) but not this source tree, hides every compiler (PATH without gcc/g++,
 CC/CXX=false), and flies a short mission from there.
 """
 
@@ -47,6 +48,12 @@ def test_wheel_installs_and_runs_its_core_without_a_compiler(tmp_path):
     base = Path(getattr(sys, "_base_executable", sys.executable)).resolve()
     subprocess.run([str(base), "-m", "venv", "--system-site-packages", str(env_dir)], check=True)
     py = env_dir / "bin" / "python"
+    if sys.prefix != sys.base_prefix:  # run from a venv: its site-packages hold the dependencies; a
+        # plain path entry (its .pth files, the editable install of this tree among them, are not read)
+        purelib = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                                 check=True, capture_output=True, text=True).stdout.strip()
+        deps = sorted({str(Path(p)) for p in __import__("site").getsitepackages()})
+        (Path(purelib) / "orbitgrasp_test_deps.pth").write_text("\n".join(deps) + "\n")
     subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "-q", str(wheels[0])], check=True)
     # no compiler anywhere on the PATH: only the venv's scripts
     bindir = tmp_path / "bin"

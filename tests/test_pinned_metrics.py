@@ -173,3 +173,22 @@ def test_a_log_without_approach_samples_reports_nan_not_zero():
     # the first post-grasp sample is the capture when no capture time is given
     m = compute_metrics(synthetic_log(False), F_C_MAX, True, None)
     assert m["post_grasp_max_force_ratio"] == pytest.approx(1.2)
+
+
+def test_stack_settling_is_read_from_the_client_twist_of_the_log():
+    """compute_metrics' stack settling: the client's twist of the log (angular rate and CoM speed,
+    both), from the capture time; 1 Hz rows, the hold of 5 s."""
+    log = synthetic_log(False)
+    tw = np.zeros((11, 6))
+    tw[:5, 4] = 1e-3  # rad/s (0.057 deg/s > 0.01 deg/s) until 4 s: moving; at rest from 5 s
+    log["client_twist"] = tw
+    m = compute_metrics(log, F_C_MAX, True, 4.0)
+    assert m["post_grasp_stack_settling_time_s"] == pytest.approx(1.0, abs=1e-12)  # 5 s, from 4 s
+    tw[:, 4] = 0.0
+    tw[:5, 1] = 2e-3  # m/s (> 1 mm/s) until 4 s: the speed alone keeps it moving
+    m = compute_metrics(log, F_C_MAX, True, 4.0)
+    assert m["post_grasp_stack_settling_time_s"] == pytest.approx(1.0, abs=1e-12)
+    tw[:, 1] = 0.0
+    assert compute_metrics(log, F_C_MAX, True, 4.0)["post_grasp_stack_settling_time_s"] == 0.0
+    del log["client_twist"]
+    assert compute_metrics(log, F_C_MAX, True, 4.0)["post_grasp_stack_settling_time_s"] is None

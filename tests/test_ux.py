@@ -439,6 +439,31 @@ def test_verdict_fails_what_breaks_a_claim_and_skips_what_does_not_apply():
     assert all(c.passed is None for c in paper_verdict(m, "my-scenario") if "Table III" in c.claim)
 
 
+def test_verdict_judges_configuration_safety_and_stabilization():
+    """A run whose bodies come closer than the margin, that hits the client, or whose stack never
+    comes to rest cannot read PASS (Table I: T2's safe configuration, the post-grasp stabilization)."""
+    from orbitgrasp.analysis.verdict import overall, paper_verdict
+
+    ok = {"captured": True, "outcome": "captured", "collision": None, "min_clearance_m": 0.08,
+          "min_clearance_pair": "link6 / handle", "clearance_margin_m": 0.05,
+          "post_grasp_stack_settled": True, "post_grasp_stack_settling_time_s": 6.0}
+
+    def claims(**change):
+        return {c.claim: c for c in paper_verdict(dict(ok, **change), "my-scenario")}
+
+    c = claims()
+    assert c["no unplanned contact"].passed and c["bodies at least the clearance margin apart"].passed
+    assert c["stack at rest by the end (stabilized)"].passed and overall(list(c.values())) == "PASS"
+    near = claims(min_clearance_m=0.049)["bodies at least the clearance margin apart"]
+    assert near.passed is False and near.limit == 0.05 and "link6 / handle" in near.why
+    assert claims(min_clearance_m=0.05)["bodies at least the clearance margin apart"].passed is True
+    hit = claims(outcome="collision", collision={"text": "collision of base and client"})
+    assert hit["no unplanned contact"].passed is False and overall(list(hit.values())).startswith("FAIL")
+    assert claims(post_grasp_stack_settled=False)["stack at rest by the end (stabilized)"].passed is False
+    assert claims(captured=False)["stack at rest by the end (stabilized)"].passed is None
+    assert claims(min_clearance_m=None)["bodies at least the clearance margin apart"].passed is None
+
+
 def test_tune_proposes_gains_and_refuses_to_overwrite(tmp_path, capsys):
     out = tmp_path / "tune"
     assert main(["tune", "hil", "--out", str(out), "--zeta", "1.0"]) == 0

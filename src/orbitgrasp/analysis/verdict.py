@@ -10,7 +10,12 @@ The claims (paper Sec. IV, Table III; /docs/assumptions.md for what the paper le
   after the grasp ("exceeded by no more than 3 %", Sec. IV-C), forces and torques apart;
 * with the torque QP (eqs. 23-25), the approach's base torque goes to the wheels
   (thrusters below :data:`APPROACH_THRUSTER_FRACTION` of ``tau_b,max``) and the post-grasp
-  thruster torque stays within ``tau_b,max``.
+  thruster torque stays within ``tau_b,max``;
+* configuration safety (Table I, T2; Sec. IV-B: the collision risk of Fig. 2 mitigated): no
+  unplanned contact, and every pair of bodies at least the scenario's clearance margin apart
+  (``[contact] clearance_margin_m``) throughout the run;
+* stabilization (Table I, post-grasp; Sec. I: "the damping of the client's momentum"): the
+  grasped stack at rest by the end of the run (``post_grasp_stack_settled``).
 
 A claim that does not apply to the run (its QP switched off, no capture, a scenario the paper
 has no column for) is reported as ``n/a``, never as a pass.
@@ -110,6 +115,24 @@ def paper_verdict(metrics: dict, scenario_name: str, tau_b_max=None,
             checks.append(_at_most("post-grasp thruster torque <= tau_b,max", m.get("post_grasp_max_thruster_torque_Nm"), tau, "Nm"))
         else:
             checks.append(Check("post-grasp thruster torque <= tau_b,max", None, tau, "Nm", None, "no capture"))
+    collision = m.get("collision")
+    checks.append(Check("no unplanned contact", None, None, "", not collision and m.get("outcome") != "collision",
+                        "" if not collision else str(collision.get("text", collision) if isinstance(collision, dict) else collision)))
+    margin = _num(m.get("clearance_margin_m"))
+    if _num(m.get("min_clearance_m")) is None:
+        checks.append(Check("bodies at least the clearance margin apart", None, margin, "m", None, "not measured"))
+    else:
+        checks.append(Check("bodies at least the clearance margin apart", _num(m["min_clearance_m"]), margin, "m",
+                            margin is None or m["min_clearance_m"] >= margin,
+                            f"closest: {m.get('min_clearance_pair', '')}"))
+    if not captured:
+        checks.append(Check("stack at rest by the end (stabilized)", None, None, "", None, "no capture"))
+    elif "post_grasp_stack_settled" not in m:
+        checks.append(Check("stack at rest by the end (stabilized)", None, None, "", None, "not measured"))
+    else:
+        settled = bool(m["post_grasp_stack_settled"])
+        checks.append(Check("stack at rest by the end (stabilized)", _num(m.get("post_grasp_stack_settling_time_s")),
+                            None, "s", settled, "" if settled else "not at rest within the run"))
     return checks
 
 

@@ -419,14 +419,23 @@ def cmd_compare(args) -> int:
     return 0
 
 
-def _positive_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
-    return v
+def _positive(what: str):
+    """An argparse type: a finite number > 0, else one line naming ``what`` was expected."""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what} > 0, got {text!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"expected {what} > 0, got {text!r}")
+        return v
+
+    return parse
+
+
+_positive_float = _positive("a number of seconds")
+_ratio = _positive("a damping ratio")
 
 
 def _positive_int(text: str) -> int:
@@ -439,14 +448,6 @@ def _positive_int(text: str) -> int:
     return v
 
 
-def _ratio(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a damping ratio > 0, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a damping ratio > 0, got {text!r}")
-    return v
 
 
 class _Parser(argparse.ArgumentParser):
@@ -513,7 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
     tu.add_argument("--zeta", type=_ratio, default=1.0,
                     help="damping ratio the proposed approach gains aim at (default 1: no overshoot)")
     tu.add_argument("--zeta-post", type=_ratio, default=1.0, help="the same for the post-grasp gains (default 1)")
-    tu.add_argument("--bandwidth-hz", type=_ratio, help="also propose the approach stiffnesses for this natural frequency")
+    tu.add_argument("--bandwidth-hz", type=_positive("a frequency in Hz"), help="also propose the approach stiffnesses for this natural frequency")
     tu.add_argument("--bandwidth-hz-post", type=_ratio, help="the same for the post-grasp stiffnesses")
     tu.set_defaults(func=cmd_tune)
 

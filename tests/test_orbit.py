@@ -120,3 +120,14 @@ def test_keplerian_state_at_a_later_time_matches_integration():
     np.testing.assert_allclose(r, sol.y[:3, -1], atol=1e-3)
     np.testing.assert_allclose(v, sol.y[3:, -1], atol=1e-6)
     assert np.linalg.norm(r - r0) > 1e6  # (it did move)
+
+
+def test_orbit_spec_refuses_non_finite_numbers():
+    """[orbit] is a strict schema like every other (orbitgrasp.schema.Strict): NaN and inf refused."""
+    import pydantic
+
+    from orbitgrasp.orbit.config import OrbitSpec
+
+    for bad in (float("inf"), float("nan")):
+        with pytest.raises(pydantic.ValidationError, match="finite"):
+            OrbitSpec(altitude_m=bad)

@@ -47,16 +47,12 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, Field, ValidationError
 
 from .control.variants import VARIANTS
 from .errors import OrbitgraspError, ScenarioError, Terminated
-
-Positive = Annotated[float, Field(gt=0)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+from .schema import Positive
+from .schema import Strict as _Strict
 
 
 class Uncertainty(_Strict):

@@ -21,7 +21,7 @@ from typing import Annotated, Literal
 
 import numpy as np
 import pinocchio as pin
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from .errors import DescriptionError, ScenarioError
 from .model.description import (
@@ -37,18 +37,13 @@ from .model.description import (
     pyramid_wheels,
 )
 from .model.pinocchio_model import build_servicer_model
+from .schema import NonNegative, Positive, Vec3
+from .schema import Strict as _Strict
 from .spatial import rotation_from_euler_xyz_deg
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 Vec6 = Annotated[list[float], Field(min_length=6, max_length=6)]
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
 Vec3NonNegative = Annotated[list[NonNegative], Field(min_length=3, max_length=3)]  # limits (0: none)
 Vec6Positive = Annotated[list[Positive], Field(min_length=6, max_length=6)]
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class BaseSpec(_Strict):

@@ -41,24 +41,18 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
 from ..errors import ScenarioError, ThrusterLayoutError
+from ..schema import NonNegative, Positive, Vec3
+from ..schema import Strict as _Strict
 from .attainable import axis_authority, signed_axes
 
 G0 = 9.80665  # standard gravity (m/s^2), the definition of specific impulse in seconds
 
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
-
 #: a layout axis counts as producible when its authority exceeds this fraction of its trivial
 #: upper bound ``sum_j |B_ij| f_max,j`` (LP round-off is ~1e-9 of it; a usable layout has O(1)).
 AUTHORITY_TOLERANCE = 1e-6
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class ThrusterEntry(_Strict):

@@ -23,7 +23,9 @@ from datetime import datetime
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
+
+from ..schema import Strict
 
 
 @dataclass(frozen=True)
@@ -39,10 +41,8 @@ class CentralBody:
 CENTRAL_BODIES = {"earth": CentralBody("earth", 3.986004418e14, 6378137.0)}
 
 
-class OrbitSpec(BaseModel):
+class OrbitSpec(Strict):
     """The servicer's orbit (its CoM at the epoch); the client starts near it."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
     central_body: Literal["earth"] = "earth"
     semi_major_axis_m: Annotated[float, Field(gt=0)] | None = None

@@ -28,9 +28,11 @@ import math
 from typing import Annotated
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from ..errors import SensorInputError
+from ..schema import Strict as _Model
+from ..schema import Vec3
 from ..spatial import exp_so3, quat_xyzw_from_rotation
 from .sampling import SensorProcess, dropout_transition
 
@@ -42,11 +44,6 @@ Rate = Annotated[float, Field(gt=0, le=100_000)]
 Latency = Annotated[float, Field(ge=0, le=10)]
 Sigma = Annotated[float, Field(ge=0)]
 Probability = Annotated[float, Field(ge=0, lt=1)]
-Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
-
-
-class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 def _as(truth, shape: tuple[int, ...], what: str) -> np.ndarray:

@@ -272,17 +272,7 @@ def run_mission(
             snapshots["start"] = plant.body_poses()
         if outcome == "no capture" or k == steps:
             break
-        cmd = ctrl.step(sensors.apply(meas))
-        plant.apply(cmd)
-        info = ctrl.info
-        rec.peak("peak_ee_position_error_m", info.position_error)
-        rec.peak("peak_ee_orientation_error_rad", info.orientation_error)
-        rec.peak("peak_joint_error_rad", np.abs(info.joint_error).max())
-        rec.peak("peak_thruster_torque_Nm", np.abs(plant.applied.base_torque).max())
-        if meas.grasped:  # before the grasp F_c = 0: the ratios are 0, no peak
-            ratio = np.abs(meas.wrist_wrench) / F_max
-            rec.peak("peak_force_ratio", ratio[:3].max())
-            rec.peak("peak_torque_ratio", ratio[3:].max())
+        cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
         log_rows(k, meas, cmd)
         if not step_plant():
             if outcome == "collision":  # the row of the state the contact was found in
@@ -340,6 +330,23 @@ def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:
         "contact_steps": int(plant.contact_events),
         "joint_limit_hits": [{"joint": k, **v} for k, v in plant.limit_hits.items()],
     }
+
+
+def control_step(ctrl: UnifiedController, plant, sensors: SensorModel, meas, rec: Recorder, F_max):
+    """One control step of the Python mission loop on any plant: the controller on what the
+    sensors give, the command applied, the control-rate peaks of the log raised; the command."""
+    cmd = ctrl.step(sensors.apply(meas))
+    plant.apply(cmd)
+    info = ctrl.info
+    rec.peak("peak_ee_position_error_m", info.position_error)
+    rec.peak("peak_ee_orientation_error_rad", info.orientation_error)
+    rec.peak("peak_joint_error_rad", np.abs(info.joint_error).max())
+    rec.peak("peak_thruster_torque_Nm", np.abs(plant.applied.base_torque).max())
+    if meas.grasped:  # before the grasp F_c = 0: the ratios are 0, no peak
+        ratio = np.abs(meas.wrist_wrench) / F_max
+        rec.peak("peak_force_ratio", ratio[:3].max())
+        rec.peak("peak_torque_ratio", ratio[3:].max())
+    return cmd
 
 
 def _compiled_loop(which: str, ctrl, plant, sensors, F_max):

@@ -26,7 +26,7 @@ import numpy as np
 from ..analysis.metrics import compute_metrics
 from ..control.unified import UnifiedController
 from ..errors import PlantDivergedError, ScenarioError
-from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance
+from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step
 from ..scenario import Scenario
 from ..sensors import SensorModel
 from .basilisk import NS, BasiliskPlant
@@ -119,17 +119,7 @@ class _MissionStep:
         if self.outcome == "no capture" or self.k == self.steps:
             self.done = True
             return
-        cmd = ctrl.step(self.sensors.apply(meas))
-        plant.apply(cmd)
-        info = ctrl.info
-        rec.peak("peak_ee_position_error_m", info.position_error)
-        rec.peak("peak_ee_orientation_error_rad", info.orientation_error)
-        rec.peak("peak_joint_error_rad", np.abs(info.joint_error).max())
-        rec.peak("peak_thruster_torque_Nm", np.abs(plant.applied.base_torque).max())
-        if meas.grasped:
-            ratio = np.abs(meas.wrist_wrench) / self.F_max
-            rec.peak("peak_force_ratio", ratio[:3].max())
-            rec.peak("peak_torque_ratio", ratio[3:].max())
+        cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
         if self.k % self.every == 0:
             _record(rec, plant, ctrl, meas, cmd)
         if self.poses is not None and self.k % self.pose_every == 0:

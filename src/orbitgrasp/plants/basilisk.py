@@ -397,6 +397,18 @@ class BasiliskPlant:
     def capture_check(self) -> CaptureCheck:
         return self.mirror.capture_check()
 
+    @property
+    def last_clearance(self) -> float:
+        """The smallest signed distance between colliding bodies now (m), on the mirror's state
+        (:meth:`MujocoPlant.clearance`); a log row's ``clearance_m``."""
+        return self.mirror.clearance()[0]
+
+    @property
+    def impulse(self) -> dict[str, np.ndarray]:
+        """The log's impulse columns: not accumulated on Basilisk yet, so NaN (not measured) rather
+        than zeros that would claim no actuator impulse (the MuJoCo plant's :attr:`MujocoPlant.impulse`)."""
+        return {k: np.full_like(v, np.nan) for k, v in self.mirror.impulse.items()}
+
     def close_grasp(self) -> None:
         """Activate Basilisk's weld (the client held at the predicted capture pose). The wrench of this instant is MuJoCo's
         evaluation of the relative-pose weld at the same state (module docstring); the mirror's

@@ -57,7 +57,7 @@ def bench_pieces(scenario) -> dict:
     """The loop pieces one at a time, on plants at the initial state."""
     from orbitgrasp.control.unified import UnifiedController
     from orbitgrasp.mission import Recorder, _record, build_plant
-    from orbitgrasp.sensors import SensorModel
+    from orbitgrasp.sensing.noise import SensorModel
 
     out = {}
     plant = build_plant(scenario)

@@ -266,7 +266,7 @@ def _campaign_text(cases: int, duration_s: float) -> str:
 
 
 def _timed_campaign(tmp: Path, tag: str, text: str, executor) -> float:
-    from orbitgrasp.campaign import load_campaign, run_campaign
+    from orbitgrasp.studies.campaign import load_campaign, run_campaign
 
     p = tmp / f"{tag}.toml"
     p.write_text(text)
@@ -296,7 +296,7 @@ def bench_campaign(tmp: Path, cases: int = 8, duration_s: float = 30.0) -> dict:
 def bench_campaign_1000(tmp: Path, cases: int = 1000, duration_s: float = 5.0) -> dict:
     """1000 cases of a 5 s mission on the local process pool and on a Dask LocalCluster, 2
     workers each (the cluster started before timing)."""
-    from orbitgrasp.campaign import make_executor
+    from orbitgrasp.studies.campaign import make_executor
 
     out = {"cases": cases, "mission_s": duration_s}
     for tag, dask in (("local_pool_2_workers", None), ("dask_local_cluster_2_workers", "local")):
@@ -352,7 +352,8 @@ def scaled_scenario(base, n: int, r: int):
 
 
 def bench_scaling(base, steps=2000):
-    from orbitgrasp.control.unified import Measurement, UnifiedController
+    from orbitgrasp.control.unified import UnifiedController
+    from orbitgrasp.ports import Measurement
 
     rows = []
     for n in (6, 7, 10):

@@ -3,7 +3,7 @@
 //
 // One step is what the Python loop does between two plant steps, in the same order and with the
 // same arithmetic:
-//   measure   MujocoPlant.measure, SensorModel.apply (sensors.py: noise from the same block of
+//   measure   MujocoPlant.measure, SensorModel.apply (sensing/noise.py: noise from the same block of
 //             standard normals, the same delay buffer, both Python's arrays, updated in place)
 //             and UnifiedController._checked_state: q, v and the grasp wrench from MjData's
 //             arrays, checked (finite, unit quaternions);

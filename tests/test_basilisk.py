@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from orbitgrasp import load_scenario
-from orbitgrasp.control.unified import Command
+from orbitgrasp.ports import Command
 from orbitgrasp.mission import build_plant, run_mission
-from orbitgrasp.plant import MujocoPlant
+from orbitgrasp.plants.mujoco import MujocoPlant
 from orbitgrasp.plants import Plant
 from orbitgrasp.scenario import bundled_scenario
 
@@ -321,7 +321,7 @@ def test_a_basilisk_run_replays_and_reports_like_a_mujoco_run(sim, tmp_path):
     """A Basilisk result written with the run folder's writers (log, bodies, scene, metrics) gives
     the replay page and the summary of a MuJoCo run: every body of the scene has its poses."""
     from orbitgrasp.analysis.logio import read_log, write_log
-    from orbitgrasp.analysis.replay import write_replay
+    from orbitgrasp.viz.replay import write_replay
     from orbitgrasp.cli import run_meta
     from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
     from orbitgrasp.runio import mark, write_json

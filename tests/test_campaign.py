@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from orbitgrasp.campaign import cases, finished_rows, load_campaign, perturbed_client, run_campaign
+from orbitgrasp.studies.campaign import cases, finished_rows, load_campaign, perturbed_client, run_campaign
 from orbitgrasp.errors import ScenarioError
 
 TINY = """

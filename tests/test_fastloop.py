@@ -153,7 +153,7 @@ def test_compiled_loop_with_sensor_noise_and_delay_flies_the_python_loop_mission
 def test_sensor_model_rows_are_one_stream_whoever_draws_them():
     """SensorModel.reserve draws more rows without changing the stream: the rows taken one by
     one equal one draw of them all from the seed."""
-    from orbitgrasp.sensors import SensorModel
+    from orbitgrasp.sensing.noise import SensorModel
 
     spec = load_scenario(bundled_scenario("hard/noise")).spec.sensors
     m = SensorModel(spec, 7, 3)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orbitgrasp.campaign import perturbed_client
+from orbitgrasp.studies.campaign import perturbed_client
 from orbitgrasp.mission import build_plant, run_mission
 from orbitgrasp.scenario import bundled_scenario, load_scenario
 

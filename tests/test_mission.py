@@ -11,7 +11,7 @@ import pytest
 
 from orbitgrasp.analysis.metrics import compute_metrics, settling_time
 from orbitgrasp.mission import build_plant, run_mission
-from orbitgrasp.plant import CaptureTolerance
+from orbitgrasp.plants.mujoco import CaptureTolerance
 from orbitgrasp.scenario import load_scenario
 
 COARSE = {

@@ -10,8 +10,8 @@ from concurrent.futures import Executor, Future
 import numpy as np
 import pytest
 
-import orbitgrasp.campaign as campaign
-from orbitgrasp.campaign import case_id, cases, finished_rows, load_campaign, perturbed_client, run_campaign
+import orbitgrasp.studies.campaign as campaign
+from orbitgrasp.studies.campaign import case_id, cases, finished_rows, load_campaign, perturbed_client, run_campaign
 
 CAMPAIGN = """
 name = "spread"

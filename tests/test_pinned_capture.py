@@ -10,9 +10,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from orbitgrasp.control.unified import Command
+from orbitgrasp.ports import Command
 from orbitgrasp.mission import build_plant, capture_tolerance
-from orbitgrasp.plant import CaptureCheck, CaptureTolerance
+from orbitgrasp.plants.mujoco import CaptureCheck, CaptureTolerance
 from orbitgrasp.scenario import load_scenario
 from orbitgrasp.spatial import exp_so3
 

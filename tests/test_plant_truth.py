@@ -129,7 +129,7 @@ def test_joint_limits_are_enforced_and_reported():
     plant = build_plant(sc)
     q0 = plant.data.qpos[plant.arm_qpos].copy()
     upper = plant.joint_upper[0]
-    from orbitgrasp.control.unified import Command
+    from orbitgrasp.ports import Command
 
     cmd = Command(np.zeros(3), np.zeros(3), np.zeros(plant.n), np.zeros(plant.r))
     cmd.joint_torques[0] = plant.joint_torque_limit[0]  # drive joint 1 into its upper limit
@@ -156,7 +156,7 @@ def test_sampling_check_names_the_largest_damping(tmp_path):
     assert "largest K_De" in msg
     bound = json.loads(msg.split("below ")[1].split(" (")[0])
     assert len(bound) == 6 and bound[3] < 125.0  # the rotational damping must come down
-    from orbitgrasp.analysis.tune import analyse, format_report
+    from orbitgrasp.studies.tune import analyse, format_report
 
     text = format_report(analyse(sc, step_duration=1.0, impulse_duration=1.0, samples=64))
     assert "largest K_De at this period" in text

@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 
 from orbitgrasp.analysis.logio import read_log
-from orbitgrasp.analysis.replay import (arrow_scale, decode_payload, read_replay_payload, replay_frames,
+from orbitgrasp.viz.replay import (arrow_scale, decode_payload, read_replay_payload, replay_frames,
                                         write_replay)
-from orbitgrasp.analysis.report import write_report
-from orbitgrasp.analysis.scene3d import load_scene_mesh, poses_from_snapshot, site_pose
-from orbitgrasp.analysis.snapshots import write_snapshots
+from orbitgrasp.viz.report import write_report
+from orbitgrasp.viz.scene3d import load_scene_mesh, poses_from_snapshot, site_pose
+from orbitgrasp.viz.snapshots import write_snapshots
 from orbitgrasp.cli import main
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -132,7 +132,7 @@ def test_robust_set_runs_post_grasp_on_the_reference_path_with_one_info_line(cap
     (checked in the closed-loop test below: the cover's maps are only computed there)."""
     from orbitgrasp import fastloop
     from orbitgrasp.mission import build_plant
-    from orbitgrasp.sensors import SensorModel
+    from orbitgrasp.sensing.noise import SensorModel
 
     sc = load_scenario("sim", {"client": {"uncertainty": SET20}, "qp": {"force_model": "robust-set"}})
     with caplog.at_level(logging.INFO, logger="orbitgrasp.control.unified"):
@@ -161,7 +161,7 @@ def test_closed_loop_force_ratio_at_the_corners_of_a_mass_com_box(corner):
     """The plant's client at a corner of the mass x CoM (x, y: across the handle) box of
     +-20 %; the controller holds the nominal client and the set. Force and torque ratios
     (MuJoCo's weld wrench, the whole post-grasp phase) stay <= 1.03."""
-    from orbitgrasp.campaign import perturbed_client
+    from orbitgrasp.studies.campaign import perturbed_client
     from orbitgrasp.mission import build_plant, run_mission
 
     sc = load_scenario("sim", SHORT)

@@ -12,7 +12,7 @@ import pinocchio as pin
 import pytest
 from scipy.optimize import brentq
 
-from orbitgrasp.analysis import tune
+from orbitgrasp.studies import tune
 from orbitgrasp.control.law import TaskReference, double_diagonalization_damping
 from orbitgrasp.control.unified import PhaseGains, UnifiedController, check_sampling_stability, config_from_scenario
 from orbitgrasp.model.dynamics import ServicerDynamics

@@ -198,7 +198,7 @@ def test_workers_below_one(tiny_campaign, flag):
 
 
 def test_unreachable_dask_scheduler(tiny_campaign, tmp_path):
-    from orbitgrasp.campaign import DASK_CONNECT_TIMEOUT_S
+    from orbitgrasp.studies.campaign import DASK_CONNECT_TIMEOUT_S
 
     assert DASK_CONNECT_TIMEOUT_S <= 8
     line = _one_line_error(_run_cli(["campaign", str(tiny_campaign), "--out", str(tmp_path / "o"),
@@ -207,7 +207,7 @@ def test_unreachable_dask_scheduler(tiny_campaign, tmp_path):
 
 
 def test_dask_not_installed(monkeypatch):
-    from orbitgrasp.campaign import make_executor
+    from orbitgrasp.studies.campaign import make_executor
     from orbitgrasp.errors import OrbitgraspError
 
     monkeypatch.setitem(sys.modules, "dask.distributed", None)  # import fails as if not installed
@@ -241,7 +241,7 @@ def test_dask_local_is_quiet_and_has_no_dashboard(tiny_campaign, tmp_path):
     res = _run_cli(["campaign", str(tiny_campaign), "--out", str(tmp_path / "o"), "--dask", "local", "--workers", "1"])
     assert res.returncode == 0, res.stderr
     assert "INFO" not in res.stderr and "dashboard" not in res.stderr.lower(), res.stderr
-    from orbitgrasp.campaign import make_executor
+    from orbitgrasp.studies.campaign import make_executor
 
     ex, close = make_executor("local", 1)
     try:
@@ -324,7 +324,7 @@ def _rows(captured, settle):
 
 
 def test_fig7b_marks_unsettled_cases_instead_of_dropping_them(tmp_path, monkeypatch):
-    from orbitgrasp.analysis import fig7
+    from orbitgrasp.viz import fig7
 
     seen = {}
     real_save = fig7._save
@@ -347,7 +347,7 @@ def test_fig7b_marks_unsettled_cases_instead_of_dropping_them(tmp_path, monkeypa
 
 
 def test_variant_labels_name_the_gain_scale():
-    from orbitgrasp.analysis.fig7 import case_labels
+    from orbitgrasp.viz.fig7 import case_labels
 
     rows = [{"variant": v, "gain_scale": g} for v in ("unified", "no-force-qp") for g in (0.5, 1.0)]
     labels = case_labels(rows)
@@ -355,7 +355,7 @@ def test_variant_labels_name_the_gain_scale():
 
 
 def test_campaign_summary_says_what_a_dash_means():
-    from orbitgrasp.campaign import SUMMARY_LEGEND, summary
+    from orbitgrasp.studies.campaign import SUMMARY_LEGEND, summary
 
     rows = [{"variant": "unified", "gain_scale": 1.0, "status": "ok", "captured": True, "post_grasp_settling_time_s": None},
             {"variant": "unified", "gain_scale": 0.5, "status": "ok", "captured": False, "post_grasp_settling_time_s": None}]
@@ -365,7 +365,7 @@ def test_campaign_summary_says_what_a_dash_means():
 
 
 def test_compare_title_table_and_peaks(short_run, tmp_path, monkeypatch, capsys):
-    from orbitgrasp.analysis import figures
+    from orbitgrasp.viz import figures
 
     out, _ = short_run
     seen = {}
@@ -404,7 +404,7 @@ def test_summary_has_limits_momentum_split_and_a_verdict(short_run):
     assert re.search(r"^  n/a   post-grasp settling time <= Table III", text, flags=re.M)
     for msg in ("writing", "drawing the figures"):
         assert msg in res.stderr
-    from orbitgrasp.analysis.report import report_html
+    from orbitgrasp.viz.report import report_html
 
     page = report_html(out)
     assert "Verdict against the paper&#x27;s claims" in page or "Verdict against the paper's claims" in page
@@ -478,7 +478,7 @@ def test_tune_proposes_gains_and_refuses_to_overwrite(tmp_path, capsys):
 
 
 def test_proposed_damping_reaches_the_asked_ratio(hil):
-    from orbitgrasp.analysis.tune import analyse, propose_gains, quadratic_modes, t1_stiffness
+    from orbitgrasp.studies.tune import analyse, propose_gains, quadratic_modes, t1_stiffness
 
     rep = analyse(hil, samples=101)
     for p in propose_gains(rep, hil, {"approach": 1.0, "post-grasp": 0.7}):

@@ -91,7 +91,7 @@ def equivalent_entry(name: str, diff: str, equivalent: list[dict]) -> dict | Non
 
 
 def module_name(path: str) -> str:
-    """``src/orbitgrasp/plant.py`` -> ``orbitgrasp.plant`` (the prefix of mutmut's mutant names)."""
+    """``src/orbitgrasp/plants/mujoco.py`` -> ``orbitgrasp.plants.mujoco`` (the prefix of mutmut's mutant names)."""
     p = Path(path).with_suffix("")
     parts = p.parts[1:] if p.parts[0] == "src" else p.parts
     return ".".join(parts)

@@ -11,7 +11,8 @@ The public API::
 ``orbitgrasp.mission.run_mission(scenario)`` flies the mission in MuJoCo.
 """
 
-from .control.unified import Command, ControllerConfig, Measurement, PhaseGains, UnifiedController
+from .control.unified import ControllerConfig, PhaseGains, UnifiedController
+from .ports import Command, Measurement
 from .errors import ControllerInputError, DescriptionError, OrbitgraspError, ScenarioError
 from .initial import initial_measurement
 from .scenario import Scenario, load_scenario

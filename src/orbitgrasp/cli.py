@@ -186,7 +186,7 @@ def cmd_run(args) -> int:
         write_json(out / "snapshots.json", res.snapshots)
         write_json(out / "metrics.json", res.metrics)
         if not args.no_figures:
-            from .analysis.figures import save_all
+            from .viz.figures import save_all
 
             _say("drawing the figures (fig5_tasks.png, fig6_momentum.png)")
             save_all(res.log, meta, out)
@@ -196,7 +196,7 @@ def cmd_run(args) -> int:
         mark(out, "complete" if res.outcome != "collision" else
              f"complete: the mission ended in a collision of {' and '.join(c['bodies'])} at t = {c['t_s']:.3f} s")
         if not args.no_replay:  # last: the page describes the folder, STATUS included
-            from .analysis.report import write_report
+            from .viz.report import write_report
 
             _say("writing report.html")
             write_report(out)
@@ -215,9 +215,9 @@ def write_visuals(out: Path, report: bool = True, say=None) -> list[Path]:
     """Replay (replay.html), the three stills and (with ``report``) the one-page report
     (report.html), which shows the folder's STATUS: write it once that is final. ``say(msg)``
     is told what is being written (progress)."""
-    from .analysis.replay import write_replay
-    from .analysis.report import write_report
-    from .analysis.snapshots import write_snapshots
+    from .viz.replay import write_replay
+    from .viz.report import write_report
+    from .viz.snapshots import write_snapshots
 
     say = say or (lambda msg: None)
     say("writing the 3-D replay (replay.html)")
@@ -266,7 +266,7 @@ def run_meta(scenario, metrics: dict, variant: str = "unified") -> dict:
 
 
 def cmd_report(args) -> int:
-    from .analysis.figures import save_all
+    from .viz.figures import save_all
     from .analysis.logio import read_log
     from .runio import read_json, status
 
@@ -277,7 +277,7 @@ def cmd_report(args) -> int:
     metrics = read_json(out / "metrics.json")
     if not args.no_figures:
         save_all(logd, meta, out)
-        from .analysis.report import write_report
+        from .viz.report import write_report
 
         print(f"report: {write_report(out)}")
     print(summary_table(metrics, meta.get("scenario", ""), meta, logd))
@@ -286,8 +286,8 @@ def cmd_report(args) -> int:
 
 
 def cmd_campaign(args) -> int:
-    from .analysis.fig7 import campaign_figures
-    from .campaign import SUMMARY_LEGEND, cases, finished_rows, load_campaign, make_executor, run_campaign, summary
+    from .viz.fig7 import campaign_figures
+    from .studies.campaign import SUMMARY_LEGEND, cases, finished_rows, load_campaign, make_executor, run_campaign, summary
     from .runio import ensure_folder
 
     camp = load_campaign(args.file)
@@ -333,7 +333,7 @@ def cmd_campaign(args) -> int:
 
 
 def cmd_tune(args) -> int:
-    from .analysis.tune import analyse, fig_tune, format_report, proposal_toml, propose_gains
+    from .studies.tune import analyse, fig_tune, format_report, proposal_toml, propose_gains
     from .runio import prepare_out_dir, write_text
     from .scenario import load_scenario
 
@@ -391,7 +391,7 @@ def compare_table(rows: list[tuple[str, dict]]) -> str:
 
 
 def cmd_compare(args) -> int:
-    from .analysis.figures import fig_comparison
+    from .viz.figures import fig_comparison
     from .analysis.logio import read_log
     from .runio import read_json
 

@@ -3,7 +3,7 @@
 * ``docs/scenario-reference.md`` from the pydantic models of :mod:`orbitgrasp.scenario`
   (every key, its type, unit, default and bounds, the model's comments) and the ``ASSUMPTION``
   notes of the bundled ``sim.toml`` and ``hil.toml``;
-* ``docs/campaign-reference.md`` from :class:`orbitgrasp.campaign.CampaignSpec`;
+* ``docs/campaign-reference.md`` from :class:`orbitgrasp.studies.campaign.CampaignSpec`;
 * ``docs/log.md`` from the data dictionary :mod:`orbitgrasp.analysis.logschema`.
 
 ``python tools/gen_docs.py`` rewrites them; ``python tools/gen_docs.py --check`` exits 1 if a
@@ -273,11 +273,11 @@ def scenario_reference() -> str:
 
 
 def campaign_reference() -> str:
-    from .campaign import CampaignSpec
+    from .studies.campaign import CampaignSpec
     from .control.variants import VARIANTS
 
     intro = [
-        "Every key of a campaign file (TOML), validated by `orbitgrasp.campaign.CampaignSpec`; run it with",
+        "Every key of a campaign file (TOML), validated by `orbitgrasp.studies.campaign.CampaignSpec`; run it with",
         "`orbitgrasp campaign FILE [--out DIR] [--workers N] [--dask ADDRESS|local]`. `scenario` is a scenario",
         "file relative to the campaign file, or a bundled name (`sim`, `hil`). Cases are the Cartesian product of",
         "the lists under `[vary]` and the uncertainty samples; `[overrides]` is merged into the scenario before",

@@ -14,9 +14,9 @@ the Python path takes it and applies its fallback).
 
 ``run_mission(..., loop="auto")`` uses it when it applies (:func:`unavailable_reason` says why
 not): the compiled core with its loop is built, daqp QPs, the plain
-:class:`~orbitgrasp.plant.MujocoPlant`, :class:`~orbitgrasp.sensors.SensorModel` and
+:class:`~orbitgrasp.plants.mujoco.MujocoPlant`, :class:`~orbitgrasp.sensing.noise.SensorModel` and
 :class:`~orbitgrasp.control.unified.UnifiedController` classes, no user reference.
-Sensor noise and delay: the loop applies the sensor model of :mod:`orbitgrasp.sensors` in C++ to
+Sensor noise and delay: the loop applies the sensor model of :mod:`orbitgrasp.sensing.noise` in C++ to
 the same rows of standard normals (the model's block, drawn in Python from its seeded
 Generator) and updates the model's delay buffer in place, so the two loops consume one random
 stream, step for step, whichever of them takes a step. ``tests/test_fastloop.py`` checks that
@@ -33,10 +33,11 @@ import mujoco
 import numpy as np
 
 from .control import compiled
-from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, Command, UnifiedController
+from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, UnifiedController
+from .ports import Command
 from .errors import LoopUnavailableError
-from .plant import CLEARANCE_RANGE, IMPULSE_COLUMNS as IMPULSES, MujocoPlant
-from .sensors import SensorModel
+from .plants.mujoco import CLEARANCE_RANGE, IMPULSE_COLUMNS as IMPULSES, MujocoPlant
+from .sensing.noise import SensorModel
 
 DONE, PYTHON, DIVERGED, BEFORE_PLANT, EVENT = 0, 1, 2, 3, 4  # statuses of _core.Loop.run
 # the log's peak columns (mission.Recorder.PEAKS), in the order of Loop.take

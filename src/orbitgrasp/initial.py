@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .control.unified import Measurement
+from .ports import Measurement
 from .spatial import quat_xyzw_from_rotation
 
 

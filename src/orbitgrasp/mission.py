@@ -17,9 +17,9 @@ from . import fastloop
 from .analysis.metrics import compute_metrics
 from .control.unified import POST_GRASP, UnifiedController
 from .errors import LoopUnavailableError, PlantDivergedError
-from .plant import CaptureTolerance, MujocoPlant
+from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
-from .sensors import SensorModel
+from .sensing.noise import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
 log = logging.getLogger(__name__)
@@ -421,8 +421,8 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
     rec.put("momentum_client_linear", mom["client_linear"])
     rec.put("momentum_client_angular", mom["client_angular"])
     rec.put("base_client_distance_m", plant.base_client_distance())
-    rec.put("clearance_m", plant.last_clearance)  # (after the last step; plant.py)
-    for name, value in plant.impulse.items():  # since the previous row (plant.py), then zeroed
+    rec.put("clearance_m", plant.last_clearance)  # (after the last step; plants/mujoco.py)
+    for name, value in plant.impulse.items():  # since the previous row (plants/mujoco.py), then zeroed
         rec.put(name, value)
         value.fill(0.0)
     rec.put("manipulability", info.manipulability)

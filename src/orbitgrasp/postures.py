@@ -4,7 +4,7 @@ A scenario places the base from the initial joint angles and the end-effector po
 gives no base pose), so an arm other than the one the numbers were made for can put the base box
 inside the client without any other sign. :func:`check_postures` measures, in the plant's own
 collision geometry (:mod:`orbitgrasp.model.mjcf`, ``mj_geomDistance`` over
-:func:`orbitgrasp.plant.collision_pairs`), three postures:
+:func:`orbitgrasp.plants.mujoco.collision_pairs`), three postures:
 
 * ``initial``: the state at t = 0 (the plant's reset);
 * ``grasp``: the grasp joint angles with the end effector on the grasp frame of the client at its

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .errors import ControllerInputError
 from .spatial import cross3, log_so3, rotation_from_quat_xyzw, rotation_tuple_from_quat_xyzw
 
 
@@ -148,6 +149,10 @@ class ClientMotionPredictor:
         self._sol = solve_ivp(
             self._rhs, (0.0, max(horizon, 1e-3)), x0, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True
         )
+        if self._sol.status != 0 or not np.all(np.isfinite(self._sol.y)):
+            raise ControllerInputError(
+                f"the client's free motion cannot be predicted over {horizon:g} s ({self._sol.message}): "
+                "check its inertia and initial twist")
         self.horizon = horizon
         # The dense output, read per step without scipy's generic machinery (see _attitude):
         # segment k covers (ts[k], ts[k + 1]] and holds (t_old, h, rows), one row per state,

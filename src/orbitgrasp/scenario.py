@@ -175,7 +175,7 @@ class PlantSpec(_Strict):
 
 
 class ContactSpec(_Strict):
-    """Contact and clearance (plant.py): what an unplanned contact does, and the clearance the
+    """Contact and clearance (plants/mujoco.py): what an unplanned contact does, and the clearance the
     report asks for."""
 
     on_collision: Literal["stop", "continue"] = "stop"
@@ -190,7 +190,11 @@ class InitialSpec(_Strict):
     ee_euler_xyz_deg: Vec3
     client_grasp_position_m: Vec3
     client_grasp_euler_xyz_deg: Vec3
-    client_spin_rate_deg_s: NonNegative
+    client_spin_rate_deg_s: float = Field(
+        ge=0.0, le=360.0,
+        description="client spin rate (deg/s); at most one revolution per second: tumbling debris and "
+                    "satellites turn at up to a few tens of deg/s, and above 360 deg/s no arm or "
+                    "prediction of this controller can follow the handle")
     client_spin_axis: Vec3 = Field(description="client body axes")
     client_velocity_m_s: Vec3 = [0.0, 0.0, 0.0]
 

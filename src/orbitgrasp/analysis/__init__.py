@@ -1,1 +1,1 @@
-"""Metrics (Table III), figures (Figs. 5 to 7), logs on disk."""
+"""Metrics (Table III), the verdict against the paper, and the log on disk (schema, I/O)."""

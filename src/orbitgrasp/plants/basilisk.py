@@ -2,7 +2,7 @@
 MuJoCo), integrated by Basilisk (RK4 at the control period), driven through Basilisk messages.
 
 It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
-:class:`orbitgrasp.plant.MujocoPlant` and the same scene description:
+:class:`orbitgrasp.plants.mujoco.MujocoPlant` and the same scene description:
 
 * **Scene.** The MJCF text is the MuJoCo plant's (:func:`orbitgrasp.model.mjcf.build_mjcf`, the
   same arguments), with one change, the grasp weld (see below). Basilisk integrates the state
@@ -37,7 +37,7 @@ It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
   computed by Basilisk (its next step does): that one sample is MuJoCo's evaluation of the
   relative-pose weld at the same state (the mirror's :meth:`MujocoPlant.close_grasp`).
 * **Ground truth.** Basilisk's Python wrapper exposes no ``mjData`` (no object velocities,
-  momenta, geometry distances). A *mirror* -- a :class:`~orbitgrasp.plant.MujocoPlant` of the same
+  momenta, geometry distances). A *mirror* -- a :class:`~orbitgrasp.plants.mujoco.MujocoPlant` of the same
   description, never stepped -- is set to Basilisk's ``qpos``/``qvel`` after each step
   (``mj_forward``) and answers :meth:`measure`, :meth:`capture_check`, :meth:`momentum`,
   :meth:`body_poses`, :meth:`base_client_distance` with the MuJoCo plant's own code (one
@@ -78,7 +78,7 @@ import numpy as np
 
 from ..errors import BasiliskUnavailableError, PlantDivergedError
 from ..model.description import ClientDescription, ServicerDescription
-from ..plant import CaptureCheck, MujocoPlant
+from .mujoco import CaptureCheck, MujocoPlant
 from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
 
 NS = 1_000_000_000  # Basilisk's clock counts nanoseconds
@@ -111,7 +111,7 @@ def capture_relative_pose(servicer: ServicerDescription, client: ClientDescripti
 def weld_at_predicted_capture(xml: str, servicer: ServicerDescription, client: ClientDescription, weld: str = "grasp") -> str:
     """``xml`` with the weld equality ``weld`` given the relative pose of the predicted capture
     (:func:`capture_relative_pose`; MJCF ``relpose``, anchor at the client's origin as the MuJoCo
-    plant's :meth:`~orbitgrasp.plant.MujocoPlant.close_grasp` sets it at run time; see the
+    plant's :meth:`~orbitgrasp.plants.mujoco.MujocoPlant.close_grasp` sets it at run time; see the
     module docstring: Basilisk cannot set a weld's relative pose at run time)."""
     root = ET.fromstring(xml)
     el = root.find(f"./equality/weld[@name='{weld}']")
@@ -134,7 +134,7 @@ def mrp_from_rotation(R: np.ndarray) -> np.ndarray:
 class BasiliskPlant:
     """Basilisk simulation of servicer and client (see the module docstring).
 
-    The arguments are those of :class:`~orbitgrasp.plant.MujocoPlant` (``substeps`` and the
+    The arguments are those of :class:`~orbitgrasp.plants.mujoco.MujocoPlant` (``substeps`` and the
     MuJoCo integrator do not apply: Basilisk's RK4 takes one step per control period).
     """
 

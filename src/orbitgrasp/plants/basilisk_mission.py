@@ -28,7 +28,7 @@ from ..control.unified import UnifiedController
 from ..errors import PlantDivergedError, ScenarioError
 from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step
 from ..scenario import Scenario
-from ..sensors import SensorModel
+from ..sensing.noise import SensorModel
 from .basilisk import NS, BasiliskPlant
 
 log = logging.getLogger(__name__)

@@ -1,7 +1,7 @@
 """The plant interface: what the mission loop (:func:`orbitgrasp.mission.run_mission`, its compiled
 fast path :mod:`orbitgrasp.fastloop`, the replays and the metrics) uses of a plant.
 
-:class:`Plant` is a structural :class:`typing.Protocol`: :class:`orbitgrasp.plant.MujocoPlant`
+:class:`Plant` is a structural :class:`typing.Protocol`: :class:`orbitgrasp.plants.mujoco.MujocoPlant`
 and :class:`orbitgrasp.plants.basilisk.BasiliskPlant` satisfy it without inheriting from it
 (``isinstance(plant, Plant)`` checks the names at run time; ``tests/test_basilisk.py`` checks both).
 
@@ -30,9 +30,9 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
-if TYPE_CHECKING:  # (annotations only: no import cycle with plant.py / the controller)
-    from ..control.unified import Command, Measurement
-    from ..plant import CaptureCheck
+if TYPE_CHECKING:  # (annotations only: no import cycle with the MuJoCo plant / the controller)
+    from ..ports import Command, Measurement
+    from .mujoco import CaptureCheck
 
 
 @runtime_checkable

@@ -49,10 +49,10 @@ from typing import Annotated
 import numpy as np
 from pydantic import AfterValidator, Field, ValidationError
 
-from .control.variants import VARIANTS
-from .errors import OrbitgraspError, ScenarioError, Terminated
-from .schema import Positive
-from .schema import Strict as _Strict
+from ..control.variants import VARIANTS
+from ..errors import OrbitgraspError, ScenarioError, Terminated
+from ..schema import Positive
+from ..schema import Strict as _Strict
 
 
 class Uncertainty(_Strict):
@@ -129,14 +129,14 @@ def load_campaign(path: str | Path) -> Campaign:
     scen = spec.scenario
     cand = path.parent / scen
     scenario_path = str(cand) if cand.is_file() else scen
-    from .scenario import bundled_scenario
+    from ..scenario import bundled_scenario
 
     if not cand.is_file() and not Path(scen).is_file() and bundled_scenario(scen) is None:
         raise ScenarioError(str(path), "scenario", f"{scen!r} is neither a scenario file next to the campaign file "
                                                    "nor a bundled scenario ('sim', 'hil')")
     camp = Campaign(spec, path, scenario_path)
     # fail early, before any worker starts, if the base scenario does not load
-    from .scenario import load_scenario
+    from ..scenario import load_scenario
 
     load_scenario(scenario_path, _base_overrides(camp))
     return camp
@@ -208,7 +208,7 @@ def uncertainty_table(client, params: dict) -> dict:
 def perturbed_client(client, params: dict):
     """The plant's client of a sample (:func:`uncertainty_table` applied to ``client``); raises
     :class:`~orbitgrasp.errors.DescriptionError` for an inertia no rigid body has."""
-    from .model.description import RigidBody
+    from ..model.description import RigidBody
 
     table = uncertainty_table(client, params)
     if not table:
@@ -228,9 +228,9 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
     t0 = time.perf_counter()
     row = {k: (json.dumps(v) if isinstance(v, list) else v) for k, v in params.items()}
     try:
-        from .control.unified import UnifiedController
-        from .mission import build_plant, run_mission
-        from .scenario import load_scenario, merge
+        from ..control.unified import UnifiedController
+        from ..mission import build_plant, run_mission
+        from ..scenario import load_scenario, merge
 
         over = dict(base_overrides)
         init = {}
@@ -273,7 +273,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
 
 
 def _write_row(out: Path, row: dict) -> None:
-    from .runio import write_text
+    from ..runio import write_text
 
     d = out / "cases"
     d.mkdir(parents=True, exist_ok=True)
@@ -420,7 +420,7 @@ def make_executor(dask: str | None, workers: int | None, verbose: bool = False):
 def run_campaign(c: Campaign, out: str | Path, executor: Executor | None = None, progress=None,
                  retry_failed: bool = False) -> list[dict]:
     """Run every unfinished case of ``c``; return the table (one dict per case, in case order)."""
-    from .runio import ensure_folder, mark
+    from ..runio import ensure_folder, mark
 
     out = ensure_folder(Path(out))
     (out / "campaign.toml").write_text(c.source.read_text())

@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from .control.unified import Measurement
-from .spatial import exp_so3, quat_xyzw_from_rotation, rotation_from_quat_xyzw
+from ..ports import Measurement
+from ..spatial import exp_so3, quat_xyzw_from_rotation, rotation_from_quat_xyzw
 
 # standard-normal slots per step, in order (name, size: 3, or "n", "r"); sigma from the spec field
 NOISE_SLOTS = (

@@ -795,7 +795,7 @@ def proposal_toml(proposals: list[GainProposal], scenario) -> str:
     mode has the asked ratio."""
     src = Path(scenario.source).resolve()
     lines = [f"# Gains proposed by 'orbitgrasp tune' for scenario '{scenario.name}' (linearized closed loop;",
-             "# see orbitgrasp.analysis.tune.GainProposal). Fly them: orbitgrasp run THIS_FILE",
+             "# see orbitgrasp.studies.tune.GainProposal). Fly them: orbitgrasp run THIS_FILE",
              f'name = "{scenario.name}-tuned"', f'extends = "{src}"', ""]
     for p in proposals:
         key = "approach" if p.phase == "approach" else "post_grasp"

@@ -5,13 +5,13 @@
 ``snapshots.json`` (world poses of every body at the instants "start", "grasp", "end").
 
 Rendering is matplotlib 3-D (Agg canvas, no display, no OpenGL): every visual geom becomes
-polygons (:mod:`orbitgrasp.analysis.scene3d`), all in ONE ``Poly3DCollection`` so that
+polygons (:mod:`orbitgrasp.viz.scene3d`), all in ONE ``Poly3DCollection`` so that
 matplotlib depth-sorts them together; back faces of opaque geoms are culled for the
 orthographic camera and faces are flat-shaded by a light attached to the camera. MuJoCo's own
 offscreen renderer is not used: it needs an OpenGL context, which headless machines (CI, this
 project's containers) usually lack, and the stills must be reproducible everywhere.
 
-The three stills share one camera (:func:`orbitgrasp.analysis.scene3d.default_camera` of the
+The three stills share one camera (:func:`orbitgrasp.viz.scene3d.default_camera` of the
 grasp instant, else of the start: the replay's default view too; orthographic, equal axis
 scales) and one set of axis limits, which contains every body
 at the three instants, so the motion between them can be compared by eye. Each still has an

@@ -25,7 +25,7 @@ Why a hand-written Canvas-2D renderer and not plotly (or WebGL):
 
 Depth is handled by the painter's algorithm (faces sorted by mean depth, back faces of opaque
 convex geoms culled; flat faces are pre-split into small cells, see
-:mod:`orbitgrasp.analysis.scene3d`), which is exact enough for these convex, mostly separated
+:mod:`orbitgrasp.viz.scene3d`), which is exact enough for these convex, mostly separated
 bodies.
 
 Data layout (the ``<script type="application/json" id="replay-data">`` block): body names,
@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from ..runio import write_text
-from .logio import read_log
+from ..analysis.logio import read_log
 from .scene3d import SceneMesh, default_camera, load_scene_mesh, world_vertices
 
 FORCE_SCALE_M_PER_N = 0.02  # arrow scale when the run has no force (no grasp)

@@ -19,8 +19,8 @@ needs no script):
 
 Missing or unreadable files do not stop the report: the page says what is missing where it
 would have been shown, and lists it at the top. The report does not create missing files
-(see :func:`orbitgrasp.analysis.replay.write_replay` and
-:func:`orbitgrasp.analysis.snapshots.write_snapshots`).
+(see :func:`orbitgrasp.viz.replay.write_replay` and
+:func:`orbitgrasp.viz.snapshots.write_snapshots`).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import time
 from pathlib import Path
 
 from ..runio import write_text
-from .metrics import PAPER_TABLE_III
+from ..analysis.metrics import PAPER_TABLE_III
 
 EMBED_REPLAY_MAX_BYTES = 25_000_000
 
@@ -320,7 +320,7 @@ def _metrics_section(metrics: dict | None, scenario_name: str) -> str:
 
 def _verdict_section(metrics: dict | None, scenario_name: str, scen: dict | None) -> str:
     """The run's pass/fail verdict against the paper's claims (:mod:`.verdict`), with the limits."""
-    from .verdict import overall, paper_verdict
+    from ..analysis.verdict import overall, paper_verdict
 
     if metrics is None:
         return ""

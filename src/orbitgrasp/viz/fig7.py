@@ -1,5 +1,5 @@
 """Campaign figures: the paper's Fig. 7 (gain sensitivity, client uncertainty) and a variant
-comparison, drawn from a campaign's case table (list of row dicts, see orbitgrasp.campaign)."""
+comparison, drawn from a campaign's case table (list of row dicts, see orbitgrasp.studies.campaign)."""
 
 from __future__ import annotations
 

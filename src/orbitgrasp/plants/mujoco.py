@@ -38,11 +38,11 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .control.unified import Command, Measurement
-from .errors import DescriptionError, PlantDivergedError
-from .model.description import ClientDescription, ServicerDescription
-from .model.mjcf import build_mjcf
-from .spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
+from ..ports import Command, Measurement
+from ..errors import DescriptionError, PlantDivergedError
+from ..model.description import ClientDescription, ServicerDescription
+from ..model.mjcf import build_mjcf
+from ..spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
 
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
 _DSBL_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)

@@ -12,7 +12,7 @@ its files, optionally only some functions, and its tests). Each module is one mu
 Mutants listed in ``tools/mutation_equivalent.toml`` (each with the reason it cannot change
 behaviour) are left out of the score::
 
-    score = killed / (mutants - equivalent - not run)        (timeouts count as killed)
+    score = killed / (mutants - equivalent - not run)   (timeouts and crashed test runs count as killed)
 
 ``--quick`` runs a seeded sample of ``quick_sample`` mutants per module (the CI run, a few
 minutes) and exits 1 if the sampled kill rate is below ``quick_threshold``; a full run exits 1 if
@@ -42,7 +42,10 @@ CONFIG = ROOT / "tools" / "mutation.toml"
 EQUIVALENT = ROOT / "tools" / "mutation_equivalent.toml"
 WORK = ROOT / "build" / "mutation"
 
-KILLED = {1: "killed", 3: "killed", 36: "timeout", -24: "timeout", 24: "timeout", 152: "timeout", 255: "timeout"}
+KILLED = {1: "killed", 3: "killed", 36: "timeout", -24: "timeout", 24: "timeout", 152: "timeout", 255: "timeout",
+          # the test run crashed (a mutant that hands a solver None: SIGSEGV; SIGABRT; SIGKILL after
+          # the CPU limit): the tests did not pass, so the mutant is caught
+          -11: "crashed", -6: "crashed", -9: "crashed"}
 
 
 class MutationToolError(Exception):
@@ -180,6 +183,27 @@ def generate(wd: Path) -> None:
         raise MutationToolError(f"mutmut could not generate the mutants in {wd}: {r.stderr.strip().splitlines()[-1:]}")
 
 
+def show_all(wd: Path, names: list[str]) -> dict[str, str]:
+    """``mutmut show`` of every name, in one process (one ``mutmut show`` each took 1-3 s: most
+    of a module's run once it had a hundred survivors)."""
+    if not names:
+        return {}
+    code = (
+        "import json, sys\n"
+        "from mutmut.configuration import config\n"
+        "from mutmut.mutation.diff_apply import find_mutant, get_diff_for_mutant\n"
+        "config()\n"
+        "names = json.loads(sys.stdin.read()); out = {}\n"
+        "for n in names:\n"
+        "    out[n] = get_diff_for_mutant(n, path=find_mutant(n).path)\n"
+        "print(json.dumps(out))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=wd, input=json.dumps(names), text=True, capture_output=True)
+    if r.returncode != 0:
+        raise MutationToolError(f"mutmut could not show the mutants in {wd}: {r.stderr.strip().splitlines()[-1:]}")
+    return {k: v.strip() for k, v in json.loads(r.stdout).items()}
+
+
 def verdicts(wd: Path, mod: dict) -> dict[str, int | None]:
     """Exit code of every mutant of the module's files (``None``: not run yet)."""
     out: dict[str, int | None] = {}
@@ -216,7 +240,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
         # (survivors now listed as equivalent need no run: their diff is in the earlier file)
         known = {k for k, d in earlier.get("survivors", {}).items() if equivalent_entry(k, d, equivalent)}
         known |= set(earlier.get("equivalent_mutants", {}))
-        selected = sorted(k for k, v in keep.items() if v not in ("killed", "timeout") and k not in known)
+        selected = sorted(k for k, v in keep.items() if v not in ("killed", "timeout", "crashed") and k not in known)
         if not selected:
             r = dict(earlier, seconds=0.0)
             return r
@@ -239,9 +263,12 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
         rows = {**{k: st for k, st in keep.items()}, **later}
         rows = dict(sorted(rows.items()))
     diffs, eq = {}, {}
+    caught = ("killed", "timeout", "crashed")
+    known = (earlier or {}).get("survivors", {})
+    shown = show_all(wd, [k for k, st in rows.items() if st not in (*caught, "not run") and not known.get(k)])
     for k, st in rows.items():
-        if st not in ("killed", "timeout", "not run"):
-            d = (earlier or {}).get("survivors", {}).get(k) or mutmut(wd, ["show", k], workers, capture=True).stdout.strip()
+        if st not in (*caught, "not run"):
+            d = known.get(k) or shown[k]
             e = equivalent_entry(k, d, equivalent)
             if e is not None and st == "survived":
                 eq[k] = e["reason"]
@@ -252,7 +279,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
     for k in not_run:
         diffs.pop(k, None)
     counted = {k: s for k, s in rows.items() if k not in eq and s != "not run"}
-    killed = sum(s in ("killed", "timeout") for s in counted.values())
+    killed = sum(s in caught for s in counted.values())
     survivors = list(diffs)
     n = len(counted)
     return {

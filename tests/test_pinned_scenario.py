@@ -438,3 +438,113 @@ def test_resolve_defaults_and_the_described_parts(tmp_path, monkeypatch):
     monkeypatch.chdir(elsewhere)
     data = merge(SIM, {"servicer": {"arm": {"file": "arm.urdf"}}})
     assert parse_scenario(data, "s.toml", tmp_path).servicer.arm.source == str(tmp_path / "arm.urdf")
+
+
+# ---- survivors of the mutation run (issue 20): parse_scenario's one-line message, the inclusive
+# joint limits of the grasp and safe postures, the reach check, [plant.client], [client.uncertainty]
+
+
+def _message(data) -> ScenarioError:
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data)
+    return exc.value
+
+
+def test_the_one_line_message_names_each_problem_once():
+    e = _message(merge(SIM, {"client": {"mass_kg": -1.0}}))
+    assert str(e) == "<string>: client.mass_kg: Input should be greater than 0"  # the default source, no "also"
+    e = _message(merge(SIM, {"client": {"mas_kg": 1.0}}))
+    assert e.expected == "unknown key (a typo?)"
+    data = merge(SIM, {"client": {"mass_kg": -1.0}})
+    del data["approach"]  # a missing table that sorts before "client": value errors still first
+    e = _message(data)
+    assert e.field == "client.mass_kg" and e.expected == "Input should be greater than 0; also approach: required field is missing"
+    four = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0]}, "servicer": {"base": {"mass_kg": -2.0}},
+                       "simulation": {"log_every": 0}})
+    e = _message(four)
+    assert str(e).count("; ") == 3 and "more)" not in str(e)  # four problems: all named, no count
+    five = merge(four, {"servicer": {"base": {"half_extents_m": [1.0]}}})
+    e = _message(five)
+    assert str(e).count("; ") == 3 and str(e).endswith(" (and 1 more)")  # the first, three more, the count
+
+
+def test_grasp_and_safe_postures_may_sit_on_a_joint_limit():
+    arm = load_scenario("sim").servicer.arm
+    up, lo = math.degrees(arm.upper[0]), math.degrees(arm.lower[0])  # (joint 1: no overlap at either)
+    assert math.radians(up) == arm.upper[0] and math.radians(lo) == arm.lower[0]  # exact round trip
+    for name in ("grasp_joint_angles_deg", "safe_joint_angles_deg"):
+        for edge in (up, lo):
+            q = [edge, 50.0, 0.0, 115.0, 90.0, -75.0, 50.0]
+            sc = load_scenario("sim", {"approach": {name: q}})
+            assert (sc.q_grasp if name.startswith("grasp") else sc.q_safe)[0] == pytest.approx(math.radians(edge), abs=0)
+        over = [up + 1e-6, 50.0, 0.0, 115.0, 90.0, -75.0, 50.0]
+        _bad({"approach": {name: over}}, f"approach.{name}[0]", "=an angle within the joint limits")
+
+
+def test_the_reach_check_at_its_limit():
+    """A grasp point farther from the base than 4 x the arm's length + |base half extents|."""
+    sc = load_scenario("sim")
+    arm = sc.servicer.arm
+    arm_len = sum(np.linalg.norm(j.translation) for j in arm.joints) + np.linalg.norm(arm.ee_translation)
+    limit = 4.0 * arm_len + np.linalg.norm(sc.spec.servicer.base.half_extents_m)
+    g0 = np.array(sc.spec.initial.client_grasp_position_m)
+    d = (g0 - sc.base_position0) / np.linalg.norm(g0 - sc.base_position0)
+    for f, ok in ((0.99, True), (1.01, False)):
+        g = sc.base_position0 + f * limit * d
+        over = {"initial": {"client_grasp_position_m": [float(x) for x in g]}}
+        if ok:
+            assert load_scenario("sim", over).spec.initial.client_grasp_position_m == pytest.approx(g)
+        else:
+            _bad(over, "initial.client_grasp_position_m", "^a grasp point the servicer can reach")
+
+
+def test_plant_client_overrides_only_the_plant():
+    sc = load_scenario("sim")
+    assert sc.plant_client.body.mass == sc.client.body.mass and not np.any(sc.plant_client.body.com)
+    np.testing.assert_array_equal(sc.plant_client.body.inertia, sc.client.body.inertia)
+    com = [0.01, -0.02, 0.03]
+    p = load_scenario("sim", {"plant": {"client": {"mass_kg": 420.0, "com_offset_m": com}}})
+    assert p.plant_client.body.mass == 420.0 and p.client.body.mass == 350.0
+    np.testing.assert_array_equal(p.plant_client.body.com, com)
+    np.testing.assert_array_equal(p.plant_client.body.inertia, sc.client.body.inertia)
+    np.testing.assert_array_equal(p.client.body.com, np.zeros(3))
+    ones = load_scenario("sim", {"plant": {"client": {"com_offset_m": [0.1, 0.1, 0.1]}}})
+    np.testing.assert_array_equal(ones.plant_client.body.com, [0.1, 0.1, 0.1])
+    assert ones.plant_client.body.mass == 350.0
+    m = load_scenario("sim", {"plant": {"client": {"mass_kg": 300.0}}})
+    assert m.plant_client.body.mass == 300.0 and not np.any(m.plant_client.body.com)
+
+
+def test_client_uncertainty_resolves_to_si_bounds():
+    """Each form by hand: the SIM client (350 kg, I = 58.33 kg m^2 each, handle 1 m from the CoM)."""
+    import dataclasses
+
+    from orbitgrasp.scenario import ClientUncertaintySpec
+
+    c = load_scenario("sim").client
+    lever = float(np.linalg.norm(c.grasp_translation))
+    assert lever == 1.0
+    u = ClientUncertaintySpec(mass_rel=0.2, principal_moi_rel=0.1, com_rel=0.05, principal_axes_deg=2.0).resolve(c)
+    assert u.mass == pytest.approx(70.0, rel=1e-15)
+    np.testing.assert_allclose(u.principal_moi, 0.1 * np.diag(c.body.inertia), rtol=1e-15)
+    np.testing.assert_allclose(u.com, [0.05, 0.05, 0.05], rtol=1e-15)
+    np.testing.assert_allclose(u.axes, np.radians([2.0, 2.0, 2.0]), rtol=1e-15)
+    v = ClientUncertaintySpec(mass_kg=30.0, principal_moi_kg_m2=[1.0, 2.0, 3.0], com_m=[0.01, 0.02, 0.03],
+                              principal_axes_deg=[1.0, 0.0, 3.0]).resolve(c)
+    assert v.mass == 30.0
+    np.testing.assert_array_equal(v.principal_moi, [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(v.com, [0.01, 0.02, 0.03])
+    np.testing.assert_allclose(v.axes, np.radians([1.0, 0.0, 3.0]), rtol=1e-15)
+    w = ClientUncertaintySpec(principal_moi_rel=[0.1, 0.2, 0.3], com_rel=[0.1, 0.0, 0.2]).resolve(
+        dataclasses.replace(c, grasp_translation=np.array([0.0, 3.0, 4.0])))
+    np.testing.assert_allclose(w.principal_moi, np.array([0.1, 0.2, 0.3]) * np.diag(c.body.inertia), rtol=1e-15)
+    np.testing.assert_allclose(w.com, [0.5, 0.0, 1.0], rtol=1e-15)  # lever 5 m
+    assert w.mass == 0.0 and not np.any(w.axes)
+    # nothing given: a zero-width set; a handle at the CoM: the lever is floored at 1 mm
+    z = ClientUncertaintySpec().resolve(c)
+    assert z.mass == 0.0 and not np.any(z.principal_moi) and not np.any(z.com) and not np.any(z.axes)
+    h = ClientUncertaintySpec(com_rel=0.5).resolve(dataclasses.replace(c, grasp_translation=np.zeros(3)))
+    np.testing.assert_allclose(h.com, [5e-4, 5e-4, 5e-4], rtol=1e-15)
+    # the scenario table reaches the same resolve
+    sc = load_scenario("sim", {"client": {"uncertainty": {"mass_rel": 0.2}}})
+    assert sc.spec.client.uncertainty.resolve(sc.client).mass == pytest.approx(70.0)

@@ -183,22 +183,27 @@ def generate(wd: Path) -> None:
         raise MutationToolError(f"mutmut could not generate the mutants in {wd}: {r.stderr.strip().splitlines()[-1:]}")
 
 
-def show_all(wd: Path, names: list[str]) -> dict[str, str]:
-    """``mutmut show`` of every name, in one process (one ``mutmut show`` each took 1-3 s: most
-    of a module's run once it had a hundred survivors)."""
+def show_all(wd: Path, names: list[str], files: list[str]) -> dict[str, str]:
+    """``mutmut show`` of every name (mutants of ``files``), in one process (one ``mutmut show``
+    each took 1-3 s: most of a module's run once it had a hundred survivors)."""
     if not names:
         return {}
+    by_module = {module_name(f): f for f in files}
+    jobs = {n: next((f for m, f in by_module.items() if n.startswith(m + ".")), None) for n in names}
     code = (
         "import json, sys\n"
         "from mutmut.configuration import config\n"
-        "from mutmut.mutation.diff_apply import find_mutant, get_diff_for_mutant\n"
+        "from mutmut.mutation.diff_apply import get_diff_for_mutant\n"
         "config()\n"
-        "names = json.loads(sys.stdin.read()); out = {}\n"
-        "for n in names:\n"
-        "    out[n] = get_diff_for_mutant(n, path=find_mutant(n).path)\n"
+        "jobs = json.loads(sys.stdin.read()); out = {}\n"
+        "for n, path in jobs.items():\n"
+        "    try:\n"
+        "        out[n] = get_diff_for_mutant(n, path=path)\n"
+        "    except Exception as exc:\n"
+        "        out[n] = f'(no diff: {type(exc).__name__}: {exc})'\n"
         "print(json.dumps(out))\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], cwd=wd, input=json.dumps(names), text=True, capture_output=True)
+    r = subprocess.run([sys.executable, "-c", code], cwd=wd, input=json.dumps(jobs), text=True, capture_output=True)
     if r.returncode != 0:
         raise MutationToolError(f"mutmut could not show the mutants in {wd}: {r.stderr.strip().splitlines()[-1:]}")
     return {k: v.strip() for k, v in json.loads(r.stdout).items()}
@@ -265,7 +270,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
     diffs, eq = {}, {}
     caught = ("killed", "timeout", "crashed")
     known = (earlier or {}).get("survivors", {})
-    shown = show_all(wd, [k for k, st in rows.items() if st not in (*caught, "not run") and not known.get(k)])
+    shown = show_all(wd, [k for k, st in rows.items() if st not in (*caught, "not run") and not known.get(k)], mod["files"])
     for k, st in rows.items():
         if st not in (*caught, "not run"):
             d = known.get(k) or shown[k]

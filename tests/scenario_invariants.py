@@ -28,6 +28,16 @@ def assert_physically_possible(sc: Scenario) -> None:
     s = sc.servicer
     check_inertia("base", s.base.body.mass, s.base.body.inertia)
     check_inertia("client", sc.client.body.mass, sc.client.body.inertia)
+    # the plant's own client ([plant.client]): as physical as the controller's
+    pc = sc.plant_client
+    check_inertia("plant client", pc.body.mass, pc.body.inertia)
+    assert _finite(pc.half_extents, pc.body.com, pc.grasp_translation) and np.all(pc.half_extents > 0), "plant client"
+    assert _rotation(pc.grasp_rotation)
+    if sc.spec.client.uncertainty is not None:  # [client.uncertainty]: finite, non-negative bounds
+        u = sc.spec.client.uncertainty.resolve(sc.client)
+        assert math.isfinite(u.mass) and u.mass >= 0
+        assert _finite(u.principal_moi, u.com, u.axes) and min(u.principal_moi.min(), u.com.min(), u.axes.min()) >= 0
+    assert sc.spec.contact.clearance_margin_m >= 0 and math.isfinite(sc.spec.contact.posture_min_clearance_m)
     assert _finite(s.base.half_extents) and np.all(s.base.half_extents > 0), "base half extents"
     assert _finite(sc.client.half_extents) and np.all(sc.client.half_extents > 0), "client half extents"
     assert s.arm.n >= 1

@@ -152,6 +152,23 @@ BAD_FIELDS = [
     ({"sensors": {"delay_steps": -1}}, "sensors.delay_steps", "greater than or equal to 0"),
     ({"sensors": {"client_rate_scale": 0.0}}, "sensors.client_rate_scale", "greater than 0"),
     ({"faults": {"thruster_torque_axis_failed": 3}}, "faults.thruster_torque_axis_failed", "-1"),
+    # [plant.client]: the plant's own client (model error)
+    ({"plant": {"client": {"mass_kg": 0.0}}}, "plant.client.mass_kg", "greater than 0"),
+    ({"plant": {"client": {"principal_moi_kg_m2": [1.0, 1.0, 3.0]}}}, "plant.client.principal_moi_kg_m2",
+     "=principal moments [1. 1. 3.] violate the triangle inequality I1 + I2 >= I3"),
+    ({"plant": {"client": {"half_extents_m": [0.5, 0.0, 0.5]}}}, "plant.client.half_extents_m", "=positive numbers"),
+    ({"plant": {"client": {"com_offset_m": [float("nan"), 0.0, 0.0]}}}, "plant.client.com_offset_m", "finite"),
+    ({"plant": {"client": {"mass": 1.0}}}, "plant.client.mass", "=unknown key (a typo?)"),
+    # [client.uncertainty]: the robust force QP's set
+    ({"client": {"uncertainty": {"mass_rel": -0.1}}}, "client.uncertainty.mass_rel", "greater than or equal to 0"),
+    ({"client": {"uncertainty": {"mass_rel": 0.1, "mass_kg": 3.0}}}, "client.uncertainty", "give mass_rel or mass_kg, not both"),
+    ({"client": {"uncertainty": {"com_m": [0.1, -0.1, 0.0]}}}, "client.uncertainty", "com_m: bounds must be >= 0"),
+    ({"client": {"uncertainty": {"principal_axes_deg": float("inf")}}}, "client.uncertainty.principal_axes_deg", "finite"),
+    # [contact]
+    ({"contact": {"on_collision": "ignore"}}, "contact.on_collision", "'stop' or 'continue'"),
+    ({"contact": {"clearance_margin_m": -0.01}}, "contact.clearance_margin_m", "greater than or equal to 0"),
+    ({"contact": {"posture_min_clearance_m": float("nan")}}, "contact.posture_min_clearance_m", "finite"),
+    ({"contact": {"posture_min_clearance_m": 5.0}}, "initial.joint_angles_deg", "^a posture without overlapping bodies"),
 ]
 
 

@@ -223,18 +223,23 @@ def test_torque_qp_equals_an_independent_solver(backend):
     for i in range(10):
         G = rng.normal(size=6 + N + R_W) * 4.0
         G[3:6] *= 2.0
-        speed = (rng.normal(size=R_W) * 10.0, rng.normal(size=R_W) * 2.0, Mrr, 60.0, 0.5) if i % 2 else None
+        # wheels near their speed limit (50-59 of 60 rad/s, either sign): the speed rows bind
+        wr = rng.choice([-1.0, 1.0], R_W) * rng.uniform(50.0, 59.0, R_W)
+        speed = (wr, rng.normal(size=R_W) * 2.0, Mrr, 60.0, 0.5) if i % 2 else None
         res = qp.solve(G, J, 0.5, 1.0, np.zeros(R_W), speed=speed)
         if not res.ok:
             continue
         _torque_check(res.x, G, J, 0.5, 1.0, np.full(3, 6.0), wt, speed)
         active += res.active
         checked += 1
-    assert checked >= 8 and active >= 3
+    assert checked >= 6 and active >= 3
     assert qp.solves == 10 and qp.failures == 10 - checked
     # the speed rows made a solver of their own (5 + 4 rows), kept for its warm start
     assert set(qp._qps) == {9} and qp.qp_for_rows(9) is qp._qps[9] and qp.qp_for_rows(5) is qp._qp
     assert qp._qps[9].nx == R_W and qp._qps[9].backend == backend
+    a = qp.qp_for_rows(11)
+    assert qp.qp_for_rows(11) is a and a.nc == 11 and a.nx == R_W
+    assert TorqueRedistributionQP(N, R_W, np.full(3, 1.0), backend="proxsuite").qp_for_rows(8).backend == "proxsuite"
 
 
 def test_torque_qp_by_hand_one_wheel_per_axis():
@@ -256,12 +261,17 @@ def test_torque_qp_by_hand_one_wheel_per_axis():
     qp3 = TorqueRedistributionQP(n, r, np.full(3, 3.0))
     res = qp3.solve(G, J, 1.0, 1.0, np.zeros(r))
     np.testing.assert_allclose(res.x, [-2.0, 0.0, -3.0], atol=1e-7)
-    assert res.ok and res.active
+    assert res.ok and res.active and isinstance(res.iterations, int) and res.iterations >= 1
+    # limits of 7 Nm: tau_b = (2, -2, 4) is inside (while tb - F = (6, -2, 8) would not be)
+    res = TorqueRedistributionQP(n, r, np.full(3, 7.0)).solve(G, J, 1.0, 1.0, np.zeros(r))
+    np.testing.assert_allclose(res.x, [-2.0, 0.0, -2.0], atol=1e-7)
+    assert res.ok and not res.active
     # wheel z limited to 3.5 Nm: tau_r,z = -2 + F_z >= -3.5 cannot hold with F_z = -3 and tau_b,z
     # <= 3 needs F_z <= -3: F_z in [-1.5 - ..]: infeasible -> best effort within the wheel limits
     qpw = TorqueRedistributionQP(n, r, np.full(3, 3.0), wheel_torque_max=np.array([9.0, 9.0, 0.5]))
     res = qpw.solve(G, J, 1.0, 1.0, np.zeros(r))
-    assert not res.ok and res.active and qpw.failures == 1 and qpw.solves == 1
+    assert res.ok is False and res.active is True and qpw.failures == 1 and qpw.solves == 1
+    assert isinstance(res.iterations, int) and res.iterations >= 1
     # best effort: min |tau_b|^2 s.t. |tw + F| <= wt: F_x = -4 (tau_b,x = 0), F_y = 2 (0),
     # F_z = -6 clipped to -2 - (-0.5) ... |(-2) + F_z| <= 0.5: F_z in [1.5, 2.5], nearest -6: 1.5
     np.testing.assert_allclose(res.x, [-4.0, 2.0, 1.5], atol=1e-6)
@@ -314,12 +324,18 @@ def test_torque_qp_best_effort_paths():
     tw = G[6 + N:]
     _assert_optimal(res.x, lambda F: Bt.T @ (G[3:6] + Bt @ F) + eps * F, _box(np.eye(R_W), tw, np.full(R_W, 0.5)))
     assert qp._fallback is not None and qp._fallback.nc == R_W
+    kept = qp._fallback
+    qp.solve(G, J, 1.0, 0.0, nominal)
+    assert qp._fallback is kept and qp.failures == 2  # the same rows: the same solver (its warm start)
     # speed rows that conflict with the motor limits (100 rad/s > 10 rad/s needs -9 Nm): the
     # motor rows are kept, the speed rows dropped
     qs = fresh()
-    res = qs.solve(Gm, J, 1.0, 0.0, nominal, speed=(np.full(R_W, 100.0), np.zeros(R_W), Mrr, 10.0, 0.1))
+    Gi = np.zeros(6 + N + R_W)
+    Gi[3:6] = [1.5, 1.5, 0.0]  # (a best effort with wheels inside their limits: not a vertex)
+    res = qs.solve(Gi, J, 1.0, 0.0, nominal, speed=(np.full(R_W, 100.0), np.zeros(R_W), Mrr, 10.0, 0.1))
     assert not res.ok and qs.failures == 1
-    _best_effort_check(res.x, Gm, J, 0.5)
+    assert np.sum(np.abs(np.abs(res.x) - 0.5) > 1e-3) >= 1
+    _best_effort_check(res.x, Gi, J, 0.5)
     assert qs._fallback.nc == 2 * R_W
     # speed rows tighter than the motor rows (|F| <= wmax M / h = 0.2): best effort within them
     qb = fresh()
@@ -376,6 +392,13 @@ def test_torque_qp_constructor():
     big = TorqueRedistributionQP(N, R_W, np.full(3, 15.0), wheel_torque_max=np.array([1e8, 1e8 - 1, np.nan, np.inf]))
     assert list(big.wheel_rows) == [1]  # 1e8 and above (and NaN) mean "no limit"
     assert TorqueRedistributionQP(N, R_W, np.full(3, 1.0), backend="proxsuite")._qp.backend == "proxsuite"
+    free = TorqueRedistributionQP(N, R_W, np.full(3, 1.0))
+    assert free.wheel_torque_max.shape == (R_W,) and np.all(free.wheel_torque_max == np.inf) and free._qp.nc == 3
+    pq = TorqueRedistributionQP(N, R_W, np.full(3, 1.0), wheel_torque_max=np.full(R_W, 0.5), backend="proxsuite")
+    G = np.zeros(6 + N + R_W)
+    G[3:6] = [30.0, -10.0, 5.0]
+    res = pq.solve(G, _wheel_map(), 1.0, 0.0, np.zeros(R_W))
+    assert not res.ok and pq._fallback.backend == "proxsuite"
 
 
 # ---------------------------------------------------------------- the solver wrapper

@@ -27,6 +27,7 @@ void bind_loop(py::module_& m) {
       .def("run", &Loop::run)
       .def("take", &Loop::take)
       .def("plant_step", &Loop::plant_step_only)
+      .def("set_window", &Loop::set_window)
       .def("record_timing", &Loop::record_timing, py::arg("capacity"))
       .def("timing", &Loop::timing)
       .def_readonly("F_e", &Loop::F_e_)
@@ -35,7 +36,13 @@ void bind_loop(py::module_& m) {
       .def_readonly("force_ok", &Loop::force_ok_)
       .def_readonly("force_active", &Loop::force_active_)
       .def_readonly("torque_ok", &Loop::torque_ok_)
-      .def_readonly("torque_active", &Loop::torque_active_);
+      .def_readonly("torque_active", &Loop::torque_active_)
+      .def_readonly("ref_R", &Loop::ref_R_)
+      .def_readonly("ref_p", &Loop::ref_p_)
+      .def_readonly("ref_v", &Loop::ref_v_)
+      .def_readonly("ref_a", &Loop::ref_a_)
+      .def_readonly("ref_blended", &Loop::ref_blended_);
+  m.attr("LOOP_HAS_WINDOW") = true;
 #else
   m.attr("HAS_LOOP") = false;
 #endif

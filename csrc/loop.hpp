@@ -15,11 +15,20 @@
 //   plant     MujocoPlant.step: MuJoCo's RK4 (or its own step) through the C functions of the
 //             libmujoco the Python bindings loaded, then the finiteness check;
 //   monitor   MujocoPlant.step's bookkeeping: the actuator impulses (trapezoidal in the base's
-//             rotation), the clearance of every colliding pair (mj_geomDistance) and its
-//             minimum, and the joint limits. An overlapping pair or a joint at its limit ends
+//             rotation), the joint-limit hits (counted here, handed over by take()), the grasp
+//             pair's exemption (MujocoPlant.update_grasp_exemption: the handle's TOOL affinity bit
+//             off within the grasp envelope and after the latch closes), the clearance of every
+//             other colliding pair (mj_geomDistance) and its minimum. An overlapping pair ends
 //             the block after that step (LOOP_EVENT): Python reads the contacts and records it.
+//   window    the approach's capture window (set_window; run(..., window = true)): before a step
+//             at or after the first capture check, MujocoPlant.capture_check on the true state;
+//             within the tolerances (to 1e-9 of them) or past the deadline, Python takes the step
+//             (it closes the latch or ends the mission). After the approach time, the hand-over
+//             reference of UnifiedController.reference (the predicted grasp frame blended into
+//             the measured one, quintic over handover_time) from the measurement the controller
+//             sees (ref_R, ref_p, ref_v, ref_a: the last step's).
 // The loop never decides anything the Python loop decides differently: whatever is not a plain
-// step (the first step of a phase, the capture window, a bad measurement, a failed torque QP, an
+// step (the first step of a phase, the capture itself, a bad measurement, a failed torque QP, an
 // unbounded command) returns to Python before anything of that step is applied, with the QPs'
 // warm starts and counters as they were, and the Python loop takes that step.
 //
@@ -51,6 +60,7 @@ using MjFn = void (*)(const void*, void*);
 using MjSkipFn = void (*)(const void*, void*, int, int);
 using MjRKFn = void (*)(const void*, void*, int);
 using MjDistFn = double (*)(const void*, const void*, int, int, double, double*);
+using MjObjVelFn = void (*)(const void*, const void*, int, int, double*, int);
 using DArray = py::array_t<double, py::array::c_style>;
 using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
@@ -120,6 +130,25 @@ class Loop {
     joint_lower_ = plant["joint_lower"].cast<VectorXd>();
     joint_upper_ = plant["joint_upper"].cast<VectorXd>();
     monitor_clearance_ = plant["monitor_clearance"].cast<bool>();
+    // the grasp pair's exemption (MujocoPlant.update_grasp_exemption)
+    grasp_site_ = plant["grasp_site"].cast<int>();
+    grasp_pair_ = plant["grasp_pairs"].cast<std::vector<int>>();
+    grasp_envelope_ = plant["grasp_envelope"].cast<double>();
+    grasp_exempt_ = arr(plant, "grasp_exempt");
+    handle_geom_ = plant["handle_geom"].cast<int>();
+    handle_affinity_ = plant["handle_affinity"].cast<int>();
+    tool_bit_ = plant["tool_bit"].cast<int>();
+    {
+      auto aff = plant["geom_conaffinity"].cast<py::array_t<std::int32_t, py::array::c_style>>();
+      keep_.push_back(aff);
+      geom_conaffinity_ = aff.mutable_data();
+      if (handle_geom_ >= static_cast<int>(aff.size())) throw std::invalid_argument("loop: unknown handle geom");
+    }
+    mj_object_velocity_ = reinterpret_cast<MjObjVelFn>(plant["object_velocity"].cast<std::uintptr_t>());
+    if (grasp_pair_.size() * 2 != pairs_.size()) throw std::invalid_argument("loop: grasp pair flags of the wrong size");
+    limit_steps_.setZero(n_);
+    limit_first_.setConstant(n_, -1.0);
+    limit_side_.setZero(n_);
     lower_bound_.resize(pairs_.size() / 2);
     order_.resize(pairs_.size() / 2);
     for (int g : pairs_)
@@ -180,7 +209,7 @@ class Loop {
   py::tuple run(int count, bool post, const DArray& R_e, const DArray& p_e, const DArray& v_e, const DArray& a_e,
                 const DArray& q_n, const DArray& dq_n, const DArray& ddq_n, const Eigen::Vector3d& tau_b_max,
                 const Eigen::Vector3d& force_limit, const Eigen::Vector3d& torque_limit, bool before_plant,
-                const DArray& times, const DArray& normals) {
+                const DArray& times, const DArray& normals, bool window) {
     const int rows = static_cast<int>(R_e.shape(0));
     if (rows < 1 || (rows != 1 && rows < count) || p_e.shape(0) != rows || v_e.shape(0) != rows ||
         a_e.shape(0) != rows || q_n.shape(0) != rows || dq_n.shape(0) != rows || ddq_n.shape(0) != rows ||
@@ -190,22 +219,39 @@ class Loop {
     if (sensors_ && (times.size() < count || normals.ndim() != 2 || normals.shape(1) != K_ ||
                      normals.shape(0) < sensor_state_[1] + count))
       throw std::invalid_argument("loop.run: sensor times or normals of the wrong shape (SensorModel.reserve)");
-    const double* tm = sensors_ ? times.data() : nullptr;
+    if (window && (!window_set_ || post || times.size() < count))
+      throw std::invalid_argument("loop.run: a capture window without set_window, after the grasp or without times");
+    const double* tm = times.size() >= count ? times.data() : nullptr;
     const double* zs = sensors_ ? normals.data() : nullptr;
     limit_ << force_limit, torque_limit, joint_limit_, wheel_limit_;
     const double *R = R_e.data(), *p = p_e.data(), *ve = v_e.data(), *ae = a_e.data();
     const double *qn = q_n.data(), *dqn = dq_n.data(), *ddqn = ddq_n.data();
     int done = 0, status = LOOP_DONE;
+    post_ = post;
     {
       py::gil_scoped_release release;
       for (; done < count; ++done) {
         const int i = rows == 1 ? 0 : done;
         const auto t0 = Clock::now();
-        const Matrix3d Rd = Eigen::Map<const Mat3R>(R + 9 * i);
+        if (window && tm[done] >= t_check_ && capture_due(tm[done])) {  // Python closes the latch or ends
+          status = LOOP_PYTHON;
+          break;
+        }
+        Matrix3d Rd = Eigen::Map<const Mat3R>(R + 9 * i);
+        Vector3d pd = Eigen::Map<const Vector3d>(p + 3 * i);
+        Vec6 vd = Eigen::Map<const Vec6>(ve + 6 * i), ad = Eigen::Map<const Vec6>(ae + 6 * i);
         if (sensors_) save_sensors();
-        if (!measure(post, sensors_ ? tm[done] : 0.0, sensors_ ? zs + K_ * sensor_state_[1] : nullptr) ||
-            !control(post, Rd, Eigen::Map<const Vector3d>(p + 3 * i), Eigen::Map<const Vec6>(ve + 6 * i),
-                     Eigen::Map<const Vec6>(ae + 6 * i), Eigen::Map<const VectorXd>(qn + n_ * i, n_),
+        const bool measured = measure(post, tm ? tm[done] : 0.0, sensors_ ? zs + K_ * sensor_state_[1] : nullptr);
+        ref_blended_ = measured && window && handover_T_ > 0 && t_meas_ > t_handover_;
+        if (ref_blended_) handover(Rd, pd, vd, ad);
+        if (window) {
+          ref_R_ = Rd;
+          ref_p_ = pd;
+          ref_v_ = vd;
+          ref_a_ = ad;
+        }
+        if (!measured ||
+            !control(post, Rd, pd, vd, ad, Eigen::Map<const VectorXd>(qn + n_ * i, n_),
                      Eigen::Map<const VectorXd>(dqn + n_ * i, n_), Eigen::Map<const VectorXd>(ddqn + n_ * i, n_),
                      tau_b_max)) {
           if (sensors_) restore_sensors();  // Python takes this step: its measurement too
@@ -259,7 +305,11 @@ class Loop {
     py::tuple out = py::make_tuple(peaks_(0), peaks_(1), peaks_(2), peaks_(3), peaks_(4), peaks_(5), steps_,
                                    force_solves_, force_failures_, torque_solves_, Eigen::Vector3d(imp_f_),
                                    Eigen::Vector3d(imp_tau_), Eigen::Vector3d(imp_L_), VectorXd(imp_joint_),
-                                   VectorXd(imp_wheel_), min_clear_, min_pair_, min_step_, last_clear_);
+                                   VectorXd(imp_wheel_), min_clear_, min_pair_, min_step_, last_clear_,
+                                   VectorXd(limit_steps_), VectorXd(limit_first_), VectorXd(limit_side_));
+    limit_steps_.setZero();
+    limit_first_.setConstant(-1.0);
+    limit_side_.setZero();
     peaks_.setZero();
     steps_ = force_solves_ = force_failures_ = torque_solves_ = 0;
     imp_f_.setZero();
@@ -271,6 +321,24 @@ class Loop {
     min_pair_ = -1;
     min_step_ = since_take_ = 0;
     return out;
+  }
+
+  // The capture window of the approach (MissionLoop: capture checks from t_check on, the deadline,
+  // the tolerances: position m, orientation rad, speed m/s, angular speed rad/s) and the hand-over
+  // reference (UnifiedController.reference: from t_handover on, over T seconds; the client's
+  // nominal inertia, the grasp frame in the client frame).
+  void set_window(double t_check, double deadline, const Eigen::Vector4d& tol, double t_handover, double T,
+                  const Matrix3d& inertia, const Matrix3d& R_grasp, const Vector3d& p_grasp) {
+    t_check_ = t_check;
+    deadline_ = deadline;
+    tol_ = tol;
+    t_handover_ = t_handover;
+    handover_T_ = T;
+    inertia_lu_ = inertia.partialPivLu();
+    inertia_ = inertia;
+    R_grasp_ = R_grasp;
+    p_grasp_ = p_grasp;
+    window_set_ = true;
   }
 
   // Per-step timing of the next `capacity` steps (for benchmarks): rows (post-grasp 0/1, the
@@ -291,6 +359,11 @@ class Loop {
   Vec6 F_e_;
   VectorXd applied_;
   bool saturated_ = false, force_ok_ = true, force_active_ = false, torque_ok_ = true, torque_active_ = false;
+  // the last step's reference in a capture window (blended: the hand-over applied)
+  Matrix3d ref_R_ = Matrix3d::Identity();
+  Vector3d ref_p_ = Vector3d::Zero();
+  Vec6 ref_v_ = Vec6::Zero(), ref_a_ = Vec6::Zero();
+  bool ref_blended_ = false;
 
  private:
   Core& core_;
@@ -320,6 +393,23 @@ class Loop {
   std::vector<int> pairs_;
   VectorXd joint_lower_, joint_upper_;
   bool monitor_clearance_ = true;
+  // the grasp pair's exemption, the joint-limit hits since take(), the capture window
+  int grasp_site_ = 0, handle_geom_ = -1, handle_affinity_ = 0, tool_bit_ = 0;
+  std::vector<int> grasp_pair_;
+  double grasp_envelope_ = 0.0;
+  double* grasp_exempt_ = nullptr;
+  std::int32_t* geom_conaffinity_ = nullptr;
+  MjObjVelFn mj_object_velocity_ = nullptr;
+  bool post_ = false;
+  VectorXd limit_steps_, limit_first_, limit_side_;
+  bool window_set_ = false;
+  double t_check_ = 0.0, deadline_ = 0.0, t_handover_ = 0.0, handover_T_ = 0.0, t_meas_ = 0.0;
+  Eigen::Vector4d tol_ = Eigen::Vector4d::Zero();
+  Matrix3d inertia_ = Matrix3d::Identity(), R_grasp_ = Matrix3d::Identity();
+  Eigen::PartialPivLU<Matrix3d> inertia_lu_;
+  Vector3d p_grasp_ = Vector3d::Zero();
+  Vector3d mc_p_ = Vector3d::Zero(), mc_v_ = Vector3d::Zero(), mc_w_ = Vector3d::Zero();  // measured client
+  Eigen::Vector4d mc_q_ = Eigen::Vector4d(0, 0, 0, 1);  // x y z w
   Eigen::Vector3d imp_f_, imp_tau_, imp_L_;
   VectorXd imp_joint_, imp_wheel_;
   double min_clear_ = std::numeric_limits<double>::infinity();
@@ -430,6 +520,11 @@ class Loop {
       wrench_ << -(Re.transpose() * f), -(Re.transpose() * tau_e);
     }
     if (sensors_) return sensed(post, t, z, qc, nc, vc);
+    t_meas_ = t;  // the measured client, as MujocoPlant.measure gives it (the hand-over reference)
+    mc_p_ = Eigen::Map<const Vector3d>(qpos_ + client_qpos_);
+    mc_q_ << qc[1] / nc, qc[2] / nc, qc[3] / nc, qc[0] / nc;
+    mc_v_ = vc;
+    mc_w_ = Eigen::Map<const Vector3d>(qvel_ + client_dof_ + 3);
     if (!(q_.allFinite() && v_.allFinite() && std::isfinite(nc) && vc.allFinite() && finite(qpos_ + client_qpos_, 3) &&
           finite(qvel_ + client_dof_ + 3, 3) && wrench_.allFinite()))
       return false;
@@ -503,6 +598,11 @@ class Loop {
     for (int j = 0; j < r; ++j) q_(7 + n + j) = o[15 + 2 * n + r + j];
     const double* c = o + 15 + 2 * n + 2 * r;  // client position 3, quaternion 4, twist 6; wrench 6
     if (!(q_.allFinite() && v_.allFinite() && finite(c, 19) && std::isfinite(o[0]))) return false;
+    t_meas_ = o[0];  // what the controller sees of the client (the hand-over reference)
+    mc_p_ = Eigen::Map<const Vector3d>(c);
+    mc_q_ = Eigen::Map<const Eigen::Vector4d>(c + 3);
+    mc_v_ = Eigen::Map<const Vector3d>(c + 7);
+    mc_w_ = Eigen::Map<const Vector3d>(c + 10);
     const double nq_b = q_.segment<4>(3).norm();
     const double nq_c = std::sqrt(c[3] * c[3] + c[4] * c[4] + c[5] * c[5] + c[6] * c[6]);
     return std::abs(nq_b - 1.0) <= 1e-6 && std::abs(nq_c - 1.0) <= 1e-6;
@@ -601,6 +701,87 @@ class Loop {
     }
   }
 
+  // spatial.rotation_angle: atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2)
+  static double rotation_angle(const Matrix3d& R) {
+    const double x = R(2, 1) - R(1, 2), y = R(0, 2) - R(2, 0), z = R(1, 0) - R(0, 1);
+    return std::atan2(0.5 * std::sqrt(x * x + y * y + z * z), 0.5 * (R(0, 0) + R(1, 1) + R(2, 2) - 1.0));
+  }
+  // spatial.log_so3 (pinocchio::log3 away from pi: theta / (2 sin theta) vee(R - R^T), its Taylor
+  // series below eps^(1/3); near pi, Eigen's angle-axis)
+  static Vector3d log3(const Matrix3d& R) {
+    const double tr = std::min(3.0, std::max(-1.0, R.trace()));
+    const double theta = std::acos((tr - 1.0) / 2.0);
+    const double pi = 3.14159265358979323846;
+    if (theta >= pi - 1e-2) {
+      const Eigen::AngleAxisd aa(R);
+      return aa.angle() * aa.axis();
+    }
+    const double eps3 = std::cbrt(std::numeric_limits<double>::epsilon());
+    const double t = (theta > eps3 ? theta / std::sin(theta) : 1.0 + theta * theta / 6.0) / 2.0;
+    return t * Vector3d(R(2, 1) - R(1, 2), R(0, 2) - R(2, 0), R(1, 0) - R(0, 1));
+  }
+
+  // The capture window's check before a step at plant time t (mission.run_mission): true if Python
+  // must take the step: MujocoPlant.capture_check within the tolerances (to 1e-9 of them, so that
+  // Python decides every case near them) or past the deadline.
+  bool capture_due(double t) {
+    if (t > deadline_) return true;
+    const Vector3d dp = Eigen::Map<const Vector3d>(site_xpos_ + 3 * ee_site_) -
+                        Eigen::Map<const Vector3d>(site_xpos_ + 3 * grasp_site_);
+    const Matrix3d Re = Eigen::Map<const Mat3R>(site_xmat_ + 9 * ee_site_);
+    const Matrix3d Rg = Eigen::Map<const Mat3R>(site_xmat_ + 9 * grasp_site_);
+    double ve[6], vg[6];
+    mj_object_velocity_(mj_model_, mj_data_, 6 /* mjOBJ_SITE */, ee_site_, ve, 0);
+    mj_object_velocity_(mj_model_, mj_data_, 6, grasp_site_, vg, 0);  // [angular; linear]
+    const Vector3d dv(ve[3] - vg[3], ve[4] - vg[4], ve[5] - vg[5]), dw(ve[0] - vg[0], ve[1] - vg[1], ve[2] - vg[2]);
+    const double slack = 1.0 + 1e-9;
+    return dp.norm() <= tol_(0) * slack && rotation_angle(Matrix3d(Rg * Re.transpose())) <= tol_(1) * slack &&
+           dv.norm() <= tol_(2) * slack && dw.norm() <= tol_(3) * slack;
+  }
+
+  // UnifiedController.reference's hand-over after the approach time: the predicted grasp frame
+  // (R, p, v, a: from the reference arrays) blended into the measured one (_measured_grasp: pose,
+  // twist, torque-free acceleration with the nominal inertia) with the quintic s of
+  // reference.quintic_blend over handover_T_.
+  void handover(Matrix3d& R, Vector3d& p, Vec6& v, Vec6& a) const {
+    const Matrix3d Rc = Eigen::Quaterniond(mc_q_(3), mc_q_(0), mc_q_(1), mc_q_(2)).normalized().toRotationMatrix();
+    const Vector3d w_b = mc_w_;
+    const Vector3d dw_b = -inertia_lu_.solve(Vector3d(w_b.cross(inertia_ * w_b)));
+    const Vector3d w = Rc * w_b, dw = Rc * dw_b, r = Rc * p_grasp_;
+    const Vector3d gv = Rc * mc_v_ + w.cross(r);
+    const Vector3d ga = dw.cross(r) + w.cross(w.cross(r));
+    const Matrix3d gR = Rc * R_grasp_;
+    const Vector3d gp = mc_p_ + r;
+    Vec6 g_v, g_a;
+    g_v << gv, w;
+    g_a << ga, dw;
+    const double u = (t_meas_ - t_handover_) / handover_T_;
+    double s = 1.0, ds = 0.0, dds = 0.0;
+    if (u <= 0.0) {
+      s = 0.0;
+    } else if (u < 1.0) {
+      s = u * u * u * (10 - 15 * u + 6 * u * u);
+      ds = 30 * u * u * ((1 - u) * (1 - u));
+      dds = 60 * u * (1 - u) * (1 - 2 * u);
+    }
+    ds /= handover_T_;
+    dds /= handover_T_ * handover_T_;
+    const Vector3d dp = gp - p;
+    const Vec6 dv = g_v - v;
+    const Vec6 a_new = a + s * (g_a - a);
+    Vec6 v_new = v + s * dv;
+    v_new.head<3>() += ds * dp;
+    Vec6 a_out = a_new;
+    a_out.head<3>() += 2 * ds * dv.head<3>() + dds * dp;
+    const Vector3d phi = R * log3(Matrix3d(R.transpose() * gR));
+    v_new.tail<3>() += ds * phi;
+    a_out.tail<3>() += 2 * ds * dv.tail<3>() + dds * phi;
+    p = p + s * dp;
+    R = exp3(Vector3d(s * phi)) * R;
+    v = v_new;
+    a = a_out;
+  }
+
   // MujocoPlant._accumulate_impulse: half of this step's impulses, at its start or end
   void impulse(bool end) {
     const double dt = control_period_, h = 0.5 * dt;
@@ -617,21 +798,41 @@ class Loop {
     }
   }
 
-  // MujocoPlant._monitor's per-step part: true if Python must look (overlap, joint limit)
+  // MujocoPlant._monitor's per-step part (joint limits, the grasp pair's exemption, clearance):
+  // true if Python must look (an overlap)
   bool monitor() {
-    bool event = false;
     for (int j = 0; j < n_; ++j) {
       const double q = qpos_[arm_qpos_[j]];
-      if (q <= joint_lower_(j) || q >= joint_upper_(j)) event = true;
+      const bool lo = q <= joint_lower_(j), hi = q >= joint_upper_(j);
+      if (lo || hi) {
+        if (limit_steps_(j) == 0) {
+          limit_first_(j) = static_cast<double>(since_take_);
+          limit_side_(j) = lo ? -1.0 : 1.0;
+        }
+        limit_steps_(j) += 1;
+      }
     }
-    if (!monitor_clearance_) return event;
+    bool exempt = grasp_exempt_[0] != 0.0;
+    if (handle_geom_ >= 0) {  // MujocoPlant.update_grasp_exemption
+      const double* pe = site_xpos_ + 3 * ee_site_;
+      const double* pg = site_xpos_ + 3 * grasp_site_;
+      const double dx = pe[0] - pg[0], dy = pe[1] - pg[1], dz = pe[2] - pg[2];
+      const bool on = post_ || std::sqrt(dx * dx + dy * dy + dz * dz) < grasp_envelope_;
+      if (on != exempt) {
+        exempt = on;
+        grasp_exempt_[0] = on ? 1.0 : 0.0;
+        geom_conaffinity_[handle_geom_] = on ? (handle_affinity_ & ~tool_bit_) : handle_affinity_;
+      }
+    }
+    if (!monitor_clearance_) return false;
     // the pairs in the order of a lower bound of their distance (centre distance minus both
     // bounding-sphere radii): a pair whose bound is above the best distance so far cannot be closer
     const int np = static_cast<int>(order_.size());
     for (int k = 0; k < np; ++k) {
       const int a = pairs_[2 * k], b = pairs_[2 * k + 1];
       const Vector3d d = Eigen::Map<const Vector3d>(geom_xpos_ + 3 * a) - Eigen::Map<const Vector3d>(geom_xpos_ + 3 * b);
-      lower_bound_[k] = d.norm() - geom_rbound_(a) - geom_rbound_(b);
+      lower_bound_[k] = exempt && grasp_pair_[k] ? std::numeric_limits<double>::infinity()
+                                                 : d.norm() - geom_rbound_(a) - geom_rbound_(b);
       order_[k] = k;
     }
     std::sort(order_.begin(), order_.end(), [&](int i, int j) { return lower_bound_[i] < lower_bound_[j]; });
@@ -651,7 +852,7 @@ class Loop {
       min_pair_ = arg;
       min_step_ = since_take_;
     }
-    return event || best < 0.0;
+    return best < 0.0;
   }
 
   // MujocoPlant.step

@@ -6,11 +6,14 @@ command, updates the peaks and steps the plant: after the first step of a phase 
 capture window (approach), or after the grasp step (post-grasp). The compiled loop does exactly
 that, with the same equations (the controller's compiled core), the same QP solver (daqp, here
 from C, warm-started from the very buffers of the Python QP objects), the same clipping and the
-same MuJoCo calls. Everything else stays in Python: the first step, the capture window and the
-grasp, the log rows (the loop stops before the plant step of a logged step, the Python loop
-writes the row from the plant and the controller, then steps the plant) and every step the loop
-declines (a bad measurement, a failed torque QP, an unbounded command: nothing of it is applied,
-the Python path takes it and applies its fallback).
+same MuJoCo calls. The approach's capture window runs here too (:meth:`CompiledLoop.capture_window`):
+the loop checks the capture before each step and hands the step back when the check passes or
+the deadline is past, and computes the hand-over reference (the predicted grasp frame blended into
+the measured one) from the measurement the controller sees. Everything else stays in Python: the
+first step, the grasp itself, the log rows (the loop stops before the plant step of a logged step,
+the Python loop writes the row from the plant and the controller, then steps the plant) and every
+step the loop declines (a bad measurement, a failed torque QP, an unbounded command: nothing of it
+is applied, the Python path takes it and applies its fallback).
 
 ``run_mission(..., loop="auto")`` uses it when it applies (:func:`unavailable_reason` says why
 not): the compiled core with its loop is built, daqp QPs, the plain
@@ -33,7 +36,9 @@ import mujoco
 import numpy as np
 
 from .control import compiled
+from .control.law import TaskReference
 from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, UnifiedController
+from .model.mjcf import TOOL
 from .ports import Command
 from .errors import LoopUnavailableError
 from .plants.mujoco import CLEARANCE_RANGE, IMPULSE_COLUMNS as IMPULSES, MujocoPlant
@@ -73,7 +78,8 @@ def _mujoco_functions() -> dict[str, int]:
     lib = ctypes.CDLL(libs[0])
     return {k: ctypes.cast(getattr(lib, f), ctypes.c_void_p).value
             for k, f in (("forward", "mj_forward"), ("step", "mj_step"), ("forward_skip", "mj_forwardSkip"),
-                         ("runge_kutta", "mj_RungeKutta"), ("geom_distance", "mj_geomDistance"))}
+                         ("runge_kutta", "mj_RungeKutta"), ("geom_distance", "mj_geomDistance"),
+                             ("object_velocity", "mj_objectVelocity"))}
 
 
 def _buffer(a: np.ndarray, name: str) -> np.ndarray:
@@ -109,6 +115,11 @@ class CompiledLoop:
             pairs=[int(g) for pair in plant.clearance_pairs for g in pair], distmax=float(CLEARANCE_RANGE),
             joint_lower=np.asarray(plant.joint_lower, float), joint_upper=np.asarray(plant.joint_upper, float),
             monitor_clearance=bool(plant.monitor_clearance),
+            # the grasp pair's exemption (MujocoPlant.update_grasp_exemption)
+            grasp_site=int(plant.grasp_site), grasp_pairs=[int(x) for x in plant.grasp_pairs],
+            grasp_envelope=float(plant.grasp_envelope), grasp_exempt=_buffer(plant.grasp_exempt, "grasp exemption"),
+            handle_geom=int(plant.handle_geom), handle_affinity=int(plant._handle_affinity), tool_bit=int(TOOL),
+            geom_conaffinity=m.geom_conaffinity,
         )
         fq, tq, cfg = ctrl.force_qp, ctrl.torque_qp, ctrl.config
         t_rows = 3 + len(tq.wheel_rows) + (ctrl.r if cfg.wheel_speed_max is not None else 0)  # eq. (25) and more
@@ -136,7 +147,27 @@ class CompiledLoop:
         self._loop = compiled._core.Loop(ctrl._core, plant_spec, ctrl_spec)
         self._h = float(m.opt.timestep)
         self._post_ref_arrays = None
+        self._window = None  # (t_check, deadline, tolerance): capture_window
+        self._window_set = False
         self.steps = 0  # control steps taken here
+
+    def capture_window(self, t_check: float, deadline: float, tol) -> None:
+        """Run the approach's capture window here too (see the module docstring): capture checks
+        from ``t_check`` on, the ``deadline``, the :class:`~orbitgrasp.plants.mujoco.CaptureTolerance`."""
+        if getattr(compiled._core, "LOOP_HAS_WINDOW", False):
+            self._window = (float(t_check), float(deadline),
+                            np.array([tol.position, tol.orientation, tol.velocity, tol.angular_velocity], float))
+
+    def _set_window(self) -> None:
+        """Hand the window and the hand-over reference's data to the loop (once the approach
+        trajectory exists: after the first step)."""
+        ctrl, traj = self.ctrl, self.ctrl._ee_traj
+        c = ctrl.client_desc
+        t_check, deadline, tol = self._window
+        self._loop.set_window(t_check, deadline, tol, float(traj.t0 + traj.t_a), float(ctrl.config.handover_time),
+                              np.asarray(c.body.inertia, float), np.asarray(c.grasp_rotation, float),
+                              np.asarray(c.grasp_translation, float))
+        self._window_set = True
 
     # ------------------------------------------------------------------------------------------
     def plain_steps(self, count: int, t_check: float) -> int:
@@ -148,6 +179,10 @@ class CompiledLoop:
             return count if plant.grasped and ctrl.config.force_model != "robust-set" else 0
         if ctrl.phase != APPROACH or plant.grasped or ctrl._ee_traj is None:
             return 0
+        if self._window is not None:  # the capture window and the hand-over run here
+            if not self._window_set:
+                self._set_window()
+            return count
         # before the capture window and the reference's hand-over
         end = min(t_check, ctrl._ee_traj.t0 + ctrl._ee_traj.t_a)
         k = 0
@@ -205,6 +240,12 @@ class CompiledLoop:
         for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
             plant.impulse[name] += value
         x, pair, after, last = taken[15:19]
+        steps, first, side = taken[19:22]
+        for j in np.flatnonzero(steps):  # joint-limit hits (MujocoPlant._monitor's)
+            if plant.limit_steps[j] == 0:
+                plant.limit_first_t[j] = t_start + first[j] * self._h * plant.substeps
+                plant.limit_side[j] = side[j]
+            plant.limit_steps[j] += steps[j]
         plant.last_clearance = last
         plant.switch_contacts()
         if x < plant.min_clearance:
@@ -219,7 +260,7 @@ class CompiledLoop:
         status = self._loop.plant_step()
         self._monitored(self._loop.take(), t_start, 1)  # (no control step: no peaks, no counters)
         if status == EVENT:
-            plant._monitor(self._h * plant.substeps)
+            plant._monitor(self._h * plant.substeps, limits=False)  # (the loop counted the limits)
         return status
 
     def run(self, count: int, before_plant: bool, rec) -> tuple[int, int, Command | None]:
@@ -229,16 +270,18 @@ class CompiledLoop:
         ``(steps done, status, command)``."""
         ctrl, plant, loop = self.ctrl, self.plant, self._loop
         post = ctrl.phase == POST_GRASP
+        window = self._window is not None and not post
         refs, last_ref = self._references(count)
         sn = self.sensors
+        times = np.fromiter(self._step_times(count), float, count) if sn is not None or window else self._none
         if sn is not None:
             sn.reserve(count)
-            times, normals = np.fromiter(self._step_times(count), float, count), sn.block
+            normals = sn.block
         else:
-            times, normals = self._none, self._no_normals
+            normals = self._no_normals
         t_start = plant.data.time
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
-                                before_plant, times, normals)
+                                before_plant, times, normals, window)
         taken = loop.take()
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)
@@ -251,10 +294,14 @@ class CompiledLoop:
         if done:
             plant.applied = Command.from_generalized(loop.applied, ctrl.n)
             plant.saturated = bool(loop.saturated)
-        if status == EVENT:  # an overlap or a joint at its limit after the last step: the plant records it
-            plant._monitor(self._h * plant.substeps)
+        if status == EVENT:  # an overlap after the last step: the plant records it (the loop counted the limits)
+            plant._monitor(self._h * plant.substeps, limits=False)
         if status == BEFORE_PLANT:
             ctrl.steps += steps - 1  # finish_compiled_step counts the last one
+            if window:  # the reference the loop used (the hand-over's blend)
+                lr = last_ref
+                last_ref = TaskReference(np.array(loop.ref_R), np.array(loop.ref_p), np.array(loop.ref_v),
+                                         np.array(loop.ref_a), lr.q_n, lr.dq_n, lr.ddq_n)
             cmd = ctrl.finish_compiled_step(post, last_ref, loop.F_e, loop.force_ok, loop.force_active, loop.torque_ok,
                                             loop.torque_active)
         else:

@@ -43,6 +43,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         thruster_torque_limit=scenario.thruster_torque_limit,
         weld_time_constant=sim.weld_time_constant_s,
         weld_damping_ratio=sim.weld_damping_ratio,
+        grasp_envelope=scenario.spec.contact.grasp_envelope_m,
     )
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
@@ -179,6 +180,8 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
+    if fast is not None:
+        fast.capture_window(t_check, deadline, tol)
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:
@@ -193,7 +196,7 @@ def run_mission(
 
     def events() -> bool:  # after plant steps: False if an unplanned contact ends the mission
         nonlocal outcome, collision
-        if len(plant.limit_hits) > len(limit_reported):
+        if plant.limit_hit_count() > len(limit_reported):
             for name, h in plant.limit_hits.items():
                 if name not in limit_reported:
                     limit_reported.add(name)

@@ -29,6 +29,7 @@ from .spatial import quat_xyzw_from_rotation
 def _place(plant, R_b, p_b, q_arm, R_c, p_c) -> None:
     plant.set_configuration(R_b, p_b, q_arm, R_c, p_c)
     mujoco.mj_kinematics(plant.model, plant.data)
+    plant.update_grasp_exemption()  # (the tool on the handle: the grasp pair is exempt)
 
 
 def _ee_in_base(plant, q_arm) -> tuple[np.ndarray, np.ndarray]:

@@ -182,6 +182,9 @@ class ContactSpec(_Strict):
     clearance_margin_m: NonNegative = 0.05
     # the load-time posture check refuses bodies closer than this (m; 0: overlapping only)
     posture_min_clearance_m: float = 0.0
+    grasp_envelope_m: Positive = Field(
+        0.15, description="the tool-handle pair is exempt from contact and clearance only while the end "
+                          "effector is closer than this to the grasp frame (m), and after the latch closes")
 
 
 class InitialSpec(_Strict):

@@ -16,8 +16,10 @@ the next joint origin), the tool (the last link's capsule and the two fingers), 
 and its handle. Which pairs collide is set by ``contype``/``conaffinity`` bits
 (:data:`COLLISION_BITS`): servicer against client, and the arm and tool against the base; not
 link against link (the capsules of a serial chain meet at every joint), not the wheels (inside the
-base box) and not the tool against the handle (the pair the grasp closes: its approach is the
-capture check's business). MuJoCo also drops every parent-child pair (the base and link 1).
+base box). The tool against the handle (the pair the grasp closes) collides like any other pair
+except inside the grasp envelope and after the latch closes: the plant then clears the handle's
+``TOOL`` affinity bit (:meth:`orbitgrasp.plants.mujoco.MujocoPlant.update_grasp_exemption`).
+MuJoCo also drops every parent-child pair (the base and link 1).
 """
 
 from __future__ import annotations
@@ -55,7 +57,7 @@ COLLISION_BITS = {
     "client": (CLIENT, BASE | ARM | TOOL),
     "base": (BASE, CLIENT | ARM | TOOL | HANDLE),
     "arm": (ARM, CLIENT | BASE | HANDLE),
-    "handle": (HANDLE, BASE | ARM),
+    "handle": (HANDLE, BASE | ARM | TOOL),
     "tool": (TOOL, CLIENT | BASE),
     "none": (0, 0),
 }

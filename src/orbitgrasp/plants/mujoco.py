@@ -18,6 +18,14 @@ controller API (:class:`~orbitgrasp.control.unified.Measurement` in,
   (:attr:`MujocoPlant.limit_hits`). MuJoCo's contact detection is switched off while every pair
   is farther apart than :data:`CONTACT_SWITCH_DISTANCE` (no contact can act then: the motion is
   the same), which saves most of its cost.
+* The grasp pair (the tool's geoms, i.e. the last link's capsule and the fingers, against the
+  handle) is exempt from contact and clearance only *near the capture*: while the end effector is
+  within ``grasp_envelope`` (m) of the handle's grasp frame, ``|p_ee - p_grasp| < grasp_envelope``
+  (the capture check's position error), and after the latch closes
+  (:meth:`MujocoPlant.update_grasp_exemption`, after every step). Outside the envelope a tool-handle
+  contact is an unplanned contact like any other. The tool's crude capsule overlaps the handle
+  bar by 8.7 cm (SIM) and 6.8 cm (HIL) at the grasp pose, so the exemption must start before the
+  handle enters the tool's geometry (docs/assumptions.md, "contact").
 * Impulses: :attr:`MujocoPlant.impulse` accumulates, step by step, what the actuators applied
   (the thruster force and torque in world axes, the moment of the thruster force about the
   system CoM, the joint and wheel motor impulses), so that a log can close the momentum balance
@@ -41,7 +49,7 @@ import numpy as np
 from ..ports import Command, Measurement
 from ..errors import DescriptionError, PlantDivergedError
 from ..model.description import ClientDescription, ServicerDescription
-from ..model.mjcf import build_mjcf
+from ..model.mjcf import TOOL, build_mjcf
 from ..spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
 
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
@@ -145,6 +153,7 @@ class MujocoPlant:
         thruster_torque_limit=(np.inf,) * 3,
         weld_time_constant: float = 0.003,
         weld_damping_ratio: float = 5.0,
+        grasp_envelope: float = 0.15,
     ):
         self.servicer_desc, self.client_desc = servicer, client
         self.n, self.r = servicer.n, servicer.r
@@ -209,11 +218,25 @@ class MujocoPlant:
         self.joint_lower = np.array([j.lower for j in servicer.arm.joints])
         self.joint_upper = np.array([j.upper for j in servicer.arm.joints])
         self.joint_names = [j.name for j in servicer.arm.joints]
+        # joint-limit hits, per joint (shared with the compiled loop's monitor, which adds to them
+        # through fastloop.CompiledLoop): control steps at the limit, first time (s), side (-1/+1)
+        self.limit_steps = np.zeros(self.n)
+        self.limit_first_t = np.full(self.n, math.nan)
+        self.limit_side = np.zeros(self.n)
         self.monitor_clearance = True  # the per-step clearance and contact check (step())
         self._pair_a = np.array([a for a, _ in self.clearance_pairs], dtype=int)
         self._pair_b = np.array([b for _, b in self.clearance_pairs], dtype=int)
         self._pair_rb = m.geom_rbound[self._pair_a] + m.geom_rbound[self._pair_b]
         self._geom_xpos = self.data.geom_xpos
+        # the grasp pair's exemption (see the module docstring): its pairs, the handle's affinity
+        self.grasp_envelope = float(grasp_envelope)
+        self.handle_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "handle")
+        tool = {g for g in range(m.ngeom) if m.geom_bodyid[g] == self.last_link_id and m.geom_contype[g] & TOOL}
+        self.grasp_pairs = np.array([(a == self.handle_geom and b in tool) or (b == self.handle_geom and a in tool)
+                                     for a, b in self.clearance_pairs], dtype=bool)
+        self._grasp_pair_set = {frozenset(self.clearance_pairs[i]) for i in np.flatnonzero(self.grasp_pairs)}
+        self._handle_affinity = int(m.geom_conaffinity[self.handle_geom]) if self.handle_geom >= 0 else 0
+        self.grasp_exempt = np.zeros(1)  # 1.0 while exempt (shared with the compiled loop)
         self.last_clearance = -math.inf  # the clearance after the last step (-inf: not measured)
         self.reset_monitor()
 
@@ -231,6 +254,7 @@ class MujocoPlant:
         self.grasped = False
         mujoco.mj_forward(self.model, d)
         self.reset_monitor()
+        self.update_grasp_exemption()
         self.last_clearance = self.clearance()[0]
         self.switch_contacts()
 
@@ -252,10 +276,37 @@ class MujocoPlant:
         self.min_clearance_time = math.nan
         self.contact_event: ContactEvent | None = None  # the first unplanned contact
         self.contact_events = 0  # control steps with an unplanned contact
-        self.limit_hits: dict[str, dict] = {}  # joint -> {"first_t_s", "steps", "side"}
+        self.limit_steps[:] = 0.0
+        self.limit_first_t[:] = math.nan
+        self.limit_side[:] = 0.0
         self.impulse = {k: np.zeros(3) for k in IMPULSE_COLUMNS[:3]}
         self.impulse["impulse_joint"] = np.zeros(self.n)
         self.impulse["impulse_wheel"] = np.zeros(self.r)
+
+    @property
+    def limit_hits(self) -> dict[str, dict]:
+        """Joints that reached a position limit: ``{joint: {"first_t_s", "steps", "side"}}`` in
+        the order of their first hit (``steps``: control steps ended at or past the limit)."""
+        hit = np.flatnonzero(self.limit_steps)
+        hit = sorted(hit.tolist(), key=lambda j: (self.limit_first_t[j], j))
+        return {self.joint_names[j]: {"first_t_s": float(self.limit_first_t[j]), "steps": int(self.limit_steps[j]),
+                                      "side": "lower" if self.limit_side[j] < 0 else "upper"} for j in hit}
+
+    def limit_hit_count(self) -> int:
+        """How many joints reached a position limit (cheap: for the mission loop's checks)."""
+        return int(np.count_nonzero(self.limit_steps))
+
+    def update_grasp_exemption(self) -> None:
+        """The grasp pair exempt (MuJoCo's contact between tool and handle off, the pair out of the
+        clearance) while the end effector is within ``grasp_envelope`` of the grasp frame or the
+        latch is closed; an ordinary pair otherwise. The same rule as csrc/loop.hpp's monitor."""
+        if self.handle_geom < 0:
+            return
+        dp = self._p_ee - self._p_grasp
+        on = self.grasped or math.sqrt(dp[0] * dp[0] + dp[1] * dp[1] + dp[2] * dp[2]) < self.grasp_envelope
+        if on != (self.grasp_exempt[0] != 0.0):
+            self.grasp_exempt[0] = 1.0 if on else 0.0
+            self.model.geom_conaffinity[self.handle_geom] = self._handle_affinity & ~TOOL if on else self._handle_affinity
 
     def take_impulse(self) -> dict[str, np.ndarray]:
         """The actuator impulses since the previous call (world axes; N s, N m s), then zeroed."""
@@ -273,7 +324,8 @@ class MujocoPlant:
 
     def clearance(self) -> tuple[float, int]:
         """The smallest signed distance over :attr:`clearance_pairs` (m; negative: overlap) and
-        the index of its pair. The pair the grasp closes (tool and handle) is not among them.
+        the index of its pair. The grasp pair (tool and handle) counts only while it is not
+        exempt (:meth:`update_grasp_exemption`).
 
         Pairs are measured in the order of a lower bound of their distance (centre distance
         minus both bounding-sphere radii) until that bound exceeds the best distance found."""
@@ -281,6 +333,8 @@ class MujocoPlant:
         xp = self._geom_xpos
         dx = xp[self._pair_a] - xp[self._pair_b]
         bound = np.sqrt(np.einsum("ij,ij->i", dx, dx)) - self._pair_rb
+        if self.grasp_exempt[0]:
+            bound[self.grasp_pairs] = math.inf
         best, arg = math.inf, -1
         pairs = self.clearance_pairs
         for i in np.argsort(bound).tolist():
@@ -302,35 +356,41 @@ class MujocoPlant:
             opt.disableflags = flags
 
     def clearance_report(self) -> list[tuple[float, str, str]]:
-        """Every pair's signed distance (m) with the two bodies' names, smallest first."""
+        """Every pair's signed distance (m) with the two bodies' names, smallest first (the grasp
+        pair only while it is not exempt)."""
         m, d = self.model, self.data
+        exempt = self.grasp_exempt[0] != 0.0
         out = [(float(mujoco.mj_geomDistance(m, d, a, b, CLEARANCE_RANGE, None)), self.body_of_geom(a), self.body_of_geom(b))
-               for a, b in self.clearance_pairs]
+               for (a, b), grasp in zip(self.clearance_pairs, self.grasp_pairs) if not (exempt and grasp)]
         return sorted(out)
 
     def contacts(self) -> list[tuple[int, int, float, float]]:
-        """MuJoCo's active contacts now: ``(geom1, geom2, distance (m, < 0 in penetration), normal force (N))``."""
+        """MuJoCo's active contacts now: ``(geom1, geom2, distance (m, < 0 in penetration), normal force (N))``
+        (not the grasp pair's while it is exempt)."""
         m, d = self.model, self.data
         out = []
         f = np.zeros(6)
+        exempt = self.grasp_exempt[0] != 0.0
         for i in range(d.ncon):
             c = d.contact[i]
-            if c.exclude != 0:
+            if c.exclude != 0 or (exempt and frozenset((int(c.geom1), int(c.geom2))) in self._grasp_pair_set):
                 continue
             mujoco.mj_contactForce(m, d, i, f)
             out.append((int(c.geom1), int(c.geom2), float(c.dist), float(f[0])))
         return out
 
-    def _monitor(self, dt: float) -> None:
-        """After a step of ``dt`` seconds: the clearance minimum, unplanned contacts, joint limits."""
+    def _monitor(self, dt: float, limits: bool = True) -> None:
+        """After a step of ``dt`` seconds: joint limits, the grasp pair's exemption, the clearance
+        minimum, unplanned contacts (csrc/loop.hpp's monitor does the same, in this order)."""
         t = float(self.data.time)
         q = self._qpos[self._arm_q]
         lo, hi = q <= self.joint_lower, q >= self.joint_upper
-        if lo.any() or hi.any():
+        if limits and (lo.any() or hi.any()):
             for j in np.flatnonzero(lo | hi):
-                h = self.limit_hits.setdefault(self.joint_names[j], {"first_t_s": t, "steps": 0,
-                                                                      "side": "lower" if lo[j] else "upper"})
-                h["steps"] += 1
+                if self.limit_steps[j] == 0:
+                    self.limit_first_t[j], self.limit_side[j] = t, -1.0 if lo[j] else 1.0
+                self.limit_steps[j] += 1
+        self.update_grasp_exemption()
         if not self.monitor_clearance:
             return
         x, i = self.clearance()
@@ -474,6 +534,7 @@ class MujocoPlant:
         data[10] = 1.0  # torque scale
         d.eq_active[self.weld_id] = 1
         self.grasped = True
+        self.update_grasp_exemption()
         mujoco.mj_forward(m, d)
 
     def weld_violation(self) -> tuple[float, float]:

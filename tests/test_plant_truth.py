@@ -189,6 +189,60 @@ def test_an_approach_into_the_client_ends_in_collision(tmp_path):
     assert r2.log["t"][-1] > c["t_s"] + 0.4 and r2.metrics["contact_steps"] > 0
 
 
+def _grasp_error(log, i, grasp_position):
+    """|p_ee - p_grasp| at log row i, for a handle at ``grasp_position`` (client frame)."""
+    from orbitgrasp.spatial import rotation_from_quat_xyzw
+
+    R = rotation_from_quat_xyzw(log["client_quaternion"][i])
+    return float(np.linalg.norm(log["ee_position"][i] - (log["client_position"][i] + R @ np.asarray(grasp_position))))
+
+
+@pytest.mark.slow
+def test_the_tool_hitting_the_handle_far_from_the_grasp_pose_is_a_collision(tmp_path):
+    """The tool-handle pair is exempt only within the grasp envelope: with the plant's handle
+    0.1 m longer than the controller's, the tool meets the bar before the planned grasp; with a
+    5 cm envelope that is outside it: outcome collision (tool / handle), in both loops alike.
+    With the default 15 cm envelope the same contact is the grasp's (exempt): the rule, not the
+    geometry, decides. The nominal SIM, whose tool enters the handle 8.5 cm from the grasp frame,
+    captures (test_sim_clearance_and_stack_at_rest)."""
+    text = ('extends = "sim"\nname = "long_handle"\n[plant.client]\ngrasp_position_m = [0.0, 0.0, -1.1]\n'
+            "[contact]\nposture_min_clearance_m = -1.0\n")
+    sc = load_scenario(_write(tmp_path, "long_handle.toml", text + "grasp_envelope_m = 0.05\n"))
+    runs = [run_mission(sc, duration=20.0, loop=loop) for loop in ("compiled", "python")]
+    for r in runs:
+        m = r.metrics
+        assert m["outcome"] == "collision" and not m["captured"]
+        c = m["collision"]
+        assert "handle" in c["geoms"] and set(c["geoms"]) & {"tool", "finger1", "finger2"}
+        assert _grasp_error(r.log, -1, [0.0, 0.0, -1.1]) > 0.05
+        assert m["min_clearance_m"] < 0 and "handle" in m["min_clearance_pair"]
+    assert runs[0].metrics["collision"]["t_s"] == pytest.approx(runs[1].metrics["collision"]["t_s"], abs=1e-9)
+    assert runs[0].metrics["python_loop_steps"] <= 2
+    r = run_mission(load_scenario(_write(tmp_path, "default.toml", text)), duration=20.0)
+    assert r.metrics["collision"] is None and r.metrics["outcome"] != "collision"
+
+
+@pytest.mark.slow
+def test_a_joint_resting_at_its_limit_stays_in_the_compiled_loop():
+    """SIM with joint 4's lower limit at 125 deg (the approach drives it from 132 to 115 deg): the
+    joint rests at its limit for most of the run; both loops report the same hit, and the
+    compiled loop keeps the steps (it counted every step at the limit once handing them to Python)."""
+    sc = load_scenario("sim")
+    hits = {}
+    for loop in ("compiled", "python"):
+        plant = build_plant(sc)
+        jid = mujoco.mj_name2id(plant.model, mujoco.mjtObj.mjOBJ_JOINT, plant.joint_names[3])
+        plant.model.jnt_range[jid, 0] = plant.joint_lower[3] = math.radians(125.0)
+        r = run_mission(sc, plant=plant, duration=12.0, loop=loop)
+        hits[loop] = r.metrics["joint_limit_hits"]
+        if loop == "compiled":
+            assert r.metrics["python_loop_steps"] <= 2
+    (a,), (b,) = hits["compiled"], hits["python"]
+    assert a["joint"] == b["joint"] == sc.servicer.arm.joints[3].name and a["side"] == b["side"] == "lower"
+    assert a["steps"] == b["steps"] >= 0.95 * (12.0 - a["first_t_s"]) / 0.001  # at the limit from then on
+    assert a["first_t_s"] == pytest.approx(b["first_t_s"], abs=1e-9)
+
+
 # ----------------------------------------------------------------------------------------------
 # SIM and HIL end to end: clearance, the stack at rest, the momentum balance from log.parquet
 

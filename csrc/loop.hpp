@@ -9,7 +9,8 @@
 //             arrays, checked (finite, unit quaternions);
 //   control   UnifiedController._step_compiled: Core::nominal, the force QP (eqs. 19-22) and the
 //             torque QP (eqs. 23-25) solved by daqp in C (qp.hpp) with the Python QPs' warm-start
-//             buffers, Core::finish (eq. 16), the guard on |Gamma|;
+//             buffers, the torque QP's best-effort fallback when it is infeasible (best_effort),
+//             Core::finish (eq. 16), the guard on |Gamma|;
 //   apply     MujocoPlant.apply: clip to the actuator limits, wheel speed limit, qfrc_applied;
 //   peaks     the Recorder's peak_* columns;
 //   plant     MujocoPlant.step: MuJoCo's RK4 (or its own step) through the C functions of the
@@ -28,8 +29,8 @@
 //             the measured one, quintic over handover_time) from the measurement the controller
 //             sees (ref_R, ref_p, ref_v, ref_a: the last step's).
 // The loop never decides anything the Python loop decides differently: whatever is not a plain
-// step (the first step of a phase, the capture itself, a bad measurement, a failed torque QP, an
-// unbounded command) returns to Python before anything of that step is applied, with the QPs'
+// step (the first step of a phase, the capture itself, a bad measurement, an unbounded command)
+// returns to Python before anything of that step is applied, with the QPs'
 // warm starts and counters as they were, and the Python loop takes that step.
 //
 // MjData is reached only through numpy views of its arrays and the two struct addresses the
@@ -51,6 +52,7 @@
 #include <chrono>
 #include <cstdint>
 #include <limits>
+#include <memory>
 
 namespace orbitgrasp {
 
@@ -174,6 +176,16 @@ class Loop {
     max_gen_force_ = ctrl["max_generalized_force"].cast<double>();
     x_prev_f_ = arr(ctrl, "x_prev_force");
     x_prev_t_ = r_ > 0 ? arr(ctrl, "x_prev_torque") : nullptr;
+    if (r_ > 0 && ctrl.contains("x_prev_fallback")) {  // TorqueRedistributionQP._best_effort's QP
+      fallback_rows_ = ctrl["fallback_rows"].cast<int>();
+      wheel_rows_ = ctrl["wheel_rows"].cast<int>();
+      if (fallback_rows_ > 0) {
+        x_prev_fb_ = arr(ctrl, "x_prev_fallback");
+        fbqp_ = std::make_unique<DaqpQP>(r_, fallback_rows_);
+        if (wheel_rows_ > 0 && wheel_rows_ < fallback_rows_) fb2qp_ = std::make_unique<DaqpQP>(r_, wheel_rows_);
+      }
+      fallback_on_ = true;
+    }
     if (ctrl.contains("sensor_sigma")) {
       sensors_ = true;
       sigma_ = ctrl["sensor_sigma"].cast<VectorXd>();
@@ -306,7 +318,9 @@ class Loop {
                                    force_solves_, force_failures_, torque_solves_, Eigen::Vector3d(imp_f_),
                                    Eigen::Vector3d(imp_tau_), Eigen::Vector3d(imp_L_), VectorXd(imp_joint_),
                                    VectorXd(imp_wheel_), min_clear_, min_pair_, min_step_, last_clear_,
-                                   VectorXd(limit_steps_), VectorXd(limit_first_), VectorXd(limit_side_));
+                                   VectorXd(limit_steps_), VectorXd(limit_first_), VectorXd(limit_side_),
+                                   torque_failures_);
+    torque_failures_ = 0;
     limit_steps_.setZero();
     limit_first_.setConstant(-1.0);
     limit_side_.setZero();
@@ -431,7 +445,13 @@ class Loop {
   std::vector<double> saved_delay_;
   std::int64_t saved_state_[2] = {0, 0};
   Eigen::Matrix<double, 6, 1> peaks_;
-  long steps_ = 0, force_solves_ = 0, force_failures_ = 0, torque_solves_ = 0;
+  long steps_ = 0, force_solves_ = 0, force_failures_ = 0, torque_solves_ = 0, torque_failures_ = 0;
+  // the torque QP's fallback (TorqueRedistributionQP._best_effort): its QP with the Python one's
+  // warm start, and the one without the wheel-speed rows (cold started, as Python makes it anew)
+  bool fallback_on_ = false;
+  int fallback_rows_ = 0, wheel_rows_ = 0;
+  double* x_prev_fb_ = nullptr;
+  std::unique_ptr<DaqpQP> fbqp_, fb2qp_;
 
   using Clock = std::chrono::steady_clock;
   std::vector<double> timing_;
@@ -627,7 +647,7 @@ class Loop {
       F_e_ = c.F_e_nom;
       force_ok_ = true;
       force_active_ = false;
-      int fs = 0, ff = 0;
+      int fs = 0, ff = 0, tf = 0;
       if (post && force_qp_on_) {  // steps 5-7, eqs. (19)-(22): ForceLimitQP.solve_problem
         c.force_problem(F_c_max_, force_model_);
         if (c.fC.rows() != fqp_.nc()) throw std::logic_error("force QP size");
@@ -647,11 +667,18 @@ class Loop {
       torque_active_ = false;
       if (torque_qp_on_) {  // step 8, eqs. (23)-(25): TorqueRedistributionQP.solve_problem
         if (c.tC.rows() != tqp_.nc()) throw std::logic_error("torque QP size");
-        if (!tqp_.solve(c.tH, c.tg, c.tC, c.tl, c.tu, x_prev_t_)) return restore();
-        const VectorXd& y = tqp_.x();
-        const Vector3d tau_b = c.Gamma_bar.segment<3>(3) + c.Bt * y;
-        for (int k = 0; k < 3; ++k) torque_active_ = torque_active_ || std::abs(tau_b(k)) >= tau_b_max(k) * (1 - 1e-6);
-        F_r = c.tV * y;
+        if (tqp_.solve(c.tH, c.tg, c.tC, c.tl, c.tu, x_prev_t_)) {
+          const VectorXd& y = tqp_.x();
+          const Vector3d tau_b = c.Gamma_bar.segment<3>(3) + c.Bt * y;
+          for (int k = 0; k < 3; ++k) torque_active_ = torque_active_ || std::abs(tau_b(k)) >= tau_b_max(k) * (1 - 1e-6);
+          F_r = c.tV * y;
+        } else {  // infeasible: the documented best effort (TorqueRedistributionQP.solve_problem)
+          if (!fallback_on_) return restore();
+          F_r = c.tV * best_effort(F_r);
+          torque_ok_ = false;
+          torque_active_ = true;
+          ++tf;
+        }
       }
       c.finish(F_r);  // step 9, eq. (16)
       G_ = c.Gamma;
@@ -660,10 +687,39 @@ class Loop {
       force_solves_ += fs;
       force_failures_ += ff;
       torque_solves_ += torque_qp_on_ ? 1 : 0;
+      torque_failures_ += tf;
       return true;
     } catch (const std::exception&) {
       return restore();
     }
+  }
+
+  // TorqueRedistributionQP._best_effort: min |tau_b|^2 within the wheels' rows (motor torque, and
+  // speed where given), i.e. the wheels take what they can and the thrusters the rest; without
+  // the speed rows if even those conflict; the nominal F_r (in y: V^T F_r) if all fails. In the
+  // variables y of the torque QP (tau_b = Gamma_bar_b + B_t y).
+  VectorXd best_effort(const VectorXd& F_r_nominal) {
+    const Core& c = core_;
+    const int r = r_;
+    QPMat H = c.Bt.transpose() * c.Bt;
+    H.diagonal().array() += 1e-9 * (1.0 + H.diagonal().maxCoeff());  // TorqueRedistributionQP.TIKHONOV
+    const VectorXd g = c.Bt.transpose() * Vector3d(c.Gamma_bar.segment<3>(3));
+    const VectorXd y_nominal = c.tV.transpose() * F_r_nominal;
+    if (fallback_rows_ == 0) {
+      const VectorXd x = Eigen::MatrixXd(H).partialPivLu().solve(-g);
+      return x.allFinite() ? x : y_nominal;
+    }
+    const int key = fallback_rows_;
+    const QPMat C_w = c.tC.bottomRows(key);
+    const VectorXd l_w = c.tl.tail(key), u_w = c.tu.tail(key);
+    if (fbqp_->solve(H, g, C_w, l_w, u_w, x_prev_fb_)) return fbqp_->x();
+    if (fb2qp_) {
+      const int nw = wheel_rows_;
+      VectorXd x0 = VectorXd::Zero(r);
+      if (fb2qp_->solve(H, g, QPMat(C_w.topRows(nw)), VectorXd(l_w.head(nw)), VectorXd(u_w.head(nw)), x0.data()))
+        return fb2qp_->x();
+    }
+    return y_nominal;
   }
 
   // MujocoPlant.apply

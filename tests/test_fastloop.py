@@ -101,30 +101,35 @@ def test_compiled_loop_flies_the_python_loop_mission(sim):
 
 
 @pytest.mark.slow
-def test_declined_steps_take_the_python_fallback(sim):
+def test_an_infeasible_torque_qp_takes_its_fallback_in_the_compiled_loop(sim):
     """With 2 Nm wheels the torque QP is infeasible just after capture (docs/assumptions.md): the
-    compiled loop hands those steps to the Python path, whose best-effort fallback applies;
-    the mission is the Python loop's."""
+    compiled loop applies the documented best-effort fallback itself (no step goes back to
+    Python for it), with the Python loop's result and failure count."""
     sc = load_scenario("sim", {"servicer": {"wheels": {"torque_limit_Nm": 2.0}}})
     a = run_mission(sc, duration=21.5, loop="python")
     b = run_mission(sc, duration=21.5, loop="compiled")
     assert a.metrics["torque_qp_failures"] > 0
-    assert b.metrics["python_loop_steps"] >= a.metrics["torque_qp_failures"]
+    assert b.metrics["torque_qp_failures"] == a.metrics["torque_qp_failures"]
+    assert b.metrics["python_loop_steps"] <= 2
+    post = a.log["post_grasp"] > 0
+    assert not a.log["torque_qp_ok"][post].all()
     _compare(a, b)
 
 
 @pytest.mark.slow
 def test_wheel_speed_rows_and_a_client_rate_error_in_the_compiled_loop():
     """The hard cases with the torque QP's wheel-speed rows (infeasible for 0.26 s after capture:
-    261 steps declined to the Python fallback) and with a 10 % error of the measured client rate
-    (no noise: the loop applies) fly the Python loop's missions."""
+    the fallback, in the compiled loop) and with a 10 % error of the measured client rate (no
+    noise: the loop applies; the capture window and its hand-over reference run compiled until
+    the deadline) fly the Python loop's missions."""
     ws = load_scenario(bundled_scenario("hard/wheel_saturation"))
     a, b = run_mission(ws, duration=21.0, loop="python"), run_mission(ws, duration=21.0, loop="compiled")
-    assert a.metrics["torque_qp_failures"] > 100 and b.metrics["python_loop_steps"] > 100
+    assert a.metrics["torque_qp_failures"] > 100 and b.metrics["python_loop_steps"] <= 2
+    assert b.metrics["torque_qp_failures"] == a.metrics["torque_qp_failures"]
     _compare(a, b)
     mg = load_scenario(bundled_scenario("hard/missed_grasp"))
-    a, b = run_mission(mg, duration=21.0, loop="python"), run_mission(mg, duration=21.0, loop="compiled")
-    assert b.metrics["compiled_loop_steps"] > 19000
+    a, b = run_mission(mg, duration=26.0, loop="python"), run_mission(mg, duration=26.0, loop="compiled")
+    assert a.outcome == "no capture" and b.metrics["python_loop_steps"] <= 2
     _compare(a, b)
 
 

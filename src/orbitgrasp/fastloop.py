@@ -12,8 +12,10 @@ the deadline is past, and computes the hand-over reference (the predicted grasp 
 the measured one) from the measurement the controller sees. Everything else stays in Python: the
 first step, the grasp itself, the log rows (the loop stops before the plant step of a logged step,
 the Python loop writes the row from the plant and the controller, then steps the plant) and every
-step the loop declines (a bad measurement, a failed torque QP, an unbounded command: nothing of it
-is applied, the Python path takes it and applies its fallback).
+step the loop declines (a bad measurement, an unbounded command: nothing of it is applied, the
+Python path takes it and applies its fallback). An infeasible torque QP gets its documented
+fallback here (the best effort of ``TorqueRedistributionQP._best_effort``, from the same
+warm-start buffer).
 
 ``run_mission(..., loop="auto")`` uses it when it applies (:func:`unavailable_reason` says why
 not): the compiled core with its loop is built, daqp QPs, the plain
@@ -37,6 +39,7 @@ import numpy as np
 
 from .control import compiled
 from .control.law import TaskReference
+from .control.qp import DenseQP
 from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, UnifiedController
 from .model.mjcf import TOOL
 from .ports import Command
@@ -132,6 +135,13 @@ class CompiledLoop:
             x_prev_torque=_buffer(tq.qp_for_rows(t_rows).warm_start, "torque QP warm start"),
             force_rows=fq._qp.nc, torque_rows=t_rows,
         )
+        if ctrl.r > 0:  # the torque QP's best-effort fallback (TorqueRedistributionQP._best_effort)
+            key = t_rows - 3
+            if key > 0 and (tq._fallback is None or tq._fallback.nc != key):
+                tq._fallback = DenseQP(ctrl.r, key, tq._qp.backend)  # (what its first use would make)
+            ctrl_spec.update(fallback_rows=key, wheel_rows=len(tq.wheel_rows),
+                             x_prev_fallback=_buffer(tq._fallback.warm_start, "torque fallback warm start")
+                             if key > 0 else np.zeros(ctrl.r))
         sn = self.sensors
         if sn is not None:
             if sn.n is None:
@@ -290,6 +300,7 @@ class CompiledLoop:
         ctrl.force_qp.solves += f_solves
         ctrl.force_qp.failures += f_failures
         ctrl.torque_qp.solves += t_solves
+        ctrl.torque_qp.failures += taken[22]
         cmd = None
         if done:
             plant.applied = Command.from_generalized(loop.applied, ctrl.n)

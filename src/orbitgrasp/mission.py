@@ -227,12 +227,16 @@ def run_mission(
     k, declined = 0, -1
     while True:
         if fast is not None and k < steps and k != declined:
-            # a block of plain steps in the compiled loop (fastloop.py); a logged step alone,
-            # stopped before its plant step
-            logged = k % every == 0 or (poses is not None and k % pose_every == 0)
-            count = fast.plain_steps(1 if logged else min(next_logged(k), steps) - k, t_check)
+            # a block of plain steps in the compiled loop (fastloop.py) up to and including the
+            # next logged step, stopped before that step's plant step (one call per log row)
+            if k % every == 0 or (poses is not None and k % pose_every == 0):
+                want, stop = 1, True
+            else:
+                j = next_logged(k)
+                want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+            count = fast.plain_steps(want, t_check)
             if count:
-                done, status, cmd = fast.run(count, logged, rec)
+                done, status, cmd = fast.run(count, stop and count == want, rec)
                 k += done
                 if status == fastloop.PYTHON:  # declined: the Python path takes step k
                     declined = k

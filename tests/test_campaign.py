@@ -12,7 +12,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import pytest
 
-from orbitgrasp.studies.campaign import cases, finished_rows, load_campaign, perturbed_client, run_campaign
+from orbitgrasp.studies.campaign import cases, finished_rows, load_campaign, make_executor, perturbed_client, run_campaign
 from orbitgrasp.errors import ScenarioError
 
 TINY = """
@@ -48,16 +48,14 @@ def test_cases_and_perturbation(tiny, sim):
 
 
 def test_pool_and_dask_give_identical_tables(tiny, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    pytest.importorskip("dask.distributed")
     with ProcessPoolExecutor(2) as ex:
         a = run_campaign(tiny, tmp_path / "pool", executor=ex)
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
-    client = distributed.Client(cluster)
+    ex, close = make_executor("local", 2)  # what `orbitgrasp campaign --dask local` runs on
     try:
-        b = run_campaign(tiny, tmp_path / "dask", executor=client.get_executor(pure=False))
+        b = run_campaign(tiny, tmp_path / "dask", executor=ex)
     finally:
-        client.close()
-        cluster.close()
+        close()
     assert [r["id"] for r in a] == [r["id"] for r in b]
     assert all(r["status"] == "ok" for r in a)
     for ra, rb in zip(a, b):

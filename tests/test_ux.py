@@ -243,11 +243,18 @@ def test_dask_local_is_quiet_and_has_no_dashboard(tiny_campaign, tmp_path):
     assert "INFO" not in res.stderr and "dashboard" not in res.stderr.lower(), res.stderr
     from orbitgrasp.studies.campaign import make_executor
 
-    ex, close = make_executor("local", 1)
+    ex, close = make_executor("local", 2)
     try:
-        # the scheduler's HTTP server (health, metrics) always runs: on a free loopback port, not
-        # the dashboard's fixed :8787
-        assert ex._client.scheduler_info()["services"].get("dashboard") != 8787
+        client = ex._client
+        info = client.scheduler_info()
+        # no HTTP server anywhere: a Dask node registers its HTTP server (dashboard or not: the
+        # health and metrics routes) as the service "dashboard"
+        assert info["services"] == {}, info["services"]
+        assert len(info["workers"]) == 2 and all(w["services"] == {} for w in info["workers"].values()), info["workers"]
+        assert not client.run_on_scheduler(lambda dask_scheduler: hasattr(dask_scheduler, "http_server"))
+        assert not any(client.run(lambda dask_worker: hasattr(dask_worker, "http_server")).values())
+        assert client.cluster.dashboard_link == ""
+        assert ex.submit(sum, [1, 2]).result() == 3  # and the cluster still computes
     finally:
         close()
 

@@ -27,7 +27,8 @@ metrics under the names of ``metrics.json``.
 
 Execution uses a :class:`concurrent.futures.Executor`: a local ``ProcessPoolExecutor`` by
 default, or a Dask cluster's executor (``Client.get_executor()``) with ``--dask ADDRESS`` /
-``--dask local``: the same code path either way.
+``--dask local`` (a cluster on this machine without any HTTP server: studies/dask_cluster.py): the
+same code path either way.
 """
 
 from __future__ import annotations
@@ -388,7 +389,7 @@ def make_executor(dask: str | None, workers: int | None, verbose: bool = False):
 
         return ex, close_pool
     try:
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client
     except ImportError:
         raise OrbitgraspError(f"--dask {dask}: needs dask.distributed, which is not installed "
                               "(pip install 'orbitgrasp[campaign]'; or run without --dask on a local process pool)") from None
@@ -396,10 +397,10 @@ def make_executor(dask: str | None, workers: int | None, verbose: bool = False):
     for name in ("distributed", "bokeh", "tornado"):
         logging.getLogger(name).setLevel(quiet)
     if dask == "local":
-        # no dashboard (and no fixed port for the scheduler's HTTP server), worker logs at WARNING
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=quiet,
-                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})  # (HTTP: health, metrics)
+        # no HTTP server at all (no dashboard, no health/metrics port), worker logs at WARNING
+        from .dask_cluster import local_cluster
+
+        cluster = local_cluster(workers or os.cpu_count() or 1, silence_logs=quiet)
         client = Client(cluster)
 
         def close(abort: bool = False):

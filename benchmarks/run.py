@@ -26,11 +26,14 @@ Keys of the JSON file:
                               src/orbitgrasp/data/scenarios (found there, sim, hil, hard/*), its
                               whole mission as `orbitgrasp run` flies it; scenario_runs has the
                               wall times, loops and step counts (--quick: at most 30 s each)
-  campaign_speedup_2_workers  campaign throughput with 2 workers over 1, on a campaign of 8 cases
-                              of a 30 s SIM mission (>= 20 s of wall time on one worker)
+  campaign_speedup_2_workers  campaign throughput with 2 workers over 1, on a campaign of 30 s SIM
+                              missions sized (and re-run larger if needed) so that it takes >= 20 s
+                              of wall time on one worker; `campaign` has the case count, both wall
+                              times and the load average
   campaign_1000_cases_wall_s  {local_pool_2_workers, dask_local_cluster_2_workers}: wall time of
-                              1000 cases of a 5 s SIM mission (only with --campaign-1000: about
-                              5 minutes each on this machine)
+                              1000 cases of a 5 s SIM mission, and the load average before and
+                              after each (only with --campaign-1000: about 5 minutes each on
+                              this machine). --campaigns-only: only these two keys
   scaling                     controller step (median us) for n in (6, 7, 10), r in (3, 4), and
                               the fitted exponent p of step ~ (6 + n + r)^p
   machine                     cpu count, platform, python, numpy, pinocchio, mujoco versions
@@ -41,6 +44,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import os
 import platform
 import sys
@@ -265,6 +269,18 @@ def _campaign_text(cases: int, duration_s: float) -> str:
     return f'name = "bench"\nscenario = "sim"\nduration_s = {duration_s}\n[vary]\ngain_scale = [{scales}]\n'
 
 
+def _import_mission() -> bool:
+    import orbitgrasp.mission  # noqa: F401
+
+    return True
+
+
+def _warm(ex, workers: int) -> None:
+    """Start the executor's workers and import the mission code in them before timing."""
+    for f in [ex.submit(_import_mission) for _ in range(2 * workers)]:
+        f.result()
+
+
 def _timed_campaign(tmp: Path, tag: str, text: str, executor) -> float:
     from orbitgrasp.studies.campaign import load_campaign, run_campaign
 
@@ -279,32 +295,52 @@ def _timed_campaign(tmp: Path, tag: str, text: str, executor) -> float:
     return wall
 
 
-def bench_campaign(tmp: Path, cases: int = 8, duration_s: float = 30.0) -> dict:
-    """Throughput of 2 workers over 1 on the same campaign (workers started before timing)."""
+CAMPAIGN_MIN_WALL_S = 20.0  # the 1-worker campaign behind campaign_speedup_2_workers takes at least this
+
+
+def bench_campaign(tmp: Path, duration_s: float = 30.0, min_wall_s: float = CAMPAIGN_MIN_WALL_S) -> dict:
+    """Throughput of 2 workers over 1 on the same campaign of ``duration_s`` SIM missions, with
+    as many cases as it takes for the 1-worker campaign to last ``min_wall_s`` (workers started
+    and the mission code imported before timing).
+
+    The case count is sized from a timed case, and grown and run again while the 1-worker wall
+    time stays below ``min_wall_s``: a faster loop or machine cannot turn this into a short
+    campaign whose start-up and tail dominate. The 2-worker campaign runs the same cases.
+    """
     from concurrent.futures import ProcessPoolExecutor
 
-    out = {}
-    for w in (1, 2):
-        with ProcessPoolExecutor(w) as ex:
-            for f in [ex.submit(int) for _ in range(w)]:
-                f.result()  # start the workers before timing
-            out[w] = _timed_campaign(tmp, f"c{w}", _campaign_text(cases, duration_s), ex)
-    return {"cases": cases, "mission_s": duration_s, "wall_1_worker_s": out[1], "wall_2_workers_s": out[2],
-            "speedup": out[1] / out[2]}
+    with ProcessPoolExecutor(1) as ex:
+        _warm(ex, 1)
+        per_case = _timed_campaign(tmp, "probe", _campaign_text(1, duration_s), ex)
+        cases = max(8, 2 * math.ceil(1.2 * min_wall_s / per_case / 2))  # even: both workers busy to the end
+        for attempt in range(5):
+            wall1 = _timed_campaign(tmp, f"c1-{attempt}", _campaign_text(cases, duration_s), ex)
+            if wall1 >= min_wall_s:
+                break
+            cases = 2 * math.ceil(1.2 * cases * min_wall_s / wall1 / 2)
+        else:
+            raise RuntimeError(f"the 1-worker campaign stayed below {min_wall_s:.0f} s ({wall1:.1f} s, {cases} cases)")
+    with ProcessPoolExecutor(2) as ex:
+        _warm(ex, 2)
+        wall2 = _timed_campaign(tmp, "c2", _campaign_text(cases, duration_s), ex)
+    return {"cases": cases, "mission_s": duration_s, "wall_1_worker_s": wall1, "wall_2_workers_s": wall2,
+            "speedup": wall1 / wall2, "min_wall_1_worker_s": min_wall_s, "load_average_1_5_15": os.getloadavg()}
 
 
 def bench_campaign_1000(tmp: Path, cases: int = 1000, duration_s: float = 5.0) -> dict:
-    """1000 cases of a 5 s mission on the local process pool and on a Dask LocalCluster, 2
-    workers each (the cluster started before timing)."""
+    """``cases`` cases of a ``duration_s`` SIM mission on the local process pool and on a Dask
+    cluster on this machine (``--dask local``), 2 workers each, started before timing; the load
+    average (1, 5, 15 min) after each, since the machine may be shared."""
     from orbitgrasp.studies.campaign import make_executor
 
-    out = {"cases": cases, "mission_s": duration_s}
+    out = {"cases": cases, "mission_s": duration_s, "load_average_before": os.getloadavg()}
     for tag, dask in (("local_pool_2_workers", None), ("dask_local_cluster_2_workers", "local")):
         ex, close = make_executor(dask, 2)
         try:
-            for f in [ex.submit(int) for _ in range(2)]:
-                f.result()
+            _warm(ex, 2)
             out[tag] = _timed_campaign(tmp, tag, _campaign_text(cases, duration_s), ex)
+            out[f"{tag}_load_average_after"] = os.getloadavg()
+            print(f"  {tag}: {out[tag]:.1f} s", file=sys.stderr)
         finally:
             close()
     return out
@@ -389,6 +425,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=10000)
     ap.add_argument("--scenarios-only", action="store_true",
                     help="only scenario_realtime_factor (every shipped scenario), then the table")
+    ap.add_argument("--campaigns-only", action="store_true",
+                    help="only the campaign figures (campaign_speedup_2_workers; with --campaign-1000 that too)")
     ap.add_argument("--campaign-1000", action="store_true",
                     help="also campaign_1000_cases_wall_s (about 10 minutes on 2 cores)")
     ap.add_argument("--campaign-cases", type=int, default=1000,
@@ -403,6 +441,11 @@ def main(argv=None) -> int:
     sc = load_scenario("sim")
     out = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
                        "numpy": np.__version__, "pinocchio": pinocchio.__version__, "mujoco": mujoco.__version__}}
+    if args.campaigns_only:
+        campaigns(out, args)
+        Path(args.json).write_text(json.dumps(out, indent=2))
+        print_campaigns(out)
+        return 0
     print("every shipped scenario ...", file=sys.stderr)
     runs = bench_scenarios(args.quick)
     out["scenario_realtime_factor"] = {k: v["realtime_factor"] for k, v in runs.items()}
@@ -431,15 +474,7 @@ def main(argv=None) -> int:
     out["mujoco_step_us"] = bench_mujoco(sc)
     print("scaling ...", file=sys.stderr)
     out["scaling"] = bench_scaling(sc)
-    print("campaign ...", file=sys.stderr)
-    with tempfile.TemporaryDirectory() as tmp:
-        camp = bench_campaign(Path(tmp))
-    out["campaign_speedup_2_workers"] = camp["speedup"]
-    out["campaign"] = camp
-    if args.campaign_1000:
-        print("1000-case campaigns (local pool, Dask LocalCluster) ...", file=sys.stderr)
-        with tempfile.TemporaryDirectory() as tmp:
-            out["campaign_1000_cases_wall_s"] = bench_campaign_1000(Path(tmp), cases=args.campaign_cases)
+    campaigns(out, args)
     print("mission ...", file=sys.stderr)
     mission = bench_mission(sc, 30.0 if args.quick else None)
     out["mission_realtime_factor"] = mission["realtime_factor"]
@@ -453,6 +488,38 @@ def main(argv=None) -> int:
     print_table(out)
     print_scenarios(out)
     return 0
+
+
+def campaigns(out: dict, args) -> None:
+    """campaign_speedup_2_workers (and campaign_1000_cases_wall_s with --campaign-1000) into ``out``."""
+    print("campaign (1 worker, then 2) ...", file=sys.stderr)
+    with tempfile.TemporaryDirectory() as tmp:
+        camp = bench_campaign(Path(tmp))
+    out["campaign_speedup_2_workers"] = camp["speedup"]
+    out["campaign"] = camp
+    if args.campaign_1000:
+        print(f"{args.campaign_cases}-case campaigns (local pool, Dask local cluster) ...", file=sys.stderr)
+        with tempfile.TemporaryDirectory() as tmp:
+            out["campaign_1000_cases_wall_s"] = bench_campaign_1000(Path(tmp), cases=args.campaign_cases)
+
+
+def _campaign_rows(o: dict) -> list[tuple[str, str]]:
+    c = o["campaign"]
+    rows = [("campaign_speedup_2_workers", f"{o['campaign_speedup_2_workers']:.2f} ({c['cases']} cases of "
+                                           f"{c['mission_s']:.0f} s: {c['wall_1_worker_s']:.1f} s on 1 worker, "
+                                           f"{c['wall_2_workers_s']:.1f} s on 2)")]
+    c1000 = o.get("campaign_1000_cases_wall_s")
+    if c1000:
+        rows.append((f"campaign_1000_cases_wall_s, {c1000['cases']} cases (local pool / Dask, 2 workers)",
+                     f"{c1000['local_pool_2_workers']:.1f} / {c1000['dask_local_cluster_2_workers']:.1f}"))
+    return rows
+
+
+def print_campaigns(o: dict) -> None:
+    rows = _campaign_rows(o)
+    w = max(len(r[0]) for r in rows)
+    for k, v in rows:
+        print(f"{k.ljust(w)}  {v}")
 
 
 def print_scenarios(o: dict) -> None:
@@ -488,15 +555,8 @@ def print_table(o: dict) -> None:
         ctl, pl = v["controller"], v["plant"]
         rows.append((f"compiled loop, {k}: controller (median / p99), plant", f"{ctl['median']:.1f} / {ctl['p99']:.1f} "
                      f"(p99 / median {ctl['p99'] / ctl['median']:.2f}), {pl['median']:.1f}"))
-    rows += [
-        ("campaign_speedup_2_workers", f"{o['campaign_speedup_2_workers']:.2f} ({o['campaign']['wall_1_worker_s']:.1f} s "
-                                       f"on 1 worker, {o['campaign']['wall_2_workers_s']:.1f} s on 2)"),
-        ("scaling exponent p (step ~ N^p)", f"{o['scaling']['exponent']:.2f}"),
-    ]
-    c1000 = o.get("campaign_1000_cases_wall_s")
-    if c1000:
-        rows.append((f"campaign_1000_cases_wall_s, {c1000['cases']} cases (local pool / Dask, 2 workers)",
-                     f"{c1000['local_pool_2_workers']:.1f} / {c1000['dask_local_cluster_2_workers']:.1f}"))
+    rows += _campaign_rows(o)
+    rows.append(("scaling exponent p (step ~ N^p)", f"{o['scaling']['exponent']:.2f}"))
     w = max(len(r[0]) for r in rows)
     for k, v in rows:
         print(f"{k.ljust(w)}  {v}")

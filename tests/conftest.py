@@ -48,6 +48,36 @@ def six_joint_servicer(scenario) -> ServicerDescription:
 
 
 @pytest.fixture(scope="session")
+def sim_run():
+    """The bundled SIM mission flown once, whole (130 s), for every test that checks its outcome
+    (tests/test_mission.py: Table III bounds, momentum; tests/test_plant_truth.py: clearance,
+    rest, the momentum balance of its log). Read-only: a test must not change the result.
+
+    Its users run on one xdist worker (the group :data:`SHARED_FLIGHT_GROUP`, set below), so
+    the flight happens once per test run, not once per file that needs it."""
+    from orbitgrasp.mission import run_mission
+
+    return run_mission(load_scenario("sim"))
+
+
+SHARED_FLIGHT_GROUP = "sim_mission"
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Distribution under ``--dist loadgroup`` (pyproject): every test goes to a worker with the
+    rest of its file (as ``loadfile``: module fixtures are computed once), except that the users
+    of the session fixture ``sim_run`` form one group, so the 130 s mission is flown once."""
+    if getattr(config.option, "dist", None) != "loadgroup":  # (no xdist, e.g. tools/mutation.py: nothing to group)
+        return
+    for item in items:
+        if any(m.name == "xdist_group" for m in item.iter_markers()):
+            continue
+        group = SHARED_FLIGHT_GROUP if "sim_run" in getattr(item, "fixturenames", ()) else item.path.name
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
+@pytest.fixture(scope="session")
 def sim_models(sim):
     """Servicer model, combined model with the client attached, client model (SIM)."""
     sm = build_servicer_model(sim.servicer)

@@ -111,9 +111,7 @@ def test_metrics_on_a_synthetic_log():
 # The bundled missions end to end (minutes each): Table III bounds of issues 3 and 4.
 
 
-@pytest.fixture(scope="module")
-def sim_run():
-    return run_mission(load_scenario("sim"))
+# sim_run: the whole SIM mission, flown once per test run (tests/conftest.py)
 
 
 @pytest.mark.slow

@@ -193,9 +193,7 @@ def test_an_approach_into_the_client_ends_in_collision(tmp_path):
 # SIM and HIL end to end: clearance, the stack at rest, the momentum balance from log.parquet
 
 
-@pytest.fixture(scope="module")
-def sim_run():
-    return run_mission(load_scenario("sim"))
+# sim_run: the whole SIM mission, flown once per test run (tests/conftest.py)
 
 
 @pytest.mark.slow

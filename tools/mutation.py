@@ -14,8 +14,9 @@ behaviour) are left out of the score::
 
     score = killed / (mutants - equivalent - not run)   (timeouts and crashed test runs count as killed)
 
-``--quick`` runs a seeded sample of ``quick_sample`` mutants per module (the CI run, a few
-minutes) and exits 1 if the sampled kill rate is below ``quick_threshold``; a full run exits 1 if
+``--quick`` runs a seeded sample of ``quick_sample`` mutants per module (the CI run), all modules
+in one mutmut project (``build/mutation/quick/``: the suite is imported, traced and run clean
+once, not once per module), and exits 1 if the sampled kill rate is below ``quick_threshold``; a full run exits 1 if
 any module is below ``threshold``. Both write the verdicts to ``--out`` (JSON, default
 ``build/mutation/results.json``) and print the score table and every survivor's diff.
 ``--survivors-of RESULTS`` runs again only the mutants that survived in an earlier results file
@@ -230,13 +231,54 @@ def status(code: int | None) -> str:
     return {0: "survived", 5: "no tests", 33: "no tests", 34: "skipped"}.get(code, f"suspicious ({code})")
 
 
+def quick_sample(name: str, names: list[str], cfg: dict) -> list[str]:
+    rng = random.Random(f"{cfg.get('quick_seed', 0)}:{name}")
+    return sorted(rng.sample(sorted(names), min(int(cfg.get("quick_sample", 10)), len(names))))
+
+
+def run_quick(chosen: list[str], mods: dict, cfg: dict, workers: int, equivalent: list[dict]) -> list[dict]:
+    """The CI run: one mutmut project for all chosen modules (their files and the union of their
+    tests), so the suite is imported, traced and run clean once, not once per module; the same
+    seeded sample of each module's mutants as a per-module run would take; scored per module."""
+    files = list(dict.fromkeys(f for m in chosen for f in mods[m]["files"]))
+    tests = list(dict.fromkeys(t for m in chosen for t in mods[m]["tests"]))
+    also = list(dict.fromkeys(a for m in chosen for a in mods[m].get("also_copy", [])))
+    merged = {"files": files, "tests": tests, "also_copy": also}
+    wd = prepare("quick", merged, cfg)
+    t0 = time.monotonic()
+    generate(wd)
+    picked = {}
+    for name in chosen:
+        sel = list(verdicts(wd, mods[name]))
+        if not sel:
+            raise MutationToolError(f"module {name}: no mutants match its files and functions")
+        picked[name] = quick_sample(name, sel, cfg)
+    every = sorted({k for v in picked.values() for k in v})
+    log = wd / "last_run.log"
+    r = mutmut(wd, ["run", *every], workers, capture=True)
+    log.write_text(r.stdout + "\n" + r.stderr)
+    if r.returncode != 0 and not any(c is not None for m in chosen for c in verdicts(wd, mods[m]).values()):
+        tail = (r.stderr or r.stdout).strip().splitlines()[-1:] or ["(no output)"]
+        raise MutationToolError(f"mutmut failed for the quick run (see {log}): {tail[0]}")
+    seconds = round(time.monotonic() - t0, 1)
+    out = []
+    for name in chosen:
+        res = run_module(name, mods[name], cfg, False, workers, equivalent, report_only=True, wd=wd, names=picked[name])
+        res["seconds"] = seconds
+        out.append(res)
+    return out
+
+
 def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equivalent: dict,
-               report_only: bool = False, earlier: dict | None = None) -> dict:
-    wd = prepare(name, mod, cfg, report_only)
+               report_only: bool = False, earlier: dict | None = None, wd: Path | None = None,
+               names: list[str] | None = None) -> dict:
+    """Run (or, ``report_only``, only score) one module; ``names``: score only these mutants of
+    the project in ``wd`` (the quick run's)."""
+    wd = wd or prepare(name, mod, cfg, report_only)
     t0 = time.monotonic()
     if not report_only:
         generate(wd)
-    selected = sorted(verdicts(wd, mod))
+    selected = sorted(names if names is not None else verdicts(wd, mod))
     if not selected:
         raise MutationToolError(f"module {name}: no mutants match its files and functions")
     if earlier is not None:
@@ -250,8 +292,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
             r = dict(earlier, seconds=0.0)
             return r
     if quick:
-        rng = random.Random(f"{cfg.get('quick_seed', 0)}:{name}")
-        selected = sorted(rng.sample(selected, min(int(cfg.get("quick_sample", 10)), len(selected))))
+        selected = quick_sample(name, selected, cfg)
     log = wd / "last_run.log"
     if not report_only:
         r = mutmut(wd, ["run", *selected], workers, capture=True)
@@ -342,6 +383,13 @@ def main(argv: list[str] | None = None) -> int:
         if a.workers < 1:
             raise MutationToolError("--workers: expected a positive integer")
         results = []
+        if a.quick and not a.report and not a.survivors_of:
+            print(f"== quick: {', '.join(chosen)} in one mutmut project", flush=True)
+            results = run_quick(chosen, mods, cfg, a.workers, equivalent)
+            for r in results:
+                print(f"   {r['module']}: {r['killed']} killed of {r['mutants'] - r['equivalent'] - r['not_run']} "
+                      f"({r['equivalent']} equivalent, {r['not_run']} not run)", flush=True)
+            chosen = []
         for name in chosen:
             print(f"== {name}: {', '.join(mods[name]['files'])}", flush=True)
             earlier = None

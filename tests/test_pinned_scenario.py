@@ -168,6 +168,7 @@ BAD_FIELDS = [
     ({"contact": {"on_collision": "ignore"}}, "contact.on_collision", "'stop' or 'continue'"),
     ({"contact": {"clearance_margin_m": -0.01}}, "contact.clearance_margin_m", "greater than or equal to 0"),
     ({"contact": {"posture_min_clearance_m": float("nan")}}, "contact.posture_min_clearance_m", "finite"),
+    ({"contact": {"grasp_envelope_m": 0.0}}, "contact.grasp_envelope_m", "greater than 0"),
     ({"contact": {"posture_min_clearance_m": 5.0}}, "initial.joint_angles_deg", "^a posture without overlapping bodies"),
 ]
 

@@ -170,14 +170,14 @@ def mutmut(wd: Path, args: list[str], workers: int, capture: bool = False) -> su
     return subprocess.run(cmd, cwd=wd, env=env, text=True, capture_output=capture)
 
 
-def generate(wd: Path) -> None:
+def generate(wd: Path, workers: int = 1) -> None:
     """Write the mutants and their meta files without running anything (for sampling)."""
     code = (
         "from mutmut.__main__ import copy_src_dir, copy_also_copy_files, setup_source_paths, create_mutants\n"
         "from mutmut.configuration import config\n"
         "import os\n"
         "config(); os.makedirs('mutants', exist_ok=True)\n"
-        "copy_src_dir(); copy_also_copy_files(); setup_source_paths(); create_mutants(1)\n"
+        "copy_src_dir(); copy_also_copy_files(); setup_source_paths(); create_mutants(%d)\n" % workers
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=wd, text=True, capture_output=True)
     if r.returncode != 0:
@@ -246,7 +246,7 @@ def run_quick(chosen: list[str], mods: dict, cfg: dict, workers: int, equivalent
     merged = {"files": files, "tests": tests, "also_copy": also}
     wd = prepare("quick", merged, cfg)
     t0 = time.monotonic()
-    generate(wd)
+    generate(wd, workers)
     picked = {}
     for name in chosen:
         sel = list(verdicts(wd, mods[name]))
@@ -277,7 +277,7 @@ def run_module(name: str, mod: dict, cfg: dict, quick: bool, workers: int, equiv
     wd = wd or prepare(name, mod, cfg, report_only)
     t0 = time.monotonic()
     if not report_only:
-        generate(wd)
+        generate(wd, workers)
     selected = sorted(names if names is not None else verdicts(wd, mod))
     if not selected:
         raise MutationToolError(f"module {name}: no mutants match its files and functions")

@@ -168,6 +168,19 @@ def test_force_qp_constructor_checks_and_sizes():
     assert ForceLimitQP(F_MAX, "robust-set", "proxsuite").qp_for_rows(13).backend == "proxsuite"
 
 
+@pytest.mark.parametrize("backend", ["daqp", "proxsuite"])
+def test_force_qp_failure_returns_the_nominal_flagged(backend):
+    qp = ForceLimitQP(F_MAX, "full", backend)
+    F_nom = np.array([1.0, 2, 3, 0, 0, 0])
+    res = qp.solve(F_nom, np.zeros((6, 6)), np.array([100.0, 0, 0, 0, 0, 0]), np.eye(3), np.zeros(6), np.zeros(6))
+    assert res.ok is False and res.active is False and isinstance(res.iterations, int)
+    np.testing.assert_array_equal(res.x, F_nom)
+    assert res.x is not F_nom and qp.failures == 1 and qp.solves == 1
+    res = qp.solve(np.array([30.0, 0, 0, 0, 0, 0]), -np.eye(6), np.zeros(6), np.eye(3), np.zeros(6), np.zeros(6))
+    assert res.ok is True and res.active is True and isinstance(res.iterations, int) and res.iterations >= 1
+    assert qp.failures == 1 and qp.solves == 2
+
+
 def test_first_order_model_ignores_the_given_map():
     qp = ForceLimitQP(F_MAX, "first-order")
     S = np.eye(6) * 3.0
@@ -436,6 +449,14 @@ def test_dense_qp_takes_other_layouts_and_names_unknown_backends():
     ints = qp.solve(np.eye(2, dtype=int), np.array([-3, 4]), np.eye(2, dtype=int), np.array([-1, -1]), np.array([1, 1]))
     assert ints[1]
     np.testing.assert_allclose(ints[0], [1.0, -1.0], atol=1e-9)
+    # a read-only, Fortran-ordered problem with a binding, asymmetric row: copied, not misread
+    H2 = np.asfortranarray(np.array([[2.0, 0.5], [0.5, 1.0]]))
+    C2 = np.asfortranarray(np.array([[1.0, 2.0], [0.0, 1.0]]))
+    for a in (H2, C2):
+        a.setflags(write=False)
+    x, ok, _ = DenseQP(2, 2).solve(H2, np.array([-4.0, -4.0]), C2, np.array([-1e20, -1e20]), np.array([1.0, 1e20]))
+    assert ok
+    _assert_optimal(x, lambda z: H2 @ z + np.array([-4.0, -4.0]), [(-C2[:1], np.array([1.0]))], tol=1e-9)
     with pytest.raises(ValueError, match="unknown QP backend 'cvx'"):
         DenseQP(2, 2, "cvx")
     assert QPResult(np.zeros(1), True, False).iterations == 0

@@ -477,6 +477,13 @@ def test_the_one_line_message_names_each_problem_once():
     del data["approach"]  # a missing table that sorts before "client": value errors still first
     e = _message(data)
     assert e.field == "client.mass_kg" and e.expected == "Input should be greater than 0; also approach: required field is missing"
+    # the first field of the file missing ([servicer]): still after the value errors, joined by "; "
+    data = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0]}})
+    del data["servicer"]
+    e = _message(data)
+    assert e.field == "client.mass_kg"
+    assert str(e).startswith("<string>: client.mass_kg: Input should be greater than 0; also client.half_extents_m: ")
+    assert str(e).endswith("; servicer: required field is missing") and str(e).count("; ") == 2
     four = merge(SIM, {"client": {"mass_kg": -1.0, "half_extents_m": [1.0]}, "servicer": {"base": {"mass_kg": -2.0}},
                        "simulation": {"log_every": 0}})
     e = _message(four)

@@ -246,6 +246,9 @@ def run_quick(chosen: list[str], mods: dict, cfg: dict, workers: int, equivalent
     merged = {"files": files, "tests": tests, "also_copy": also}
     wd = prepare("quick", merged, cfg)
     t0 = time.monotonic()
+    # always from a fresh copy: mutmut keeps a mutated file whose copy is newer than the source,
+    # so a source changed while an earlier run was copying (a merge) would stay stale
+    shutil.rmtree(wd / "mutants", ignore_errors=True)
     generate(wd, workers)
     picked = {}
     for name in chosen:

@@ -159,6 +159,8 @@ def cmd_run(args) -> int:
         overrides.setdefault("qp", {})["torque"] = False
     if args.duration is not None:
         overrides.setdefault("simulation", {})["duration_s"] = args.duration
+    if args.engine is not None:
+        overrides.setdefault("simulation", {})["engine"] = args.engine
     scenario = load_scenario(args.scenario, overrides)
     out = Path(args.out) if args.out else new_run_dir(Path("runs"), scenario.name)
     out = prepare_out_dir(out, args.force)
@@ -481,6 +483,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-replay", action="store_true", help="no 3-D replay, stills or report.html")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
+    r.add_argument("--engine", choices=("mujoco", "basilisk"),
+                   help="simulation engine (default: the scenario's [simulation] engine, mujoco); basilisk needs "
+                        'the optional extra: pip install -e ".[basilisk]"')
     r.add_argument("--loop", choices=("auto", "compiled", "python"), default="auto",
                    help="mission loop: the compiled one for its plain steps when it applies (auto, the default), "
                         "compiled (fail if it does not apply) or python")

@@ -16,7 +16,7 @@ import numpy as np
 from . import fastloop
 from .analysis.metrics import compute_metrics
 from .control.unified import POST_GRASP, UnifiedController
-from .errors import LoopUnavailableError, PlantDivergedError
+from .errors import LoopUnavailableError, PlantDivergedError, ScenarioError
 from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
 from .sensing.noise import SensorModel
@@ -127,6 +127,7 @@ def run_mission(
     record_poses: bool = False,
     pose_period: float = 0.05,
     loop: str = "auto",
+    engine: str | None = None,
 ) -> MissionResult:
     """Fly the mission of ``scenario`` (see module docstring).
 
@@ -138,7 +139,17 @@ def run_mission(
     when it applies, else this Python loop), ``"compiled"`` (raise
     :class:`~orbitgrasp.errors.LoopUnavailableError` if it does not apply) or ``"python"``.
     Both fly the same mission (``tests/test_fastloop.py``).
+    ``engine``: ``"mujoco"`` or ``"basilisk"`` (default: the scenario's ``[simulation] engine``);
+    on Basilisk the mission is flown by :func:`orbitgrasp.plants.basilisk_mission.run_basilisk_mission`
+    (the controller as flight software; ``plant`` and ``loop="compiled"`` do not apply there).
     """
+    engine = engine or scenario.spec.simulation.engine
+    if engine == "basilisk":
+        return _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop)
+    if engine != "mujoco":
+        raise ValueError(f"engine must be 'mujoco' or 'basilisk', not {engine!r}")
+    if scenario.spec.orbit is not None:
+        raise ScenarioError(scenario.source, "orbit", '[orbit] on the Basilisk engine only (engine = "basilisk")')
     sim = scenario.spec.simulation
     ctrl = controller or UnifiedController.from_scenario(scenario)
     plant = plant or build_plant(scenario)
@@ -314,6 +325,21 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop) -> MissionResult:
+    """``run_mission`` on the Basilisk engine (see there)."""
+    if plant is not None:
+        raise ValueError("run_mission(plant=...) is a MuJoCo plant: the Basilisk engine builds its own")
+    if loop == "compiled":
+        raise LoopUnavailableError("the compiled mission loop does not apply: the Basilisk engine runs the controller "
+                                   "as flight software in Basilisk's scheduler")
+    if loop not in ("auto", "python"):
+        raise ValueError(f"loop must be 'auto', 'compiled' or 'python', not {loop!r}")
+    from .plants.basilisk_mission import run_basilisk_mission
+
+    return run_basilisk_mission(scenario, duration=duration, controller=controller, record_poses=record_poses,
+                                pose_period=pose_period, progress=progress)
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:

@@ -121,7 +121,11 @@ class ClientMotionPredictor:
 
     The CoM moves uniformly; the attitude follows Euler's equations
     ``I dw_b/dt = -w_b x I w_b`` (body axes), integrated once with DOP853 (rtol 1e-12) and read
-    from its dense output. ``grasp_rotation, grasp_translation`` place the grasp frame in the
+    from its dense output. ``relative_motion``: in orbit (a free-falling world frame), a callable
+    ``relative_motion(t0, p0, v0)`` returning an object whose ``state(t)`` gives the CoM's
+    position, velocity and acceleration (world, SI), e.g.
+    :class:`orbitgrasp.orbit.relative_motion.CWRelativeMotion` (Clohessy-Wiltshire), used instead
+    of the uniform motion. ``grasp_rotation, grasp_translation`` place the grasp frame in the
     client body frame (CoM frame). Times in s, lengths in m, angles in rad.
     """
 
@@ -135,6 +139,7 @@ class ClientMotionPredictor:
         quat_xyzw: np.ndarray,
         twist_local: np.ndarray,
         horizon: float,
+        relative_motion=None,
     ):
         self.I = np.asarray(inertia, dtype=float)
         self.I_inv = np.linalg.inv(self.I)
@@ -171,6 +176,16 @@ class ClientMotionPredictor:
         self._p_cg_f = _vec(self.p_cg)
         self._p0_f = _vec(self.p0)
         self._v0_f = _vec(self.v0)
+        self._com = None if relative_motion is None else relative_motion(self.t0, self.p0, self.v0)
+
+    def _com_state(self, t: float) -> tuple[Vec, Vec, Vec]:
+        """The CoM's position, velocity and acceleration (world, SI) at time t (s)."""
+        if self._com is None:
+            dt = t - self.t0
+            (p0, p1, p2), v = self._p0_f, self._v0_f
+            return (p0 + v[0] * dt, p1 + v[1] * dt, p2 + v[2] * dt), v, (0.0, 0.0, 0.0)
+        p, v, a = self._com.state(t)
+        return tuple(p.tolist()), tuple(v.tolist()), tuple(a.tolist())
 
     def _euler(self, w: np.ndarray) -> np.ndarray:
         return -self.I_inv @ cross3(w, self.I @ w)
@@ -212,31 +227,30 @@ class ClientMotionPredictor:
     def _grasp_state(self, t: float) -> tuple[Mat, Vec, Vec, Vec, Vec, Vec]:
         """Grasp frame at time t (s) as floats: ``R, p, v, w, dv/dt, dw/dt`` (world axes, SI)."""
         R_c, w, dw = self._attitude(t)
-        dt = t - self.t0
         r = _mv(R_c, self._p_cg_f)
         wr = _cross(w, r)
         dwr, wwr = _cross(dw, r), _cross(w, wr)
-        (p0, p1, p2), (v0, v1, v2) = self._p0_f, self._v0_f
+        if self._com is None:  # uniform motion (the common case: no per-step tuples)
+            dt = t - self.t0
+            (p0, p1, p2), (v0, v1, v2) = self._p0_f, self._v0_f
+            a0 = a1 = a2 = 0.0
+            p0, p1, p2 = p0 + v0 * dt, p1 + v1 * dt, p2 + v2 * dt
+        else:
+            (p0, p1, p2), (v0, v1, v2), (a0, a1, a2) = self._com_state(t)
         return (
             _mm(R_c, self._R_cg_f),
-            (p0 + v0 * dt + r[0], p1 + v1 * dt + r[1], p2 + v2 * dt + r[2]),
+            (p0 + r[0], p1 + r[1], p2 + r[2]),
             (v0 + wr[0], v1 + wr[1], v2 + wr[2]),
             w,
-            (dwr[0] + wwr[0], dwr[1] + wwr[1], dwr[2] + wwr[2]),
+            (a0 + dwr[0] + wwr[0], a1 + dwr[1] + wwr[1], a2 + dwr[2] + wwr[2]),
             dw,
         )
 
     def client(self, t: float) -> FrameMotion:
         """The client's CoM frame at time t (s)."""
         R, w, dw = self._attitude(t)
-        dt = t - self.t0
-        (p0, p1, p2), v = self._p0_f, self._v0_f
-        return FrameMotion(
-            _matrix(R),
-            np.array((p0 + v[0] * dt, p1 + v[1] * dt, p2 + v[2] * dt)),
-            np.array(v + w),
-            np.array((0.0, 0.0, 0.0) + dw),
-        )
+        p, v, a = self._com_state(t)
+        return FrameMotion(_matrix(R), np.array(p), np.array(v + w), np.array(a + dw))
 
     def grasp(self, t: float) -> FrameMotion:
         """The grasp frame at time t (s): ``p_g = p_c + R_c p_cg``, same angular motion."""

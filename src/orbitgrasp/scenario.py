@@ -37,6 +37,7 @@ from .model.description import (
     pyramid_wheels,
 )
 from .model.pinocchio_model import build_servicer_model
+from .orbit.config import OrbitSpec
 from .schema import NonNegative, Positive, Vec3
 from .schema import Strict as _Strict
 from .spatial import rotation_from_euler_xyz_deg
@@ -262,6 +263,9 @@ class SimulationSpec(_Strict):
     weld_time_constant_s: Positive = 0.003
     weld_damping_ratio: Positive = 5.0
     log_every: Annotated[int, Field(ge=1, le=1_000_000)] = 10
+    # the simulation engine: MuJoCo (orbitgrasp.plants.mujoco) or Basilisk's embedded MuJoCo
+    # (orbitgrasp.plants.basilisk, the optional extra "basilisk"; needed for [orbit])
+    engine: Literal["mujoco", "basilisk"] = "mujoco"
 
 
 class SensorSpec(_Strict):
@@ -309,6 +313,16 @@ class ScenarioSpec(_Strict):
     faults: FaultSpec = FaultSpec()
     plant: PlantSpec = PlantSpec()
     contact: ContactSpec = ContactSpec()
+    # the servicer's orbit (orbitgrasp.orbit.config.OrbitSpec): point-mass gravity and
+    # gravity-gradient torques on every body, on the Basilisk engine only
+    orbit: OrbitSpec | None = None
+
+    @model_validator(mode="after")
+    def _orbit_needs_basilisk(self):
+        if self.orbit is not None and self.simulation.engine != "basilisk":
+            raise ValueError('[orbit] is simulated on the Basilisk engine only: set [simulation] engine = "basilisk" '
+                             '(or run with --engine basilisk)')
+        return self
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ Each step runs the Algorithm of the paper:
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass, field
@@ -100,6 +101,9 @@ class ControllerConfig:
     core: str = "auto"  # "compiled" (C++ core), "reference" (numpy), "auto" (compiled if built)
     # the clients force_model = "robust-set" holds the limit for ([client.uncertainty]); None: the nominal only
     client_uncertainty: ClientUncertainty | None = None
+    # in orbit: relative_motion(t0, p0, v0) -> .state(t), the client CoM's predicted free motion
+    # (ClientMotionPredictor; e.g. orbit.relative_motion.CWRelativeMotion); None: uniform motion
+    relative_motion: object | None = None
 
 
 @dataclass
@@ -263,7 +267,7 @@ class UnifiedController:
         c = self.client_desc
         pred = ClientMotionPredictor(
             c.body.inertia, c.grasp_rotation, c.grasp_translation, m.t, m.client_position,
-            m.client_quaternion, m.client_twist, self.config.prediction_horizon,
+            m.client_quaternion, m.client_twist, self.config.prediction_horizon, self.config.relative_motion,
         )
         self._ee_traj = ApproachTrajectory(pred, ee0.rotation, ee0.translation, self.config.approach_time)
         self._q_traj = JointTrajectory(m.joint_positions, self.config.q_grasp, self.config.approach_time, m.t)
@@ -597,6 +601,16 @@ def check_sampling_stability(terms, K_De, dt: float, phase: str, hard: bool = Tr
     return rho
 
 
+def _relative_motion(orbit):
+    """The approach's client-motion model in orbit (``[orbit] predict_relative_motion``): the
+    Clohessy-Wiltshire motion in the free-falling world frame, or None (uniform)."""
+    if orbit is None or not orbit.predict_relative_motion:
+        return None
+    from ..orbit.relative_motion import CWRelativeMotion
+
+    return functools.partial(CWRelativeMotion, orbit)
+
+
 def _client_uncertainty(scenario) -> ClientUncertainty | None:
     """The SI uncertainty set of ``[client.uncertainty]`` (checked: every vertex is a rigid
     body), or None; ``force_model = "robust-set"`` needs one."""
@@ -645,6 +659,7 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         control_period=s.simulation.control_period_s,
         wheel_speed_max=np.array([w.speed_limit for w in scenario.servicer.wheels]) if s.qp.wheel_speed_constraint else None,
         wheel_speed_horizon=s.qp.wheel_speed_horizon_s,
+        relative_motion=_relative_motion(s.orbit),
     )
     cfg.update(overrides)
     return ControllerConfig(**cfg)

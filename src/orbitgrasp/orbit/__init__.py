@@ -5,9 +5,9 @@ Clohessy-Wiltshire (Hill) relative translation of a client near the servicer
 
 from .config import CENTRAL_BODIES, OrbitSpec
 from .gravity_gradient import gravity_gradient_torque
-from .relative_motion import cw_propagate, cw_state_transition, hill_frame, mean_motion, relative_state_hill
+from .relative_motion import CWRelativeMotion, cw_propagate, cw_state_transition, hill_frame, mean_motion, relative_state_hill
 
 __all__ = [
-    "CENTRAL_BODIES", "OrbitSpec", "gravity_gradient_torque", "cw_propagate", "cw_state_transition", "hill_frame",
+    "CENTRAL_BODIES", "CWRelativeMotion", "OrbitSpec", "gravity_gradient_torque", "cw_propagate", "cw_state_transition", "hill_frame",
     "mean_motion", "relative_state_hill",
 ]

@@ -1,7 +1,7 @@
 """The ``[orbit]`` table of a scenario: central body, classical orbital elements, epoch.
 
-Not yet read by :mod:`orbitgrasp.scenario` (a later step of issue 19 wires it in); validate a
-table with ``OrbitSpec.model_validate(dict)``. Angles in degrees in the file (keys ``*_deg``),
+A scenario's ``[orbit]`` (:class:`orbitgrasp.scenario.ScenarioSpec`; Basilisk engine only: point-mass
+gravity on every body and the gravity-gradient torques, :mod:`orbitgrasp.plants.basilisk`). Angles in degrees in the file (keys ``*_deg``),
 radians inside (:meth:`OrbitSpec.state_vectors`). Example (SIM in a 500 km circular orbit)::
 
     [orbit]
@@ -13,6 +13,13 @@ radians inside (:meth:`OrbitSpec.state_vectors`). Example (SIM in a 500 km circu
     argument_of_periapsis_deg = 0.0
     true_anomaly_deg = 0.0
     epoch = "2026-01-01T00:00:00Z"
+    predict_relative_motion = true  # the approach predicts the client with Clohessy-Wiltshire
+
+``predict_relative_motion``: the controller's prediction of the client's free motion over the
+approach (:class:`orbitgrasp.reference.ClientMotionPredictor`) adds the relative orbital motion
+in the free-falling world frame (:class:`orbitgrasp.orbit.relative_motion.CWRelativeMotion`);
+false: uniform motion, as without an orbit (the measured-frame handover after the approach
+then absorbs the drift).
 """
 
 from __future__ import annotations
@@ -53,6 +60,7 @@ class OrbitSpec(Strict):
     argument_of_periapsis_deg: float = 0.0
     true_anomaly_deg: float = 0.0
     epoch: datetime = datetime.fromisoformat("2026-01-01T00:00:00+00:00")
+    predict_relative_motion: bool = True
 
     @model_validator(mode="after")
     def _one_size(self):

@@ -74,3 +74,43 @@ def relative_state_hill(r_chief, v_chief, r_deputy, v_deputy) -> np.ndarray:
     R = hill_frame(r_c, v_c)
     omega = np.cross(r_c, v_c) / r_c.dot(r_c)
     return np.concatenate([R.T @ dr, R.T @ (dv - np.cross(omega, dr))])
+
+
+class CWRelativeMotion:
+    """The free motion of a point (the client's CoM) in a **free-falling, non-rotating** frame W
+    whose origin moves on a circular reference orbit (the frame of a Basilisk run in orbit,
+    :mod:`orbitgrasp.plants.basilisk`), by Clohessy-Wiltshire: the W state at ``t0`` goes into the
+    Hill frame of the reference orbit at ``t0`` (``R_WH(t0)`` from :func:`hill_frame`; the frame
+    turns at ``omega = n z_H``), is propagated by :func:`cw_state_transition` and comes back:
+
+        p = R rho,   v = R (rho' + omega x rho),   a = R (rho'' + 2 omega x rho' + omega x (omega x rho))
+
+    with ``R = R_WH(t0) R_z(n (t - t0))`` and the CW accelerations
+    ``rho'' = [3 n^2 x + 2 n y', -2 n x', -n^2 z]``. Without an orbit the motion would be uniform
+    (``p0 + v0 (t - t0)``); the difference is the tidal drift, ``O(n^2 |p0| t^2)``.
+
+    ``orbit``: an :class:`~orbitgrasp.orbit.config.OrbitSpec` (the eccentricity is neglected:
+    CW is the linearization about a circular orbit of the mean motion ``n``). Units m, m/s, s.
+    """
+
+    def __init__(self, orbit, t0: float, position, velocity):
+        self.n = n = float(orbit.mean_motion)
+        r, v = orbit.state_vectors(float(t0))
+        self.R0 = hill_frame(r, v)
+        self.t0 = float(t0)
+        p0, v0 = np.asarray(position, float), np.asarray(velocity, float)
+        rho = self.R0.T @ p0
+        rho_dot = self.R0.T @ v0 - np.cross([0.0, 0.0, n], rho)
+        self.x0 = np.concatenate([rho, rho_dot])
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity and acceleration in W (m, m/s, m/s^2) at time ``t`` (s)."""
+        n, tau = self.n, float(t) - self.t0
+        x, y, z, xd, yd, zd = cw_state_transition(n, tau) @ self.x0
+        c, s = math.cos(n * tau), math.sin(n * tau)
+        R = self.R0 @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        w = np.array([0.0, 0.0, n])
+        rho, rho_d = np.array([x, y, z]), np.array([xd, yd, zd])
+        rho_dd = np.array([3 * n * n * x + 2 * n * yd, -2 * n * xd, -n * n * z])
+        w_rho = np.cross(w, rho)
+        return R @ rho, R @ (rho_d + w_rho), R @ (rho_dd + 2 * np.cross(w, rho_d) + np.cross(w, w_rho))

@@ -308,12 +308,17 @@ class BasiliskPlant:
             d.qpos[c : c + 3] -= r
             d.qvel[0:3] -= v
             d.qvel[cd : cd + 3] -= v
+        stepped = int(t_ns) > self._t_ns
         self._t_ns = int(t_ns)
         if not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):
             raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {d.time:.6f} s")
         mujoco.mj_forward(self.mirror.model, d)
         if self.grasped:
             d.qfrc_constraint[:] = np.fromiter(self.reactions.reactionForcesOutMsg.read().constraintForces, float, self._nv)
+        if stepped:  # the end of a control period: the impulses' second half, the monitor
+            mirror = self.mirror
+            mirror._accumulate_impulse(self.control_period, True)
+            mirror._monitor(self.control_period)
         if self._gg_msgs:
             self._write_gravity_gradient(t_ns)
 
@@ -352,6 +357,7 @@ class BasiliskPlant:
         write the result to the actuators' messages (held until the next call)."""
         self.mirror.apply(cmd)
         self._write(self.mirror.applied)
+        self.mirror._accumulate_impulse(self.control_period, False)  # its first half (start of the period)
 
     def apply_zero(self) -> None:
         """Thrusters, joints and wheels off."""
@@ -399,15 +405,45 @@ class BasiliskPlant:
 
     @property
     def last_clearance(self) -> float:
-        """The smallest signed distance between colliding bodies now (m), on the mirror's state
-        (:meth:`MujocoPlant.clearance`); a log row's ``clearance_m``."""
-        return self.mirror.clearance()[0]
+        """The smallest signed distance between colliding bodies after the last step (m), on the
+        mirror's state (:meth:`MujocoPlant.clearance`, measured every control period by the
+        mirror's monitor in :meth:`sync`); a log row's ``clearance_m``."""
+        return self.mirror.last_clearance
 
     @property
     def impulse(self) -> dict[str, np.ndarray]:
-        """The log's impulse columns: not accumulated on Basilisk yet, so NaN (not measured) rather
-        than zeros that would claim no actuator impulse (the MuJoCo plant's :attr:`MujocoPlant.impulse`)."""
-        return {k: np.full_like(v, np.nan) for k, v in self.mirror.impulse.items()}
+        """The log's impulse columns since the previous row (the MuJoCo plant's
+        :attr:`MujocoPlant.impulse`, the same trapezoidal rule, accumulated on the mirror: the
+        first half at :meth:`apply` from the state the period starts in, the second at the
+        :meth:`sync` that ends it). One difference: Basilisk holds the thruster force in base
+        axes over the period (a site force), the rule takes its world value at the start, as the
+        MuJoCo plant holds it: an error of ``|f| |w_base| dt^2 / 2`` per period."""
+        return self.mirror.impulse
+
+    # the per-step monitor of the MuJoCo plant (clearance, contacts, joint limits), on the mirror
+    @property
+    def min_clearance(self) -> float:
+        return self.mirror.min_clearance
+
+    @property
+    def min_clearance_pair(self) -> tuple[str, str]:
+        return self.mirror.min_clearance_pair
+
+    @property
+    def min_clearance_time(self) -> float:
+        return self.mirror.min_clearance_time
+
+    @property
+    def contact_event(self):
+        return self.mirror.contact_event
+
+    @property
+    def contact_events(self) -> int:
+        return self.mirror.contact_events
+
+    @property
+    def limit_hits(self) -> dict:
+        return self.mirror.limit_hits
 
     def close_grasp(self) -> None:
         """Activate Basilisk's weld (the client held at the predicted capture pose). The wrench of this instant is MuJoCo's

@@ -26,7 +26,7 @@ import numpy as np
 from ..analysis.metrics import compute_metrics
 from ..control.unified import UnifiedController
 from ..errors import PlantDivergedError, ScenarioError
-from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step
+from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step, plant_metrics
 from ..scenario import Scenario
 from ..sensing.noise import SensorModel
 from .basilisk import NS, BasiliskPlant
@@ -46,7 +46,7 @@ def build_basilisk_plant(scenario: Scenario, client=None, orbit=None) -> Basilis
         raise ScenarioError(scenario.source, "simulation.physics_substeps",
                             "1 on the Basilisk engine (Basilisk's RK4 takes one step per control period)")
     return BasiliskPlant(
-        scenario.servicer, client or scenario.client, control_period=sim.control_period_s,
+        scenario.servicer, client or scenario.plant_client, control_period=sim.control_period_s,
         thruster_force_limit=scenario.thruster_force_limit, thruster_torque_limit=scenario.thruster_torque_limit,
         weld_time_constant=sim.weld_time_constant_s, weld_damping_ratio=sim.weld_damping_ratio, orbit=orbit,
     )
@@ -86,6 +86,9 @@ class _MissionStep:
         self.done = False
         self.error: BaseException | None = None
         self.gg_peak = 0.0  # N m
+        self.stop_on_collision = scenario.spec.contact.on_collision == "stop"
+        self.collision = None
+        self._limits_reported: set[str] = set()
 
     def __call__(self, t_ns: int) -> None:
         if self.done:
@@ -101,6 +104,11 @@ class _MissionStep:
     def _step(self, t_ns: int) -> None:
         plant, ctrl, rec = self.plant, self.ctrl, self.rec
         plant.sync(t_ns)
+        if self.k > 0 and not self._events():
+            rec_cmd = plant.applied
+            _record(rec, plant, ctrl, plant.measure(), rec_cmd)  # the row of the state the contact was found in
+            self.done = True
+            return
         meas = plant.measure()
         t = meas.t
         if not plant.grasped and t >= self.t_check:
@@ -127,6 +135,26 @@ class _MissionStep:
         if len(plant.gg_torques):
             self.gg_peak = max(self.gg_peak, float(np.sqrt((plant.gg_torques**2).sum(axis=1)).max()))
         self.k += 1
+
+
+    def _events(self) -> bool:
+        """After a plant step (the MuJoCo mission loop's events): new joint-limit hits logged; an
+        unplanned contact logged, and False if it ends the mission (``on_collision = "stop"``)."""
+        plant = self.plant
+        hits = plant.limit_hits
+        if len(hits) > len(self._limits_reported):
+            for name, h in hits.items():
+                if name not in self._limits_reported:
+                    self._limits_reported.add(name)
+                    log.warning("joint %s reached its %s limit at t = %.3f s", name, h["side"], h["first_t_s"])
+        ev = plant.contact_event
+        if ev is not None and self.collision is None:
+            self.collision = ev
+            log.warning("%s%s", ev.describe(), ": the mission ends here" if self.stop_on_collision else " (on_collision = continue)")
+            if self.stop_on_collision:
+                self.outcome = "collision"
+                return False
+        return True
 
 
 def controller_module(step) -> object:
@@ -163,7 +191,8 @@ def run_basilisk_mission(
 
     ``client``: the plant's client description (parameter uncertainty), as in
     :func:`orbitgrasp.mission.build_plant`. ``record_poses``, ``pose_period``, ``progress``: as in
-    :func:`orbitgrasp.mission.run_mission`. ``orbit``: see :func:`build_basilisk_plant`; with an
+    :func:`orbitgrasp.mission.run_mission`. ``orbit``: see :func:`build_basilisk_plant` (default:
+    the scenario's ``[orbit]``, None without one); with an
     orbit, ``metrics["orbit_max_gravity_gradient_torque_Nm"]`` is the largest gravity-gradient
     torque on any body over the run. ``metrics["engine"]`` is ``"basilisk"``.
     """
@@ -176,6 +205,7 @@ def run_basilisk_mission(
     t_end = duration if duration is not None else sim.duration_s
     steps = int(round(t_end / dt))
     ctrl = controller or UnifiedController.from_scenario(scenario)
+    orbit = scenario.spec.orbit if orbit is None else orbit
     plant = build_basilisk_plant(scenario, client, orbit)
     mission = _MissionStep(scenario, ctrl, plant, steps, record_poses, max(1, int(round(pose_period / dt))))
     module = controller_module(mission)
@@ -210,6 +240,7 @@ def run_basilisk_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    metrics.update(plant_metrics(plant, mission.collision, scenario.spec.contact.clearance_margin_m))
     metrics["engine"] = "basilisk"
     metrics["controller_core"] = ctrl.core  # as run_mission: "compiled" or "reference"
     if orbit is not None:

@@ -162,6 +162,8 @@ def cmd_run(args) -> int:
     if args.engine is not None:
         overrides.setdefault("simulation", {})["engine"] = args.engine
     scenario = load_scenario(args.scenario, overrides)
+    if args.vizard and scenario.spec.simulation.engine != "basilisk":
+        raise OrbitgraspError("--vizard needs the Basilisk engine (--engine basilisk, or [simulation] engine = \"basilisk\")")
     out = Path(args.out) if args.out else new_run_dir(Path("runs"), scenario.name)
     out = prepare_out_dir(out, args.force)
     try:
@@ -174,7 +176,8 @@ def cmd_run(args) -> int:
         update, close = _progress_bar(not args.no_progress and sys.stderr.isatty() or args.progress,
                                       scenario.spec.simulation.duration_s)
         try:
-            res = run_mission(scenario, controller=ctrl, progress=update, record_poses=True, loop=args.loop)
+            res = run_mission(scenario, controller=ctrl, progress=update, record_poses=True, loop=args.loop,
+                              vizard=out / "vizard.bin" if args.vizard else None)
         finally:
             close()
         meta = run_meta(scenario, res.metrics, variant=args.variant or _variant(args))
@@ -486,6 +489,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--engine", choices=("mujoco", "basilisk"),
                    help="simulation engine (default: the scenario's [simulation] engine, mujoco); basilisk needs "
                         'the optional extra: pip install -e ".[basilisk]"')
+    r.add_argument("--vizard", action="store_true",
+                   help="also write vizard.bin, a recording of the run for Basilisk's Vizard viewer (Basilisk engine)")
     r.add_argument("--loop", choices=("auto", "compiled", "python"), default="auto",
                    help="mission loop: the compiled one for its plain steps when it applies (auto, the default), "
                         "compiled (fail if it does not apply) or python")

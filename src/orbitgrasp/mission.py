@@ -128,6 +128,7 @@ def run_mission(
     pose_period: float = 0.05,
     loop: str = "auto",
     engine: str | None = None,
+    vizard=None,
 ) -> MissionResult:
     """Fly the mission of ``scenario`` (see module docstring).
 
@@ -141,13 +142,16 @@ def run_mission(
     Both fly the same mission (``tests/test_fastloop.py``).
     ``engine``: ``"mujoco"`` or ``"basilisk"`` (default: the scenario's ``[simulation] engine``);
     on Basilisk the mission is flown by :func:`orbitgrasp.plants.basilisk_mission.run_basilisk_mission`
-    (the controller as flight software; ``plant`` and ``loop="compiled"`` do not apply there).
+    (the controller as flight software; ``plant`` and ``loop="compiled"`` do not apply there);
+    ``vizard``: on Basilisk, a path for a Vizard recording of the run.
     """
     engine = engine or scenario.spec.simulation.engine
     if engine == "basilisk":
-        return _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop)
+        return _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop, vizard)
     if engine != "mujoco":
         raise ValueError(f"engine must be 'mujoco' or 'basilisk', not {engine!r}")
+    if vizard is not None:
+        raise ScenarioError(scenario.source, "simulation.engine", '"basilisk" for a Vizard file (--engine basilisk)')
     if scenario.spec.orbit is not None:
         raise ScenarioError(scenario.source, "orbit", '[orbit] on the Basilisk engine only (engine = "basilisk")')
     sim = scenario.spec.simulation
@@ -327,7 +331,7 @@ def run_mission(
     )
 
 
-def _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop) -> MissionResult:
+def _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop, vizard) -> MissionResult:
     """``run_mission`` on the Basilisk engine (see there)."""
     if plant is not None:
         raise ValueError("run_mission(plant=...) is a MuJoCo plant: the Basilisk engine builds its own")
@@ -339,7 +343,7 @@ def _run_on_basilisk(scenario, controller, plant, duration, progress, record_pos
     from .plants.basilisk_mission import run_basilisk_mission
 
     return run_basilisk_mission(scenario, duration=duration, controller=controller, record_poses=record_poses,
-                                pose_period=pose_period, progress=progress)
+                                pose_period=pose_period, progress=progress, vizard=vizard)
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:

@@ -54,8 +54,8 @@ It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
   gravity and the gravity-gradient torques. ``NBodyGravity`` applies no gravity-gradient torque;
   it is added on every body (:func:`~orbitgrasp.orbit.gravity_gradient.gravity_gradient_torque`
   with the body's inertia, at its CoM, a torque actuator on the body's origin site), computed
-  from the state of each tick and held over the control period (it changes on the time scale of
-  the orbit and of the attitude, much longer than the period).
+  from the state every ``GRAVITY_GRADIENT_PERIOD`` (10 ms) and held in between (it changes on the
+  time scale of the orbit and of the attitude, much longer).
 
 Two ways to drive it: :meth:`step` (the :class:`~orbitgrasp.plants.interface.Plant` protocol,
 one ``ExecuteSimulation`` per control period), or flight software inside Basilisk's scheduler
@@ -84,6 +84,10 @@ from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
 NS = 1_000_000_000  # Basilisk's clock counts nanoseconds
 DYNAMICS_PROCESS_PRIORITY = 200  # higher runs first at a tick: the dynamics, then ...
 FSW_PROCESS_PRIORITY = 100  # ... the flight software sees the state of the same instant
+# s: the gravity-gradient torques are held this long (they change with the orbit, 95 min, and
+# the attitude: a client spinning at 3 deg/s turns 0.03 deg in 10 ms, a relative change of 1e-3)
+GRAVITY_GRADIENT_PERIOD = 0.01
+VIZARD_PROCESS_PRIORITY = 50  # the Vizard recorder, after the flight software
 
 
 def _basilisk():
@@ -191,6 +195,18 @@ class BasiliskPlant:
         thr.forceInMsg.subscribeTo(self._force_msg)
         thr.torqueInMsg.subscribeTo(self._torque_msg)
         self._force_payload, self._torque_payload = messaging.ForceAtSiteMsgPayload(), messaging.TorqueAtSiteMsgPayload()
+        # per-step message traffic without Basilisk's per-call helpers (msg.write adds an author
+        # and msg.read a subscriber at every call; payload attributes go through a Python
+        # __setattr__ check): one writer per message, one reader per output, SWIG's own setters
+        from Basilisk.architecture.messaging import _SingleActuatorMsgPayload
+
+        self._joint_writers = [m.addAuthor() for m in self._joint_msgs]
+        self._set_input = _SingleActuatorMsgPayload.SingleActuatorMsgPayload_input_set
+        self._force_writer, self._torque_writer = self._force_msg.addAuthor(), self._torque_msg.addAuthor()
+        self._state_reader = messaging.MJSceneStateMsgReader()
+        self._state_reader.subscribeTo(self.scene.stateOutMsg)
+        self._reactions_reader = messaging.MJJointReactionsMsgReader()
+        self._reactions_reader.subscribeTo(self.reactions.reactionForcesOutMsg)
         self._weld = self.scene.getEquality("grasp")
         # orbit: point-mass gravity on every body, the gravity-gradient torque per body
         self.orbit = orbit
@@ -215,7 +231,10 @@ class BasiliskPlant:
                     self._gg_payloads.append(messaging.TorqueAtSiteMsgPayload())
                     self._gg_bodies.append(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name))
                 self.gg_torques = np.zeros((len(self._gg_bodies), 3))
+                self._gg_writers = [m.addAuthor() for m in self._gg_msgs]
                 self._gg_body_index = np.array(self._gg_bodies, dtype=int)
+        # the gravity-gradient torques are recomputed every GRAVITY_GRADIENT_PERIOD (held between)
+        self._gg_every = max(1, int(round(GRAVITY_GRADIENT_PERIOD / self.control_period)))
         self._fsw_task = None
         self._initialized = False
         self._t_ns = 0
@@ -235,6 +254,26 @@ class BasiliskPlant:
             fsw.addTask(self.sim.CreateNewTask("fsw", self._dt_ns))
             self._fsw_task = "fsw"
         self.sim.AddModelToTask(self._fsw_task, module, priority)
+
+    def enable_vizard(self, path, period: float = 0.05) -> None:
+        """Record the run for Basilisk's Vizard viewer into the binary file ``path``: every body of
+        the scene (base, arm links, wheels, client; world-parented bodies as spacecraft, the
+        others as child spacecraft) with its box, capsule and cylinder geoms as shapes, every
+        ``period`` seconds (Basilisk's ``vizSupport.enableUnityVisualization`` in a task of that
+        rate after the dynamics). In orbit the positions are the central body's inertial frame
+        and the Earth is in the file. Call before :meth:`reset`."""
+        if self._initialized:
+            raise RuntimeError("enable_vizard must be called before reset()")
+        from Basilisk.utilities import vizSupport
+
+        period_ns = int(round(period * NS))
+        if period_ns <= 0 or period_ns % self._dt_ns:
+            raise ValueError(f"the Vizard period {period} s must be a positive multiple of the control period")
+        proc = self.sim.CreateNewProcess("vizard", VIZARD_PROCESS_PRIORITY)
+        proc.addTask(self.sim.CreateNewTask("vizard", period_ns))
+        if self.orbit is not None:
+            self.scene._vizGravBodies = self._grav_factory.gravBodies  # (the Earth in the viewer)
+        self._vizard = vizSupport.enableUnityVisualization(self.sim, "vizard", self.scene, saveFile=str(path))
 
     def run_until(self, t: float) -> None:
         """Let Basilisk's scheduler run every task up to time ``t`` (s) inclusive."""
@@ -292,7 +331,7 @@ class BasiliskPlant:
     def sync(self, t_ns: int) -> None:
         """Read Basilisk's state (and the constraint forces) of time ``t_ns`` (ns) into the mirror.
         :meth:`step` calls it; flight software calls it at the start of its ``UpdateState``."""
-        st = self.scene.stateOutMsg.read()
+        st = self._state_reader()
         d = self.mirror.data
         qpos, qvel = st.qpos, st.qvel  # (column vectors: lists of 1-lists)
         if len(qpos) != self._nq or len(qvel) != self._nv:
@@ -314,12 +353,12 @@ class BasiliskPlant:
             raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {d.time:.6f} s")
         mujoco.mj_forward(self.mirror.model, d)
         if self.grasped:
-            d.qfrc_constraint[:] = np.fromiter(self.reactions.reactionForcesOutMsg.read().constraintForces, float, self._nv)
+            d.qfrc_constraint[:] = np.fromiter(self._reactions_reader().constraintForces, float, self._nv)
         if stepped:  # the end of a control period: the impulses' second half, the monitor
             mirror = self.mirror
             mirror._accumulate_impulse(self.control_period, True)
             mirror._monitor(self.control_period)
-        if self._gg_msgs:
+        if self._gg_msgs and (self._t_ns // self._dt_ns) % self._gg_every == 0:
             self._write_gravity_gradient(t_ns)
 
     def _write_gravity_gradient(self, t_ns: int) -> None:
@@ -336,9 +375,9 @@ class BasiliskPlant:
         tau = gravity_gradient_torque(self.orbit.mu, r_ref + d.xipos[b], I_world)  # world axes, (k, 3)
         self.gg_torques[:] = tau
         tau_body = np.einsum("kji,kj->ki", d.xmat[b].reshape(-1, 3, 3), tau)  # the origin sites' axes
-        for msg, payload, tb in zip(self._gg_msgs, self._gg_payloads, tau_body.tolist()):
+        for writer, payload, tb in zip(self._gg_writers, self._gg_payloads, tau_body.tolist()):
             payload.torque_S = tb
-            msg.write(payload, t_ns, 0)
+            writer(payload, 0, t_ns)
 
     def step(self) -> None:
         """Advance one control period (Basilisk's RK4, one step), then read the new state."""
@@ -369,11 +408,12 @@ class BasiliskPlant:
         t, mid = self._t_ns, 0
         self._force_payload.force_S = a.base_force.tolist()
         self._torque_payload.torque_S = a.base_torque.tolist()
-        self._force_msg.write(self._force_payload, t, mid)
-        self._torque_msg.write(self._torque_payload, t, mid)
-        for msg, payload, u in zip(self._joint_msgs, self._joint_payloads, a.joint_torques.tolist() + a.wheel_torques.tolist()):
-            payload.input = u
-            msg.write(payload, t, mid)
+        self._force_writer(self._force_payload, mid, t)
+        self._torque_writer(self._torque_payload, mid, t)
+        set_input = self._set_input
+        for writer, payload, u in zip(self._joint_writers, self._joint_payloads, a.joint_torques.tolist() + a.wheel_torques.tolist()):
+            set_input(payload, u)
+            writer(payload, mid, t)
 
     @property
     def applied(self):

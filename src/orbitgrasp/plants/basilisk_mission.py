@@ -185,6 +185,8 @@ def run_basilisk_mission(
     pose_period: float = 0.05,
     progress=None,
     orbit=None,
+    vizard=None,
+    vizard_period: float = 0.05,
 ) -> MissionResult:
     """Fly the mission of ``scenario`` in Basilisk (see the module docstring) for ``duration``
     seconds (default: the scenario's ``simulation.duration_s``).
@@ -194,7 +196,9 @@ def run_basilisk_mission(
     :func:`orbitgrasp.mission.run_mission`. ``orbit``: see :func:`build_basilisk_plant` (default:
     the scenario's ``[orbit]``, None without one); with an
     orbit, ``metrics["orbit_max_gravity_gradient_torque_Nm"]`` is the largest gravity-gradient
-    torque on any body over the run. ``metrics["engine"]`` is ``"basilisk"``.
+    torque on any body over the run. ``metrics["engine"]`` is ``"basilisk"``. ``vizard``: a
+    file path: record the run for Vizard there every ``vizard_period`` seconds
+    (:meth:`~orbitgrasp.plants.basilisk.BasiliskPlant.enable_vizard`).
     """
     faults = scenario.spec.faults
     if faults.thruster_torque_axis_failed >= 0:
@@ -210,6 +214,8 @@ def run_basilisk_mission(
     mission = _MissionStep(scenario, ctrl, plant, steps, record_poses, max(1, int(round(pose_period / dt))))
     module = controller_module(mission)
     plant.add_flight_software(module)
+    if vizard is not None:
+        plant.enable_vizard(vizard, vizard_period)
     reset_to_initial_state(plant, scenario)
     wall0 = time.perf_counter()
     t_stop = steps * dt

@@ -44,7 +44,7 @@ import tomllib
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import AfterValidator, Field, ValidationError
@@ -95,6 +95,9 @@ class CampaignSpec(_Strict):
     scenario: str = Field(description="base scenario: a file relative to the campaign file, or a bundled name")
     description: str = ""
     duration_s: Positive | None = Field(None, description="overrides the scenario's simulation.duration_s")
+    engine: Literal["mujoco", "basilisk"] | None = Field(
+        None, description="overrides the scenario's simulation.engine; every case builds its own simulation in its worker "
+                          "(Basilisk scenes do not pickle)")
     vary: Vary = Vary()
     overrides: dict = Field({}, description="merged into the scenario before anything varies, e.g. "
                                             "simulation = { log_every = 20 }")
@@ -146,6 +149,8 @@ def _base_overrides(c: Campaign) -> dict:
     over = json.loads(json.dumps(c.spec.overrides))
     if c.spec.duration_s is not None:
         over.setdefault("simulation", {})["duration_s"] = c.spec.duration_s
+    if c.spec.engine is not None:
+        over.setdefault("simulation", {})["engine"] = c.spec.engine
     return over
 
 
@@ -229,7 +234,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
     row = {k: (json.dumps(v) if isinstance(v, list) else v) for k, v in params.items()}
     try:
         from ..control.unified import UnifiedController
-        from ..mission import build_plant, run_mission
+        from ..mission import run_mission
         from ..scenario import load_scenario, merge
 
         over = dict(base_overrides)
@@ -260,7 +265,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
             raise ValueError("free-floating and parallel-posture cannot be combined")
         cfg_variant = laws.pop() if laws else "unified"
         ctrl = UnifiedController.from_scenario(sc, variant=cfg_variant)
-        res = run_mission(sc, controller=ctrl, plant=build_plant(sc))
+        res = run_mission(sc, controller=ctrl)  # (the scenario's engine: its plant is built here, in the worker)
         row.update({k: v for k, v in res.metrics.items() if not isinstance(v, (dict, list))})
         row["status"] = "ok"
         row["error"] = ""

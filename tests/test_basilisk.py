@@ -353,3 +353,74 @@ def test_the_mission_flies_in_orbit(sim):
     assert 1e-5 < res.metrics["orbit_max_gravity_gradient_torque_Nm"] < 1e-2
     assert res.metrics["approach_max_ee_position_error_m"] < 1e-5
     assert np.all(np.isfinite(res.log["base_position"])) and np.abs(res.log["base_position"]).max() < 10.0  # W, not ECI
+
+
+# ------------------------------------------------------------------------------------------------
+# The engine from the scenario and the CLI, Vizard, impulses, campaigns
+
+
+def test_the_cli_runs_on_basilisk_and_writes_the_same_files_and_a_vizard_file(tmp_path):
+    """``orbitgrasp run sim --engine basilisk --vizard``: the run folder of a MuJoCo run (log,
+    bodies, scene, metrics, figures, replay, report) and a non-empty Vizard file."""
+    import json
+
+    from orbitgrasp.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "sim", "--engine", "basilisk", "--vizard", "--duration", "0.3", "--out", str(out),
+                 "--no-progress"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"log.parquet", "bodies.parquet", "scene.xml", "metrics.json", "fig5_tasks.png", "replay.html",
+            "report.html", "vizard.bin"} <= names
+    assert (out / "vizard.bin").stat().st_size > 1000
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["engine"] == "basilisk" and m["mission_loop"] == "basilisk flight software"
+    assert m["min_clearance_m"] is not None and m["min_clearance_m"] > 0.05  # measured (SIM: 0.178 m)
+    # --vizard on the MuJoCo engine: a one-line error (exit 2), no run folder
+    assert main(["run", "sim", "--vizard", "--duration", "0.1", "--out", str(tmp_path / "no"), "--no-progress"]) == 2
+    assert not (tmp_path / "no").exists()
+
+
+def test_the_engine_comes_from_the_scenario_and_orbit_needs_basilisk():
+    from orbitgrasp.errors import ScenarioError
+    from orbitgrasp.mission import run_mission
+
+    leo = load_scenario("sim_leo")
+    assert leo.spec.simulation.engine == "basilisk" and leo.spec.orbit.altitude_m == 500e3
+    with pytest.raises(ScenarioError, match="orbit"):
+        load_scenario("sim_leo", {"simulation": {"engine": "mujoco"}})
+    res = run_mission(load_scenario("sim", {"simulation": {"engine": "basilisk"}}), duration=0.05)
+    assert res.metrics["engine"] == "basilisk"
+    with pytest.raises(ScenarioError, match="orbit"):
+        run_mission(leo, duration=0.05, engine="mujoco")
+
+
+def test_impulses_are_measured_on_basilisk_as_on_mujoco(sim):
+    """The log's impulse columns on Basilisk (accumulated on the mirror): finite, and their sums
+    over 1 s of the approach are the MuJoCo plant's within 1 %."""
+    from orbitgrasp.mission import run_mission
+
+    rb = run_mission(sim, duration=1.0, engine="basilisk")
+    rm = run_mission(sim, duration=1.0, loop="python")
+    for key in ("impulse_base_force", "impulse_angular_com", "impulse_joint", "impulse_wheel"):
+        b, m = rb.log[key].sum(axis=0), rm.log[key].sum(axis=0)
+        assert np.all(np.isfinite(rb.log[key])), key
+        assert np.linalg.norm(m) > 1e-6, key  # an impulse worth comparing
+        np.testing.assert_allclose(b, m, rtol=0, atol=0.01 * np.linalg.norm(m), err_msg=key)
+
+
+def test_a_two_case_basilisk_campaign_on_the_pool(tmp_path):
+    """``engine = "basilisk"`` in a campaign: each worker process builds its own simulation."""
+    from orbitgrasp.studies.campaign import load_campaign, make_executor, run_campaign
+
+    camp = tmp_path / "c.toml"
+    camp.write_text('name = "bsk"\nscenario = "sim"\nengine = "basilisk"\nduration_s = 0.1\n'
+                    "[vary]\ngain_scale = [0.9, 1.0]\n")
+    ex, close = make_executor(None, 2)
+    try:
+        table = run_campaign(load_campaign(camp), tmp_path / "out", executor=ex)
+    finally:
+        close()
+    assert [r["status"] for r in table] == ["ok", "ok"], [r.get("error") for r in table]
+    assert {r["engine"] for r in table} == {"basilisk"}
+    assert table[0]["approach_max_ee_position_error_m"] != table[1]["approach_max_ee_position_error_m"]

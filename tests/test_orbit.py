@@ -131,3 +131,58 @@ def test_orbit_spec_refuses_non_finite_numbers():
     for bad in (float("inf"), float("nan")):
         with pytest.raises(pydantic.ValidationError, match="finite"):
             OrbitSpec(altitude_m=bad)
+
+
+def test_cw_in_the_free_falling_frame_matches_two_body_integration():
+    """The approach's prediction in orbit (CWRelativeMotion): a client 2 m from the origin of the
+    free-falling, non-rotating frame W (the reference orbit's point), moving at cm/s. Over the 20 s
+    of SIM's approach the CW position, velocity and acceleration in W match the two-body
+    integration to a small fraction of the tidal drift, which the uniform motion misses."""
+    from orbitgrasp.orbit import CWRelativeMotion
+
+    orbit = OrbitSpec(altitude_m=500e3, inclination_deg=51.6, true_anomaly_deg=10.0)
+    t0, T = 1.5, 21.5
+    p0, v0 = np.array([0.9, -1.3, 1.6]), np.array([0.01, -0.02, 0.005])
+    r_ref0, v_ref0 = orbit.state_vectors(t0)
+    sol = solve_ivp(_two_body, (t0, T), np.concatenate([r_ref0 + p0, v_ref0 + v0]), rtol=1e-13, atol=1e-10,
+                    method="DOP853", dense_output=True)
+    cw = CWRelativeMotion(orbit, t0, p0, v0)
+    for t in np.linspace(t0, T, 5):
+        y = sol.sol(t)
+        r_ref, v_ref = orbit.state_vectors(t)
+        truth_p, truth_v = y[:3] - r_ref, y[3:] - v_ref
+        truth_a = -MU * y[:3] / np.linalg.norm(y[:3]) ** 3 + MU * r_ref / np.linalg.norm(r_ref) ** 3
+        p, v, a = cw.state(t)
+        uniform = p0 + v0 * (t - t0)
+        tidal = np.linalg.norm(truth_p - uniform)
+        if t == T:
+            assert tidal > 5e-4  # the drift being predicted (m): 0.87 mm for SIM's client
+        assert np.linalg.norm(p - truth_p) <= 1e-3 * tidal + 1e-9, t
+        np.testing.assert_allclose(v, truth_v, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a, truth_a, rtol=0, atol=1e-3 * np.linalg.norm(truth_a))
+
+
+def test_the_client_predictor_follows_the_relative_motion_it_is_given():
+    """ClientMotionPredictor with relative_motion: the CoM (and the grasp frame with it) on the CW
+    path instead of the straight line; the attitude is the same. Without it: the straight line."""
+    import functools
+
+    from orbitgrasp.orbit import CWRelativeMotion
+    from orbitgrasp.reference import ClientMotionPredictor
+
+    orbit = OrbitSpec(altitude_m=500e3, inclination_deg=51.6)
+    I = np.diag([58.0, 60.0, 62.0])
+    args = (I, np.eye(3), np.array([0.0, 0.0, -1.0]), 0.0, np.array([0.5, -1.0, 2.0]), np.array([0.0, 0.0, 0.0, 1.0]),
+            np.array([0.01, 0.0, 0.0, 0.0, 0.05, 0.0]), 30.0)
+    plain = ClientMotionPredictor(*args)
+    orbiting = ClientMotionPredictor(*args, relative_motion=functools.partial(CWRelativeMotion, orbit))
+    cw = CWRelativeMotion(orbit, 0.0, np.array([0.5, -1.0, 2.0]), np.array([0.01, 0.0, 0.0]))
+    t = 20.0
+    a, b = plain.grasp(t), orbiting.grasp(t)
+    p, v, acc = cw.state(t)
+    np.testing.assert_allclose(b.R, a.R, atol=1e-15)
+    np.testing.assert_allclose(b.p - a.p, p - (np.array([0.5, -1.0, 2.0]) + t * np.array([0.01, 0, 0])),
+                               atol=1e-12)
+    np.testing.assert_allclose(orbiting.client(t).p, p, atol=1e-12)
+    np.testing.assert_allclose(orbiting.client(t).a[:3], acc, atol=1e-15)
+    assert np.linalg.norm(b.p - a.p) > 1e-4

@@ -60,6 +60,7 @@ class OrbitSpec(Strict):
     argument_of_periapsis_deg: float = 0.0
     true_anomaly_deg: float = 0.0
     epoch: datetime = datetime.fromisoformat("2026-01-01T00:00:00+00:00")
+    # the approach predicts the client with Clohessy-Wiltshire in the free-falling frame; false: uniform motion
     predict_relative_motion: bool = True
 
     @model_validator(mode="after")

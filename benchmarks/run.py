@@ -25,7 +25,9 @@ Keys of the JSON file:
   scenario_realtime_factor    {scenario: simulated s per wall s}: every scenario shipped in
                               src/orbitgrasp/data/scenarios (found there, sim, hil, hard/*), its
                               whole mission as `orbitgrasp run` flies it; scenario_runs has the
-                              wall times, loops and step counts (--quick: at most 30 s each)
+                              wall times, loops and step counts (--quick: at most 30 s each);
+                              a scenario on the Basilisk engine is keyed <name>_basilisk
+                              (sim_leo_basilisk; left out without the [basilisk] extra)
   campaign_speedup_2_workers  campaign throughput with 2 workers over 1, on a campaign of 8 cases
                               of a 30 s SIM mission (>= 20 s of wall time on one worker)
   campaign_1000_cases_wall_s  {local_pool_2_workers, dask_local_cluster_2_workers}: wall time of
@@ -322,12 +324,20 @@ def bench_scenarios(quick: bool) -> dict:
     """Each shipped scenario's whole mission (as `orbitgrasp run`), realtime factor."""
     from orbitgrasp.scenario import bundled_scenario, load_scenario
 
+    import importlib.util
+
     runs = {}
     for name in shipped_scenarios():
         sc = load_scenario(str(bundled_scenario(name)))
         duration = min(30.0, sc.spec.simulation.duration_s) if quick else None
-        print(f"  {name} ...", file=sys.stderr)
-        runs[name] = {k: v for k, v in bench_mission(sc, duration).items() if k != "step_us"}
+        key = name
+        if sc.spec.simulation.engine == "basilisk":  # (sim_leo: the key sim_leo_basilisk)
+            key = f"{name}_basilisk"
+            if importlib.util.find_spec("Basilisk") is None:
+                print(f"  {key}: skipped (Basilisk is not installed: pip install -e \".[basilisk]\")", file=sys.stderr)
+                continue
+        print(f"  {key} ...", file=sys.stderr)
+        runs[key] = {k: v for k, v in bench_mission(sc, duration).items() if k != "step_us"}
     return runs
 
 

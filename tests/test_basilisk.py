@@ -174,7 +174,23 @@ def test_engine_parity_on_the_approach(sim):
     for key in ("approach_max_ee_position_error_m", "approach_max_ee_orientation_error_deg",
                 "approach_max_joint_tracking_error_deg"):
         assert 0.5 <= rb.metrics[key] / rm.metrics[key] <= 2.0, key
-    assert rb.metrics["engine"] == "basilisk" and rb.metrics["python_loop_steps"] == 2000
+    assert rb.metrics["engine"] == "basilisk"
+    # every step but the first (which starts the approach) is the compiled loop's C++ step on the mirror
+    assert (rb.metrics["python_loop_steps"], rb.metrics["compiled_loop_steps"]) == (1, 1999)
+
+
+def test_the_compiled_controller_step_flies_the_python_steps_mission(sim, monkeypatch):
+    """The Basilisk flight software's controller step in C++ (fastloop on the mirror) and its
+    Python step (control_step) fly the same approach (1 s; through the capture and after it the
+    compiled step is checked against the MuJoCo plant by the capture test above)."""
+    from orbitgrasp.plants import basilisk_mission as bm
+
+    a = bm.run_basilisk_mission(sim, duration=1.0)
+    monkeypatch.setattr(bm, "_compiled_step", lambda *args: None)
+    b = bm.run_basilisk_mission(sim, duration=1.0)
+    assert a.metrics["compiled_loop_steps"] == 999 and b.metrics["compiled_loop_steps"] == 0
+    for col in ("ee_position_error_m", "joint_torque", "wheel_torque", "impulse_wheel"):
+        np.testing.assert_allclose(a.log[col], b.log[col], rtol=1e-6, atol=1e-9 * (1 + np.abs(b.log[col]).max()), err_msg=col)
 
 
 def test_weld_holds_and_its_wrench_matches_mujoco(sim):

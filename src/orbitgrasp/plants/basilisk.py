@@ -398,6 +398,12 @@ class BasiliskPlant:
         self._write(self.mirror.applied)
         self.mirror._accumulate_impulse(self.control_period, False)  # its first half (start of the period)
 
+    def apply_held(self) -> None:
+        """Write the mirror's :attr:`applied` command (already clipped there, e.g. by the compiled
+        mission loop's apply on the mirror's data) to the actuators, as :meth:`apply` does."""
+        self._write(self.mirror.applied)
+        self.mirror._accumulate_impulse(self.control_period, False)
+
     def apply_zero(self) -> None:
         """Thrusters, joints and wheels off."""
         a = self.mirror.applied

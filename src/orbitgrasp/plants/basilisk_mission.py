@@ -29,6 +29,7 @@ from ..errors import PlantDivergedError, ScenarioError
 from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step, plant_metrics
 from ..scenario import Scenario
 from ..sensing.noise import SensorModel
+from ..fastloop import BEFORE_PLANT
 from .basilisk import NS, BasiliskPlant
 
 log = logging.getLogger(__name__)
@@ -86,6 +87,7 @@ class _MissionStep:
         self.done = False
         self.error: BaseException | None = None
         self.gg_peak = 0.0  # N m
+        self.fast = _compiled_step(ctrl, plant, self.sensors, self.F_max)
         self.stop_on_collision = scenario.spec.contact.on_collision == "stop"
         self.collision = None
         self._limits_reported: set[str] = set()
@@ -127,7 +129,19 @@ class _MissionStep:
         if self.outcome == "no capture" or self.k == self.steps:
             self.done = True
             return
-        cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
+        cmd = None
+        fast = self.fast
+        if fast is not None and fast.plain_steps(1, self.t_check):
+            # a plain step (fastloop.CompiledLoop.plain_steps) in C++ on the mirror's data: the
+            # measurement, the controller with its QPs, the clipping; stopped before the plant
+            # step (Basilisk's), the clipped command written to Basilisk's actuators
+            _done, status, cmd = fast.run(1, True, rec)
+            if status == BEFORE_PLANT:
+                plant.apply_held()
+            else:  # declined (fastloop.PYTHON): the Python path takes the step
+                cmd = None
+        if cmd is None:
+            cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
         if self.k % self.every == 0:
             _record(rec, plant, ctrl, meas, cmd)
         if self.poses is not None and self.k % self.pose_every == 0:
@@ -155,6 +169,22 @@ class _MissionStep:
                 self.outcome = "collision"
                 return False
         return True
+
+
+def _compiled_step(ctrl, plant, sensors, F_max):
+    """The compiled mission loop (:class:`orbitgrasp.fastloop.CompiledLoop`) on the plant's
+    MuJoCo mirror, for single controller steps; None (the Python step) where it does not apply."""
+    from ..errors import LoopUnavailableError
+    from ..fastloop import CompiledLoop, unavailable_reason
+
+    why = unavailable_reason(ctrl, plant.mirror, sensors)
+    if why is None:
+        try:
+            return CompiledLoop(ctrl, plant.mirror, F_max, sensors)
+        except LoopUnavailableError as exc:
+            why = str(exc)
+    log.info("Basilisk: the controller's Python step: %s", why)
+    return None
 
 
 def controller_module(step) -> object:
@@ -252,8 +282,8 @@ def run_basilisk_mission(
     if orbit is not None:
         metrics["orbit_max_gravity_gradient_torque_Nm"] = mission.gg_peak
     metrics["mission_loop"] = "basilisk flight software"
-    metrics["compiled_loop_steps"] = 0
-    metrics["python_loop_steps"] = ctrl.steps
+    metrics["compiled_loop_steps"] = 0 if mission.fast is None else mission.fast.steps
+    metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]
     metrics["controller_faults"] = ctrl.faults
     metrics["force_qp_failures"] = ctrl.force_qp.failures
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures

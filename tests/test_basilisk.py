@@ -388,7 +388,12 @@ def test_the_cli_runs_on_basilisk_and_writes_the_same_files_and_a_vizard_file(tm
     names = {p.name for p in out.iterdir()}
     assert {"log.parquet", "bodies.parquet", "scene.xml", "metrics.json", "fig5_tasks.png", "replay.html",
             "report.html", "vizard.bin"} <= names
-    assert (out / "vizard.bin").stat().st_size > 1000
+    viz = (out / "vizard.bin").read_bytes()
+    assert len(viz) > 1000
+    sim = load_scenario("sim")
+    bodies = ["base", "client"] + [f"link{k + 1}" for k in range(sim.servicer.n)] + [w.name for w in sim.servicer.wheels]
+    for name in bodies + ["CUBE", "CYLINDER"]:  # every body as a (child) spacecraft, its geoms as shapes
+        assert name.encode() in viz, name
     m = json.loads((out / "metrics.json").read_text())
     assert m["engine"] == "basilisk" and m["mission_loop"] == "basilisk flight software"
     assert m["min_clearance_m"] is not None and m["min_clearance_m"] > 0.05  # measured (SIM: 0.178 m)

@@ -104,13 +104,25 @@ class CWRelativeMotion:
         self.x0 = np.concatenate([rho, rho_dot])
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Position, velocity and acceleration in W (m, m/s, m/s^2) at time ``t`` (s)."""
+        """Position, velocity and acceleration in W (m, m/s, m/s^2) at time ``t`` (s).
+
+        (Per control step: the closed form on floats, ``Phi(t) x0`` of :func:`cw_state_transition`
+        written out, ``omega = n z`` so ``omega x u = n (-u_y, u_x, 0)``.)"""
         n, tau = self.n, float(t) - self.t0
-        x, y, z, xd, yd, zd = cw_state_transition(n, tau) @ self.x0
+        x0, y0, z0, xd0, yd0, zd0 = self.x0.tolist()
         c, s = math.cos(n * tau), math.sin(n * tau)
+        nt = n * tau
+        x = (4 - 3 * c) * x0 + s / n * xd0 + 2 * (1 - c) / n * yd0
+        y = 6 * (s - nt) * x0 + y0 - 2 * (1 - c) / n * xd0 + (4 * s - 3 * nt) / n * yd0
+        z = c * z0 + s / n * zd0
+        xd = 3 * n * s * x0 + c * xd0 + 2 * s * yd0
+        yd = -6 * n * (1 - c) * x0 - 2 * s * xd0 + (4 * c - 3) * yd0
+        zd = -n * s * z0 + c * zd0
+        xdd, ydd, zdd = 3 * n * n * x + 2 * n * yd, -2 * n * xd, -n * n * z
+        # in the Hill axes of t0 turned by nt about z: H(t) components -> W
+        vx, vy, vz = xd - n * y, yd + n * x, zd  # rho' + omega x rho
+        ax = xdd - 2 * n * yd - n * n * x  # rho'' + 2 omega x rho' + omega x (omega x rho)
+        ay = ydd + 2 * n * xd - n * n * y
+        az = zdd
         R = self.R0 @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        w = np.array([0.0, 0.0, n])
-        rho, rho_d = np.array([x, y, z]), np.array([xd, yd, zd])
-        rho_dd = np.array([3 * n * n * x + 2 * n * yd, -2 * n * xd, -n * n * z])
-        w_rho = np.cross(w, rho)
-        return R @ rho, R @ (rho_d + w_rho), R @ (rho_dd + 2 * np.cross(w, rho_d) + np.cross(w, w_rho))
+        return R @ np.array([x, y, z]), R @ np.array([vx, vy, vz]), R @ np.array([ax, ay, az])

@@ -211,6 +211,9 @@ class BasiliskPlant:
         # orbit: point-mass gravity on every body, the gravity-gradient torque per body
         self.orbit = orbit
         self._ref_cache = (None, None)  # (t, (r_ref, v_ref))
+        self._circular = None
+        if orbit is not None and orbit.eccentricity == 0.0:
+            self._circular = (*orbit.state_vectors(0.0), orbit.mean_motion)
         self._gg_msgs, self._gg_payloads, self._gg_bodies = [], [], []
         self.gg_torques = np.zeros((0, 3))  # last gravity-gradient torques (N m, world axes), per body
         if orbit is not None:
@@ -317,7 +320,12 @@ class BasiliskPlant:
         if self.orbit is None:
             return np.zeros(3), np.zeros(3)
         if self._ref_cache[0] != t:
-            self._ref_cache = (t, self.orbit.state_vectors(t))
+            if self._circular is not None:  # circular: r(t) = r0 cos nt + v0/n sin nt (exact, cheap)
+                r0, v0, n = self._circular
+                c, s = math.cos(n * t), math.sin(n * t)
+                self._ref_cache = (t, (r0 * c + v0 * (s / n), v0 * c - r0 * (n * s)))
+            else:
+                self._ref_cache = (t, self.orbit.state_vectors(t))
         return self._ref_cache[1]
 
     def _require_reset(self):

@@ -12,8 +12,18 @@ sensors, capture test, logged columns (:func:`orbitgrasp.mission._record`) and m
 (:func:`orbitgrasp.analysis.metrics.compute_metrics`), so the result is a
 :class:`~orbitgrasp.mission.MissionResult` like the MuJoCo mission's.
 
-Not yet on Basilisk: injected thruster failures (``[faults]``), campaigns, the CLI's
-``--engine`` (a later step of issue 19).
+The controller's plain steps (those of :meth:`orbitgrasp.fastloop.CompiledLoop.plain_steps`:
+after the first step of a phase, outside the capture window) run in C++: the compiled mission
+loop on the plant's MuJoCo mirror (measurement from the mirror's data, the controller with its
+QPs, the clipping), stopped before its plant step; the clipped command goes to Basilisk's
+actuators. The other steps, and every step where the compiled loop does not apply, take the
+Python step (:func:`orbitgrasp.mission.control_step`); both fly the same mission
+(``tests/test_basilisk.py``).
+
+``orbitgrasp run ... --engine basilisk`` (or ``[simulation] engine = "basilisk"``) flies this
+through :func:`orbitgrasp.mission.run_mission`; campaigns with ``engine = "basilisk"`` build one
+simulation per case in the worker. Not on Basilisk: injected thruster failures (``[faults]``, a
+clear :class:`~orbitgrasp.errors.ScenarioError`).
 """
 
 from __future__ import annotations

@@ -50,7 +50,7 @@ def _initial(plant, sc, client_rotation=None, client_position=None, client_twist
                 sc.client_twist0 if client_twist is None else client_twist)
 
 
-def test_without_basilisk_the_plant_raises_a_clear_error(sim, monkeypatch):
+def test_without_basilisk_the_plant_raises_a_clear_error(sim, monkeypatch, tmp_path, capsys):
     """(Runs with or without bsk: Basilisk's import is made to fail.)"""
     import sys
 
@@ -63,6 +63,13 @@ def test_without_basilisk_the_plant_raises_a_clear_error(sim, monkeypatch):
     with pytest.raises(BasiliskUnavailableError, match=r'pip install -e "\.\[basilisk\]"') as exc:
         BasiliskPlant(sim.servicer, sim.client)
     assert isinstance(exc.value, OrbitgraspError)
+    # the CLI: a one-line error (exit 2) before it makes a run folder
+    from orbitgrasp.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "sim_leo", "--duration", "0.1", "--out", str(out), "--no-progress"]) == 2
+    assert not out.exists()
+    assert "pip install" in capsys.readouterr().err
 
 
 def test_both_plants_implement_the_interface(sim):

@@ -164,6 +164,10 @@ def cmd_run(args) -> int:
     scenario = load_scenario(args.scenario, overrides)
     if args.vizard and scenario.spec.simulation.engine != "basilisk":
         raise OrbitgraspError("--vizard needs the Basilisk engine (--engine basilisk, or [simulation] engine = \"basilisk\")")
+    if scenario.spec.simulation.engine == "basilisk":  # without the extra: the one-line error before any folder
+        from .plants.basilisk import require_basilisk
+
+        require_basilisk()
     out = Path(args.out) if args.out else new_run_dir(Path("runs"), scenario.name)
     out = prepare_out_dir(out, args.force)
     try:

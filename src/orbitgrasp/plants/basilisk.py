@@ -104,6 +104,11 @@ def _basilisk():
     return messaging, MJJointReactionForces, svIntegrators, bsk_mujoco, SimulationBaseClass
 
 
+def require_basilisk() -> None:
+    """Raise :class:`BasiliskUnavailableError` (with the install command) unless Basilisk imports."""
+    _basilisk()
+
+
 def capture_relative_pose(servicer: ServicerDescription, client: ClientDescription) -> tuple[np.ndarray, np.ndarray]:
     """Pose ``(R, p)`` of the client frame C in the last link's frame at the predicted capture,
     E = G: ``link_T_C = link_T_E (C_T_G)^-1``, so ``R = R_E R_G^T`` and ``p = p_E - R g``

@@ -93,6 +93,12 @@ def test_the_basilisk_scene_is_the_mujoco_plants_with_the_capture_pose_on_the_we
     for w in (weld_a, weld_b):
         for key in ("relpose", "anchor"):
             w.attrib.pop(key, None)
+    # the grasp pair's exemption for good (Basilisk compiles the scene once): no tool-handle contact
+    from orbitgrasp.model.mjcf import TOOL
+
+    handle_a, handle_b = a.find(".//geom[@name='handle']"), b.find(".//geom[@name='handle']")
+    assert int(handle_b.get("conaffinity")) & TOOL and not int(handle_a.get("conaffinity")) & TOOL
+    handle_a.set("conaffinity", handle_b.get("conaffinity"))
     assert ET.tostring(a) == ET.tostring(b)  # everything else is the same text
 
 

@@ -133,6 +133,22 @@ def weld_at_predicted_capture(xml: str, servicer: ServicerDescription, client: C
     return ET.tostring(root, encoding="unicode")
 
 
+def without_tool_handle_contact(xml: str) -> str:
+    """``xml`` with the handle's ``TOOL`` affinity bit cleared: the grasp pair's exemption of the
+    MuJoCo plant (:meth:`~orbitgrasp.plants.mujoco.MujocoPlant.update_grasp_exemption`) for good.
+    The MuJoCo plant switches the tool-handle contact off inside the grasp envelope and after the
+    latch closes; Basilisk compiles the scene once, so its scene never has that contact (the
+    mirror's monitor still reports a tool-handle overlap outside the envelope as an unplanned
+    contact, which ends the mission with ``on_collision = "stop"``, the default)."""
+    from ..model.mjcf import TOOL
+
+    root = ET.fromstring(xml)
+    for g in root.iter("geom"):
+        if g.get("name") == "handle" and g.get("conaffinity") is not None:
+            g.set("conaffinity", str(int(g.get("conaffinity")) & ~TOOL))
+    return ET.tostring(root, encoding="unicode")
+
+
 def mrp_from_rotation(R: np.ndarray) -> np.ndarray:
     """Modified Rodrigues parameters ``sigma = e tan(theta / 4)`` of the body-to-world rotation
     ``R`` (Basilisk's attitude ``sigma_BN``), the short one (``|sigma| <= 1``)."""
@@ -156,6 +172,7 @@ class BasiliskPlant:
         thruster_torque_limit=(np.inf,) * 3,
         weld_time_constant: float = 0.003,
         weld_damping_ratio: float = 5.0,
+        grasp_envelope: float = 0.15,
         orbit=None,
         gravity_gradient: bool = True,
     ):
@@ -171,9 +188,9 @@ class BasiliskPlant:
         self.mirror = MujocoPlant(
             servicer, client, control_period=control_period, integrator="RK4",
             thruster_force_limit=thruster_force_limit, thruster_torque_limit=thruster_torque_limit,
-            weld_time_constant=weld_time_constant, weld_damping_ratio=weld_damping_ratio,
+            weld_time_constant=weld_time_constant, weld_damping_ratio=weld_damping_ratio, grasp_envelope=grasp_envelope,
         )
-        self.xml = weld_at_predicted_capture(self.mirror.xml, servicer, client)
+        self.xml = without_tool_handle_contact(weld_at_predicted_capture(self.mirror.xml, servicer, client))
 
         self.sim = base_class.SimBaseClass()
         dyn = self.sim.CreateNewProcess("dynamics", DYNAMICS_PROCESS_PRIORITY)

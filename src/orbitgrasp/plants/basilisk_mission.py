@@ -59,7 +59,8 @@ def build_basilisk_plant(scenario: Scenario, client=None, orbit=None) -> Basilis
     return BasiliskPlant(
         scenario.servicer, client or scenario.plant_client, control_period=sim.control_period_s,
         thruster_force_limit=scenario.thruster_force_limit, thruster_torque_limit=scenario.thruster_torque_limit,
-        weld_time_constant=sim.weld_time_constant_s, weld_damping_ratio=sim.weld_damping_ratio, orbit=orbit,
+        weld_time_constant=sim.weld_time_constant_s, weld_damping_ratio=sim.weld_damping_ratio,
+        grasp_envelope=scenario.spec.contact.grasp_envelope_m, orbit=orbit,
     )
 
 

@@ -39,6 +39,10 @@ def assert_physically_possible(sc: Scenario) -> None:
         assert _finite(u.principal_moi, u.com, u.axes) and min(u.principal_moi.min(), u.com.min(), u.axes.min()) >= 0
     assert sc.spec.contact.clearance_margin_m >= 0 and math.isfinite(sc.spec.contact.posture_min_clearance_m)
     assert sc.spec.contact.grasp_envelope_m > 0
+    o = sc.spec.orbit  # [orbit]: a bound orbit above the central body, on the engine that flies it
+    if o is not None:
+        assert sc.spec.simulation.engine == "basilisk" and 0 <= o.eccentricity < 1 and 0 <= o.inclination_deg <= 180
+        assert o.periapsis_radius > o.body.radius and math.isfinite(o.periapsis_radius)
     assert _finite(s.base.half_extents) and np.all(s.base.half_extents > 0), "base half extents"
     assert _finite(sc.client.half_extents) and np.all(sc.client.half_extents > 0), "client half extents"
     assert s.arm.n >= 1

@@ -169,6 +169,17 @@ BAD_FIELDS = [
     ({"contact": {"clearance_margin_m": -0.01}}, "contact.clearance_margin_m", "greater than or equal to 0"),
     ({"contact": {"posture_min_clearance_m": float("nan")}}, "contact.posture_min_clearance_m", "finite"),
     ({"contact": {"grasp_envelope_m": 0.0}}, "contact.grasp_envelope_m", "greater than 0"),
+    # [simulation] engine and [orbit] (the Basilisk engine only)
+    ({"simulation": {"engine": "bullet"}}, "simulation.engine", "'mujoco' or 'basilisk'"),
+    ({"orbit": {"altitude_m": 500e3}}, "", "[orbit] is simulated on the Basilisk engine only"),
+    ({"simulation": {"engine": "basilisk"}, "orbit": {"altitude_m": -1.0}}, "orbit.altitude_m", "greater than 0"),
+    ({"simulation": {"engine": "basilisk"}, "orbit": {"altitude_m": 500e3, "eccentricity": 1.0}}, "orbit.eccentricity", "less than 1"),
+    ({"simulation": {"engine": "basilisk"}, "orbit": {"altitude_m": 500e3, "semi_major_axis_m": 7e6}}, "orbit",
+     "give exactly one of semi_major_axis_m and altitude_m"),
+    ({"simulation": {"engine": "basilisk"}, "orbit": {"semi_major_axis_m": 7.0e6, "eccentricity": 0.2}}, "orbit",
+     "inside the central body"),
+    ({"simulation": {"engine": "basilisk"}, "orbit": {"altitude_m": 500e3, "inclination_deg": 181.0}}, "orbit.inclination_deg",
+     "less than or equal to 180"),
     ({"contact": {"posture_min_clearance_m": 5.0}}, "initial.joint_angles_deg", "^a posture without overlapping bodies"),
 ]
 
@@ -202,7 +213,7 @@ def test_several_problems_are_named_in_one_line_value_errors_first():
     assert "(and 2 more)" in str(exc.value)
 
 
-@pytest.mark.parametrize("name", ["sim", "hil", *sorted(glob.glob(str(SIM_DIR / "hard" / "*.toml")))])
+@pytest.mark.parametrize("name", ["sim", "hil", "sim_leo", *sorted(glob.glob(str(SIM_DIR / "hard" / "*.toml")))])
 def test_bundled_scenarios_are_physically_possible(name):
     assert_physically_possible(load_scenario(name))
 

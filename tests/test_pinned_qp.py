@@ -460,3 +460,133 @@ def test_dense_qp_takes_other_layouts_and_names_unknown_backends():
     with pytest.raises(ValueError, match="unknown QP backend 'cvx'"):
         DenseQP(2, 2, "cvx")
     assert QPResult(np.zeros(1), True, False).iterations == 0
+
+
+# ---- issue 20: the last qp survivors (the proxsuite branch, daqp's retry, the fallbacks' arguments)
+
+
+class _RecordingProx:
+    """Stands in for the proxsuite QP object: forwards everything, records init/update/solve."""
+
+    def __init__(self, qp):
+        self.__dict__["_qp"], self.__dict__["calls"] = qp, []
+
+    def __getattr__(self, name):
+        attr = getattr(self._qp, name)
+        if name in ("init", "update", "solve"):
+            def rec(*a, **kw):
+                self.calls.append((name, tuple(sorted(kw))))
+                return attr(*a, **kw)
+            return rec
+        return attr
+
+
+def test_dense_qp_proxsuite_inits_once_then_updates_every_matrix_and_warm_starts():
+    """proxsuite: a problem of nx variables, no equality rows and nc inequality rows; the first
+    solve calls init, every later one update with all five arrays (H included: a changed Hessian
+    is a changed problem), and from the second solve on the iterate starts from the last result."""
+    import proxsuite
+
+    qp = DenseQP(2, 2, "proxsuite")
+    model = qp._qp.model
+    assert (model.dim, model.n_eq, model.n_in) == (2, 0, 2)
+    assert qp._qp.settings.initial_guess != proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    rec = qp._qp = _RecordingProx(qp._qp)
+    C = np.array([[1.0, 0.0], [0.0, 1.0]])
+    lo, hi = np.full(2, -10.0), np.full(2, 10.0)  # inactive: x = -H^-1 g
+    x, ok, _ = qp.solve(np.eye(2), np.array([-1.0, -2.0]), C, lo, hi)
+    assert ok
+    np.testing.assert_allclose(x, [1.0, 2.0], atol=1e-6)
+    assert qp._qp.settings.initial_guess == proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    x, ok, _ = qp.solve(4.0 * np.eye(2), np.array([-1.0, -2.0]), C, lo, hi)  # only H changed
+    assert ok
+    np.testing.assert_allclose(x, [0.25, 0.5], atol=1e-6)
+    x, ok, _ = qp.solve(np.diag([1.0, 2.0]), np.array([-1.0, -2.0]), C, lo, hi)
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-6)
+    names = [c[0] for c in rec.calls]
+    assert names == ["init", "solve", "update", "solve", "update", "solve"]
+    assert rec.calls[2][1] == ("C", "H", "g", "l", "u")
+
+
+@pytest.mark.parametrize("which", ["g", "u", "l"])
+def test_dense_qp_copies_a_read_only_vector_for_daqp(which):
+    """daqp takes writable buffers only: a read-only g, u or l goes through the copy, and the
+    result is that of the same problem with writable arrays."""
+    H, C = np.eye(2), np.array([[1.0, 0.0], [1.0, 1.0]])
+    arrs = {"g": -np.array([3.0, -4.0]), "l": np.array([-1.0, -2.0]), "u": np.array([1.0, 1e20])}
+    arrs[which] = arrs[which].copy()
+    arrs[which].setflags(write=False)
+    x, ok, _ = DenseQP(2, 2).solve(H, arrs["g"], C, arrs["l"], arrs["u"])
+    assert ok
+    np.testing.assert_allclose(x, [1.0, -3.0], atol=1e-9)
+
+
+def test_force_qp_failure_reports_the_solvers_iterations(monkeypatch):
+    """A failed force QP returns the nominal F'_e, not ok, and the iterations the solver spent."""
+    monkeypatch.setattr(DenseQP, "solve", lambda self, H, g, C, l, u: (np.full(self.nx, np.nan), False, 17))
+    q = ForceLimitQP(F_MAX, "full")
+    F_e = np.arange(1.0, 7.0)
+    res = q.solve_problem(F_e, np.eye(6), np.zeros(6), np.eye(6), -np.ones(6), np.ones(6), np.zeros(6))
+    assert not res.ok and res.iterations == 17 and q.failures == 1
+    np.testing.assert_array_equal(res.x, F_e)
+
+
+def test_torque_qp_nan_demand_returns_the_nominal_through_the_rotation():
+    """A non-finite base-torque demand with no wheel rows: the QP fails, the best effort is not
+    finite, and the result is the nominal F'_r (rotated into y and back: the same vector)."""
+    J = _wheel_map()
+    qp = TorqueRedistributionQP(N, R_W, np.full(3, 1.0))
+    G = np.zeros(6 + N + R_W)
+    G[3:6] = [np.nan, 1.0, 0.0]
+    nominal = np.array([0.1, -0.2, 0.3, 0.4])
+    res = qp.solve(G, J, 1.0, 0.0, nominal)
+    assert not res.ok and qp.failures == 1
+    np.testing.assert_allclose(res.x, nominal, atol=1e-12)
+
+
+@pytest.mark.parametrize("a0", [5.0, -5.0])
+def test_torque_qp_speed_rows_shift_with_the_free_acceleration(a0):
+    """Speed rows |qdot_r + h (a0 + M_rr^-1 F'_r)| <= w_max with qdot_r = 0, h = 0.1 s,
+    M_rr = 0.1 I, w_max = 1 rad/s: F'_r in [(-10 - a0) / 10, (10 - a0) / 10] per wheel. The
+    wheel-torque objective wants F'_r = 2 (tw = -2, Q_tau_b = 0): the upper bound binds,
+    F'_r = (10 - a0) / 10 = 0.5 for a0 = 5 and 1.5 for a0 = -5."""
+    J = _wheel_map()
+    qp = TorqueRedistributionQP(N, R_W, np.full(3, 1e6))
+    G = np.zeros(6 + N + R_W)
+    G[6 + N:] = -2.0
+    speed = (np.zeros(R_W), np.full(R_W, a0), 0.1 * np.eye(R_W), 1.0, 0.1)
+    res = qp.solve(G, J, 0.0, 1.0, np.zeros(R_W), speed=speed)
+    assert res.ok
+    np.testing.assert_allclose(res.x, np.full(R_W, (10.0 - a0) / 10.0), atol=1e-6)
+
+
+def test_torque_qp_best_effort_keeps_the_motor_rows_and_their_optimum(monkeypatch):
+    """Speed rows that exclude the motor rows: the best effort is the optimum of min |tau_b|^2
+    within the motor rows alone (here an interior point: the wheels give all of tau_b); both fallback solvers are made with the
+    QP's own backend."""
+    import orbitgrasp.control.qp as qpmod
+
+    made = []
+
+    class Recording(DenseQP):
+        def __init__(self, nx, nc, backend="daqp"):
+            made.append((nc, backend))
+            super().__init__(nx, nc, "daqp")  # (solved by daqp: proxsuite spins on the infeasible one)
+
+    J = _wheel_map()
+    Bt = J[:, 3:6].T
+    G = np.zeros(6 + N + R_W)
+    G[3:6] = [0.3, -0.2, 0.1]  # (within what the wheels' 0.5 Nm can give: an interior optimum)
+    C = np.vstack([np.eye(R_W), np.eye(R_W)])
+    l = np.concatenate([np.full(R_W, -0.5), np.full(R_W, 5.0)])
+    u = np.concatenate([np.full(R_W, 0.5), np.full(R_W, 6.0)])
+    for backend in ("daqp", "proxsuite"):
+        made.clear()
+        qp = TorqueRedistributionQP(N, R_W, np.full(3, 1.0), wheel_torque_max=np.full(R_W, 0.5), backend=backend)
+        monkeypatch.setattr(qpmod, "DenseQP", Recording)
+        y = qp._best_effort(Bt, G[3:6], G[6 + N:], np.zeros(R_W), C, l, u)
+        monkeypatch.setattr(qpmod, "DenseQP", DenseQP)
+        assert made == [(2 * R_W, backend), (R_W, backend)]
+        assert np.all(np.abs(y) < 0.5 - 1e-3)
+        np.testing.assert_allclose(G[3:6] + Bt @ y, 0.0, atol=1e-6)  # the thrusters need nothing
+        _best_effort_check(y, G, J, 0.5)

@@ -106,3 +106,18 @@ def test_client_mass_matrix_is_the_rigid_body_by_hand():
         R, p = t.grasp_rotation, t.grasp_position
         assert isinstance(R, np.ndarray) and R.shape == (3, 3) and isinstance(p, np.ndarray) and p.shape == (3,)
         np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
+
+
+def test_client_model_names_and_description(sim_sm):
+    """The client model: named "client", one free joint "client" (after the universe), an
+    operational frame "client" at the joint and "grasp" at the description's grasp pose (the
+    model's grasp_frame), and the description it was built from."""
+    sc = sim_sm[0]
+    cm = build_client_model(sc.client)
+    m = cm.model
+    assert m.name == "client" and list(m.names) == ["universe", "client"]
+    assert m.existFrame("client") and m.frames[m.getFrameId("client")].parentJoint == 1
+    assert m.frames[cm.grasp_frame].name == "grasp" and m.getFrameId("grasp") == cm.grasp_frame
+    assert m.frames[cm.grasp_frame].parentJoint == 1
+    np.testing.assert_allclose(m.frames[cm.grasp_frame].placement.translation, sc.client.grasp_translation, atol=0)
+    assert cm.description is sc.client

@@ -584,3 +584,26 @@ def test_client_uncertainty_resolves_to_si_bounds():
     # the scenario table reaches the same resolve
     sc = load_scenario("sim", {"client": {"uncertainty": {"mass_rel": 0.2}}})
     assert sc.spec.client.uncertainty.resolve(sc.client).mass == pytest.approx(70.0)
+
+
+def test_the_reach_check_accepts_a_grasp_point_exactly_at_its_limit():
+    """The reach bound is strict: a grasp point exactly 4 x arm length + |base half extents|
+    from the base (along x: the distance is exact in floating point) loads; the next float
+    beyond it fails."""
+    sc = load_scenario("sim")
+    arm = sc.servicer.arm
+    arm_len = sum(np.linalg.norm(j.translation) for j in arm.joints) + np.linalg.norm(arm.ee_translation)
+    limit = 4.0 * arm_len + np.linalg.norm(sc.spec.servicer.base.half_extents_m)
+    b = sc.base_position0
+    g = [float(b[0] + limit), float(b[1]), float(b[2])]
+    assert np.linalg.norm(np.array(g) - b) == limit
+    load_scenario("sim", {"initial": {"client_grasp_position_m": g}})
+    beyond = [float(np.nextafter(g[0], np.inf) + 1e-12), g[1], g[2]]
+    _bad({"initial": {"client_grasp_position_m": beyond}}, "initial.client_grasp_position_m", "^a grasp point the servicer can reach")
+
+
+def test_a_plant_client_com_offset_of_one_metre_per_axis_is_applied():
+    """com_offset_m = (1, 1, 1) m (any value, not only those != 1) moves the plant client's CoM."""
+    p = load_scenario("sim", {"plant": {"client": {"com_offset_m": [1.0, 1.0, 1.0]}}})
+    np.testing.assert_array_equal(p.plant_client.body.com, [1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(p.client.body.com, np.zeros(3))

@@ -192,3 +192,53 @@ def test_stack_settling_is_read_from_the_client_twist_of_the_log():
     assert compute_metrics(log, F_C_MAX, True, 4.0)["post_grasp_stack_settling_time_s"] == 0.0
     del log["client_twist"]
     assert compute_metrics(log, F_C_MAX, True, 4.0)["post_grasp_stack_settling_time_s"] is None
+
+
+def _body_momentum_log(scale: float = 1.0) -> dict:
+    """The synthetic log with the body's angular momentum h - h_wheels known: 10 N m s in the
+    approach (must not count), 5 N m s at 6 s (the post-grasp peak; h + h_wheels there is 3),
+    0 at 9 s and 3 N m s at the end (h = (2, 0, 0), h_wheels = (1, 2, 2); h + h_wheels: sqrt 17)."""
+    log = synthetic_log(False)
+    log["momentum_angular"][1] = [10.0, 0.0, 0.0]
+    log["momentum_angular"][6] = [0.0, 4.0, 0.0]
+    log["momentum_wheels"][6] = [0.0, -1.0, 0.0]
+    log["momentum_angular"] *= scale
+    log["momentum_wheels"] *= scale
+    return log
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.1])
+def test_body_angular_momentum_metrics_equal_the_hand_computed_values(scale):
+    m = compute_metrics(_body_momentum_log(scale), F_C_MAX, True, 4.0)
+    assert m["post_grasp_peak_body_angular_momentum_Nms"] == pytest.approx(5.0 * scale, rel=1e-12)
+    assert m["final_body_angular_momentum_Nms"] == pytest.approx(3.0 * scale, rel=1e-12)
+    assert m["final_body_momentum_fraction"] == pytest.approx(0.6, rel=1e-12)  # 3 / 5, in N m s / N m s
+
+
+def test_body_momentum_fraction_of_a_still_stack_is_zero_and_the_settled_flags():
+    log = synthetic_log(False)
+    log["momentum_angular"][:] = 0.0
+    log["momentum_wheels"][:] = 0.0
+    m = compute_metrics(log, F_C_MAX, True, 4.0)
+    assert m["final_body_momentum_fraction"] == 0.0 and m["post_grasp_peak_body_angular_momentum_Nms"] == 0.0
+    # dq = 0: settled at once; no client_twist column: the stack's settling unknown, not settled
+    assert m["post_grasp_settling_time_s"] == 0.0 and m["post_grasp_settled"] is True
+    assert m["post_grasp_stack_settling_time_s"] is None and m["post_grasp_stack_settled"] is False
+    log["client_twist"] = np.zeros((11, 6))
+    m = compute_metrics(log, F_C_MAX, True, 4.0)
+    assert m["post_grasp_stack_settling_time_s"] == 0.0 and m["post_grasp_stack_settled"] is True
+    # never settling: dq moving to the end
+    log["dq"][:, 0] = 1.0
+    m = compute_metrics(log, F_C_MAX, True, 4.0)
+    assert m["post_grasp_settling_time_s"] is None and m["post_grasp_settled"] is False
+
+
+def test_a_missed_capture_has_no_body_momentum_peak_and_is_not_settled():
+    log = _body_momentum_log()
+    log["post_grasp"] = np.zeros(11)
+    log["client_twist"] = np.zeros((11, 6))
+    m = compute_metrics(log, F_C_MAX, False, None)
+    for k in ("post_grasp_stack_settling_time_s", "post_grasp_peak_body_angular_momentum_Nms", "final_body_momentum_fraction"):
+        assert k in m and m[k] is None, k
+    assert m["post_grasp_settled"] is False and m["post_grasp_stack_settled"] is False
+    assert m["final_body_angular_momentum_Nms"] == pytest.approx(3.0, rel=1e-12)  # |h - h_wheels| at the end

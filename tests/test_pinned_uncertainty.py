@@ -1,0 +1,101 @@
+"""The client's uncertainty set (model/uncertainty.py) pinned by hand: its validation, the body at
+given offsets (mass, principal moments, CoM, principal axes), the cover's points and the samples
+(issue 20: mutation testing of the robust set)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from orbitgrasp.errors import DescriptionError
+from orbitgrasp.model.description import RigidBody
+from orbitgrasp.model.uncertainty import COVER_COM_LEVELS, ClientUncertainty
+from orbitgrasp.spatial import exp_so3
+
+NOMINAL = RigidBody(350.0, np.array([0.01, -0.02, 0.03]), np.diag([50.0, 60.0, 70.0]))
+
+
+@pytest.mark.parametrize("name", ["principal_moi", "com", "axes"])
+@pytest.mark.parametrize("bad", [[-0.1, 0.0, 0.0], [0.0, float("nan"), 0.0], [0.0, 0.0, float("inf")]])
+def test_vector_bounds_must_be_finite_and_non_negative(name, bad):
+    with pytest.raises(DescriptionError, match=f"^client uncertainty: {name} bounds must be finite and >= 0$"):
+        ClientUncertainty(**{name: bad})
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf")])
+def test_the_mass_bound_must_be_finite_and_non_negative(bad):
+    with pytest.raises(DescriptionError, match="^client uncertainty: the mass bound must be finite and >= 0$"):
+        ClientUncertainty(mass=bad)
+
+
+def test_bounds_are_float_vectors_of_three_and_a_scalar_broadcasts_nowhere():
+    u = ClientUncertainty(mass=2.0, principal_moi=[1, 2, 3], com=(0, 0, 1), axes=np.zeros((3, 1)))
+    for x in (u.principal_moi, u.com, u.axes):
+        assert x.shape == (3,) and x.dtype == np.float64
+    np.testing.assert_array_equal(u.width, [2.0, 1.0, 2.0, 3.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    with pytest.raises(ValueError):
+        ClientUncertainty(com=[0.1, 0.2])
+
+
+def test_the_body_at_given_offsets_is_the_hand_computed_one():
+    u = ClientUncertainty()
+    d = np.array([5.0, 1.0, -2.0, 3.0, 0.1, 0.2, -0.3, 0.0, 0.0, 0.0])
+    b = u.body(NOMINAL, d)
+    assert b.mass == 355.0
+    np.testing.assert_allclose(b.com, [0.11, 0.18, -0.27], atol=1e-15)
+    np.testing.assert_allclose(b.inertia, np.diag([51.0, 58.0, 73.0]), atol=1e-12)
+    # the principal axes turned by phi: R diag(I0 + d) R^T with R = exp([phi]x)
+    phi = np.array([0.05, -0.1, 0.2])
+    d[7:10] = phi
+    R = exp_so3(phi)
+    np.testing.assert_allclose(u.body(NOMINAL, d).inertia, R @ np.diag([51.0, 58.0, 73.0]) @ R.T, atol=1e-12)
+    # each axis alone (a slice that drops or adds a component is wrong here)
+    for j in range(3):
+        e = np.zeros(10)
+        e[7 + j] = 0.3
+        Rj = exp_so3(e[7:10])
+        np.testing.assert_allclose(u.body(NOMINAL, e).inertia, Rj @ NOMINAL.inertia @ Rj.T, atol=1e-12)
+
+
+def test_the_body_of_a_non_diagonal_nominal_uses_its_principal_axes():
+    """A nominal inertia that is not diagonal: the moments are offset about its eigenvectors."""
+    Q = exp_so3(np.array([0.3, -0.2, 0.5]))
+    I0 = Q @ np.diag([50.0, 60.0, 70.0]) @ Q.T
+    nom = RigidBody(100.0, np.zeros(3), I0)
+    d = np.zeros(10)
+    d[1:4] = [1.0, 2.0, 3.0]
+    b = ClientUncertainty().body(nom, d)
+    np.testing.assert_allclose(b.inertia, Q @ np.diag([51.0, 62.0, 73.0]) @ Q.T, atol=1e-9)
+    # a nearly diagonal one (off-diagonal 1e-9 of 70): still its own eigenvectors, not the body axes
+    I1 = np.diag([50.0, 60.0, 70.0])
+    I1[0, 1] = I1[1, 0] = 7e-8
+    b1 = ClientUncertainty().body(RigidBody(100.0, np.zeros(3), I1), d)
+    ev, U = np.linalg.eigh(I1)
+    np.testing.assert_allclose(b1.inertia, U @ np.diag(ev + [1.0, 2.0, 3.0]) @ U.T, atol=1e-12)
+    assert b1.inertia[0, 1] > 7e-8  # (the offsets turn with the eigenvectors: not the body axes, where it would be 7e-8)
+
+
+def test_offsets_vertices_and_cover():
+    u = ClientUncertainty(mass=10.0, com=[0.1, 0.0, 0.0])
+    off = u.offsets()
+    np.testing.assert_array_equal(off[:, 0], [-10.0, -10.0, 10.0, 10.0])
+    np.testing.assert_array_equal(off[:, 4], [-0.1, 0.1, -0.1, 0.1])
+    assert not np.any(off[:, [1, 2, 3, 5, 6, 7, 8, 9]])
+    cov = u.cover(NOMINAL)
+    assert COVER_COM_LEVELS == 3 and len(cov) == 2 * 3
+    np.testing.assert_allclose(sorted({round(b.com[0] - NOMINAL.com[0], 12) for b in cov}), [-0.1, 0.0, 0.1])
+    assert sorted({b.mass for b in cov}) == [340.0, 360.0]
+    assert len(ClientUncertainty().cover(NOMINAL)) == 1
+    with pytest.raises(DescriptionError, match=r"too wide\)$"):
+        ClientUncertainty(mass=400.0).vertices(NOMINAL)
+
+
+def test_samples_are_interior_and_reach_the_bounds():
+    u = ClientUncertainty(mass=10.0, principal_moi=[1.0, 2.0, 3.0], com=[0.1, 0.2, 0.3])
+    bs = u.sample(NOMINAL, np.random.default_rng(0), 300)
+    dm = np.array([b.mass - NOMINAL.mass for b in bs])
+    dc = np.array([b.com - NOMINAL.com for b in bs])
+    dI = np.array([np.diag(b.inertia) - np.diag(NOMINAL.inertia) for b in bs])
+    assert np.all(np.abs(dm) <= 10.0) and np.abs(dm).max() > 9.0
+    assert np.all(np.abs(dc) <= [0.1, 0.2, 0.3]) and np.all(np.abs(dc).max(axis=0) > 0.9 * np.array([0.1, 0.2, 0.3]))
+    assert np.all(np.abs(dI) <= [1.0, 2.0, 3.0]) and np.all(np.abs(dI).max(axis=0) > 0.9 * np.array([1.0, 2.0, 3.0]))

@@ -89,3 +89,17 @@ def test_wheels_locked_servicer_is_the_parallel_axis_sum(sim):
     np.testing.assert_allclose(lb.com, c, atol=1e-14)
     np.testing.assert_allclose(lb.inertia, I, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(locked.base.half_extents, s.base.half_extents)
+
+
+def test_check_inertia_floor_is_inclusive_and_named():
+    """The plant's floor MIN_BODY_VALUE = 1e-15 (kg, kg m^2): a value exactly on it is accepted,
+    one below is refused with its own message, also when only the smallest moment is below."""
+    from orbitgrasp.model.description import MIN_BODY_VALUE
+
+    assert MIN_BODY_VALUE == 1e-15
+    check_inertia("b", 1e-15, np.eye(3))
+    check_inertia("b", 1.0, np.diag([1e-15, 1e-15, 1e-15]))
+    with pytest.raises(DescriptionError, match=r"^b: mass must be at least 1e-15 kg \(the plant's floor\), got 5e-16$"):
+        check_inertia("b", 5e-16, np.eye(3))
+    with pytest.raises(DescriptionError, match=r"^b: principal moments must be at least 1e-15 kg m\^2 \(the plant's floor\), got "):
+        check_inertia("b", 1.0, np.diag([5e-16, 1.0, 1.0]))

@@ -198,3 +198,39 @@ def test_progress_and_the_campaign_s_own_executor(tmp_path, monkeypatch):
     (tmp_path / "o" / "cases" / f"{ids[0]}.json").unlink()
     run_campaign(c, tmp_path / "o", executor=_Inline())
     assert made == []
+
+
+@pytest.mark.parametrize("stop", ["interrupt", "terminate"])
+def test_an_interrupted_campaign_keeps_its_rows_in_case_order_and_says_why_in_status(tmp_path, monkeypatch, stop):
+    """Ctrl-C (KeyboardInterrupt) or SIGTERM (Terminated) after two cases: the campaign's own
+    executor is closed once, with abort; the tables hold the finished rows in case order; STATUS
+    says 'incomplete: interrupted' or 'incomplete: terminated'; a full run then says 'complete'."""
+    from orbitgrasp.errors import Terminated
+    from orbitgrasp.runio import status
+
+    monkeypatch.setattr(campaign, "run_case", lambda path, base, p: {**p, "status": "ok", "error": ""})
+    closes = []
+    monkeypatch.setattr(campaign, "make_executor", lambda dask, workers: (_Inline(), lambda abort=False: closes.append(abort)))
+    c = _campaign(tmp_path, CAMPAIGN.format(samples=3, a=0.2).replace("gain_scale = [1.0]", "gain_scale = [1.0, 0.5]"))
+    ids = [p["id"] for p in cases(c)]
+    out = tmp_path / "o"
+    seen_status = []
+
+    def progress(k, n, row):
+        seen_status.append(status(out))
+        if k == 2:
+            raise KeyboardInterrupt() if stop == "interrupt" else Terminated(15)
+
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(c, out, progress=progress)
+    assert seen_status == ["incomplete: running", "incomplete: running"]
+    assert closes == [True]
+    assert status(out) == ("incomplete: interrupted" if stop == "interrupt" else "incomplete: terminated")
+    import csv
+
+    with open(out / "cases.csv") as f:
+        got = [r["id"] for r in csv.DictReader(f)]
+    assert len(got) == 2 and got == [i for i in ids if i in got]
+    closes.clear()
+    table = run_campaign(c, out)
+    assert status(out) == "complete" and closes == [False] and [r["id"] for r in table] == ids

@@ -235,6 +235,7 @@ def test_body_momentum_fraction_of_a_still_stack_is_zero_and_the_settled_flags()
 
 def test_a_missed_capture_has_no_body_momentum_peak_and_is_not_settled():
     log = _body_momentum_log()
+    log["momentum_angular"][9] = [0.0, 0.0, 7.0]  # (the row before the last: must not count)
     log["post_grasp"] = np.zeros(11)
     log["client_twist"] = np.zeros((11, 6))
     m = compute_metrics(log, F_C_MAX, False, None)
@@ -242,3 +243,35 @@ def test_a_missed_capture_has_no_body_momentum_peak_and_is_not_settled():
         assert k in m and m[k] is None, k
     assert m["post_grasp_settled"] is False and m["post_grasp_stack_settled"] is False
     assert m["final_body_angular_momentum_Nms"] == pytest.approx(3.0, rel=1e-12)  # |h - h_wheels| at the end
+
+
+def test_settled_since_hold_boundaries():
+    """The hold is measured with a 1e-9 s tolerance: a span of exactly hold - 1e-9 s at rest
+    counts, 4 s of rest before the end of a log with a 5 s hold does not."""
+    from orbitgrasp.analysis.metrics import settled_since
+
+    assert settled_since(np.array([0.0, 5.0 - 1e-9]), np.array([False, False]), 0.0, 5.0) == 0.0
+    t = np.arange(11.0)
+    above = t < 6.0  # at rest from 6 s: 4 s to the end
+    assert settled_since(t, above, 0.0, 5.0) is None
+    assert settled_since(t, above, 0.0, 4.0) == 6.0
+
+
+def test_settling_thresholds_are_inclusive_and_the_hold_is_passed_on():
+    from orbitgrasp.analysis.metrics import SETTLING_SPEED, STACK_RATE, STACK_SPEED, settling_time, stack_settling_time
+
+    t = np.arange(11.0)
+    dq = np.zeros((11, 2))
+    dq[:3, 1] = SETTLING_SPEED  # exactly on the threshold: still moving, until 2 s
+    assert settling_time(t, dq, 0.0) == 3.0
+    assert settling_time(t, dq, 0.0, hold=8.0) is None  # 7 s of rest < 8 s
+    tw = np.zeros((11, 6))
+    tw[:3, 3] = STACK_RATE  # the x rate on its threshold until 2 s
+    assert stack_settling_time(t, tw, 0.0) == 3.0 and stack_settling_time(t, tw, 0.0, hold=8.0) is None
+    tw[:] = 0.0
+    tw[:3, 2] = STACK_SPEED  # the z speed on its threshold
+    assert stack_settling_time(t, tw, 0.0) == 3.0
+    # a rate below a (custom) rate threshold but above the speed threshold is not a speed
+    tw[:] = 0.0
+    tw[:, 3] = 0.01
+    assert stack_settling_time(t, tw, 0.0, rate=1.0, speed=1e-3) == 0.0

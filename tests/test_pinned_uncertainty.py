@@ -86,7 +86,10 @@ def test_offsets_vertices_and_cover():
     np.testing.assert_allclose(sorted({round(b.com[0] - NOMINAL.com[0], 12) for b in cov}), [-0.1, 0.0, 0.1])
     assert sorted({b.mass for b in cov}) == [340.0, 360.0]
     assert len(ClientUncertainty().cover(NOMINAL)) == 1
-    with pytest.raises(DescriptionError, match=r"too wide\)$"):
+    # the axes bounds are vertices (two values each), not a CoM grid, in the cover too
+    ax = ClientUncertainty(axes=[0.1, 0.0, 0.0])
+    assert len(ax.cover(NOMINAL)) == 2 and len(ax.offsets(5)) == 2
+    with pytest.raises(DescriptionError, match=r"^client uncertainty vertex: mass must be a finite number > 0 kg, got -50.0 .*too wide\)$"):
         ClientUncertainty(mass=400.0).vertices(NOMINAL)
 
 
@@ -96,6 +99,22 @@ def test_samples_are_interior_and_reach_the_bounds():
     dm = np.array([b.mass - NOMINAL.mass for b in bs])
     dc = np.array([b.com - NOMINAL.com for b in bs])
     dI = np.array([np.diag(b.inertia) - np.diag(NOMINAL.inertia) for b in bs])
-    assert np.all(np.abs(dm) <= 10.0) and np.abs(dm).max() > 9.0
+    assert np.all(np.abs(dm) <= 10.0) and dm.max() > 9.0 and dm.min() < -9.0
+    # the components are drawn independently (not one factor times the widths)
+    assert np.abs(dm / 10.0 - dc[:, 0] / 0.1).max() > 0.5
     assert np.all(np.abs(dc) <= [0.1, 0.2, 0.3]) and np.all(np.abs(dc).max(axis=0) > 0.9 * np.array([0.1, 0.2, 0.3]))
     assert np.all(np.abs(dI) <= [1.0, 2.0, 3.0]) and np.all(np.abs(dI).max(axis=0) > 0.9 * np.array([1.0, 2.0, 3.0]))
+
+
+def test_a_nearly_diagonal_nominal_inertia_is_diagonal_within_1e_12_relative():
+    """Off-diagonal entries up to 1e-12 x the largest entry count as a diagonal inertia (the
+    moments about the body axes: the result is diagonal); larger ones do not."""
+    d = np.zeros(10)
+    d[1:4] = [1.0, 2.0, 3.0]
+    I0 = np.diag([50.0, 60.0, 70.0])
+    I0[0, 1] = I0[1, 0] = 1e-13  # < 7e-11
+    b = ClientUncertainty().body(RigidBody(100.0, np.zeros(3), I0), d)
+    assert b.inertia[0, 1] == 0.0 and np.array_equal(np.diag(b.inertia), [51.0, 62.0, 73.0])
+    I0[0, 1] = I0[1, 0] = 5e-9  # > 7e-11 (but inside numpy's default atol 1e-8)
+    b = ClientUncertainty().body(RigidBody(100.0, np.zeros(3), I0), d)
+    assert b.inertia[0, 1] > 4e-9

@@ -590,3 +590,12 @@ def test_torque_qp_best_effort_keeps_the_motor_rows_and_their_optimum(monkeypatc
         assert np.all(np.abs(y) < 0.5 - 1e-3)
         np.testing.assert_allclose(G[3:6] + Bt @ y, 0.0, atol=1e-6)  # the thrusters need nothing
         _best_effort_check(y, G, J, 0.5)
+
+
+def test_dense_qp_without_daqp_names_the_other_backend(monkeypatch):
+    import orbitgrasp.control.qp as qpmod
+
+    monkeypatch.setattr(qpmod, "_daqp", None)
+    with pytest.raises(ImportError, match=r"^daqp is not installed; use backend='proxsuite'$"):
+        DenseQP(2, 2)
+    assert DenseQP(2, 2, "proxsuite").backend == "proxsuite"

@@ -37,6 +37,7 @@ from .control.unified import _FORCE_MODELS, APPROACH, POST_GRASP, UnifiedControl
 from .ports import Command
 from .errors import LoopUnavailableError
 from .plants.mujoco import CLEARANCE_RANGE, IMPULSE_COLUMNS as IMPULSES, MujocoPlant
+from .sensing.feed import FlightSensorModel
 from .sensing.noise import SensorModel
 
 DONE, PYTHON, DIVERGED, BEFORE_PLANT, EVENT = 0, 1, 2, 3, 4  # statuses of _core.Loop.run
@@ -54,7 +55,7 @@ def unavailable_reason(ctrl, plant, sensors) -> str | None:
         return "the controller is not a UnifiedController on the compiled core"
     if type(plant) is not MujocoPlant:
         return "the plant is not a MujocoPlant"
-    if type(sensors) is not SensorModel:
+    if type(sensors) not in (SensorModel, FlightSensorModel):  # (the feed's rows are the loop's, sensing/feed.py)
         return "the sensor model is not a SensorModel"
     cfg = ctrl.config
     if cfg.qp_backend != "daqp":

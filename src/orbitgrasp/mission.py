@@ -19,6 +19,7 @@ from .control.unified import POST_GRASP, UnifiedController
 from .errors import LoopUnavailableError, PlantDivergedError
 from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
+from .sensing.feed import FlightSensorModel
 from .sensing.noise import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
@@ -74,6 +75,7 @@ class Recorder:
         self.cols: dict[str, np.ndarray] = {}
         self.k = 0
         self._peak = dict.fromkeys(self.PEAKS, 0.0)
+        self.hooks = []  # callables hook(rec, measurement) that add columns to each row (the estimates)
 
     def peak(self, name: str, value: float) -> None:
         """Raise the running peak of column ``name`` (one of ``PEAKS``) to ``value`` if larger."""
@@ -154,7 +156,11 @@ def run_mission(
     outcome = "running"
     capture = None
     snapshots = {}
-    sensors = SensorModel(scenario.spec.sensors)
+    sensors = build_sensors(scenario, ctrl)
+    flight = sensors if isinstance(sensors, FlightSensorModel) else None
+    if flight is not None:
+        flight.start(plant.measure())
+        rec.hooks.append(flight.record)
     faults = scenario.spec.faults
     thruster_failed = False
 
@@ -217,12 +223,16 @@ def run_mission(
 
     def next_logged(k):  # the first step after k with a log row or a replay frame
         j = (k // every + 1) * every
+        if flight is not None:  # (and the next sensor instant: the estimators run there)
+            j = min(j, k + flight.steps_to_next_event(plant.time))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
     wall0 = time.perf_counter()
     next_progress = 0.0
     k, declined = 0, -1
     while True:
+        if flight is not None and plant.time >= flight.next_event - 1e-9:
+            flight.sync(plant.measure())
         if fast is not None and k < steps and k != declined:
             # a block of plain steps in the compiled loop (fastloop.py); a logged step alone,
             # stopped before its plant step
@@ -259,6 +269,8 @@ def run_mission(
             if chk.within(tol):
                 if record_poses:
                     snapshots["grasp"] = plant.body_poses()
+                if flight is not None:
+                    flight.mark_capture(meas)
                 plant.close_grasp()
                 capture = (t, chk)
                 meas = plant.measure()
@@ -299,6 +311,8 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    if flight is not None:
+        metrics.update(flight.metrics(table, None if capture is None else capture[0]))
     metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
     metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
@@ -314,6 +328,17 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def build_sensors(scenario: Scenario, ctrl: UnifiedController) -> SensorModel:
+    """What stands between the plant and the controller: the white-noise model of ``[sensors]``
+    (:mod:`~orbitgrasp.sensing.noise`), or with ``[sensors.flight]`` the flight-like sensors and
+    their estimators (:mod:`~orbitgrasp.sensing.feed`)."""
+    spec = scenario.spec.sensors
+    if spec.flight is None:
+        return SensorModel(spec)
+    return FlightSensorModel(spec, ctrl.n, ctrl.r, ctrl.client_desc.body.inertia, scenario.plant_client.body.inertia,
+                             scenario.spec.simulation.control_period_s, scenario.source)
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:
@@ -426,4 +451,6 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
         rec.put(name, value)
         value.fill(0.0)
     rec.put("manipulability", info.manipulability)
+    for hook in rec.hooks:
+        hook(rec, meas)
     rec.commit()

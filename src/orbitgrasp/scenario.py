@@ -38,6 +38,7 @@ from .model.description import (
 )
 from .model.pinocchio_model import build_servicer_model
 from .schema import NonNegative, Positive, Vec3
+from .sensing.feed import FlightSensingSpec
 from .schema import Strict as _Strict
 from .spatial import rotation_from_euler_xyz_deg
 
@@ -283,6 +284,22 @@ class SensorSpec(_Strict):
     torque_noise_Nm: NonNegative = 0.0
     client_rate_scale: Positive = 1.0  # a biased client rate estimate (1 = unbiased)
     seed: int = 0
+    # flight-like sensors and estimators (sensing/feed.py); the white-noise fields above still
+    # apply to what they do not replace (base position and velocity; joints, wheels and F/T add)
+    flight: FlightSensingSpec | None = None
+
+    @model_validator(mode="after")
+    def _flight_replaces(self):
+        if self.flight is not None:
+            replaced = [k for k in ("base_attitude_noise_deg", "base_rate_noise_deg_s", "client_position_noise_m",
+                                    "client_attitude_noise_deg", "client_velocity_noise_m_s", "client_rate_noise_deg_s")
+                        if getattr(self, k) != 0.0]
+            if self.delay_steps:
+                replaced.append("delay_steps")
+            if replaced:
+                raise ValueError(f"with [sensors.flight] the estimators give the base attitude and rate and the client "
+                                 f"state (each sensor has its own latency): remove {', '.join(replaced)}")
+        return self
 
 
 class FaultSpec(_Strict):

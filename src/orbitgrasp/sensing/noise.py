@@ -56,7 +56,7 @@ class SensorModel:
         self.spec = spec
         self.rng = np.random.default_rng(spec.seed)
         s = spec
-        noise = {k: v for k, v in s.model_dump().items() if k not in ("delay_steps", "seed", "client_rate_scale")}
+        noise = {k: v for k, v in s.model_dump().items() if k not in ("delay_steps", "seed", "client_rate_scale", "flight")}
         # noise or delay on what the controller uses every step (a client rate scale alone changes
         # only the client twist, which the law reads at the phase switches and the hand-over)
         self.noisy = s.delay_steps > 0 or any(v > 0 for v in noise.values())

@@ -113,6 +113,13 @@ class SensorProcess:
     def next_sample_time(self) -> float:
         return self.t_start + self._k / self.rate_hz
 
+    @property
+    def next_event_time(self) -> float:
+        """The next instant (s) at which :meth:`step` has something to do: the next sample, or
+        the arrival of the oldest sample on its way."""
+        t = self.next_sample_time
+        return min(t, self._queue[0].t + self.latency_s) if self._queue else t
+
     def step(self, t: float, truth) -> list[Sample]:
         """Feed the true signal at plant time ``t`` (s); return the samples arriving now."""
         t = float(t)

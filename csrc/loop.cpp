@@ -10,6 +10,7 @@ namespace orbitgrasp {
 void bind_loop(py::module_& m) {
 #ifdef ORBITGRASP_WITH_DAQP
   m.attr("HAS_LOOP") = true;
+  m.attr("HAS_ACTUATORS") = true;  // Loop models actuation/nonideal.py's command path
   py::class_<DaqpQP>(m, "DaqpQP")
       .def(py::init<int, int>(), py::arg("nx"), py::arg("nc"))
       .def("solve",

@@ -68,7 +68,10 @@ class Loop {
   // (6), x_prev_torque (r): the Python QPs' warm-start buffers, force_rows, torque_rows; with
   // sensors (SensorModel.active) also sensor_sigma (K), sensor_delay (rows, L), sensor_state
   // (int64: rows filled, block cursor), client_rate_scale, base_attitude_noise and
-  // client_attitude_noise (bool: sigma > 0).
+  // client_attitude_noise (bool: sigma > 0). Actuators that are not ideal
+  // (actuation/nonideal.py CommandPath), each optional: actuator_lag_alpha with actuator_lag_tau
+  // (n, the lag state, shared with Python), actuator_ripple_amplitude, actuator_ripple_periods,
+  // actuator_ripple_phase (r), actuator_E_f, actuator_E_t (3x3).
   Loop(Core& core, const py::dict& plant, const py::dict& ctrl)
       : core_(core), n_(core.n_), r_(core.r_), N_(core.N_),
         fqp_(6, ctrl["force_rows"].cast<int>()), tqp_(std::max(core.r_, 1), ctrl["torque_rows"].cast<int>()) {
@@ -145,6 +148,22 @@ class Loop {
     max_gen_force_ = ctrl["max_generalized_force"].cast<double>();
     x_prev_f_ = arr(ctrl, "x_prev_force");
     x_prev_t_ = r_ > 0 ? arr(ctrl, "x_prev_torque") : nullptr;
+    if (ctrl.contains("actuator_lag_alpha")) {
+      lag_alpha_ = ctrl["actuator_lag_alpha"].cast<double>();
+      lag_tau_ = arr(ctrl, "actuator_lag_tau");
+      if (ctrl["actuator_lag_tau"].cast<DArray>().size() != n_) throw std::invalid_argument("loop: actuator_lag_tau is not n long");
+    }
+    if (ctrl.contains("actuator_ripple_phase")) {
+      ripple_amp_ = ctrl["actuator_ripple_amplitude"].cast<double>();
+      ripple_periods_ = ctrl["actuator_ripple_periods"].cast<double>();
+      ripple_phase_ = ctrl["actuator_ripple_phase"].cast<VectorXd>();
+      if (ripple_phase_.size() != r_) throw std::invalid_argument("loop: actuator_ripple_phase is not r long");
+    }
+    if (ctrl.contains("actuator_E_f")) {
+      thruster_error_ = true;
+      E_f_ = ctrl["actuator_E_f"].cast<Eigen::Matrix3d>();
+      E_t_ = ctrl["actuator_E_t"].cast<Eigen::Matrix3d>();
+    }
     if (ctrl.contains("sensor_sigma")) {
       sensors_ = true;
       sigma_ = ctrl["sensor_sigma"].cast<VectorXd>();
@@ -325,6 +344,12 @@ class Loop {
   double min_clear_ = std::numeric_limits<double>::infinity();
   long min_pair_ = -1, min_step_ = 0, since_take_ = 0;
   Vec6 F_c_max_, F_max_;
+  // actuators that are not ideal (command_path)
+  double lag_alpha_ = 0.0, ripple_amp_ = 0.0, ripple_periods_ = 0.0;
+  double* lag_tau_ = nullptr;
+  VectorXd ripple_phase_;
+  bool thruster_error_ = false;
+  Eigen::Matrix3d E_f_, E_t_;
   int force_model_;
   bool force_qp_on_, torque_qp_on_;
   double max_gen_force_;
@@ -577,10 +602,31 @@ class Loop {
       if (std::abs(w) >= wheel_speed_limit_(j) && sgn(tr) == sgn(w)) tr = 0.0;
     }
     saturated_ = (applied_.array() != G_.array()).any();
+    command_path();
     std::fill(qfrc_applied_, qfrc_applied_ + nv_, 0.0);
     Eigen::Map<Vector3d> f_base(qfrc_applied_);
     f_base = R_base_ * applied_.head<3>();
     for (int j = 0; j < 3 + n + r; ++j) qfrc_applied_[tau_dof_[j]] = applied_(3 + j);
+  }
+
+  // actuation/nonideal.py CommandPath.__call__: joint torque lag, wheel ripple, thruster error
+  void command_path() {
+    const int n = n_;
+    if (lag_tau_ != nullptr) {
+      for (int j = 0; j < n; ++j) {
+        lag_tau_[j] = lag_tau_[j] + lag_alpha_ * (applied_(6 + j) - lag_tau_[j]);
+        applied_(6 + j) = lag_tau_[j];
+      }
+    }
+    if (ripple_phase_.size() > 0) {
+      for (int j = 0; j < r_; ++j)
+        applied_(6 + n + j) *= 1.0 + ripple_amp_ * std::sin(ripple_periods_ * qpos_[wheel_qpos_[j]] + ripple_phase_(j));
+    }
+    if (thruster_error_) {
+      const Vector3d f = applied_.head<3>(), t = applied_.segment<3>(3);
+      applied_.head<3>() = E_f_ * f;
+      applied_.segment<3>(3) = E_t_ * t;
+    }
   }
 
   // the Recorder's peak_* columns (mission.run_mission)

@@ -55,6 +55,8 @@ def unavailable_reason(ctrl, plant, sensors) -> str | None:
         return "the controller is not a UnifiedController on the compiled core"
     if type(plant) is not MujocoPlant:
         return "the plant is not a MujocoPlant"
+    if plant.command_path is not None and not getattr(core, "HAS_ACTUATORS", False):
+        return "orbitgrasp._core was built without the actuators' command path (actuation/nonideal.py)"
     if type(sensors) not in (SensorModel, FlightSensorModel):  # (the feed's rows are the loop's, sensing/feed.py)
         return "the sensor model is not a SensorModel"
     cfg = ctrl.config
@@ -122,6 +124,16 @@ class CompiledLoop:
             x_prev_torque=_buffer(tq.qp_for_rows(t_rows).warm_start, "torque QP warm start"),
             force_rows=fq._qp.nc, torque_rows=t_rows,
         )
+        cp = plant.command_path
+        if cp is not None:  # actuators that are not ideal (actuation/nonideal.py)
+            if cp.tau is not None:
+                ctrl_spec.update(actuator_lag_alpha=float(cp.alpha), actuator_lag_tau=_buffer(cp.tau, "the torque lag state"))
+            if cp.ripple_phase is not None:
+                ctrl_spec.update(actuator_ripple_amplitude=float(cp.spec.wheel_ripple.amplitude_fraction),
+                                 actuator_ripple_periods=float(cp.spec.wheel_ripple.periods_per_revolution),
+                                 actuator_ripple_phase=np.asarray(cp.ripple_phase, float))
+            if cp.E_f is not None:
+                ctrl_spec.update(actuator_E_f=np.asarray(cp.E_f, float), actuator_E_t=np.asarray(cp.E_t, float))
         sn = self.sensors
         if sn is not None:
             if sn.n is None:

@@ -45,6 +45,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         weld_time_constant=sim.weld_time_constant_s,
         weld_damping_ratio=sim.weld_damping_ratio,
     )
+    plant.set_actuators(scenario.spec.actuators)
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
         scenario.client_rotation0, scenario.client_position0, scenario.client_twist0,

@@ -38,6 +38,7 @@ from .model.description import (
 )
 from .model.pinocchio_model import build_servicer_model
 from .schema import NonNegative, Positive, Vec3
+from .actuation.nonideal import ActuatorSpec
 from .sensing.feed import FlightSensingSpec
 from .schema import Strict as _Strict
 from .spatial import rotation_from_euler_xyz_deg
@@ -323,6 +324,7 @@ class ScenarioSpec(_Strict):
     qp: QPSpec
     simulation: SimulationSpec
     sensors: SensorSpec = SensorSpec()
+    actuators: ActuatorSpec = ActuatorSpec()  # actuators that are not ideal (actuation/nonideal.py)
     faults: FaultSpec = FaultSpec()
     plant: PlantSpec = PlantSpec()
     contact: ContactSpec = ContactSpec()

@@ -181,6 +181,7 @@ class MujocoPlant:
         self.wheel_torque_limit = np.array([w.torque_limit for w in servicer.wheels])
         self.wheel_speed_limit = np.array([w.speed_limit for w in servicer.wheels])
         self.applied = Command(np.zeros(3), np.zeros(3), np.zeros(self.n), np.zeros(self.r))
+        self.command_path = None  # actuators that are not ideal (set_actuators)
         self.grasped = False
         self.saturated = False
         # For the per-step methods: index sets (slices where they are contiguous), ...
@@ -229,10 +230,21 @@ class MujocoPlant:
         self.model.eq_active0[self.weld_id] = 0
         d.eq_active[self.weld_id] = 0
         self.grasped = False
+        if self.command_path is not None:
+            self.command_path.reset()
         mujoco.mj_forward(self.model, d)
         self.reset_monitor()
         self.last_clearance = self.clearance()[0]
         self.switch_contacts()
+
+    def set_actuators(self, spec) -> None:
+        """Actuators that are not ideal (:class:`~orbitgrasp.actuation.nonideal.ActuatorSpec`):
+        friction into the MuJoCo model, the lag, ripple and thruster error into the command path
+        of :meth:`apply`."""
+        from ..actuation.nonideal import CommandPath, set_friction
+
+        set_friction(self.model, spec, self.arm_dof, self.wheel_dof, self.joint_torque_limit)
+        self.command_path = CommandPath(spec, self.n, self.r, self.control_period) if spec.in_apply else None
 
     def set_configuration(self, base_rotation, base_position, q_arm, client_rotation, client_position) -> None:
         """Write a configuration into ``qpos`` (base pose, arm angles, client pose; world frame,
@@ -410,6 +422,8 @@ class MujocoPlant:
             tr = a[6 + n :]
             tr[at_limit & (np.sign(tr) == np.sign(w))] = 0.0
         self.saturated = np.count_nonzero(a != G) > 0
+        if self.command_path is not None:  # torque lag, wheel ripple, thruster error (set_actuators)
+            a = self.command_path(a, self._qpos[self._wheel_q])
         self.applied = Command(a[0:3], a[3:6], a[6 : 6 + n], a[6 + n :])
         qfrc = self._qfrc_applied
         qfrc[:] = 0.0

@@ -84,14 +84,14 @@ class FlightSensingSpec(Strict):
 
 
 def encoder_rate_sigma(enc: JointEncoders, dt: float) -> float:
-    """1-sigma error (rad/s) of the encoder's rate: white angle errors ``sigma`` (noise and
-    quantization) differenced over ``dt`` have variance ``2 sigma^2 / dt^2``; the first-order
-    low-pass ``y += alpha (x - y)`` multiplies the variance of white input by ``alpha / (2 - alpha)``
-    (the steady-state variance of the filter on uncorrelated input; the difference is correlated
-    between neighbouring steps, so this is an approximation)."""
+    """1-sigma error (rad/s) of the encoder's rate at rest: with white angle errors ``n_k`` of
+    sigma ``s`` (noise and quantization, ``sqrt(s_n^2 + Q^2 / 12)``) the drive's
+    ``y_k = beta y_(k-1) + alpha (n_k - n_(k-1)) / dt`` (``beta = 1 - alpha``) is
+    ``(alpha / dt) (n_k - alpha sum_(j>=1) beta^(j-1) n_(k-j))``, of variance
+    ``(alpha s / dt)^2 (1 + alpha^2 / (1 - beta^2)) = (alpha s / dt)^2 2 / (2 - alpha)``."""
     sigma = math.hypot(math.radians(enc.position_noise_deg), enc.quantum / math.sqrt(12.0))
     alpha = 1.0 - math.exp(-2.0 * math.pi * enc.velocity_filter_hz * dt) if enc.velocity_filter_hz > 0 else 1.0
-    return math.sqrt(2.0) * sigma / dt * math.sqrt(alpha / (2.0 - alpha))
+    return alpha * sigma / dt * math.sqrt(2.0 / (2.0 - alpha))
 
 
 class FlightSensorModel(SensorModel):

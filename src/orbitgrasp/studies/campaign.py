@@ -44,7 +44,7 @@ import tomllib
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import AfterValidator, Field, ValidationError
@@ -86,6 +86,9 @@ class Vary(_Strict):
     client_spin_axis: list[Annotated[list[float], Field(min_length=3, max_length=3)]] | None = Field(
         None, description="client spin axes, client body axes (none: the scenario's)")
     client_uncertainty: Uncertainty | None = Field(None, description="client parameter errors (Fig. 7 c)")
+    sensors: list[Literal["scenario", "flight"]] | None = Field(
+        None, description="the scenario's own [sensors], or the flight-like sensors and estimators of [sensors.flight] "
+                          "(defaults, or the scenario's table; seeded per uncertainty sample) (none: the scenario's)")
 
 
 class CampaignSpec(_Strict):
@@ -154,6 +157,7 @@ def cases(c: Campaign) -> list[dict]:
     v = c.spec.vary
     rates = v.client_spin_rate_deg_s or [None]
     axes = v.client_spin_axis or [None]
+    sensing = v.sensors or [None]
     unc = v.client_uncertainty
     samples: list[dict | None] = [None]
     if unc is not None:
@@ -166,8 +170,10 @@ def cases(c: Campaign) -> list[dict]:
                             "com_rel": [float(x) for x in d[4:7]]})
     out = []
     base = json.dumps({"scenario": c.spec.scenario, "overrides": _base_overrides(c)}, sort_keys=True)
-    for variant, scale, rate, axis, smp in itertools.product(v.variant, v.gain_scale, rates, axes, samples):
+    for variant, scale, rate, axis, sens, smp in itertools.product(v.variant, v.gain_scale, rates, axes, sensing, samples):
         p = {"variant": variant, "gain_scale": float(scale)}
+        if sens is not None:
+            p["sensors"] = sens
         if rate is not None:
             p["client_spin_rate_deg_s"] = float(rate)
         if axis is not None:
@@ -185,6 +191,8 @@ def case_id(params: dict, base: str = "") -> str:
     key = base + json.dumps({k: v for k, v in params.items() if k != "id"}, sort_keys=True)
     h = hashlib.sha1(key.encode()).hexdigest()[:10]
     label = f"{params['variant']}-g{params['gain_scale']:.2f}"
+    if params.get("sensors") == "flight":
+        label += "-flight"
     if "sample" in params:
         label += f"-s{params['sample']:03d}"
     return f"{label}-{h}"
@@ -246,6 +254,8 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
             over = merge(over, {"qp": {"torque": False}})
         if init:
             over = merge(over, {"initial": init})
+        if params.get("sensors") == "flight":  # the sensors axis: flight-like sensing, its noise seeded per sample
+            over = merge(over, {"sensors": {"flight": {"seed": int(params.get("sample", 0))}}})
         sc = load_scenario(scenario_path, over)
         table = uncertainty_table(sc.client, params)
         if table:  # the plant's client, as a scenario's [plant.client] would give it

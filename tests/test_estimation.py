@@ -48,11 +48,11 @@ def test_encoders_at_another_rate_than_the_control_rate_are_refused():
 def test_encoder_rate_sigma_is_the_drive_s_rate_error():
     """The white rate sigma the feed gives the controller equals the spread of the encoder
     model's own filtered difference at rest (within 10 %)."""
-    enc = JointEncoders()
-    proc = enc.process(np.random.default_rng(3))
     dt = 1e-3
-    v = np.array([s.values["velocity"] for k in range(20000) for s in proc.step(k * dt, np.full(7, 0.3))])
-    assert abs(np.std(v[1000:]) / encoder_rate_sigma(enc, dt) - 1.0) < 0.1
+    for enc in (JointEncoders(), JointEncoders(velocity_gear_ratio=100.0)):
+        proc = enc.process(np.random.default_rng(3))
+        v = np.array([s.values["velocity"] for k in range(20000) for s in proc.step(k * dt, np.full(7, 0.3))])
+        assert abs(np.std(v[1000:]) / encoder_rate_sigma(enc, dt) - 1.0) < 0.1
 
 
 def _feed(sc):

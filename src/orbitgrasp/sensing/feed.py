@@ -66,8 +66,10 @@ class FlightSensingSpec(Strict):
 
     client_pose: ClientPoseSensor = ClientPoseSensor()
     star_tracker: StarTracker = StarTracker()
-    gyro: Gyro = Gyro()
-    joint_encoders: JointEncoders = JointEncoders()
+    # a space-grade fibre-optic gyro (ARW 0.01 deg/sqrt(h); models.py's 0.07 is a tactical-grade unit's)
+    gyro: Gyro = Gyro(angle_random_walk_deg_rt_h=0.01)
+    # the joint rate from the motor-side encoder through a 100:1 harmonic drive
+    joint_encoders: JointEncoders = JointEncoders(velocity_gear_ratio=100.0)
     # the wheel drives read their speed at the control rate (the model's 100 Hz default is a
     # stand-alone tachometer's)
     wheel_tachometers: WheelTachometers = WheelTachometers(rate_hz=1000.0)
@@ -88,8 +90,9 @@ def encoder_rate_sigma(enc: JointEncoders, dt: float) -> float:
     sigma ``s`` (noise and quantization, ``sqrt(s_n^2 + Q^2 / 12)``) the drive's
     ``y_k = beta y_(k-1) + alpha (n_k - n_(k-1)) / dt`` (``beta = 1 - alpha``) is
     ``(alpha / dt) (n_k - alpha sum_(j>=1) beta^(j-1) n_(k-j))``, of variance
-    ``(alpha s / dt)^2 (1 + alpha^2 / (1 - beta^2)) = (alpha s / dt)^2 2 / (2 - alpha)``."""
-    sigma = math.hypot(math.radians(enc.position_noise_deg), enc.quantum / math.sqrt(12.0))
+    ``(alpha s / dt)^2 (1 + alpha^2 / (1 - beta^2)) = (alpha s / dt)^2 2 / (2 - alpha)``; from a
+    motor-side encoder ``s`` is divided by the gear ratio."""
+    sigma = math.hypot(math.radians(enc.position_noise_deg), enc.quantum / math.sqrt(12.0)) / enc.velocity_gear_ratio
     alpha = 1.0 - math.exp(-2.0 * math.pi * enc.velocity_filter_hz * dt) if enc.velocity_filter_hz > 0 else 1.0
     return alpha * sigma / dt * math.sqrt(2.0 / (2.0 - alpha))
 

@@ -281,13 +281,16 @@ class JointEncoders(_Model):
     and white noise ``n``; the velocity is what a drive computes from them, the backward
     difference ``(q_m(t) - q_m(t - dt)) / dt`` through a first-order low-pass of cut-off ``f_c``
     (``y += alpha (x - y)``, ``alpha = 1 - exp(-2 pi f_c dt)``; ``f_c = 0``: no filter). The first
-    sample's velocity is 0 (no previous position)."""
+    sample's velocity is 0 (no previous position). With ``velocity_gear_ratio`` ``N > 1`` the
+    velocity is differenced from the motor-side encoder instead (same resolution and noise on the
+    motor shaft, so ``Q / N`` and ``sigma / N`` in joint angle; its own noise draws)."""
 
     rate_hz: Rate = 1000.0
     latency_s: Latency = 0.0
     resolution_bits: Annotated[int, Field(ge=8, le=32)] = 20
     position_noise_deg: Sigma = 0.0003
     velocity_filter_hz: Sigma = 100.0
+    velocity_gear_ratio: Annotated[float, Field(ge=1, le=10_000)] = 1.0
 
     @property
     def quantum(self) -> float:
@@ -312,13 +315,18 @@ class JointEncoderProcess(SensorProcess):
             raise SensorInputError(f"joint encoders: expected a fixed-size 1-D array of joint angles, got shape {q.shape}")
         Q = s.quantum
         q_m = Q * np.round((q + self.rng.normal(0.0, math.radians(s.position_noise_deg), q.shape)) / Q)
+        if s.velocity_gear_ratio != 1.0:  # the velocity from the motor-side encoder
+            Nr = s.velocity_gear_ratio
+            q_v = Q / Nr * np.round((q + self.rng.normal(0.0, math.radians(s.position_noise_deg) / Nr, q.shape)) / (Q / Nr))
+        else:
+            q_v = q_m
         if self._q_prev is None:
             self._v = np.zeros_like(q_m)
         else:
-            x = (q_m - self._q_prev) / dt
+            x = (q_v - self._q_prev) / dt
             alpha = 1.0 - math.exp(-2.0 * math.pi * s.velocity_filter_hz * dt) if s.velocity_filter_hz > 0 else 1.0
             self._v = self._v + alpha * (x - self._v)
-        self._q_prev = q_m
+        self._q_prev = q_v
         return {"position": q_m, "velocity": self._v.copy()}, False
 
 

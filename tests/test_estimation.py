@@ -83,6 +83,16 @@ def test_the_controller_gets_the_estimates_not_the_truth():
     err = np.linalg.norm(pin.log3(R_seen.T @ R_true))
     assert 1e-8 < err < math.radians(100 / 3600)  # arcseconds, not the 1 deg initial sigma
     assert feed.counts["accepted"] > 80 and feed.star_counts["accepted"] > 40
+    # the held mean between flushes is the attitude filter's own mean (gyro samples, trapezoid)
+    for k in range(1, 40):
+        m = plant.measure()
+        m.t = 0.01 * k
+        m.base_twist = m.base_twist + np.array([0, 0, 0, 0.02 * k, -0.01, 0.03])  # a base under angular acceleration
+        feed.sync(m)
+        R_mean, w_mean = feed._base_mean(m.t)
+        feed._flush()
+        a = feed.attitude.estimate(m.t, covariance=False)
+        assert np.linalg.norm(pin.log3(R_mean.T @ a.rotation)) < 1e-12 and np.allclose(w_mean, a.angular_velocity)
 
 
 @pytest.mark.slow

@@ -9,7 +9,8 @@ density ``sigma_v^2 = N^2`` (angle random walk, rad^2/s), ``db/dt = n_u`` of den
 ``sigma_u^2`` = :meth:`~orbitgrasp.sensing.models.Gyro.bias_drift_density` (rate random walk
 plus the bias instability seen as a random walk).
 
-**Prediction** between gyro samples (each sample is held until the next): with
+**Prediction** between gyro samples (each sample is held until the next, and when the next one
+comes the interval is corrected to the trapezoid, ``R <- R exp((w_k - w_(k-1)) h / 2)``): with
 ``w^ = w_m - b^`` constant over ``h``, exactly ``R <- R exp(w^ h)``, and the error transition
 ``dtheta(h) = exp(-S(w^) h) dtheta(0) - h J_r(w^ h) db`` (``J_r`` is Pinocchio's ``Jexp3``), i.e.
 
@@ -105,6 +106,7 @@ class _State:
     b: np.ndarray
     w_m: np.ndarray  # the held gyro sample
     P: np.ndarray
+    t_w: float | None = None  # its time
 
 
 class AttitudeFilter(DelayedFusionFilter):
@@ -146,10 +148,10 @@ class AttitudeFilter(DelayedFusionFilter):
     # -- DelayedFusionFilter -----------------------------------------------------------------
     def _snapshot(self):
         x = self.x
-        return _State(x.R, x.b, x.w_m, x.P)
+        return _State(x.R, x.b, x.w_m, x.P, x.t_w)
 
     def _restore(self, s):
-        self.x = _State(s.R, s.b, s.w_m, s.P)
+        self.x = _State(s.R, s.b, s.w_m, s.P, s.t_w)
 
     def _propagate(self, t: float, covariance: bool = True) -> None:
         h = t - self.t
@@ -164,12 +166,18 @@ class AttitudeFilter(DelayedFusionFilter):
         Q[TH, B_] = Q[B_, TH] = -su * h**2 / 2.0 * np.eye(3)
         Q[B_, B_] = su * h * np.eye(3)
         P = Phi @ x.P @ Phi.T + Q
-        self.x = _State(x.R @ pin.exp3(phi), x.b, x.w_m, 0.5 * (P + P.T) if covariance else x.P)
+        self.x = _State(x.R @ pin.exp3(phi), x.b, x.w_m, 0.5 * (P + P.T) if covariance else x.P, x.t_w)
 
     def _apply(self, event):
         x = self.x
         if isinstance(event, GyroSample):
-            self.x = _State(x.R, x.b, np.asarray(event.rate, dtype=float).copy(), x.P)
+            w_new = np.asarray(event.rate, dtype=float).copy()
+            # the interval just propagated with the held sample w_old: the trapezoid's correction
+            # R <- R exp((w_new - w_old) h / 2) (second order in h; without it a base under
+            # angular acceleration a is left a h / 2 behind, tens of arcsec on the HIL stack)
+            h = event.t - x.t_w if x.t_w is not None else 0.0
+            R = x.R @ pin.exp3(0.5 * h * (w_new - x.w_m)) if h > 0.0 else x.R
+            self.x = _State(R, x.b, w_new, x.P, float(event.t))
             return None
         if not isinstance(event, AttitudeMeasurement):
             raise EstimatorError(f"attitude filter: unknown event {type(event).__name__}")
@@ -184,5 +192,5 @@ class AttitudeFilter(DelayedFusionFilter):
         self.accepted += 1
         J = np.eye(6)
         J[TH, TH] = pin.Jexp3(dx[TH])
-        self.x = _State(x.R @ pin.exp3(dx[TH]), x.b + dx[B_], x.w_m, J @ P @ J.T)
+        self.x = _State(x.R @ pin.exp3(dx[TH]), x.b + dx[B_], x.w_m, J @ P @ J.T, x.t_w)
         return UpdateResult(event.t, "accepted", nis, self.gate)

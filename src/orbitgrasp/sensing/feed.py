@@ -249,12 +249,12 @@ class FlightSensorModel(SensorModel):
             self.attitude.gyro(g)
         self._pending_gyro.clear()
         x = self.attitude.x
-        self._mean = (self.attitude.t, x.R, x.b, x.w_m)
+        self._mean = (self.attitude.t, x.R, x.b, x.w_m, x.t_w)
 
     def _base_mean(self, t: float):
         """The attitude filter's mean at ``t`` (its prediction ``R exp((w_m - b^) h)`` from the held
         gyro sample): ``(R_WB^, w^)``."""
-        t0, R, b, w_m = self._mean
+        t0, R, b, w_m, _ = self._mean
         w = w_m - b
         return (R @ pin.exp3(w * (t - t0)) if t > t0 else R), w
 
@@ -262,15 +262,18 @@ class FlightSensorModel(SensorModel):
         for s in self.gyro.step(t, w_B):
             g = GyroSample(s.t, s.values["rate"])
             self._pending_gyro.append(g)
-            R, _ = self._base_mean(g.t)
-            t0, _, b, _ = self._mean
-            self._mean = (g.t, R, b, g.rate)
+            R, _ = self._base_mean(g.t)  # (the filter's own steps, AttitudeFilter._apply: the trapezoid)
+            _, _, b, w_old, t_w = self._mean
+            if t_w is not None and g.t > t_w:
+                R = R @ pin.exp3(0.5 * (g.t - t_w) * (g.rate - w_old))
+            self._mean = (g.t, R, b, g.rate, g.t)
         for s in self.star.step(t, R_WB):
             self._flush()
             res = self.attitude.update(AttitudeMeasurement(s.t, rotation_from_quat_xyzw(s.values["quaternion"]),
                                                            self.star_covariance))
             if res.status in self.star_counts:
                 self.star_counts[res.status] += 1
+            self._flush()  # (the mean after the update)
         if client is not None:
             if self.camera.next_sample_time <= t + _EPS:
                 self._flush()

@@ -104,6 +104,9 @@ def test_both_mission_loops_fly_the_same_mission_with_flight_sensing():
     a = run_mission(sc, duration=3.0, loop="python")
     b = run_mission(sc, duration=3.0, loop="compiled")
     assert b.metrics["compiled_loop_steps"] > 2500
+    from orbitgrasp.analysis.logschema import LOG_ENTRIES
+
+    assert {e.name for e in LOG_ENTRIES if e.when == "[sensors.flight]"} <= set(b.log)  # the dictionary's flight columns
     for k in ("q", "base_quaternion", "joint_torque", "client_estimate_position", "base_estimate_attitude_error"):
         assert np.allclose(a.log[k], b.log[k], rtol=0, atol=1e-9, equal_nan=True), k
     quiet = run_mission(load_scenario("sim"), duration=3.0, loop="compiled")

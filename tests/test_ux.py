@@ -287,7 +287,7 @@ def test_every_log_column_has_an_entry_in_the_dictionary(short_run):
     assert schema.field("F_c[0]").metadata[b"unit"] == b"N"
     assert b"E axes" in schema.field("F_c[0]").metadata[b"frame"]
     assert schema.field("base_twist[4]").metadata[b"unit"] == b"rad/s"
-    names = {e.name for e in LOG_ENTRIES}
+    names = {e.name for e in LOG_ENTRIES if not e.when}  # (the others: tests of their tables, e.g. test_estimation.py)
     written = {re.sub(r"\[\d+\]$", "", f.name) for f in schema}
     assert not names - written, f"dictionary entries no run writes: {names - written}"
 

@@ -43,6 +43,7 @@ class Entry:
     frame: str
     meaning: str
     components: tuple[str, ...] | None = None
+    when: str = ""  # written only by runs with this scenario table (e.g. "[sensors.flight]"); "": by every run
 
     def unit_of(self, i: int | None) -> str:
         if isinstance(self.unit, tuple):
@@ -58,6 +59,7 @@ class Entry:
 
 
 _LIN_ANG = ("m/s",) * 3 + ("rad/s",) * 3
+_FLIGHT = "[sensors.flight]"
 _F_T = ("N",) * 3 + ("N m",) * 3
 
 LOG_ENTRIES: tuple[Entry, ...] = (
@@ -82,20 +84,20 @@ LOG_ENTRIES: tuple[Entry, ...] = (
     Entry("client_quaternion", "-", "C to W", "client attitude (x, y, z, w)", _QUAT),
     Entry("client_twist", _LIN_ANG, "C axes, at the client CoM", "client velocity [v; w]", _TWIST),
     # [sensors.flight] only (sensing/feed.py); NaN after the grasp (the client is no longer tracked)
-    Entry("client_estimate_position", "m", "W", "the client filter's CoM estimate at the row's time (latency-compensated prediction)", _XYZ),
-    Entry("client_estimate_quaternion", "-", "C^ to W", "the client filter's attitude estimate (x, y, z, w)", _QUAT),
-    Entry("client_estimate_twist", _LIN_ANG, "C^ axes, at the client CoM", "the client filter's twist estimate [v; w]", _TWIST),
+    Entry("client_estimate_position", "m", "W", "the client filter's CoM estimate at the row's time (latency-compensated prediction)", _XYZ, when=_FLIGHT),
+    Entry("client_estimate_quaternion", "-", "C^ to W", "the client filter's attitude estimate (x, y, z, w)", _QUAT, when=_FLIGHT),
+    Entry("client_estimate_twist", _LIN_ANG, "C^ axes, at the client CoM", "the client filter's twist estimate [v; w]", _TWIST, when=_FLIGHT),
     Entry("client_estimate_error", ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3, "W (p, v); C^ axes (theta, w)",
           "truth minus estimate [dp; dtheta; dv; dw] (R_true = R^ exp(dtheta)), the filter's error state",
-          ("p_x", "p_y", "p_z", "th_x", "th_y", "th_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")),
+          ("p_x", "p_y", "p_z", "th_x", "th_y", "th_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z"), when=_FLIGHT),
     Entry("client_estimate_3sigma", ("m",) * 3 + ("rad",) * 3 + ("m/s",) * 3 + ("rad/s",) * 3, "as client_estimate_error",
           "3 sqrt(P_ii) of the filter's covariance, predicted to the row's time (every sensors.flight.covariance_log_every rows, NaN between)",
-          ("p_x", "p_y", "p_z", "th_x", "th_y", "th_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z")),
-    Entry("client_estimate_position_error_m", "m", "-", "|dp| of client_estimate_error"),
-    Entry("client_estimate_attitude_error_deg", "deg", "-", "|dtheta| of client_estimate_error"),
-    Entry("base_estimate_attitude_error", "rad", "B^ axes", "base attitude truth minus the attitude filter's estimate (R_true = R^ exp(dtheta))", _XYZ),
-    Entry("base_estimate_attitude_3sigma", "rad", "B^ axes", "3 sqrt(P_ii) of the attitude filter (rows as client_estimate_3sigma)", _XYZ),
-    Entry("base_estimate_gyro_bias", "rad/s", "B axes", "the attitude filter's gyro bias estimate", _XYZ),
+          ("p_x", "p_y", "p_z", "th_x", "th_y", "th_z", "v_x", "v_y", "v_z", "w_x", "w_y", "w_z"), when=_FLIGHT),
+    Entry("client_estimate_position_error_m", "m", "-", "|dp| of client_estimate_error", when=_FLIGHT),
+    Entry("client_estimate_attitude_error_deg", "deg", "-", "|dtheta| of client_estimate_error", when=_FLIGHT),
+    Entry("base_estimate_attitude_error", "rad", "B^ axes", "base attitude truth minus the attitude filter's estimate (R_true = R^ exp(dtheta))", _XYZ, when=_FLIGHT),
+    Entry("base_estimate_attitude_3sigma", "rad", "B^ axes", "3 sqrt(P_ii) of the attitude filter (rows as client_estimate_3sigma)", _XYZ, when=_FLIGHT),
+    Entry("base_estimate_gyro_bias", "rad/s", "B axes", "the attitude filter's gyro bias estimate", _XYZ, when=_FLIGHT),
     Entry("F_c", _F_T, "E axes, about E's origin",
           "interaction wrench [f; tau] the client exerts on the end effector, the plant's ground truth; 0 before the grasp", _WRENCH),
     Entry("F_c_estimate", _F_T, "E axes, about E's origin", "the controller's eq. (5) estimate of F_c", _WRENCH),

@@ -227,8 +227,6 @@ def run_mission(
 
     def next_logged(k):  # the first step after k with a log row or a replay frame
         j = (k // every + 1) * every
-        if flight is not None:  # (and the next sensor instant: the estimators run there)
-            j = min(j, k + flight.steps_to_next_event(plant.time))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
     wall0 = time.perf_counter()
@@ -245,6 +243,10 @@ def run_mission(
             else:
                 j = next_logged(k)
                 want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+            if flight is not None:  # the block ends before the estimators' next instant (that step sees them)
+                e = k + flight.steps_to_next_event(plant.time)
+                if e < k + want:
+                    want, stop = e - k, False
             count = fast.plain_steps(want, t_check)
             if count:
                 done, status, cmd = fast.run(count, stop and count == want, rec)

@@ -79,6 +79,9 @@ class _MissionStep:
         self.F_max = ctrl.config.F_c_max
         self.t_check = scenario.approach_time - 1e-12
         self.deadline = scenario.approach_time + scenario.spec.capture.window_s
+        if scenario.spec.sensors.flight is not None or scenario.spec.actuators != type(scenario.spec.actuators)():
+            raise ScenarioError(scenario.source, "sensors.flight / actuators",
+                                "the Basilisk plant does not fly the flight-like sensing or non-ideal actuators yet (MuJoCo does)")
         self.sensors = SensorModel(scenario.spec.sensors)
         self.k = 0
         self.capture = None

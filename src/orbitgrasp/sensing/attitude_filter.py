@@ -157,16 +157,20 @@ class AttitudeFilter(DelayedFusionFilter):
         h = t - self.t
         x = self.x
         phi = (x.w_m - x.b) * h
+        R = x.R @ pin.exp3(phi)
+        if not covariance:  # (the state only: what the controller needs between events)
+            self.x = _State(R, x.b, x.w_m, x.P, x.t_w)
+            return
         Phi = np.eye(6)
         Phi[TH, TH] = pin.exp3(-phi)
         Phi[TH, B_] = -h * pin.Jexp3(phi)
         sv, su = self.sigma_v2, self.sigma_u2
+        q_tt, q_tb, q_bb = sv * h + su * h**3 / 3.0, -su * h**2 / 2.0, su * h
         Q = np.zeros((6, 6))
-        Q[TH, TH] = (sv * h + su * h**3 / 3.0) * np.eye(3)
-        Q[TH, B_] = Q[B_, TH] = -su * h**2 / 2.0 * np.eye(3)
-        Q[B_, B_] = su * h * np.eye(3)
+        i = np.arange(3)
+        Q[i, i], Q[i, i + 3], Q[i + 3, i], Q[i + 3, i + 3] = q_tt, q_tb, q_tb, q_bb
         P = Phi @ x.P @ Phi.T + Q
-        self.x = _State(x.R @ pin.exp3(phi), x.b, x.w_m, 0.5 * (P + P.T) if covariance else x.P, x.t_w)
+        self.x = _State(R, x.b, x.w_m, 0.5 * (P + P.T), x.t_w)
 
     def _apply(self, event):
         x = self.x

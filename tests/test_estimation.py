@@ -131,6 +131,9 @@ def test_sim_flight_meets_the_issue_goals():
     assert m["post_grasp_max_force_ratio"] <= 1.05 and m["post_grasp_max_torque_ratio"] <= 1.05
     assert m["post_grasp_stack_settled"]
     assert m["client_pose_updates"]["rejected"] > 0  # the outliers were there and were refused
+    # the capture window reads the client estimate: its steps are the Python loop's (the compiled
+    # loop's window would read the truth)
+    assert m["python_loop_steps"] >= 0.99 * (m["capture_time_s"] - sc.approach_time) / sc.spec.simulation.control_period_s
     t, e = r.log["t"], r.log["client_estimate_position_error_m"]
     assert np.all(np.isnan(e[t > m["capture_time_s"] + 0.011]))  # no tracking after the grasp
 

@@ -187,8 +187,8 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
-    if fast is not None:
-        fast.capture_window(t_check, deadline, tol)
+    if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
+        fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:

@@ -19,6 +19,7 @@ from .control.unified import POST_GRASP, UnifiedController
 from .errors import LoopUnavailableError, PlantDivergedError, ScenarioError
 from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
+from .sensing.feed import FlightSensorModel
 from .sensing.noise import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
@@ -45,6 +46,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         weld_damping_ratio=sim.weld_damping_ratio,
         grasp_envelope=scenario.spec.contact.grasp_envelope_m,
     )
+    plant.set_actuators(scenario.spec.actuators)
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
         scenario.client_rotation0, scenario.client_position0, scenario.client_twist0,
@@ -75,6 +77,7 @@ class Recorder:
         self.cols: dict[str, np.ndarray] = {}
         self.k = 0
         self._peak = dict.fromkeys(self.PEAKS, 0.0)
+        self.hooks = []  # callables hook(rec, measurement) that add columns to each row (the estimates)
 
     def peak(self, name: str, value: float) -> None:
         """Raise the running peak of column ``name`` (one of ``PEAKS``) to ``value`` if larger."""
@@ -170,7 +173,11 @@ def run_mission(
     outcome = "running"
     capture = None
     snapshots = {}
-    sensors = SensorModel(scenario.spec.sensors)
+    sensors = build_sensors(scenario, ctrl)
+    flight = sensors if isinstance(sensors, FlightSensorModel) else None
+    if flight is not None:
+        flight.start(plant.measure())
+        rec.hooks.append(flight.record)
     faults = scenario.spec.faults
     thruster_failed = False
 
@@ -195,8 +202,8 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
-    if fast is not None:
-        fast.capture_window(t_check, deadline, tol)
+    if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
+        fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:
@@ -241,6 +248,8 @@ def run_mission(
     next_progress = 0.0
     k, declined = 0, -1
     while True:
+        if flight is not None and plant.time >= flight.next_event - 1e-9:
+            flight.sync(plant.measure())
         if fast is not None and k < steps and k != declined:
             # a block of plain steps in the compiled loop (fastloop.py) up to and including the
             # next logged step, stopped before that step's plant step (one call per log row)
@@ -249,6 +258,10 @@ def run_mission(
             else:
                 j = next_logged(k)
                 want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+            if flight is not None:  # the block ends before the estimators' next instant (that step sees them)
+                e = k + flight.steps_to_next_event(plant.time)
+                if e < k + want:
+                    want, stop = e - k, False
             count = fast.plain_steps(want, t_check)
             if count:
                 done, status, cmd = fast.run(count, stop and count == want, rec)
@@ -281,6 +294,8 @@ def run_mission(
             if chk.within(tol):
                 if record_poses:
                     snapshots["grasp"] = plant.body_poses()
+                if flight is not None:
+                    flight.mark_capture(meas)
                 plant.close_grasp()
                 capture = (t, chk)
                 meas = plant.measure()
@@ -321,6 +336,8 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    if flight is not None:
+        metrics.update(flight.metrics(table, None if capture is None else capture[0]))
     metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
     metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
@@ -351,6 +368,17 @@ def _run_on_basilisk(scenario, controller, plant, duration, progress, record_pos
 
     return run_basilisk_mission(scenario, duration=duration, controller=controller, record_poses=record_poses,
                                 pose_period=pose_period, progress=progress, vizard=vizard)
+
+
+def build_sensors(scenario: Scenario, ctrl: UnifiedController) -> SensorModel:
+    """What stands between the plant and the controller: the white-noise model of ``[sensors]``
+    (:mod:`~orbitgrasp.sensing.noise`), or with ``[sensors.flight]`` the flight-like sensors and
+    their estimators (:mod:`~orbitgrasp.sensing.feed`)."""
+    spec = scenario.spec.sensors
+    if spec.flight is None:
+        return SensorModel(spec)
+    return FlightSensorModel(spec, ctrl.n, ctrl.r, ctrl.client_desc.body.inertia, scenario.plant_client.body.inertia,
+                             scenario.spec.simulation.control_period_s, scenario.source)
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:
@@ -463,4 +491,6 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
         rec.put(name, value)
         value.fill(0.0)
     rec.put("manipulability", info.manipulability)
+    for hook in rec.hooks:
+        hook(rec, meas)
     rec.commit()

@@ -103,29 +103,96 @@ void Core::nominal(const VectorXd& q, const VectorXd& v, bool post, const Matrix
 }
 
 void Core::force_problem(const Vec6& F_c_max, int model) {
-  Mat6 S = model == 1 ? Mat6(-Mat6::Identity()) : S_;
-  Vec6 f = model == 1 ? Vec6::Zero() : f_;
-  Mat6 B = Mat6::Zero();
-  B.topLeftCorner<3, 3>() = tsc_.R.transpose();
-  B.bottomRightCorner<3, 3>() = tsc_.R.transpose();
-  const int nc = model == 2 ? 13 : 7;
+  if (model < 0 || model > 3) throw std::invalid_argument("force model: 0 full, 1 first-order, 2 robust, 3 robust-set");
+  if (model == 3 && set_m_.size() == 0) throw std::logic_error("robust-set: no client set (set_client_set)");
+  const Matrix3d Rt = tsc_.R.transpose();
+  const Index K = model == 3 ? set_m_.size() : 1;
+  const Index nf = 6 * K;
+  const Index nc = nf + 1 + (model == 2 ? 6 : 0);
   fC.setZero(nc, 6);
   fl.setZero(nc);
   fu.setZero(nc);
-  fC.topRows(6) = B * S;
-  fC.row(6) = v_e.transpose();
-  Bf = B * f;
-  fl.head(6) = -F_c_max - Bf;
-  fu.head(6) = F_c_max - Bf;
-  fl(6) = -1e20;
-  fu(6) = v_e.dot(stiff_e);
+  Bf.setZero(nf);
+  if (model == 3) set_maps();
+  for (Index k = 0; k < K; ++k) {  // rows B S_k, B f_k with B = diag(R^T, R^T)
+    Mat6 S = model == 1 ? Mat6(-Mat6::Identity()) : model == 3 ? Mat6(S_set.middleRows<6>(6 * k)) : S_;
+    Vec6 f = model == 1 ? Vec6::Zero() : model == 3 ? Vec6(f_set.segment<6>(6 * k)) : f_;
+    fC.block<3, 6>(6 * k, 0) = Rt * S.topRows<3>();
+    fC.block<3, 6>(6 * k + 3, 0) = Rt * S.bottomRows<3>();
+    Bf.segment<3>(6 * k) = Rt * f.head<3>();
+    Bf.segment<3>(6 * k + 3) = Rt * f.tail<3>();
+  }
+  lim_scale_ = K > 1 ? 1.0 - set_margin_ : 1.0;
+  const Vec6 lim = lim_scale_ * F_c_max;
+  for (Index k = 0; k < K; ++k) {
+    fl.segment<6>(6 * k) = -lim - Bf.segment<6>(6 * k);
+    fu.segment<6>(6 * k) = lim - Bf.segment<6>(6 * k);
+  }
+  fC.row(nf) = v_e.transpose();
+  fl(nf) = -1e20;
+  fu(nf) = v_e.dot(stiff_e);
   if (model == 2) {
-    fC.bottomRows(6) = -B;
+    fC.block<3, 3>(nf + 1, 0) = -Rt;
+    fC.block<3, 3>(nf + 4, 3) = -Rt;
     fl.tail(6) = -F_c_max;
     fu.tail(6) = F_c_max;
   }
   fH = F_c_max.array().square().inverse().matrix().asDiagonal();
   fg = -(fH * F_e_nom);
+}
+
+void Core::set_client_set(const VectorXd& masses, const MatrixXd& coms, const MatrixXd& inertias, double margin) {
+  const Index K = masses.size();
+  if (coms.rows() != K || coms.cols() != 3 || inertias.rows() != 3 * K || inertias.cols() != 3)
+    throw std::invalid_argument("client set: masses (K), coms (K x 3), inertias (3K x 3)");
+  if (!(margin >= 0.0 && margin < 1.0)) throw std::invalid_argument("client set: margin must be in [0, 1)");
+  set_m_ = masses;
+  set_c_.assign(K, Vector3d::Zero());
+  set_I_.assign(K, Matrix3d::Zero());
+  for (Index k = 0; k < K; ++k) {
+    set_c_[k] = coms.row(k).transpose();
+    set_I_[k] = inertias.middleRows<3>(3 * k);
+  }
+  set_margin_ = margin;
+  S_set.setZero(6 * K, 6);
+  f_set.setZero(6 * K);
+}
+
+bool Core::force_active(const Vec6& x, const Vec6& F_c_max) const {
+  const Index K = Bf.size() / 6;
+  const VectorXd Fc = fC.topRows(6 * K) * x + Bf;
+  for (Index i = 0; i < 6 * K; ++i)
+    if (std::abs(Fc(i)) >= lim_scale_ * F_c_max(i % 6) * (1 - 1e-6)) return true;
+  return false;
+}
+
+void Core::set_maps() {
+  // dynamics.constraint_wrench_maps: F_c = -(L + M_o^-1)^-1 (L F'_e + a_s + M_o^-1 h)
+  const Mat6& L = Lee_inv_;
+  Vec6 a_s = ts_.J * Mslu_.solve(Gamma_other_ - ts_.C * v_) + ts_.dJ * v_;
+  const Vector3d w = ts_.J.bottomRows<3>() * v_;
+  const Matrix3d Rc = ts_.R * ee_R_client_;
+  const Vector3d pc = ts_.R * ee_p_client_;
+  const Index K = set_m_.size();
+  Eigen::Matrix<double, 6, 7> rhs;
+  rhs.leftCols<6>() = L;
+  for (Index k = 0; k < K; ++k) {
+    const double m = set_m_(k);
+    const Vector3d r = pc + Rc * set_c_[k];
+    const Matrix3d Iw = Rc * set_I_[k] * Rc.transpose();
+    const Matrix3d Sr = skew(r);
+    Mat6 Mo;
+    Mo << m * Matrix3d::Identity(), -m * Sr, m * Sr, Iw - m * Sr * Sr;
+    const Vector3d ac = w.cross(w.cross(r));
+    Vec6 h;
+    h << m * ac, w.cross(Iw * w) + m * r.cross(ac);
+    const Eigen::PartialPivLU<Mat6> Molu(Mo);
+    rhs.col(6) = a_s + Molu.solve(h);
+    const Mat6 Kmat = L + Molu.inverse();
+    const Eigen::Matrix<double, 6, 7> sol = Kmat.partialPivLu().solve(rhs);
+    S_set.middleRows<6>(6 * k) = -sol.leftCols<6>();
+    f_set.segment<6>(6 * k) = -sol.col(6);
+  }
 }
 
 void Core::torque_problem(const Vec6& F_e, const Eigen::Vector3d& tau_b_max) {
@@ -314,13 +381,13 @@ void Core::force_map() {
   client_terms();
   Mslu_.compute(ts_.M);
   Mclu_.compute(Mat6(tc_.M));
-  const Mat6 Lee_inv = ts_.J * Mslu_.solve(ts_.J.transpose());
+  Lee_inv_ = ts_.J * Mslu_.solve(ts_.J.transpose());
   const Mat6 Lcc_inv = tc_.J * Mclu_.solve(Mat6(tc_.J.transpose()));
-  AMAlu_.compute(Lee_inv + Lcc_inv);  // A M^-1 A^T of eq. (5), used again by constraint_wrench
-  S_ = -AMAlu_.solve(Lee_inv);
-  VectorXd Gamma_other = Gamma_mu + Gamma_T2;
-  if (r) Gamma_other += JN.bottomRows(r).transpose() * Fp.tail(r);
-  f_ = constraint_wrench(Gamma_other);
+  AMAlu_.compute(Lee_inv_ + Lcc_inv);  // A M^-1 A^T of eq. (5), used again by constraint_wrench
+  S_ = -AMAlu_.solve(Lee_inv_);
+  Gamma_other_ = Gamma_mu + Gamma_T2;
+  if (r) Gamma_other_ += JN.bottomRows(r).transpose() * Fp.tail(r);
+  f_ = constraint_wrench(Gamma_other_);
 }
 
 void Core::client_terms() {

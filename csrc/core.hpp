@@ -101,8 +101,23 @@ class Core {
   void nominal(const VectorXd& q, const VectorXd& v, bool post, const Matrix3d& R_d, const Vector3d& p_d, const Vec6& v_d, const Vec6& a_d, const VectorXd& qn_d, const VectorXd& dqn_d, const VectorXd& ddqn_d);
 
   // Force-QP data (eqs. 19-22) for the end-effector wrench: min 1/2 x'Hx + g'x, l <= C x <= u.
-  // model: 0 full, 1 first-order, 2 robust. Returns nothing; read H, g, C, l, u, Bf.
+  // model: 0 full, 1 first-order, 2 robust, 3 robust-set (eq. 21 for every client of the set
+  // given to set_client_set: rows 6k..6k+5 for client k, eq. 22 last). Returns nothing; read
+  // H, g, C, l, u, Bf (6 rows per client: B F_c = C x + Bf).
   void force_problem(const Vec6& F_c_max, int model);
+
+  // robust-set: the clients of the cover (ForceLimitQP "robust-set"; model/uncertainty.py) in
+  // the client body frame: masses (K), CoMs (K x 3, offsets from the nominal CoM), inertias about
+  // their CoMs (3K x 3, stacked); the limit of their rows is F_c,max (1 - margin) when K > 1.
+  void set_client_set(const VectorXd& masses, const MatrixXd& coms, const MatrixXd& inertias, double margin);
+  int set_size() const { return static_cast<int>(set_m_.size()); }
+
+  // ForceLimitQP.solve_problem's "active": a row of B F_c = C x + Bf at its limit (1e-6 relative).
+  bool force_active(const Vec6& x, const Vec6& F_c_max) const;
+
+  // eq. (19) for every client of the set at the current state (constraint_wrench_maps, its
+  // closed form): S_set (6K x 6, S_k stacked), f_set (6K), world axes about the end effector.
+  void set_maps();
 
   // Torque-QP data (eqs. 23-25) given the end-effector wrench F_e* of step 7 and the thruster
   // torque limits (they may change at run time: a failed thruster).
@@ -124,10 +139,13 @@ class Core {
   Terms ts_, tsc_, tc_;
   MatrixXd Ne, dNe, JN, JN_inv, dJN, Lambda, Lambda_n, K_Dn;
   VectorXd Gamma_mu, Gamma_T2, Gamma_bar, Gamma, Fp, F_mu, v_N, a_T, v_T, q_err, dq_err;
-  Vec6 dx_e, v_e, dv_e, stiff_e, F_e_nom, Bf, F_c_est = Vec6::Zero();
+  Vec6 dx_e, v_e, dv_e, stiff_e, F_e_nom, F_c_est = Vec6::Zero();
+  VectorXd Bf;  // B f_k of each map (6 per client)
   Mat6 E;
   Mat6 S_ = Mat6::Zero();
   Vec6 f_ = Vec6::Zero();
+  MatrixXd S_set;  // robust-set: S_k stacked (6K x 6), world axes
+  VectorXd f_set;  // and f_k (6K)
   RowMat fH, fC, tH, tC;  // QP data: row-major, so numpy gets C-ordered buffers (daqp's layout)
   MatrixXd Bt, tV;
   VectorXd fg, fl, fu, tg, tl, tu;
@@ -149,6 +167,13 @@ class Core {
   Mat6 Jb_inv_;
   MatrixXd N_top_;
   MatrixXd Lambda_e_;
+  Mat6 Lee_inv_ = Mat6::Zero();  // J_e M_s^-1 J_e^T (force_map)
+  VectorXd Gamma_other_;         // Gamma_mu + Gamma_T2 + Jbar_r^T F'_r (force_map)
+  VectorXd set_m_;               // robust-set clients: masses, CoM offsets, inertias (client axes)
+  std::vector<Vector3d> set_c_;
+  std::vector<Matrix3d> set_I_;
+  double set_margin_ = 0.0;
+  double lim_scale_ = 1.0;  // of the last force_problem's rows
 
   void check_nv(const std::vector<JointSpec>& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, Terms& t);
 

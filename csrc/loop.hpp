@@ -64,7 +64,7 @@ class Loop {
   // (joint_torque_limit, wheel_torque_limit, wheel_speed_limit), MuJoCo (model, data, forward,
   // forward_skip, runge_kutta, step: addresses; stage_vel, rk4, substeps).
   // ctrl: F_c_max (6, the force QP's limits), F_max (6, the peak ratios' scale), force_model
-  // (0 full, 1 first-order, 2 robust), force_qp, torque_qp, max_generalized_force, x_prev_force
+  // (0 full, 1 first-order, 2 robust, 3 robust-set: the core's client set), force_qp, torque_qp, max_generalized_force, x_prev_force
   // (6), x_prev_torque (r): the Python QPs' warm-start buffers, force_rows, torque_rows; with
   // sensors (SensorModel.active) also sensor_sigma (K), sensor_delay (rows, L), sensor_state
   // (int64: rows filled, block cursor), client_rate_scale, base_attitude_noise and
@@ -530,15 +530,14 @@ class Loop {
       int fs = 0, ff = 0;
       if (post && force_qp_on_) {  // steps 5-7, eqs. (19)-(22): ForceLimitQP.solve_problem
         c.force_problem(F_c_max_, force_model_);
-        if (c.fC.rows() != fqp_.nc()) throw std::logic_error("force QP size");
+        if (c.fC.rows() != fqp_.nc()) fqp_ = DaqpQP(6, static_cast<int>(c.fC.rows()));  // robust-set: a new set
         ++fs;
         if (!fqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_)) {
           ++ff;
           force_ok_ = false;
         } else {
           F_e_ = fqp_.x();
-          const Vec6 Fc = c.fC.topRows(6) * F_e_ + c.Bf;
-          for (int k = 0; k < 6; ++k) force_active_ = force_active_ || std::abs(Fc(k)) >= F_c_max_(k) * (1 - 1e-6);
+          force_active_ = c.force_active(F_e_, F_c_max_);  // (every client's rows with robust-set)
         }
       }
       VectorXd F_r = c.Fp.tail(r);

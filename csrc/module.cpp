@@ -58,6 +58,9 @@ PYBIND11_MODULE(_core, m) {
       .def("set_torque_qp", &Core::set_torque_qp)
       .def("nominal", &Core::nominal)
       .def("force_problem", &Core::force_problem)
+      .def("set_client_set", &Core::set_client_set, py::arg("masses"), py::arg("coms"), py::arg("inertias"), py::arg("margin"))
+      .def("set_size", &Core::set_size)
+      .def("force_active", &Core::force_active)
       .def("torque_problem", &Core::torque_problem)
       .def("finish", &Core::finish)
       .def("dynamics", &Core::dynamics)
@@ -66,7 +69,7 @@ PYBIND11_MODULE(_core, m) {
 #define RO(name) .def_readonly(#name, &Core::name, RP::reference_internal)
       RO(JN) RO(JN_inv) RO(dJN) RO(Lambda) RO(Lambda_n) RO(K_Dn) RO(Ne) RO(dNe) RO(mu_blocks)
       RO(Gamma_mu) RO(Gamma_T2) RO(Gamma_bar) RO(Gamma) RO(Fp) RO(F_mu) RO(v_N) RO(q_err) RO(dq_err)
-      RO(dx_e) RO(v_e) RO(dv_e) RO(stiff_e) RO(F_e_nom) RO(F_c_est) RO(E) RO(S_) RO(f_) RO(Bf)
+      RO(dx_e) RO(v_e) RO(dv_e) RO(stiff_e) RO(F_e_nom) RO(F_c_est) RO(E) RO(S_) RO(f_) RO(Bf) RO(S_set) RO(f_set)
       RO(Bt) RO(tV) RO(qc) RO(vc)
 #undef RO
   // the QP data as writable views (daqp takes writable C-ordered buffers; it does not write them)

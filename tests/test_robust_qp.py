@@ -127,20 +127,56 @@ def test_uncertainty_table_is_validated():
         UnifiedController.from_scenario(sc)
 
 
-def test_robust_set_runs_post_grasp_on_the_reference_path_with_one_info_line(caplog):
-    """The compiled core (and loop) fly the approach; the post-grasp steps are the numpy path's
-    (checked in the closed-loop test below: the cover's maps are only computed there)."""
-    from orbitgrasp import fastloop
-    from orbitgrasp.mission import build_plant
-    from orbitgrasp.sensing.noise import SensorModel
+def test_compiled_robust_set_agrees_with_the_reference_path():
+    """The compiled core's robust-set QP data (Core::set_maps, the closed form of eq. 19 for the
+    432 clients of the cover) give the reference path's Gamma and F_e* to the compiled core's
+    tolerance (1e-10 relative) in lockstep, with the set's limit binding."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_compiled import TOL, _check, _initial, _lockstep
+
+    from orbitgrasp.control.unified import config_from_scenario
 
     sc = load_scenario("sim", {"client": {"uncertainty": SET20}, "qp": {"force_model": "robust-set"}})
-    with caplog.at_level(logging.INFO, logger="orbitgrasp.control.unified"):
-        ctrl = UnifiedController.from_scenario(sc, core="auto")
-    msgs = [r.getMessage() for r in caplog.records if "robust-set" in r.getMessage()]
-    assert len(msgs) == 1 and "reference path" in msgs[0]
-    assert len(ctrl._set_bodies) == 2**4 * 27
-    assert fastloop.unavailable_reason(ctrl, build_plant(sc), SensorModel(sc.spec.sensors)) is None  # the approach
+    cfg = config_from_scenario(sc, F_c_max=np.array([0.3, 0.3, 0.3, 0.1, 0.1, 0.1]), tau_b_max=np.full(3, 0.2))
+    ctrl = UnifiedController(sc.servicer, sc.client, cfg)
+    assert ctrl.core == "compiled" and ctrl._core.set_size() == 2**4 * 27
+    assert ctrl.force_rows() == 6 * 432 + 1
+    q0, v0, c0 = _initial(sc, ctrl.model, np.random.default_rng(3), 0.02)
+    rows = _lockstep(sc.servicer, sc.client, cfg, q0, v0, c0, 30, 60,
+                     grasp_offset=pin.SE3(pin.exp3(np.array([0.01, -0.02, 0.01])), np.array([0.004, -0.003, 0.002])))
+    post = [r for r in rows if r[0] == "post-grasp"]
+    assert sum(r[3].force_qp_active for r in post) > len(post) // 2, "the set's limit never bound: nothing tested"
+    _check(rows, TOL)
+
+
+def test_compiled_set_maps_equal_the_closed_form(setup):
+    """Core.S_set, f_set (C++) against constraint_wrench_maps (numpy) on the controller's state."""
+    sc = load_scenario("sim", {"client": {"uncertainty": SET20}, "qp": {"force_model": "robust-set"}})
+    ctrl = UnifiedController.from_scenario(sc, core="compiled")
+    core = ctrl._core
+    _sc, m, ds = setup
+    for ts, Gamma_other, v, T, F_e, stiff in states(setup, 2, seed=5):
+        break
+    # the core's own state: post-grasp models at T, then one nominal() evaluation
+    from orbitgrasp.control import compiled
+    from orbitgrasp.model.pinocchio_model import attach_client
+
+    sdyn = ServicerDynamics(attach_client(m, sc.client, T))
+    cdyn = ClientDynamics(grasped_client_model(sc.client, T))
+    compiled.set_post_grasp(core, sdyn.servicer.model, sdyn.servicer.ee_frame, cdyn.client.model, cdyn.client.grasp_frame, T)
+    q = m.configuration(np.zeros(3), np.array([0, 0, 0, 1.0]), sc.q_grasp + 0.05)
+    z6, zn = np.zeros(6), np.zeros(m.n)
+    core.nominal(q, v, True, np.eye(3), np.zeros(3), z6, z6, zn, zn, zn)
+    core.force_problem(np.array(sc.spec.qp.F_c_max), 3)
+    ts = ds.evaluate(q, v)
+    G_other = core.Gamma_mu + core.Gamma_T2 + core.JN[6 + m.n:].T @ core.Fp[6 + m.n:]
+    S, f = constraint_wrench_maps(ts, G_other, v, T, ctrl._set_bodies)
+    K = len(ctrl._set_bodies)
+    assert np.allclose(core.S_set.reshape(K, 6, 6), S, rtol=1e-9, atol=1e-10)
+    assert np.allclose(core.f_set.reshape(K, 6), f, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(f).max()))
 
 
 # A short mission: 5 s approach (capture at 6.9 s), 0.5 s after the grasp (the force QP binds

@@ -111,15 +111,15 @@ class CompiledLoop:
             monitor_clearance=bool(plant.monitor_clearance),
         )
         fq, tq, cfg = ctrl.force_qp, ctrl.torque_qp, ctrl.config
+        f_rows = ctrl.force_rows()  # eqs. (21), (22): 6 per client of the set with robust-set
         t_rows = 3 + len(tq.wheel_rows) + (ctrl.r if cfg.wheel_speed_max is not None else 0)  # eq. (25) and more
         ctrl_spec = dict(
             F_c_max=np.asarray(fq.F_c_max, float), F_max=np.asarray(F_max, float),
-            # robust-set has no code: its post-grasp steps never run here (plain_steps)
-            force_model=_FORCE_MODELS.get(fq.model, 0), force_qp=bool(cfg.force_qp), torque_qp=bool(cfg.torque_qp),
+            force_model=_FORCE_MODELS[fq.model], force_qp=bool(cfg.force_qp), torque_qp=bool(cfg.torque_qp),
             max_generalized_force=float(cfg.max_generalized_force),
-            x_prev_force=_buffer(fq._qp.warm_start, "force QP warm start"),
+            x_prev_force=_buffer(fq.qp_for_rows(f_rows).warm_start, "force QP warm start"),
             x_prev_torque=_buffer(tq.qp_for_rows(t_rows).warm_start, "torque QP warm start"),
-            force_rows=fq._qp.nc, torque_rows=t_rows,
+            force_rows=f_rows, torque_rows=t_rows,
         )
         sn = self.sensors
         if sn is not None:
@@ -144,8 +144,8 @@ class CompiledLoop:
         ctrl, plant = self.ctrl, self.plant
         if ctrl.steps == 0 or ctrl._user_reference is not None:
             return 0
-        if ctrl.phase == POST_GRASP:  # (robust-set: the post-grasp steps are the reference path's)
-            return count if plant.grasped and ctrl.config.force_model != "robust-set" else 0
+        if ctrl.phase == POST_GRASP:
+            return count if plant.grasped else 0
         if ctrl.phase != APPROACH or plant.grasped or ctrl._ee_traj is None:
             return 0
         # before the capture window and the reference's hand-over

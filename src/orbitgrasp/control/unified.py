@@ -46,7 +46,7 @@ from .variants import free_floating_torques, manipulability
 log = logging.getLogger(__name__)
 
 APPROACH, POST_GRASP = "approach", "post-grasp"
-_FORCE_MODELS = {"full": 0, "first-order": 1, "robust": 2}  # codes of the compiled core
+_FORCE_MODELS = {"full": 0, "first-order": 1, "robust": 2, "robust-set": 3}  # codes of the compiled core
 _ZERO6 = np.zeros(6)
 _ZERO6.flags.writeable = False  # shared default of StepInfo.F_c_estimate before the grasp
 
@@ -176,9 +176,6 @@ class UnifiedController:
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
         self._core = self._make_core(config.core)
-        if self._core is not None and self._set_bodies is not None:
-            log.info("force_model 'robust-set': the post-grasp steps run on the numpy reference path "
-                     "(the compiled core has no uncertainty-set force QP yet)")
         if self._core is not None:
             self._configure_core()
         self.reset()
@@ -196,9 +193,25 @@ class UnifiedController:
 
     @property
     def core(self) -> str:
-        """Which path computes the steps: "compiled" or "reference" (with ``force_model =
-        "robust-set"`` the post-grasp steps always run on the reference path)."""
+        """Which path computes the steps: "compiled" or "reference"."""
         return "reference" if self._core is None else "compiled"
+
+    def force_rows(self) -> int:
+        """Rows of the force QP of eqs. (21), (22): 6 per client map (the cover's clients with
+        ``"robust-set"``), 1 for eq. (22), and 6 more for ``"robust"``'s first-order box."""
+        K = len(self._set_bodies) if self._set_bodies is not None else 1
+        return 6 * K + 1 + (6 if self.config.force_model == "robust" else 0)
+
+    def set_client_set(self, bodies) -> None:
+        """robust-set: the clients eq. (21) is imposed for (client body frame, CoM offsets from
+        the nominal CoM; :func:`orbitgrasp.model.dynamics.constraint_wrench_maps`), in both paths."""
+        self._set_bodies = list(bodies)
+        if self._core is not None:
+            K = len(self._set_bodies)
+            self._core.set_client_set(np.array([b.mass for b in self._set_bodies], float),
+                                      np.array([b.com for b in self._set_bodies], float).reshape(K, 3),
+                                      np.array([b.inertia for b in self._set_bodies], float).reshape(3 * K, 3),
+                                      ForceLimitQP.SET_MARGIN)
 
     # ----------------------------------------------------------------------------------------
     @classmethod
@@ -411,7 +424,7 @@ class UnifiedController:
         k = 1 if post else 0
         n, r = self.n, self.r
         ref = self.reference(m.t, m)
-        if self._core is not None and not (post and self._set_bodies is not None):
+        if self._core is not None:
             return self._step_compiled(q, v, m, post, ref)
 
         # Require: rigid-body terms of the phase's model (eq. 1 or eq. 6).
@@ -496,6 +509,8 @@ class UnifiedController:
     def _configure_core(self) -> None:
         """Hand the core what does not change per step: both phases' gains, the torque QP's data."""
         core, cfg, n = self._core, self.config, self.n
+        if self._set_bodies is not None:
+            self.set_client_set(self._set_bodies)
         for post, g in ((False, cfg.approach), (True, cfg.post_grasp)):
             K_Pn = np.asarray(g.K_Pn, float)
             if K_Pn.shape != (n,):

@@ -19,6 +19,7 @@ from .control.unified import POST_GRASP, UnifiedController
 from .errors import LoopUnavailableError, PlantDivergedError
 from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
+from .sensing.identification import IDENTIFICATION_METRICS, IdentificationFeed
 from .sensing.noise import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
@@ -179,6 +180,7 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
+    ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:
@@ -215,8 +217,10 @@ def run_mission(
             return False
         return events()
 
-    def next_logged(k):  # the first step after k with a log row or a replay frame
+    def next_logged(k):  # the first step after k with a log row or a replay frame (or an identification sample)
         j = (k // every + 1) * every
+        if ident is not None and plant.grasped:
+            j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
     wall0 = time.perf_counter()
@@ -248,6 +252,8 @@ def run_mission(
                     if not events():
                         _record(rec, plant, ctrl, plant.measure(), cmd)
                         break
+                if ident is not None and plant.grasped:
+                    ident.at_step(k, plant.measure())
                 if progress is not None and plant.time >= next_progress:
                     progress(plant.time, t_end)
                     next_progress = plant.time + 1.0
@@ -262,6 +268,8 @@ def run_mission(
                 plant.close_grasp()
                 capture = (t, chk)
                 meas = plant.measure()
+                if ident is not None:
+                    ident.grasped(meas)
                 if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
                     fail_thruster()
                     thruster_failed = True
@@ -273,6 +281,8 @@ def run_mission(
         if outcome == "no capture" or k == steps:
             break
         cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
+        if ident is not None and meas.grasped:
+            ident.at_step(k, meas)
         log_rows(k, meas, cmd)
         if not step_plant():
             if outcome == "collision":  # the row of the state the contact was found in
@@ -309,6 +319,7 @@ def run_mission(
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures
     metrics["force_qp_solves"] = ctrl.force_qp.solves
     metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    metrics.update(ident.metrics() if ident is not None else dict.fromkeys(IDENTIFICATION_METRICS))
     return MissionResult(
         scenario, table, metrics, capture is not None, outcome, wall, snapshots,
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},

@@ -149,6 +149,28 @@ class ClientUncertaintySpec(_Strict):
         )
 
 
+class ClientIdentificationSpec(_Strict):
+    """``[client.identification]``: estimate the grasped client from the wrist F/T wrench and
+    switch the post-grasp model and the robust force QP's set to it once confident
+    (orbitgrasp.sensing.identification; docs/theory.md, "Client identification")."""
+
+    enabled: bool = True
+    rate_hz: Annotated[float, Field(gt=0, le=1000)] = Field(100.0, description="samples handed to the estimator per second")
+    filter_time_s: Positive = Field(0.05, description="time constant of the regression's low-pass filter")
+    estimate_period_s: Positive = Field(0.1, description="time between two confidence checks")
+    blend_time_s: Positive = Field(1.0, description="nominal -> estimate model blend")
+    set_sigma: Positive = Field(4.0, description="the shrunk set: the estimate +- this many standard deviations")
+    mass_rel_std: Positive = Field(0.005, description="confident when std(m)/m is below this ...")
+    com_std_m: Positive = Field(0.003, description="... and the CoM's std below this ...")
+    inertia_rel_std: Positive = Field(0.015, description="... and the inertia's relative std below this")
+
+    @model_validator(mode="after")
+    def _filter_longer_than_period(self):
+        if self.filter_time_s < 1.0 / self.rate_hz:
+            raise ValueError("filter_time_s must be at least one sample period (1 / rate_hz)")
+        return self
+
+
 class ClientSpec(_Strict):
     mass_kg: Positive
     principal_moi_kg_m2: Vec3
@@ -156,6 +178,7 @@ class ClientSpec(_Strict):
     grasp_position_m: Vec3 = Field(description="grasp frame origin in the client CoM frame")
     grasp_euler_xyz_deg: Vec3 = [0.0, 0.0, 0.0]
     uncertainty: ClientUncertaintySpec | None = None
+    identification: ClientIdentificationSpec | None = None
 
 
 class PlantClientSpec(_Strict):

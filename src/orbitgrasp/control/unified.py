@@ -28,12 +28,14 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ControllerInputError, DescriptionError, GainError, ScenarioError
-from ..model.description import ClientDescription, ServicerDescription
+from ..model.description import ClientDescription, RigidBody, ServicerDescription
 from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench, constraint_wrench_map,
                               constraint_wrench_maps)
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
 from ..model.uncertainty import ClientUncertainty
 from ..ports import Command, Measurement
+from ..sensing.identification import (ClientIdentifier, FilteredRegressor, IdentificationConfig, InertialEstimate,
+                                      params_from_body)
 from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
 from . import compiled
@@ -100,6 +102,8 @@ class ControllerConfig:
     core: str = "auto"  # "compiled" (C++ core), "reference" (numpy), "auto" (compiled if built)
     # the clients force_model = "robust-set" holds the limit for ([client.uncertainty]); None: the nominal only
     client_uncertainty: ClientUncertainty | None = None
+    # client identification after the grasp and the switch to its estimate ([client.identification]); None: off
+    identification: IdentificationConfig | None = None
 
 
 @dataclass
@@ -172,6 +176,7 @@ class UnifiedController:
         self._set_bodies = None
         if config.force_model == "robust-set":
             self._set_bodies = (config.client_uncertainty or ClientUncertainty()).cover(client.body)
+        self._set_nominal = self._set_bodies
         self.torque_qp = TorqueRedistributionQP(
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
@@ -234,6 +239,15 @@ class UnifiedController:
         self.steps = 0
         self.faults = 0
         self._last_good: Measurement | None = None
+        # identification (identify()): the estimator, the blend's state, what was used
+        self._ident: FilteredRegressor | None = None
+        self._blend: dict | None = None
+        self.client_estimate: InertialEstimate | None = None  # the estimate the controller switched to
+        self.client_id_time: float | None = None  # s after the grasp when the switch began (None: never)
+        self.last_client_estimate: InertialEstimate | None = None
+        if self._set_nominal is not None and self._set_bodies is not self._set_nominal:
+            self.set_client_set(self._set_nominal)  # (a new mission starts from the nominal set)
+            self._set_nominal = self._set_bodies
 
     # ----------------------------------------------------------------------------------------
     def state(self, m: Measurement) -> tuple[np.ndarray, np.ndarray]:
@@ -305,6 +319,106 @@ class UnifiedController:
         self.phase = POST_GRASP
         self.t_grasp = m.t
         log.info("grasp closed at t = %.3f s: post-grasp phase", m.t)
+        idc = self.config.identification
+        if idc is not None:  # the estimator, with the nominal client as grasped as its prior
+            est = ClientIdentifier(idc.force_noise_N, idc.torque_noise_Nm, prior=self.client_desc.body,
+                                   prior_T=self._ee_T_client, rule=idc.rule)
+            self._ident = FilteredRegressor(est, idc.period, idc.filter_time)
+            self._t_estimate = m.t + idc.estimate_period
+            self._id_data = self.model.model.createData()
+
+    # ----------------------------------------------------------------------------------------
+    # Identification after the grasp and the switch of the post-grasp model (issue 16)
+    def identify(self, m: Measurement) -> None:
+        """Hand one sample to the client estimator (call every ``identification.period`` after
+        the grasp, with what the sensors give); when the estimate is confident, start moving the
+        post-grasp model (M_sc, C_sc of eq. 6, the client of eqs. 4, 5, 19) and the robust force
+        QP's set to it: a quintic blend over ``blend_time`` in the client's parameters and in the
+        set's center and widths (:meth:`_use_client`), one update per sample, so no update moves
+        the commanded torques by more than a small part of an instant switch (tests)."""
+        if self.phase != POST_GRASP or self._ident is None:
+            return
+        try:
+            q, v = self._checked_state(m)
+        except ControllerInputError:
+            return
+        model, data = self.model.model, self._id_data
+        pin.forwardKinematics(model, data, q, v)
+        pin.updateFramePlacements(model, data)
+        twist = pin.getFrameVelocity(model, data, self.model.ee_frame, pin.LOCAL).vector  # sensor axes
+        self._ident.add(twist, m.wrist_wrench)
+        idc = self.config.identification
+        if self._blend is not None:
+            self._blend_step(m.t)
+            return
+        if self.client_estimate is None and m.t + 1e-9 >= self._t_estimate:
+            self._t_estimate = m.t + idc.estimate_period
+            est = self._ident.identifier.estimate()
+            self.last_client_estimate = est
+            if est.confident:
+                self.client_estimate = est
+                self.client_id_time = m.t - self.t_grasp
+                log.info("client identified %.2f s after the grasp (%d samples): mass %.2f kg; the post-grasp model "
+                         "moves to the estimate over %.2f s", self.client_id_time, est.samples, est.mass, idc.blend_time)
+                self._blend = self._blend_targets(est, m.t)
+                self._blend_step(m.t)
+
+    def _blend_targets(self, est: InertialEstimate, t0: float) -> dict:
+        """The nominal and the estimated client in the nominal client's frame (the controller's
+        ``ee_T_client`` of the grasp) and the widths of both sets (10, ClientUncertainty.width)."""
+        T = self._ee_T_client
+        R, p = np.array(T.rotation), np.array(T.translation)
+        b0 = self.client_desc.body
+        c1 = R.T @ (est.com - p)
+        I1 = R.T @ est.inertia @ R
+        k = self.config.identification.set_sigma
+        u0 = self.config.client_uncertainty or ClientUncertainty()
+        w1 = np.concatenate([[k * est.mass_rel_std * est.mass], np.full(3, k * est.inertia_rel_std * np.linalg.norm(I1)),
+                             np.full(3, k * est.com_std_m), np.zeros(3)])
+        return dict(t0=t0, m=(b0.mass, est.mass), c=(np.asarray(b0.com, float), c1), I=(b0.inertia, I1),
+                    w=(u0.width, w1), s=0.0)
+
+    def _blend_step(self, t: float) -> None:
+        b = self._blend
+        s, _, _ = quintic_blend((t - b["t0"]) / self.config.identification.blend_time)
+        if s <= b["s"]:
+            return
+        self._use_client(b, s)
+        b["s"] = s
+        if s >= 1.0:
+            self._blend = None
+            log.info("post-grasp model: the identified client from t = %.3f s", t)
+
+    def _use_client(self, b: dict, s: float) -> None:
+        """The post-grasp model and the force QP's set at blend parameter ``s`` (0: nominal, 1:
+        the estimate): mass, CoM and inertia about the CoM interpolated linearly (a convex
+        combination of rigid bodies is one: the pseudo-inertia is linear in them), the set's
+        center there and its widths interpolated too."""
+        mass = (1 - s) * b["m"][0] + s * b["m"][1]
+        com = (1 - s) * b["c"][0] + s * b["c"][1]
+        inertia = (1 - s) * b["I"][0] + s * b["I"][1]
+        body = RigidBody(float(mass), com, 0.5 * (inertia + inertia.T))
+        c = self.client_desc
+        desc = ClientDescription(body, c.grasp_rotation, c.grasp_translation, c.half_extents)
+        if self._set_bodies is not None:
+            w = (1 - s) * b["w"][0] + s * b["w"][1]
+            try:
+                bodies = ClientUncertainty(w[0], w[1:4], w[4:7], w[7:10]).cover(body)
+            except DescriptionError as exc:
+                log.warning("identified client set not usable (%s): the set stays", exc)
+                bodies = None
+            if bodies is not None:
+                self.set_client_set(bodies)
+        self._set_post_grasp_model(desc)
+
+    def _set_post_grasp_model(self, desc: ClientDescription) -> None:
+        """The post-grasp models of eq. (6) and of the client (eqs. 4, 5) for the client ``desc``
+        held at the grasp's ``ee_T_client``, in both paths."""
+        self._dyn_sc = ServicerDynamics(attach_client(self.model, desc, self._ee_T_client))
+        self._client_dyn = ClientDynamics(grasped_client_model(desc, self._ee_T_client))
+        if self._core is not None:
+            compiled.set_post_grasp(self._core, self._dyn_sc.servicer.model, self._dyn_sc.servicer.ee_frame,
+                                    self._client_dyn.client.model, self._client_dyn.client.grasp_frame, self._ee_T_client)
 
     def set_reference(self, reference) -> None:
         """Replace the approach references by ``reference(t) -> TaskReference`` (world frame).
@@ -630,6 +744,23 @@ def _client_uncertainty(scenario) -> ClientUncertainty | None:
     return cu
 
 
+def _identification(scenario) -> IdentificationConfig | None:
+    """``[client.identification]`` as an :class:`IdentificationConfig` (the F/T noise from
+    ``[sensors]``), or None."""
+    spec = scenario.spec
+    idn = spec.client.identification
+    if idn is None or not idn.enabled:
+        return None
+    from ..sensing.identification import ConfidenceRule
+
+    return IdentificationConfig(
+        period=1.0 / idn.rate_hz, filter_time=idn.filter_time_s, estimate_period=idn.estimate_period_s,
+        blend_time=idn.blend_time_s, set_sigma=idn.set_sigma,
+        rule=ConfidenceRule(idn.mass_rel_std, idn.com_std_m, idn.inertia_rel_std),
+        force_noise_N=spec.sensors.force_noise_N, torque_noise_Nm=spec.sensors.torque_noise_Nm,
+    )
+
+
 def config_from_scenario(scenario, **overrides) -> ControllerConfig:
     """The :class:`ControllerConfig` of a scenario (Table II), with field overrides."""
     s = scenario.spec
@@ -652,6 +783,7 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         force_qp=s.qp.force,
         force_model=s.qp.force_model,
         client_uncertainty=_client_uncertainty(scenario),
+        identification=_identification(scenario),
         torque_qp=s.qp.torque,
         Q_tau_b=(s.qp.approach_Q_tau_b, s.qp.post_grasp_Q_tau_b),
         Q_tau_r=(s.qp.approach_Q_tau_r, s.qp.post_grasp_Q_tau_r),

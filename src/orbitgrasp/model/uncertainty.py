@@ -61,7 +61,7 @@ class ClientUncertainty:
         if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
             ev, U = np.diag(I0).copy(), np.eye(3)  # the scenario's principal moments, body axes
         else:
-            ev, U = np.linalg.eigh(I0)  # nominal principal axes (columns of U)
+            ev, U = _principal_axes_near_body_axes(I0)
         R = U @ exp_so3(d[7:10]) if np.any(d[7:10]) else U
         return RigidBody(nominal.mass + d[0], nominal.com + d[4:7], R @ np.diag(ev + d[1:4]) @ R.T)
 
@@ -102,3 +102,17 @@ class ClientUncertainty:
     def sample(self, nominal: RigidBody, rng: np.random.Generator, n: int) -> list[RigidBody]:
         """``n`` clients drawn uniformly from the box."""
         return [self.body(nominal, rng.uniform(-1.0, 1.0, 10) * self.width) for _ in range(n)]
+
+
+def _principal_axes_near_body_axes(I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigen-decomposition ``I = U diag(ev) U^T`` with column ``j`` of ``U`` the principal axis
+    nearest to body axis ``j`` (and ``U_jj > 0``), so that the bounds on the moments keep their
+    meaning (moment about x, y, z) for an inertia that is almost diagonal, e.g. an identified
+    client expressed in the nominal client's axes; ascending order when no such assignment
+    exists (an axis equally near two)."""
+    ev, U = np.linalg.eigh(I)
+    order = np.argmax(np.abs(U), axis=1)  # for body axis j, the eigenvector with the largest j-component
+    if len(set(order.tolist())) == 3:
+        ev, U = ev[order], U[:, order]
+        U = U * np.sign(np.diag(U))
+    return ev, U

@@ -60,6 +60,7 @@ parallel to the sensor's) that the controller's post-grasp model could switch to
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -279,7 +280,12 @@ class ClientIdentifier:
         w = np.asarray(wrench, float)
         if w.shape != (6,) or not (np.all(np.isfinite(w)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))):
             raise ControllerInputError("identification sample: v, a and the wrench must be 6 finite numbers each")
-        Phi = self.regressor(v, a)
+        self.update_rows(pin.bodyRegressor(pin.Motion(np.asarray(v, float)), pin.Motion(np.asarray(a, float))), w)
+
+    def update_rows(self, Y: np.ndarray, w: np.ndarray) -> None:
+        """Add one sample given its Newton-Euler regressor ``Y`` (6 x 10; ``w = -Y pi + b``), e.g.
+        the filtered regressor of :class:`FilteredRegressor`."""
+        Phi = -Y if not self.estimate_bias else np.hstack([-Y, np.eye(6)])
         PW = Phi.T * self.W
         self.A += PW @ Phi
         self.g += PW @ w
@@ -382,3 +388,157 @@ class ClientIdentifier:
             covariance=P, mass_rel_std=mass_rel, com_std_m=com_std, inertia_rel_std=inertia_rel,
             confident=self.rule(mass_rel, com_std, inertia_rel), samples=self.samples, projected=projected,
         )
+
+
+# --------------------------------------------------------------------------------------------
+# Hand-off from the mission loop (issue 16: identification in the mission)
+
+
+@dataclass(frozen=True)
+class IdentificationConfig:
+    """``[client.identification]`` in SI units: the estimator's rate and the model switch.
+
+    Attributes:
+        period: s between two samples handed to the estimator (the mission hands the wrist
+            wrench and the servicer state over at this rate; 0.01 s = 100 Hz).
+        filter_time: s, the time constant ``tau`` of :class:`FilteredRegressor`.
+        estimate_period: s between two (projected) estimates, i.e. two confidence checks.
+        blend_time: s over which the post-grasp model and the force QP's set move from the
+            nominal client to the estimate (quintic, updated every ``period``).
+        set_sigma: the shrunk set is the estimate +- ``set_sigma`` standard deviations.
+        rule: the :class:`ConfidenceRule` that decides the switch.
+        force_noise_N, torque_noise_Nm: the F/T sensor's noise (the scenario's ``[sensors]``).
+    """
+
+    period: float = 0.01
+    filter_time: float = 0.05
+    estimate_period: float = 0.1
+    blend_time: float = 1.0
+    set_sigma: float = 4.0
+    rule: ConfidenceRule = ConfidenceRule()
+    force_noise_N: float = 0.0
+    torque_noise_Nm: float = 0.0
+
+
+class FilteredRegressor:
+    """Samples of (NE) without the measured acceleration: both sides low-pass filtered.
+
+    (NE) is ``w = -(Y_v(v) + Y_a(a)) pi + b`` with ``Y_v(v) = Y(v, 0)`` (the velocity products)
+    and ``Y_a(a) = Y(0, a)`` linear in ``a``. A linear time-invariant filter ``F`` commutes with
+    ``Y_a`` and with the time derivative, so ``F w = -(F Y_v(v) + Y_a(d/dt F v)) pi + b``: the
+    acceleration is replaced by the derivative of the filtered twist, which is smooth, and no
+    acceleration is measured or differentiated from noisy data. Here ``F`` is the first-order
+    filter ``x_f <- x_f + (h / tau) (x - x_f)`` at the hand-off period ``h``, and
+    ``d/dt F v`` at sample ``k`` is the central difference ``(v_f[k+1] - v_f[k-1]) / 2h`` (so a
+    row is emitted one sample late). The filters start at the first sample; the rows of the
+    first ``3 tau`` (their start-up transient) are dropped.
+    """
+
+    def __init__(self, identifier: ClientIdentifier, period: float, tau: float):
+        if not (period > 0 and tau >= period):
+            raise ValueError("identification: need period > 0 and filter_time >= period")
+        self.identifier, self.h, self.alpha = identifier, float(period), float(period) / float(tau)
+        self.skip = int(math.ceil(3.0 * tau / period))
+        self.k = 0
+        self._vf: list[np.ndarray] = []  # the last three filtered twists
+        self._prev: tuple[np.ndarray, np.ndarray] | None = None  # (F Y_v, F w) of the sample before
+
+    def add(self, v: np.ndarray, w: np.ndarray) -> None:
+        """One sample: the sensor frame's body twist ``v`` and the measured wrench ``w``."""
+        v, w = np.asarray(v, float), np.asarray(w, float)
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
+            return  # (a rejected measurement: the controller's own guard reports it)
+        Yv = pin.bodyRegressor(pin.Motion(v), pin.Motion.Zero())
+        if self.k == 0:
+            self._vf = [v.copy()]
+            cur = (Yv, w.copy())
+        else:
+            a = self.alpha
+            self._vf.append(self._vf[-1] + a * (v - self._vf[-1]))
+            self._vf = self._vf[-3:]
+            Yp, wp = self._prev
+            cur = (Yp + a * (Yv - Yp), wp + a * (w - wp))
+            if len(self._vf) == 3 and self.k - 1 >= self.skip:  # the row of the previous sample
+                acc = (self._vf[2] - self._vf[0]) / (2.0 * self.h)
+                Y = self._prev_row_Yv + pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(acc))
+                self.identifier.update_rows(Y, self._prev_row_w)
+        self._prev_row_Yv, self._prev_row_w = cur
+        self._prev = cur
+        self.k += 1
+
+
+IDENTIFICATION_METRICS = ("client_id_mass_error_rel", "client_id_com_error_m", "client_id_inertia_error_rel", "client_id_time_s")
+
+
+def estimate_errors(est: InertialEstimate, true_params: np.ndarray) -> dict:
+    """The estimate's errors against the true client ``pi`` (sensor frame): mass (relative), CoM
+    (m), inertia about the CoM (Frobenius norm, relative)."""
+    m, c, Ic = body_from_params(true_params)
+    return {
+        "client_id_mass_error_rel": float(abs(est.mass - m) / m),
+        "client_id_com_error_m": float(np.linalg.norm(est.com - c)),
+        "client_id_inertia_error_rel": float(np.linalg.norm(est.inertia - Ic) / np.linalg.norm(Ic)),
+    }
+
+
+class IdentificationFeed:
+    """The mission's hand-off to the controller's estimator (``UnifiedController.identify``).
+
+    Every ``period`` after the grasp (a whole number of control steps; the compiled mission loop
+    ends its blocks there) the mission hands over the plant's measurement with the F/T sensor's
+    white noise of ``[sensors]`` added (an own random stream, seed ``[sensors] seed + 16``); the
+    other channels are the plant's (the wrist twist comes from the measured joint and base
+    velocities). It also keeps the true client as grasped (the plant's client at the measured
+    grasp pose) for the ``client_id_*`` metrics.
+    """
+
+    def __init__(self, ctrl, plant, control_period: float, seed: int = 0):
+        idc = ctrl.config.identification
+        self.ctrl, self.plant = ctrl, plant
+        self.every = max(1, int(round(idc.period / control_period)))
+        self.sigma = np.array([idc.force_noise_N] * 3 + [idc.torque_noise_Nm] * 3, float)
+        self.rng = np.random.default_rng(seed + 16)
+        self.true_params: np.ndarray | None = None
+        self._last = -1
+
+    @classmethod
+    def for_mission(cls, ctrl, plant, control_period: float, seed: int = 0):
+        """A feed if the controller identifies the client (``[client.identification]``), else None."""
+        if getattr(ctrl, "config", None) is None or getattr(ctrl.config, "identification", None) is None:
+            return None
+        return cls(ctrl, plant, control_period, seed)
+
+    def grasped(self, meas) -> None:
+        """At the grasp (the plant's true measurement): the true client in the sensor frame."""
+        from ..spatial import rotation_from_quat_xyzw
+
+        q, _ = self.ctrl.state(meas)
+        world_T_ee = self.ctrl._dyn_s.ee_placement(q)
+        world_T_client = pin.SE3(rotation_from_quat_xyzw(meas.client_quaternion), np.asarray(meas.client_position, float))
+        self.true_params = params_from_body(self.plant.client_desc.body, world_T_ee.inverse() * world_T_client)
+
+    def next_stop(self, k: int) -> int:
+        """The next step after ``k`` at which a sample is due (the compiled loop stops there)."""
+        return (k // self.every + 1) * self.every
+
+    def at_step(self, k: int, meas) -> None:
+        """Step ``k``'s plant measurement: handed over (noisy wrench) if a sample is due."""
+        if k % self.every or k == self._last or not meas.grasped:
+            return
+        self._last = k
+        import dataclasses
+
+        w = np.asarray(meas.wrist_wrench, float) + self.rng.normal(0.0, 1.0, 6) * self.sigma
+        self.ctrl.identify(dataclasses.replace(meas, wrist_wrench=w))
+
+    def metrics(self) -> dict:
+        """``client_id_*``: errors of the estimate the controller switched to (else of its last
+        estimate), and the time after the grasp of the switch (None: never switched)."""
+        out = dict.fromkeys(IDENTIFICATION_METRICS)
+        ctrl = self.ctrl
+        est = ctrl.client_estimate or ctrl.last_client_estimate
+        if est is not None and self.true_params is not None:
+            out.update(estimate_errors(est, self.true_params))
+        out["client_id_time_s"] = ctrl.client_id_time
+        out["client_id_samples"] = None if est is None else int(est.samples)
+        return out

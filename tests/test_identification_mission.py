@@ -1,0 +1,95 @@
+"""Client identification in the mission (issue 16): the controller's switch of its post-grasp
+model and of the robust force QP's set to the estimate, and the mission's hand-off and metrics."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from orbitgrasp.control.unified import UnifiedController
+from orbitgrasp.model.dynamics import ServicerDynamics
+from orbitgrasp.scenario import load_scenario
+from orbitgrasp.sensing.identification import InertialEstimate, params_from_body
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_compiled import _initial, example  # noqa: E402
+
+SCENARIO = "hard/uncertain_client"
+# a tight force limit and a moving stack: the robust force QP binds, so the set and the model matter
+TIGHT = {"qp": {"F_c_max": [0.3, 0.3, 0.3, 0.1, 0.1, 0.1]}}
+
+
+def _grasped(sc, core):
+    """A controller one step into the post-grasp phase and the (fixed) measurement it saw."""
+    ctrl = UnifiedController.from_scenario(sc, core=core)
+    q0, v0, c0 = _initial(sc, ctrl.model, np.random.default_rng(4), 0.05)
+    plant = example.PinocchioPlant(ctrl.model.model, q0, v0)
+    n = ctrl.n
+    ctrl.step(plant.measurement(0.0, n, c0))
+    ee = ServicerDynamics(ctrl.model).ee_placement(plant.q)
+    w_T_c = ee * pin.SE3(sc.client.grasp_rotation, sc.client.grasp_translation).inverse()
+    c_state = (np.array(w_T_c.translation), pin.Quaternion(w_T_c.rotation).coeffs().copy(), np.zeros(6))
+    m = plant.measurement(0.001, n, c_state)
+    m.grasped = True
+    ctrl.step(m)
+    assert ctrl.phase == "post-grasp"
+    return ctrl, m
+
+
+def _estimate(sc, ctrl):
+    """A confident estimate: the plant's client of the scenario as grasped (sensor frame)."""
+    pi = params_from_body(sc.plant_client.body, ctrl._ee_T_client)
+    from orbitgrasp.sensing.identification import body_from_params
+
+    mass, com, inertia = body_from_params(pi)
+    return InertialEstimate(pi, np.zeros(6), mass, com, inertia, np.eye(16), 0.002, 0.001, 0.005, True, 500, False)
+
+
+@pytest.mark.parametrize("core", ["compiled", "reference"])
+def test_switch_to_the_estimate_moves_the_torques_in_small_steps(core):
+    """Same measurement, the blend's updates one after the other: no update moves Gamma by more
+    than 5 % of what an instant switch to the estimate does, and the blend ends at the instant
+    switch's Gamma (model and set both moved)."""
+    sc = load_scenario(SCENARIO, TIGHT)
+    ctrl, m = _grasped(sc, core)
+    est = _estimate(sc, ctrl)
+    G0 = ctrl.step(m).generalized()
+    assert ctrl.info.force_qp_active
+    inst, m_inst = _grasped(sc, core)
+    inst._use_client(inst._blend_targets(est, 0.0), 1.0)
+    G_inst = inst.step(m_inst).generalized()
+    jump = np.linalg.norm(G_inst - G0)
+    assert jump > 1e-4 * np.linalg.norm(G0), "the estimate does not change the command: nothing tested"
+    ctrl.client_estimate = est
+    ctrl._blend = ctrl._blend_targets(est, 0.0)
+    period = ctrl.config.identification.period
+    G_prev, worst, t = G0, 0.0, 0.0
+    while ctrl._blend is not None:
+        t += period
+        ctrl._blend_step(t)
+        G = ctrl.step(m).generalized()
+        worst = max(worst, np.linalg.norm(G - G_prev))
+        G_prev = G
+    assert worst <= 0.05 * jump, (worst, jump)
+    assert np.linalg.norm(G_prev - G_inst) <= 1e-6 * np.linalg.norm(G_inst)
+    # the set moved to the estimate: its clients' masses are within the shrunk bounds
+    masses = np.array([b.mass for b in ctrl._set_bodies])
+    assert np.all(np.abs(masses - est.mass) <= 4.0 * est.mass_rel_std * est.mass * (1 + 1e-9))
+
+
+def test_a_zero_width_nominal_dimension_is_handled(monkeypatch):
+    """The blend from a set without moment bounds to the estimate's (which has them) changes
+    the set's size: both paths still agree on Gamma."""
+    sc = load_scenario(SCENARIO, {**TIGHT, "client": {"uncertainty": {"principal_moi_rel": 0.0}}})
+    out = []
+    for core in ("compiled", "reference"):
+        ctrl, m = _grasped(sc, core)
+        K0 = len(ctrl._set_bodies)
+        ctrl._use_client(ctrl._blend_targets(_estimate(sc, ctrl), 0.0), 0.5)
+        assert len(ctrl._set_bodies) == 8 * K0
+        out.append(ctrl.step(m).generalized())
+    assert np.linalg.norm(out[0] - out[1]) <= 1e-9 * np.linalg.norm(out[1])

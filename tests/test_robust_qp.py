@@ -117,11 +117,35 @@ def test_uncertainty_table_is_validated():
         load_scenario("sim", {"client": {"uncertainty": {"mass_rel": 0.1, "mass_kg": 10.0}}})
     with pytest.raises(ScenarioError, match="uncertainty"):
         load_scenario("sim", {"client": {"uncertainty": {"mass_rel": -0.1}}})
-    # bounds that claim impossible clients (the moments break the triangle inequality)
-    sc = load_scenario("sim", {"client": {"uncertainty": {"principal_moi_rel": [0.6, 0.6, 0.0]}},
-                               "qp": {"force_model": "robust-set"}})
+    # bounds that claim impossible clients (a vertex without mass)
+    sc = load_scenario("sim", {"client": {"uncertainty": {"mass_rel": 1.0}}, "qp": {"force_model": "robust-set"}})
     with pytest.raises(ScenarioError, match="client.uncertainty"):
         UnifiedController.from_scenario(sc)
+
+
+def test_moment_bounds_are_cut_by_the_triangle_inequality():
+    """+-40 % moments of a sphere-like client: the box's corners (0.6, 0.6, 1.4) are no rigid
+    body; the cover keeps the cut polytope's vertices, all rigid bodies, and every consistent
+    box sample is a convex combination of them (inside their hull)."""
+    from scipy.spatial import Delaunay
+
+    from orbitgrasp.model.description import check_inertia
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    I0 = np.full(3, 58.33)
+    V = moment_vertices(I0, 0.4 * I0)
+    assert len(V) == 14 and np.all(np.abs(V) <= 0.4 * I0 + 1e-9)
+    for d in V:
+        check_inertia("vertex", 1.0, np.diag(I0 + d))
+    hull = Delaunay(V)
+    rng = np.random.default_rng(0)
+    D = rng.uniform(-0.4, 0.4, (4000, 3)) * I0
+    I = I0 + D
+    ok = (I[:, 0] + I[:, 1] >= I[:, 2]) & (I[:, 0] + I[:, 2] >= I[:, 1]) & (I[:, 1] + I[:, 2] >= I[:, 0])
+    assert 0 < ok.sum() < len(D)
+    assert np.all(hull.find_simplex(D[ok] * (1 - 1e-6)) >= 0)
+    sc = load_scenario("sim", {"client": {"uncertainty": {"principal_moi_rel": 0.4}}, "qp": {"force_model": "robust-set"}})
+    assert len(UnifiedController.from_scenario(sc)._set_bodies) == 14
     sc = load_scenario("sim", {"qp": {"force_model": "robust-set"}})
     with pytest.raises(ScenarioError, match=r"\[client.uncertainty\]"):
         UnifiedController.from_scenario(sc)

@@ -65,27 +65,45 @@ class ClientUncertainty:
         R = U @ exp_so3(d[7:10]) if np.any(d[7:10]) else U
         return RigidBody(nominal.mass + d[0], nominal.com + d[4:7], R @ np.diag(ev + d[1:4]) @ R.T)
 
-    def offsets(self, com_levels: int = 2) -> np.ndarray:
+    def offsets(self, com_levels: int = 2, moments: np.ndarray | None = None) -> np.ndarray:
         """The distinct cover offsets (K x 10): every sign combination of the nonzero bounds of
-        mass, moments and axes, times a grid of ``com_levels`` values from ``-com`` to ``+com``
-        on each CoM axis of nonzero width (2: the box's vertices)."""
+        mass and axes, the vertices of the moments' set, times a grid of ``com_levels`` values
+        from ``-com`` to ``+com`` on each CoM axis of nonzero width (2: the box's vertices).
+
+        ``moments``: the nominal principal moments. Given, the moments' set is the box cut by the
+        triangle inequality (only clients that exist: :func:`moment_vertices`); else the box."""
         w = self.width
         axes_values = []
         for j in range(10):
+            if j in (1, 2, 3):
+                continue
             if w[j] == 0:
                 axes_values.append([0.0])
             elif 4 <= j < 7:
                 axes_values.append(list(np.linspace(-w[j], w[j], max(2, int(com_levels)))))
             else:
                 axes_values.append([-w[j], w[j]])
-        return np.array(list(itertools.product(*axes_values)), dtype=float)
+        dm = (moment_vertices(np.asarray(moments, float), w[1:4]) if moments is not None
+              else np.array(list(itertools.product(*[[-x, x] if x > 0 else [0.0] for x in w[1:4]]))))
+        out = []
+        for combo in itertools.product(*axes_values):
+            for d in dm:
+                out.append(np.concatenate([[combo[0]], d, combo[1:]]))
+        return np.array(out, dtype=float)
 
     def vertices(self, nominal: RigidBody, com_levels: int = 2) -> list[RigidBody]:
         """The bodies at the cover's points (:meth:`offsets`; with ``com_levels = 2`` the box's
         vertices); raises :class:`DescriptionError` if one of them is not a rigid body (mass <= 0,
         a moment <= 0 or the triangle inequality broken): the set then claims clients that
         cannot exist."""
-        bodies = [self.body(nominal, d) for d in self.offsets(com_levels)]
+        I0 = nominal.inertia
+        moments = (np.diag(I0) if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max())
+                   else _principal_axes_near_body_axes(I0)[0])
+        try:
+            offsets = self.offsets(com_levels, moments)
+        except DescriptionError as exc:
+            raise DescriptionError(f"{exc} (the [client.uncertainty] bounds are too wide)") from None
+        bodies = [self.body(nominal, d) for d in offsets]
         for b in bodies:
             try:
                 check_inertia("client uncertainty vertex", b.mass, b.inertia)
@@ -116,3 +134,46 @@ def _principal_axes_near_body_axes(I: np.ndarray) -> tuple[np.ndarray, np.ndarra
         ev, U = ev[order], U[:, order]
         U = U * np.sign(np.diag(U))
     return ev, U
+
+
+#: the triangle inequality is imposed with this margin (relative to the sum of the moments)
+TRIANGLE_MARGIN = 1e-6
+
+
+def moment_vertices(moments: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """The vertices of the moment offsets ``d`` that a rigid body can have: the box
+    ``|d_i| <= width_i`` cut by the triangle inequalities ``I_a + I_b >= I_c`` of
+    ``I = moments + d`` (linear in ``d``, so the set is a convex polytope and its vertices span
+    it). The box's own corners when they all pass; else every feasible intersection of three of
+    its planes. Raises :class:`DescriptionError` if no offset gives a rigid body."""
+    I0, w = np.asarray(moments, float), np.asarray(width, float)
+    corners = np.array(list(itertools.product(*[[-x, x] if x > 0 else [0.0] for x in w])))
+    eps = TRIANGLE_MARGIN * float(I0.sum())
+    # rows A d <= b: the box, then I_c - I_a - I_b <= -eps for each c
+    A, b = [], []
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = 1.0
+        A += [e, -e]
+        b += [w[j], w[j]]
+    for c in range(3):
+        a1, a2 = [k for k in range(3) if k != c]
+        row = np.zeros(3)
+        row[c], row[a1], row[a2] = 1.0, -1.0, -1.0
+        A.append(row)
+        b.append(-eps - (I0[c] - I0[a1] - I0[a2]))
+    A, b = np.array(A), np.array(b)
+    tol = 1e-9 * max(1.0, float(I0.sum()))
+    if np.all(corners @ A.T <= b + tol):
+        return corners
+    pts = []
+    for rows in itertools.combinations(range(len(A)), 3):
+        M = A[list(rows)]
+        if abs(np.linalg.det(M)) < 1e-12:
+            continue
+        d = np.linalg.solve(M, b[list(rows)])
+        if np.all(A @ d <= b + tol) and not any(np.allclose(d, p, atol=tol) for p in pts):
+            pts.append(d)
+    if not pts:
+        raise DescriptionError("client uncertainty: no principal moments in the bounds satisfy the triangle inequality")
+    return np.array(pts)

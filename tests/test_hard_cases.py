@@ -34,6 +34,20 @@ def test_tumbling_client_with_30_percent_errors_keeps_the_force_limits():
     assert m["post_grasp_max_force_ratio"] <= 1.10 and m["post_grasp_max_torque_ratio"] <= 1.10
 
 
+def test_uncertain_client_keeps_the_limits_and_reports_its_identification():
+    """The plant's client 20 % off (mass, moments, CoM 0.2 m off the handle axis): the robust
+    force QP over the declared +-20 % set keeps both ratios <= 1.03 from the grasp on, in the
+    compiled loop, and the estimator's errors are in the metrics."""
+    r = run_mission(hard("uncertain_client"), duration=25.0)
+    m = r.metrics
+    assert m["captured"] and m["controller_faults"] == 0 and m["force_qp_failures"] == 0
+    assert m["post_grasp_max_force_ratio"] <= 1.03 and m["post_grasp_max_torque_ratio"] <= 1.03
+    assert m["mission_loop"] == "compiled" and m["compiled_loop_steps"] > 0.9 * (m["compiled_loop_steps"] + m["python_loop_steps"])
+    assert m["client_id_samples"] > 250  # 100 Hz for about 3 s after the grasp
+    assert m["client_id_mass_error_rel"] < 0.2 and m["client_id_com_error_m"] < 0.2
+    assert m["client_id_time_s"] is None or m["client_id_time_s"] > 0
+
+
 def test_sensor_noise_and_delay_degrade_boundedly():
     r = run_mission(hard("noise"), duration=28.0)
     m = r.metrics

@@ -29,6 +29,10 @@ SUMMARY_ROWS = [
     ("post_grasp_max_thruster_torque_Nm", "max thruster torque, post-grasp{tau}", "Nm"),
     ("post_grasp_max_force_ratio", "max |F_c,i|/F_c,max,i, force{F}", "-"),
     ("post_grasp_max_torque_ratio", "max |F_c,i|/F_c,max,i, torque{T}", "-"),
+    ("client_id_mass_error_rel", "identified client: mass error, relative", "-"),
+    ("client_id_com_error_m", "identified client: CoM error", "m"),
+    ("client_id_inertia_error_rel", "identified client: inertia error, rel. (Frobenius)", "-"),
+    ("client_id_time_s", "identified client used from (after grasp)", "s"),
     ("capture_time_s", "capture time", "s"),
     ("min_clearance_m", "min clearance between bodies", "m"),
     ("joint_limit_hits", "joint limit hits", "-"),
@@ -88,8 +92,9 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
             "T": f" (limit {_fmt(float(max(F[3:])))} Nm)" if F else "",
             "tau": f" (limit {_fmt(float(max(tau)))} Nm)" if tau else ""}
     paper = PAPER_TABLE_III.get(scenario_name, {})
+    identified = m.get("client_id_samples") is not None  # [client.identification]: its rows, "never" included
     rows = [(k, label.format(**fill), unit) for k, label, unit in SUMMARY_ROWS
-            if k not in _OPTIONAL_ROWS or m.get(k) is not None]
+            if (k not in _OPTIONAL_ROWS or m.get(k) is not None) and (identified or not k.startswith("client_id_"))]
     lines = [f"outcome: {m.get('outcome', '?')}   captured: {_fmt(m.get('captured'))}", _paths_line(m)]
     w = max(len(r[1]) for r in rows)
     lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
@@ -97,6 +102,8 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
         v = m.get(key)
         if key in ("post_grasp_settling_time_s", "post_grasp_stack_settling_time_s") and m.get("captured") and (v is None or (isinstance(v, float) and not math.isfinite(v))):
             cell = "not settled within the run"
+        elif key == "client_id_time_s" and v is None:
+            cell = "never (not confident)"
         else:
             cell = _fmt(v)
         lines.append(f"{label.ljust(w)}  {unit:>4}  {cell:>10}  {_fmt(paper.get(key)):>8}")

@@ -150,9 +150,9 @@ class ClientUncertaintySpec(_Strict):
 
 
 class ClientIdentificationSpec(_Strict):
-    """``[client.identification]``: estimate the grasped client from the wrist F/T wrench and
-    switch the post-grasp model and the robust force QP's set to it once confident
-    (orbitgrasp.sensing.identification; docs/theory.md, "Client identification")."""
+    """Estimate the grasped client from the wrist F/T wrench after the grasp and, once confident,
+    move the post-grasp model and the robust force QP's set to it (`orbitgrasp.sensing.identification`;
+    docs/theory.md, "Client identification after the grasp")."""
 
     enabled: bool = True
     rate_hz: Annotated[float, Field(gt=0, le=1000)] = Field(100.0, description="samples handed to the estimator per second")

@@ -55,7 +55,13 @@ Estimator (:class:`ClientIdentifier`):
 
 :meth:`InertialEstimate.to_client_description` turns the estimate into a
 :class:`~orbitgrasp.model.description.ClientDescription` (body frame at the estimated CoM, axes
-parallel to the sensor's) that the controller's post-grasp model could switch to.
+parallel to the sensor's).
+
+In the mission (``[client.identification]``): :class:`IdentificationFeed` hands the estimator a
+sample every :attr:`IdentificationConfig.period` (100 Hz; the F/T noise of ``[sensors]`` added),
+:class:`FilteredRegressor` turns samples into rows without a measured acceleration, and
+``UnifiedController.identify`` switches the post-grasp model and the robust force QP's set to a
+confident estimate by a blend (docs/theory.md, "In the mission").
 """
 
 from __future__ import annotations

@@ -231,3 +231,35 @@ def test_closed_loop_force_ratio_at_the_corners_of_a_mass_com_box(corner):
     assert res.metrics["outcome"] == "captured"
     assert res.metrics["post_grasp_max_force_ratio"] <= 1.03, res.metrics["post_grasp_max_force_ratio"]
     assert res.metrics["post_grasp_max_torque_ratio"] <= 1.03, res.metrics["post_grasp_max_torque_ratio"]
+
+
+def test_fig7c_names_the_sampled_span_and_sorts_many_samples(tmp_path):
+    """Fig. 7 c of a +-40 % campaign says +-40 % (not the paper's 20 %), and 1000 samples are
+    drawn as a sorted curve (a bar pair per sample would be unreadable)."""
+    from matplotlib.figure import Figure
+
+    from orbitgrasp.viz import fig7
+
+    rng = np.random.default_rng(0)
+    rows = [{"status": "ok", "sample": k, "mass_rel": float(rng.uniform(-0.4, 0.4)), "inertia_rel": list(rng.uniform(-0.4, 0.4, 3)),
+             "com_rel": list(rng.uniform(-0.4, 0.4, 3)), "post_grasp_max_force_ratio": 0.8, "post_grasp_max_torque_ratio": 0.9}
+            for k in range(1000)]
+    assert 0.39 < fig7._max_relative(rows) <= 0.4
+    titles, bars = [], []
+    orig = Figure.subplots
+
+    def spy(self, *a, **kw):
+        axes = orig(self, *a, **kw)
+        ax = axes[0]
+        ax_set, ax_bar = ax.set, ax.bar
+        ax.set = lambda **k: (titles.append(k.get("title", "")), ax_set(**k))[1]
+        ax.bar = lambda *p, **k: (bars.append(1), ax_bar(*p, **k))[1]
+        return axes
+
+    Figure.subplots = spy
+    try:
+        out = fig7.fig_uncertainty(rows, tmp_path / "c.png")
+    finally:
+        Figure.subplots = orig
+    assert out.exists() and not bars
+    assert any("+-40 %" in t and "sorted, 1000 samples" in t for t in titles), titles

@@ -67,22 +67,53 @@ def fig_gain_sensitivity(rows: list[dict], path) -> Path:
     return _save(fig, path)
 
 
+#: above this many samples Fig. 7 c shows the sorted ratios instead of one bar pair per sample
+BAR_SAMPLES = 60
+
+
+def _max_relative(rows: list[dict]) -> float:
+    """The largest relative client error of the samples (mass, moments, CoM), e.g. 0.2."""
+    out = 0.0
+    for r in rows:
+        for key in ("mass_rel", "inertia_rel", "com_rel"):
+            v = r.get(key)
+            vals = v if isinstance(v, (list, tuple)) else [v]
+            for x in vals:
+                try:
+                    out = max(out, abs(float(x)))
+                except (TypeError, ValueError):
+                    pass
+    return out
+
+
 def fig_uncertainty(rows: list[dict], path, F_max_label: str = "") -> Path:
-    """Interaction-threshold violation per client-uncertainty sample (Fig. 7 c)."""
+    """Interaction-threshold violation per client-uncertainty sample (Fig. 7 c); with more than
+    :data:`BAR_SAMPLES` samples, the violations sorted (an empirical distribution) instead."""
     rows = sorted([r for r in rows if r.get("status") == "ok"], key=lambda r: _num(r, "sample"))
     k = np.array([_num(r, "sample") for r in rows])
     f = np.array([_num(r, "post_grasp_max_force_ratio") for r in rows])
     t = np.array([_num(r, "post_grasp_max_torque_ratio") for r in rows])
     vf, vt = 100 * (f - 1), 100 * (t - 1)
+    rel = _max_relative(rows)
+    span = f"+-{100 * rel:.0f} %" if rel > 0 else "(no error)"
     fig = Figure(figsize=(13, 4.2), layout="constrained")
     a1, a2 = fig.subplots(1, 2, width_ratios=[3, 1])
-    w = 0.4
-    a1.bar(k - w / 2, vf, w, label="force")
-    a1.bar(k + w / 2, vt, w, label="torque")
+    if len(rows) <= BAR_SAMPLES:
+        w = 0.4
+        a1.bar(k - w / 2, vf, w, label="force")
+        a1.bar(k + w / 2, vt, w, label="torque")
+        a1.set(xlabel="sample")
+        what = "per sample"
+    else:
+        q = (np.arange(len(rows)) + 0.5) / max(len(rows), 1) * 100
+        a1.plot(q, np.sort(vf), label="force")
+        a1.plot(q, np.sort(vt), label="torque")
+        a1.set(xlabel=f"samples at or below [%] (of {len(rows)})")
+        what = f"sorted, {len(rows)} samples"
     a1.axhline(3.0, color="k", ls="--", lw=1, label="paper: at most +3 %")
     a1.axhline(0.0, color="gray", lw=0.8)
-    a1.set(xlabel="sample", ylabel="max |F_c,i| / F_c,max,i - 1 [%]",
-           title=f"(c) client mass, inertia, CoM off by up to +-20 %: threshold violation per sample {F_max_label}")
+    a1.set(ylabel="max |F_c,i| / F_c,max,i - 1 [%]",
+           title=f"(c) client mass, inertia, CoM off by up to {span}: threshold violation, {what} {F_max_label}")
     a1.legend(fontsize=8)
     a1.grid(True, alpha=0.3)
     a2.boxplot([vf[np.isfinite(vf)], vt[np.isfinite(vt)]], tick_labels=["force", "torque"])

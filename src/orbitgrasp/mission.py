@@ -44,6 +44,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         thruster_torque_limit=scenario.thruster_torque_limit,
         weld_time_constant=sim.weld_time_constant_s,
         weld_damping_ratio=sim.weld_damping_ratio,
+        grasp_envelope=scenario.spec.contact.grasp_envelope_m,
     )
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
@@ -180,6 +181,8 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
+    if fast is not None:
+        fast.capture_window(t_check, deadline, tol)
     ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
@@ -195,7 +198,7 @@ def run_mission(
 
     def events() -> bool:  # after plant steps: False if an unplanned contact ends the mission
         nonlocal outcome, collision
-        if len(plant.limit_hits) > len(limit_reported):
+        if plant.limit_hit_count() > len(limit_reported):
             for name, h in plant.limit_hits.items():
                 if name not in limit_reported:
                     limit_reported.add(name)
@@ -228,12 +231,16 @@ def run_mission(
     k, declined = 0, -1
     while True:
         if fast is not None and k < steps and k != declined:
-            # a block of plain steps in the compiled loop (fastloop.py); a logged step alone,
-            # stopped before its plant step
-            logged = k % every == 0 or (poses is not None and k % pose_every == 0)
-            count = fast.plain_steps(1 if logged else min(next_logged(k), steps) - k, t_check)
+            # a block of plain steps in the compiled loop (fastloop.py) up to and including the
+            # next logged step, stopped before that step's plant step (one call per log row)
+            if k % every == 0 or (poses is not None and k % pose_every == 0):
+                want, stop = 1, True
+            else:
+                j = next_logged(k)
+                want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+            count = fast.plain_steps(want, t_check)
             if count:
-                done, status, cmd = fast.run(count, logged, rec)
+                done, status, cmd = fast.run(count, stop and count == want, rec)
                 k += done
                 if status == fastloop.PYTHON:  # declined: the Python path takes step k
                     declined = k
@@ -245,15 +252,16 @@ def run_mission(
                     _record(rec, plant, ctrl, plant.measure(), cmd if cmd is not None else plant.applied)
                     break
                 if status == fastloop.BEFORE_PLANT:  # log, then its plant step (in the compiled loop)
-                    log_rows(k - 1, plant.measure(), cmd)
+                    meas_logged = plant.measure()
+                    log_rows(k - 1, meas_logged, cmd)
+                    if ident is not None and plant.grasped:  # (the block ends on the identification grid too)
+                        ident.at_step(k - 1, meas_logged)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
                         break
                     if not events():
                         _record(rec, plant, ctrl, plant.measure(), cmd)
                         break
-                if ident is not None and plant.grasped:
-                    ident.at_step(k, plant.measure())
                 if progress is not None and plant.time >= next_progress:
                     progress(plant.time, t_end)
                     next_progress = plant.time + 1.0

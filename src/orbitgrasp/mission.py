@@ -20,6 +20,7 @@ from .errors import LoopUnavailableError, PlantDivergedError, ScenarioError
 from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
 from .sensing.feed import FlightSensorModel
+from .sensing.identification import IDENTIFICATION_METRICS, IdentificationFeed
 from .sensing.noise import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
@@ -204,6 +205,7 @@ def run_mission(
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
     if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
         fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
+    ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:
@@ -240,8 +242,10 @@ def run_mission(
             return False
         return events()
 
-    def next_logged(k):  # the first step after k with a log row or a replay frame
+    def next_logged(k):  # the first step after k with a log row or a replay frame (or an identification sample)
         j = (k // every + 1) * every
+        if ident is not None and plant.grasped:
+            j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
     wall0 = time.perf_counter()
@@ -276,7 +280,10 @@ def run_mission(
                     _record(rec, plant, ctrl, plant.measure(), cmd if cmd is not None else plant.applied)
                     break
                 if status == fastloop.BEFORE_PLANT:  # log, then its plant step (in the compiled loop)
-                    log_rows(k - 1, plant.measure(), cmd)
+                    meas_logged = plant.measure()
+                    log_rows(k - 1, meas_logged, cmd)
+                    if ident is not None and plant.grasped:  # (the block ends on the identification grid too)
+                        ident.at_step(k - 1, meas_logged)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
                         break
@@ -299,6 +306,8 @@ def run_mission(
                 plant.close_grasp()
                 capture = (t, chk)
                 meas = plant.measure()
+                if ident is not None:
+                    ident.grasped(meas)
                 if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
                     fail_thruster()
                     thruster_failed = True
@@ -310,6 +319,8 @@ def run_mission(
         if outcome == "no capture" or k == steps:
             break
         cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
+        if ident is not None and meas.grasped:
+            ident.at_step(k, meas)
         log_rows(k, meas, cmd)
         if not step_plant():
             if outcome == "collision":  # the row of the state the contact was found in
@@ -348,6 +359,7 @@ def run_mission(
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures
     metrics["force_qp_solves"] = ctrl.force_qp.solves
     metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    metrics.update(ident.metrics() if ident is not None else dict.fromkeys(IDENTIFICATION_METRICS))
     return MissionResult(
         scenario, table, metrics, capture is not None, outcome, wall, snapshots,
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},

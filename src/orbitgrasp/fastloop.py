@@ -58,6 +58,8 @@ def unavailable_reason(ctrl, plant, sensors) -> str | None:
     core = compiled._core
     if core is None or not getattr(core, "HAS_LOOP", False):
         return "orbitgrasp._core was built without its mission loop (see setup.py)"
+    if not getattr(core, "LOOP_HAS_WINDOW", False):  # (run's window argument, take's limit hits)
+        return "orbitgrasp._core's loop is older than orbitgrasp.fastloop (rebuild: python setup.py build_ext --inplace)"
     if type(ctrl) is not UnifiedController or ctrl.core != "compiled":
         return "the controller is not a UnifiedController on the compiled core"
     if type(plant) is not MujocoPlant:
@@ -164,9 +166,8 @@ class CompiledLoop:
     def capture_window(self, t_check: float, deadline: float, tol) -> None:
         """Run the approach's capture window here too (see the module docstring): capture checks
         from ``t_check`` on, the ``deadline``, the :class:`~orbitgrasp.plants.mujoco.CaptureTolerance`."""
-        if getattr(compiled._core, "LOOP_HAS_WINDOW", False):
-            self._window = (float(t_check), float(deadline),
-                            np.array([tol.position, tol.orientation, tol.velocity, tol.angular_velocity], float))
+        self._window = (float(t_check), float(deadline),
+                        np.array([tol.position, tol.orientation, tol.velocity, tol.angular_velocity], float))
 
     def _set_window(self) -> None:
         """Hand the window and the hand-over reference's data to the loop (once the approach

@@ -400,7 +400,9 @@ class BasiliskPlant:
     @property
     def last_clearance(self) -> float:
         """The smallest signed distance between colliding bodies now (m), on the mirror's state
-        (:meth:`MujocoPlant.clearance`); a log row's ``clearance_m``."""
+        (:meth:`MujocoPlant.clearance`, the grasp pair exempt by the mirror's rule); a log row's
+        ``clearance_m``."""
+        self.mirror.update_grasp_exemption()
         return self.mirror.clearance()[0]
 
     @property

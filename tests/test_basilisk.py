@@ -50,7 +50,7 @@ def _initial(plant, sc, client_rotation=None, client_position=None, client_twist
                 sc.client_twist0 if client_twist is None else client_twist)
 
 
-def test_without_basilisk_the_plant_raises_a_clear_error(sim, monkeypatch):
+def test_without_basilisk_the_plant_raises_a_clear_error(sim, monkeypatch, tmp_path, capsys):
     """(Runs with or without bsk: Basilisk's import is made to fail.)"""
     import sys
 
@@ -63,6 +63,13 @@ def test_without_basilisk_the_plant_raises_a_clear_error(sim, monkeypatch):
     with pytest.raises(BasiliskUnavailableError, match=r'pip install -e "\.\[basilisk\]"') as exc:
         BasiliskPlant(sim.servicer, sim.client)
     assert isinstance(exc.value, OrbitgraspError)
+    # the CLI: a one-line error (exit 2) before it makes a run folder
+    from orbitgrasp.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "sim_leo", "--duration", "0.1", "--out", str(out), "--no-progress"]) == 2
+    assert not out.exists()
+    assert "pip install" in capsys.readouterr().err
 
 
 def test_both_plants_implement_the_interface(sim):
@@ -86,6 +93,12 @@ def test_the_basilisk_scene_is_the_mujoco_plants_with_the_capture_pose_on_the_we
     for w in (weld_a, weld_b):
         for key in ("relpose", "anchor"):
             w.attrib.pop(key, None)
+    # the grasp pair's exemption for good (Basilisk compiles the scene once): no tool-handle contact
+    from orbitgrasp.model.mjcf import TOOL
+
+    handle_a, handle_b = a.find(".//geom[@name='handle']"), b.find(".//geom[@name='handle']")
+    assert int(handle_b.get("conaffinity")) & TOOL and not int(handle_a.get("conaffinity")) & TOOL
+    handle_a.set("conaffinity", handle_b.get("conaffinity"))
     assert ET.tostring(a) == ET.tostring(b)  # everything else is the same text
 
 
@@ -174,7 +187,23 @@ def test_engine_parity_on_the_approach(sim):
     for key in ("approach_max_ee_position_error_m", "approach_max_ee_orientation_error_deg",
                 "approach_max_joint_tracking_error_deg"):
         assert 0.5 <= rb.metrics[key] / rm.metrics[key] <= 2.0, key
-    assert rb.metrics["engine"] == "basilisk" and rb.metrics["python_loop_steps"] == 2000
+    assert rb.metrics["engine"] == "basilisk"
+    # every step but the first (which starts the approach) is the compiled loop's C++ step on the mirror
+    assert (rb.metrics["python_loop_steps"], rb.metrics["compiled_loop_steps"]) == (1, 1999)
+
+
+def test_the_compiled_controller_step_flies_the_python_steps_mission(sim, monkeypatch):
+    """The Basilisk flight software's controller step in C++ (fastloop on the mirror) and its
+    Python step (control_step) fly the same approach (1 s; through the capture and after it the
+    compiled step is checked against the MuJoCo plant by the capture test above)."""
+    from orbitgrasp.plants import basilisk_mission as bm
+
+    a = bm.run_basilisk_mission(sim, duration=1.0)
+    monkeypatch.setattr(bm, "_compiled_step", lambda *args: None)
+    b = bm.run_basilisk_mission(sim, duration=1.0)
+    assert a.metrics["compiled_loop_steps"] == 999 and b.metrics["compiled_loop_steps"] == 0
+    for col in ("ee_position_error_m", "joint_torque", "wheel_torque", "impulse_wheel"):
+        np.testing.assert_allclose(a.log[col], b.log[col], rtol=1e-6, atol=1e-9 * (1 + np.abs(b.log[col]).max()), err_msg=col)
 
 
 def test_weld_holds_and_its_wrench_matches_mujoco(sim):
@@ -353,3 +382,79 @@ def test_the_mission_flies_in_orbit(sim):
     assert 1e-5 < res.metrics["orbit_max_gravity_gradient_torque_Nm"] < 1e-2
     assert res.metrics["approach_max_ee_position_error_m"] < 1e-5
     assert np.all(np.isfinite(res.log["base_position"])) and np.abs(res.log["base_position"]).max() < 10.0  # W, not ECI
+
+
+# ------------------------------------------------------------------------------------------------
+# The engine from the scenario and the CLI, Vizard, impulses, campaigns
+
+
+def test_the_cli_runs_on_basilisk_and_writes_the_same_files_and_a_vizard_file(tmp_path):
+    """``orbitgrasp run sim --engine basilisk --vizard``: the run folder of a MuJoCo run (log,
+    bodies, scene, metrics, figures, replay, report) and a non-empty Vizard file."""
+    import json
+
+    from orbitgrasp.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "sim", "--engine", "basilisk", "--vizard", "--duration", "0.3", "--out", str(out),
+                 "--no-progress"]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"log.parquet", "bodies.parquet", "scene.xml", "metrics.json", "fig5_tasks.png", "replay.html",
+            "report.html", "vizard.bin"} <= names
+    viz = (out / "vizard.bin").read_bytes()
+    assert len(viz) > 1000
+    sim = load_scenario("sim")
+    bodies = ["base", "client"] + [f"link{k + 1}" for k in range(sim.servicer.n)] + [w.name for w in sim.servicer.wheels]
+    for name in bodies + ["CUBE", "CYLINDER"]:  # every body as a (child) spacecraft, its geoms as shapes
+        assert name.encode() in viz, name
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["engine"] == "basilisk" and m["mission_loop"] == "basilisk flight software"
+    assert m["min_clearance_m"] is not None and m["min_clearance_m"] > 0.05  # measured (SIM: 0.178 m)
+    # --vizard on the MuJoCo engine: a one-line error (exit 2), no run folder
+    assert main(["run", "sim", "--vizard", "--duration", "0.1", "--out", str(tmp_path / "no"), "--no-progress"]) == 2
+    assert not (tmp_path / "no").exists()
+
+
+def test_the_engine_comes_from_the_scenario_and_orbit_needs_basilisk():
+    from orbitgrasp.errors import ScenarioError
+    from orbitgrasp.mission import run_mission
+
+    leo = load_scenario("sim_leo")
+    assert leo.spec.simulation.engine == "basilisk" and leo.spec.orbit.altitude_m == 500e3
+    with pytest.raises(ScenarioError, match="orbit"):
+        load_scenario("sim_leo", {"simulation": {"engine": "mujoco"}})
+    res = run_mission(load_scenario("sim", {"simulation": {"engine": "basilisk"}}), duration=0.05)
+    assert res.metrics["engine"] == "basilisk"
+    with pytest.raises(ScenarioError, match="orbit"):
+        run_mission(leo, duration=0.05, engine="mujoco")
+
+
+def test_impulses_are_measured_on_basilisk_as_on_mujoco(sim):
+    """The log's impulse columns on Basilisk (accumulated on the mirror): finite, and their sums
+    over 1 s of the approach are the MuJoCo plant's within 1 %."""
+    from orbitgrasp.mission import run_mission
+
+    rb = run_mission(sim, duration=1.0, engine="basilisk")
+    rm = run_mission(sim, duration=1.0, loop="python")
+    for key in ("impulse_base_force", "impulse_angular_com", "impulse_joint", "impulse_wheel"):
+        b, m = rb.log[key].sum(axis=0), rm.log[key].sum(axis=0)
+        assert np.all(np.isfinite(rb.log[key])), key
+        assert np.linalg.norm(m) > 1e-6, key  # an impulse worth comparing
+        np.testing.assert_allclose(b, m, rtol=0, atol=0.01 * np.linalg.norm(m), err_msg=key)
+
+
+def test_a_two_case_basilisk_campaign_on_the_pool(tmp_path):
+    """``engine = "basilisk"`` in a campaign: each worker process builds its own simulation."""
+    from orbitgrasp.studies.campaign import load_campaign, make_executor, run_campaign
+
+    camp = tmp_path / "c.toml"
+    camp.write_text('name = "bsk"\nscenario = "sim"\nengine = "basilisk"\nduration_s = 0.1\n'
+                    "[vary]\ngain_scale = [0.9, 1.0]\n")
+    ex, close = make_executor(None, 2)
+    try:
+        table = run_campaign(load_campaign(camp), tmp_path / "out", executor=ex)
+    finally:
+        close()
+    assert [r["status"] for r in table] == ["ok", "ok"], [r.get("error") for r in table]
+    assert {r["engine"] for r in table} == {"basilisk"}
+    assert table[0]["approach_max_ee_position_error_m"] != table[1]["approach_max_ee_position_error_m"]

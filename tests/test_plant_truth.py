@@ -247,9 +247,7 @@ def test_a_joint_resting_at_its_limit_stays_in_the_compiled_loop():
 # SIM and HIL end to end: clearance, the stack at rest, the momentum balance from log.parquet
 
 
-@pytest.fixture(scope="module")
-def sim_run():
-    return run_mission(load_scenario("sim"))
+# sim_run: the whole SIM mission, flown once per test run (tests/conftest.py)
 
 
 @pytest.mark.slow

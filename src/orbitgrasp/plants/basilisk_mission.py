@@ -12,8 +12,18 @@ sensors, capture test, logged columns (:func:`orbitgrasp.mission._record`) and m
 (:func:`orbitgrasp.analysis.metrics.compute_metrics`), so the result is a
 :class:`~orbitgrasp.mission.MissionResult` like the MuJoCo mission's.
 
-Not yet on Basilisk: injected thruster failures (``[faults]``), campaigns, the CLI's
-``--engine`` (a later step of issue 19).
+The controller's plain steps (those of :meth:`orbitgrasp.fastloop.CompiledLoop.plain_steps`:
+after the first step of a phase, outside the capture window) run in C++: the compiled mission
+loop on the plant's MuJoCo mirror (measurement from the mirror's data, the controller with its
+QPs, the clipping), stopped before its plant step; the clipped command goes to Basilisk's
+actuators. The other steps, and every step where the compiled loop does not apply, take the
+Python step (:func:`orbitgrasp.mission.control_step`); both fly the same mission
+(``tests/test_basilisk.py``).
+
+``orbitgrasp run ... --engine basilisk`` (or ``[simulation] engine = "basilisk"``) flies this
+through :func:`orbitgrasp.mission.run_mission`; campaigns with ``engine = "basilisk"`` build one
+simulation per case in the worker. Not on Basilisk: injected thruster failures (``[faults]``, a
+clear :class:`~orbitgrasp.errors.ScenarioError`).
 """
 
 from __future__ import annotations
@@ -26,9 +36,10 @@ import numpy as np
 from ..analysis.metrics import compute_metrics
 from ..control.unified import UnifiedController
 from ..errors import PlantDivergedError, ScenarioError
-from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step
+from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step, plant_metrics
 from ..scenario import Scenario
 from ..sensing.noise import SensorModel
+from ..fastloop import BEFORE_PLANT
 from .basilisk import NS, BasiliskPlant
 
 log = logging.getLogger(__name__)
@@ -46,9 +57,10 @@ def build_basilisk_plant(scenario: Scenario, client=None, orbit=None) -> Basilis
         raise ScenarioError(scenario.source, "simulation.physics_substeps",
                             "1 on the Basilisk engine (Basilisk's RK4 takes one step per control period)")
     return BasiliskPlant(
-        scenario.servicer, client or scenario.client, control_period=sim.control_period_s,
+        scenario.servicer, client or scenario.plant_client, control_period=sim.control_period_s,
         thruster_force_limit=scenario.thruster_force_limit, thruster_torque_limit=scenario.thruster_torque_limit,
-        weld_time_constant=sim.weld_time_constant_s, weld_damping_ratio=sim.weld_damping_ratio, orbit=orbit,
+        weld_time_constant=sim.weld_time_constant_s, weld_damping_ratio=sim.weld_damping_ratio,
+        grasp_envelope=scenario.spec.contact.grasp_envelope_m, orbit=orbit,
     )
 
 
@@ -86,6 +98,10 @@ class _MissionStep:
         self.done = False
         self.error: BaseException | None = None
         self.gg_peak = 0.0  # N m
+        self.fast = _compiled_step(ctrl, plant, self.sensors, self.F_max)
+        self.stop_on_collision = scenario.spec.contact.on_collision == "stop"
+        self.collision = None
+        self._limits_reported: set[str] = set()
 
     def __call__(self, t_ns: int) -> None:
         if self.done:
@@ -101,6 +117,11 @@ class _MissionStep:
     def _step(self, t_ns: int) -> None:
         plant, ctrl, rec = self.plant, self.ctrl, self.rec
         plant.sync(t_ns)
+        if self.k > 0 and not self._events():
+            rec_cmd = plant.applied
+            _record(rec, plant, ctrl, plant.measure(), rec_cmd)  # the row of the state the contact was found in
+            self.done = True
+            return
         meas = plant.measure()
         t = meas.t
         if not plant.grasped and t >= self.t_check:
@@ -119,7 +140,19 @@ class _MissionStep:
         if self.outcome == "no capture" or self.k == self.steps:
             self.done = True
             return
-        cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
+        cmd = None
+        fast = self.fast
+        if fast is not None and fast.plain_steps(1, self.t_check):
+            # a plain step (fastloop.CompiledLoop.plain_steps) in C++ on the mirror's data: the
+            # measurement, the controller with its QPs, the clipping; stopped before the plant
+            # step (Basilisk's), the clipped command written to Basilisk's actuators
+            _done, status, cmd = fast.run(1, True, rec)
+            if status == BEFORE_PLANT:
+                plant.apply_held()
+            else:  # declined (fastloop.PYTHON): the Python path takes the step
+                cmd = None
+        if cmd is None:
+            cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
         if self.k % self.every == 0:
             _record(rec, plant, ctrl, meas, cmd)
         if self.poses is not None and self.k % self.pose_every == 0:
@@ -127,6 +160,42 @@ class _MissionStep:
         if len(plant.gg_torques):
             self.gg_peak = max(self.gg_peak, float(np.sqrt((plant.gg_torques**2).sum(axis=1)).max()))
         self.k += 1
+
+
+    def _events(self) -> bool:
+        """After a plant step (the MuJoCo mission loop's events): new joint-limit hits logged; an
+        unplanned contact logged, and False if it ends the mission (``on_collision = "stop"``)."""
+        plant = self.plant
+        hits = plant.limit_hits
+        if len(hits) > len(self._limits_reported):
+            for name, h in hits.items():
+                if name not in self._limits_reported:
+                    self._limits_reported.add(name)
+                    log.warning("joint %s reached its %s limit at t = %.3f s", name, h["side"], h["first_t_s"])
+        ev = plant.contact_event
+        if ev is not None and self.collision is None:
+            self.collision = ev
+            log.warning("%s%s", ev.describe(), ": the mission ends here" if self.stop_on_collision else " (on_collision = continue)")
+            if self.stop_on_collision:
+                self.outcome = "collision"
+                return False
+        return True
+
+
+def _compiled_step(ctrl, plant, sensors, F_max):
+    """The compiled mission loop (:class:`orbitgrasp.fastloop.CompiledLoop`) on the plant's
+    MuJoCo mirror, for single controller steps; None (the Python step) where it does not apply."""
+    from ..errors import LoopUnavailableError
+    from ..fastloop import CompiledLoop, unavailable_reason
+
+    why = unavailable_reason(ctrl, plant.mirror, sensors)
+    if why is None:
+        try:
+            return CompiledLoop(ctrl, plant.mirror, F_max, sensors)
+        except LoopUnavailableError as exc:
+            why = str(exc)
+    log.info("Basilisk: the controller's Python step: %s", why)
+    return None
 
 
 def controller_module(step) -> object:
@@ -157,15 +226,20 @@ def run_basilisk_mission(
     pose_period: float = 0.05,
     progress=None,
     orbit=None,
+    vizard=None,
+    vizard_period: float = 0.05,
 ) -> MissionResult:
     """Fly the mission of ``scenario`` in Basilisk (see the module docstring) for ``duration``
     seconds (default: the scenario's ``simulation.duration_s``).
 
     ``client``: the plant's client description (parameter uncertainty), as in
     :func:`orbitgrasp.mission.build_plant`. ``record_poses``, ``pose_period``, ``progress``: as in
-    :func:`orbitgrasp.mission.run_mission`. ``orbit``: see :func:`build_basilisk_plant`; with an
+    :func:`orbitgrasp.mission.run_mission`. ``orbit``: see :func:`build_basilisk_plant` (default:
+    the scenario's ``[orbit]``, None without one); with an
     orbit, ``metrics["orbit_max_gravity_gradient_torque_Nm"]`` is the largest gravity-gradient
-    torque on any body over the run. ``metrics["engine"]`` is ``"basilisk"``.
+    torque on any body over the run. ``metrics["engine"]`` is ``"basilisk"``. ``vizard``: a
+    file path: record the run for Vizard there every ``vizard_period`` seconds
+    (:meth:`~orbitgrasp.plants.basilisk.BasiliskPlant.enable_vizard`).
     """
     faults = scenario.spec.faults
     if faults.thruster_torque_axis_failed >= 0:
@@ -176,10 +250,13 @@ def run_basilisk_mission(
     t_end = duration if duration is not None else sim.duration_s
     steps = int(round(t_end / dt))
     ctrl = controller or UnifiedController.from_scenario(scenario)
+    orbit = scenario.spec.orbit if orbit is None else orbit
     plant = build_basilisk_plant(scenario, client, orbit)
     mission = _MissionStep(scenario, ctrl, plant, steps, record_poses, max(1, int(round(pose_period / dt))))
     module = controller_module(mission)
     plant.add_flight_software(module)
+    if vizard is not None:
+        plant.enable_vizard(vizard, vizard_period)
     reset_to_initial_state(plant, scenario)
     wall0 = time.perf_counter()
     t_stop = steps * dt
@@ -210,13 +287,14 @@ def run_basilisk_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    metrics.update(plant_metrics(plant, mission.collision, scenario.spec.contact.clearance_margin_m))
     metrics["engine"] = "basilisk"
     metrics["controller_core"] = ctrl.core  # as run_mission: "compiled" or "reference"
     if orbit is not None:
         metrics["orbit_max_gravity_gradient_torque_Nm"] = mission.gg_peak
     metrics["mission_loop"] = "basilisk flight software"
-    metrics["compiled_loop_steps"] = 0
-    metrics["python_loop_steps"] = ctrl.steps
+    metrics["compiled_loop_steps"] = 0 if mission.fast is None else mission.fast.steps
+    metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]
     metrics["controller_faults"] = ctrl.faults
     metrics["force_qp_failures"] = ctrl.force_qp.failures
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures

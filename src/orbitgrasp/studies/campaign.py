@@ -27,7 +27,8 @@ metrics under the names of ``metrics.json``.
 
 Execution uses a :class:`concurrent.futures.Executor`: a local ``ProcessPoolExecutor`` by
 default, or a Dask cluster's executor (``Client.get_executor()``) with ``--dask ADDRESS`` /
-``--dask local``: the same code path either way.
+``--dask local`` (a cluster on this machine without any HTTP server: studies/dask_cluster.py): the
+same code path either way.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ import tomllib
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import AfterValidator, Field, ValidationError
@@ -95,6 +96,9 @@ class CampaignSpec(_Strict):
     scenario: str = Field(description="base scenario: a file relative to the campaign file, or a bundled name")
     description: str = ""
     duration_s: Positive | None = Field(None, description="overrides the scenario's simulation.duration_s")
+    engine: Literal["mujoco", "basilisk"] | None = Field(
+        None, description="overrides the scenario's simulation.engine; every case builds its own simulation in its worker "
+                          "(Basilisk scenes do not pickle)")
     vary: Vary = Vary()
     overrides: dict = Field({}, description="merged into the scenario before anything varies, e.g. "
                                             "simulation = { log_every = 20 }")
@@ -146,6 +150,8 @@ def _base_overrides(c: Campaign) -> dict:
     over = json.loads(json.dumps(c.spec.overrides))
     if c.spec.duration_s is not None:
         over.setdefault("simulation", {})["duration_s"] = c.spec.duration_s
+    if c.spec.engine is not None:
+        over.setdefault("simulation", {})["engine"] = c.spec.engine
     return over
 
 
@@ -229,7 +235,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
     row = {k: (json.dumps(v) if isinstance(v, list) else v) for k, v in params.items()}
     try:
         from ..control.unified import UnifiedController
-        from ..mission import build_plant, run_mission
+        from ..mission import run_mission
         from ..scenario import load_scenario, merge
 
         over = dict(base_overrides)
@@ -260,7 +266,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
             raise ValueError("free-floating and parallel-posture cannot be combined")
         cfg_variant = laws.pop() if laws else "unified"
         ctrl = UnifiedController.from_scenario(sc, variant=cfg_variant)
-        res = run_mission(sc, controller=ctrl, plant=build_plant(sc))
+        res = run_mission(sc, controller=ctrl)  # (the scenario's engine: its plant is built here, in the worker)
         row.update({k: v for k, v in res.metrics.items() if not isinstance(v, (dict, list))})
         row["status"] = "ok"
         row["error"] = ""
@@ -388,7 +394,7 @@ def make_executor(dask: str | None, workers: int | None, verbose: bool = False):
 
         return ex, close_pool
     try:
-        from dask.distributed import Client, LocalCluster
+        from dask.distributed import Client
     except ImportError:
         raise OrbitgraspError(f"--dask {dask}: needs dask.distributed, which is not installed "
                               "(pip install 'orbitgrasp[campaign]'; or run without --dask on a local process pool)") from None
@@ -396,10 +402,10 @@ def make_executor(dask: str | None, workers: int | None, verbose: bool = False):
     for name in ("distributed", "bokeh", "tornado"):
         logging.getLogger(name).setLevel(quiet)
     if dask == "local":
-        # no dashboard (and no fixed port for the scheduler's HTTP server), worker logs at WARNING
-        cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=quiet,
-                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})  # (HTTP: health, metrics)
+        # no HTTP server at all (no dashboard, no health/metrics port), worker logs at WARNING
+        from .dask_cluster import local_cluster
+
+        cluster = local_cluster(workers or os.cpu_count() or 1, silence_logs=quiet)
         client = Client(cluster)
 
         def close(abort: bool = False):

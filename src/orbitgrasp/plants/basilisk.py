@@ -521,6 +521,9 @@ class BasiliskPlant:
     def limit_hits(self) -> dict:
         return self.mirror.limit_hits
 
+    def limit_hit_count(self) -> int:
+        return self.mirror.limit_hit_count()
+
     def close_grasp(self) -> None:
         """Activate Basilisk's weld (the client held at the predicted capture pose). The wrench of this instant is MuJoCo's
         evaluation of the relative-pose weld at the same state (module docstring); the mirror's

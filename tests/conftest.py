@@ -68,7 +68,9 @@ def pytest_collection_modifyitems(config, items):
     """Distribution under ``--dist loadgroup`` (pyproject): every test goes to a worker with the
     rest of its file (as ``loadfile``: module fixtures are computed once), except that the users
     of the session fixture ``sim_run`` form one group, so the 130 s mission is flown once."""
-    if getattr(config.option, "dist", None) != "loadgroup":  # (no xdist, e.g. tools/mutation.py: nothing to group)
+    # an xdist worker runs with dist = "no" and loadgroup = True; without xdist (e.g. tools/mutation.py)
+    # there is nothing to group
+    if not (getattr(config.option, "loadgroup", False) or getattr(config.option, "dist", None) == "loadgroup"):
         return
     for item in items:
         if any(m.name == "xdist_group" for m in item.iter_markers()):

@@ -19,6 +19,8 @@ from .control.unified import POST_GRASP, UnifiedController
 from .errors import LoopUnavailableError, PlantDivergedError, ScenarioError
 from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
+from .sensing.feed import FlightSensorModel
+from .sensing.identification import IDENTIFICATION_METRICS, IdentificationFeed
 from .sensing.noise import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
@@ -45,6 +47,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         weld_damping_ratio=sim.weld_damping_ratio,
         grasp_envelope=scenario.spec.contact.grasp_envelope_m,
     )
+    plant.set_actuators(scenario.spec.actuators)
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
         scenario.client_rotation0, scenario.client_position0, scenario.client_twist0,
@@ -75,6 +78,7 @@ class Recorder:
         self.cols: dict[str, np.ndarray] = {}
         self.k = 0
         self._peak = dict.fromkeys(self.PEAKS, 0.0)
+        self.hooks = []  # callables hook(rec, measurement) that add columns to each row (the estimates)
 
     def peak(self, name: str, value: float) -> None:
         """Raise the running peak of column ``name`` (one of ``PEAKS``) to ``value`` if larger."""
@@ -170,7 +174,11 @@ def run_mission(
     outcome = "running"
     capture = None
     snapshots = {}
-    sensors = SensorModel(scenario.spec.sensors)
+    sensors = build_sensors(scenario, ctrl)
+    flight = sensors if isinstance(sensors, FlightSensorModel) else None
+    if flight is not None:
+        flight.start(plant.measure())
+        rec.hooks.append(flight.record)
     faults = scenario.spec.faults
     thruster_failed = False
 
@@ -195,8 +203,9 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
-    if fast is not None:
-        fast.capture_window(t_check, deadline, tol)
+    if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
+        fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
+    ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:
@@ -233,14 +242,18 @@ def run_mission(
             return False
         return events()
 
-    def next_logged(k):  # the first step after k with a log row or a replay frame
+    def next_logged(k):  # the first step after k with a log row or a replay frame (or an identification sample)
         j = (k // every + 1) * every
+        if ident is not None and plant.grasped:
+            j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
     wall0 = time.perf_counter()
     next_progress = 0.0
     k, declined = 0, -1
     while True:
+        if flight is not None and plant.time >= flight.next_event - 1e-9:
+            flight.sync(plant.measure())
         if fast is not None and k < steps and k != declined:
             # a block of plain steps in the compiled loop (fastloop.py) up to and including the
             # next logged step, stopped before that step's plant step (one call per log row)
@@ -249,6 +262,10 @@ def run_mission(
             else:
                 j = next_logged(k)
                 want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+            if flight is not None:  # the block ends before the estimators' next instant (that step sees them)
+                e = k + flight.steps_to_next_event(plant.time)
+                if e < k + want:
+                    want, stop = e - k, False
             count = fast.plain_steps(want, t_check)
             if count:
                 done, status, cmd = fast.run(count, stop and count == want, rec)
@@ -263,7 +280,10 @@ def run_mission(
                     _record(rec, plant, ctrl, plant.measure(), cmd if cmd is not None else plant.applied)
                     break
                 if status == fastloop.BEFORE_PLANT:  # log, then its plant step (in the compiled loop)
-                    log_rows(k - 1, plant.measure(), cmd)
+                    meas_logged = plant.measure()
+                    log_rows(k - 1, meas_logged, cmd)
+                    if ident is not None and plant.grasped:  # (the block ends on the identification grid too)
+                        ident.at_step(k - 1, meas_logged)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
                         break
@@ -281,9 +301,13 @@ def run_mission(
             if chk.within(tol):
                 if record_poses:
                     snapshots["grasp"] = plant.body_poses()
+                if flight is not None:
+                    flight.mark_capture(meas)
                 plant.close_grasp()
                 capture = (t, chk)
                 meas = plant.measure()
+                if ident is not None:
+                    ident.grasped(meas)
                 if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
                     fail_thruster()
                     thruster_failed = True
@@ -295,6 +319,8 @@ def run_mission(
         if outcome == "no capture" or k == steps:
             break
         cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
+        if ident is not None and meas.grasped:
+            ident.at_step(k, meas)
         log_rows(k, meas, cmd)
         if not step_plant():
             if outcome == "collision":  # the row of the state the contact was found in
@@ -321,6 +347,8 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    if flight is not None:
+        metrics.update(flight.metrics(table, None if capture is None else capture[0]))
     metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
     metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
@@ -331,6 +359,7 @@ def run_mission(
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures
     metrics["force_qp_solves"] = ctrl.force_qp.solves
     metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    metrics.update(ident.metrics() if ident is not None else dict.fromkeys(IDENTIFICATION_METRICS))
     return MissionResult(
         scenario, table, metrics, capture is not None, outcome, wall, snapshots,
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
@@ -351,6 +380,17 @@ def _run_on_basilisk(scenario, controller, plant, duration, progress, record_pos
 
     return run_basilisk_mission(scenario, duration=duration, controller=controller, record_poses=record_poses,
                                 pose_period=pose_period, progress=progress, vizard=vizard)
+
+
+def build_sensors(scenario: Scenario, ctrl: UnifiedController) -> SensorModel:
+    """What stands between the plant and the controller: the white-noise model of ``[sensors]``
+    (:mod:`~orbitgrasp.sensing.noise`), or with ``[sensors.flight]`` the flight-like sensors and
+    their estimators (:mod:`~orbitgrasp.sensing.feed`)."""
+    spec = scenario.spec.sensors
+    if spec.flight is None:
+        return SensorModel(spec)
+    return FlightSensorModel(spec, ctrl.n, ctrl.r, ctrl.client_desc.body.inertia, scenario.plant_client.body.inertia,
+                             scenario.spec.simulation.control_period_s, scenario.source)
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:
@@ -463,4 +503,6 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
         rec.put(name, value)
         value.fill(0.0)
     rec.put("manipulability", info.manipulability)
+    for hook in rec.hooks:
+        hook(rec, meas)
     rec.commit()

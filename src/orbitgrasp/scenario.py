@@ -39,6 +39,8 @@ from .model.description import (
 from .model.pinocchio_model import build_servicer_model
 from .orbit.config import OrbitSpec
 from .schema import NonNegative, Positive, Vec3
+from .actuation.nonideal import ActuatorSpec
+from .sensing.feed import FlightSensingSpec
 from .schema import Strict as _Strict
 from .spatial import rotation_from_euler_xyz_deg
 
@@ -150,6 +152,28 @@ class ClientUncertaintySpec(_Strict):
         )
 
 
+class ClientIdentificationSpec(_Strict):
+    """Estimate the grasped client from the wrist F/T wrench after the grasp and, once confident,
+    move the post-grasp model and the robust force QP's set to it (`orbitgrasp.sensing.identification`;
+    docs/theory.md, "Client identification after the grasp")."""
+
+    enabled: bool = True
+    rate_hz: Annotated[float, Field(gt=0, le=1000)] = Field(100.0, description="samples handed to the estimator per second")
+    filter_time_s: Positive = Field(0.05, description="time constant of the regression's low-pass filter")
+    estimate_period_s: Positive = Field(0.1, description="time between two confidence checks")
+    blend_time_s: Positive = Field(1.0, description="nominal -> estimate model blend")
+    set_sigma: Positive = Field(4.0, description="the shrunk set: the estimate +- this many standard deviations")
+    mass_rel_std: Positive = Field(0.005, description="confident when std(m)/m is below this ...")
+    com_std_m: Positive = Field(0.003, description="... and the CoM's std below this ...")
+    inertia_rel_std: Positive = Field(0.015, description="... and the inertia's relative std below this")
+
+    @model_validator(mode="after")
+    def _filter_longer_than_period(self):
+        if self.filter_time_s < 1.0 / self.rate_hz:
+            raise ValueError("filter_time_s must be at least one sample period (1 / rate_hz)")
+        return self
+
+
 class ClientSpec(_Strict):
     mass_kg: Positive
     principal_moi_kg_m2: Vec3
@@ -157,6 +181,7 @@ class ClientSpec(_Strict):
     grasp_position_m: Vec3 = Field(description="grasp frame origin in the client CoM frame")
     grasp_euler_xyz_deg: Vec3 = [0.0, 0.0, 0.0]
     uncertainty: ClientUncertaintySpec | None = None
+    identification: ClientIdentificationSpec | None = None
 
 
 class PlantClientSpec(_Strict):
@@ -290,6 +315,22 @@ class SensorSpec(_Strict):
     torque_noise_Nm: NonNegative = 0.0
     client_rate_scale: Positive = 1.0  # a biased client rate estimate (1 = unbiased)
     seed: int = 0
+    # flight-like sensors and estimators (sensing/feed.py); the white-noise fields above still
+    # apply to what they do not replace (base position and velocity; joints, wheels and F/T add)
+    flight: FlightSensingSpec | None = None
+
+    @model_validator(mode="after")
+    def _flight_replaces(self):
+        if self.flight is not None:
+            replaced = [k for k in ("base_attitude_noise_deg", "base_rate_noise_deg_s", "client_position_noise_m",
+                                    "client_attitude_noise_deg", "client_velocity_noise_m_s", "client_rate_noise_deg_s")
+                        if getattr(self, k) != 0.0]
+            if self.delay_steps:
+                replaced.append("delay_steps")
+            if replaced:
+                raise ValueError(f"with [sensors.flight] the estimators give the base attitude and rate and the client "
+                                 f"state (each sensor has its own latency): remove {', '.join(replaced)}")
+        return self
 
 
 class FaultSpec(_Strict):
@@ -313,6 +354,7 @@ class ScenarioSpec(_Strict):
     qp: QPSpec
     simulation: SimulationSpec
     sensors: SensorSpec = SensorSpec()
+    actuators: ActuatorSpec = ActuatorSpec()  # actuators that are not ideal (actuation/nonideal.py)
     faults: FaultSpec = FaultSpec()
     plant: PlantSpec = PlantSpec()
     contact: ContactSpec = ContactSpec()

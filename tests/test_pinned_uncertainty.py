@@ -118,3 +118,61 @@ def test_a_nearly_diagonal_nominal_inertia_is_diagonal_within_1e_12_relative():
     I0[0, 1] = I0[1, 0] = 5e-9  # > 7e-11 (but inside numpy's default atol 1e-8)
     b = ClientUncertainty().body(RigidBody(100.0, np.zeros(3), I0), d)
     assert b.inertia[0, 1] > 4e-9
+
+
+def _polytope_vertices(I0, w, eps):
+    """The vertices of {|d_i| <= w_i, I_c - I_a - I_b <= -eps} by scipy's half-space intersection
+    (an implementation independent of moment_vertices)."""
+    from scipy.optimize import linprog
+    from scipy.spatial import HalfspaceIntersection
+
+    A, b = [], []
+    for j in range(3):
+        e = np.eye(3)[j]
+        A += [e, -e]
+        b += [w[j], w[j]]
+    for c in range(3):
+        a1, a2 = [k for k in range(3) if k != c]
+        row = np.zeros(3)
+        row[c], row[a1], row[a2] = 1.0, -1.0, -1.0
+        A.append(row)
+        b.append(-eps - (I0[c] - I0[a1] - I0[a2]))
+    A, b = np.array(A), np.array(b)
+    # an interior point: the Chebyshev centre
+    norms = np.linalg.norm(A, axis=1)
+    res = linprog([0, 0, 0, -1], A_ub=np.c_[A, norms], b_ub=b, bounds=[(None, None)] * 3 + [(0, None)])
+    hs = HalfspaceIntersection(np.c_[A, -b], res.x[:3])
+    return np.unique(np.round(hs.intersections, 9), axis=0)
+
+
+def test_moment_vertices_are_the_box_corners_when_every_corner_is_a_rigid_body():
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    v = moment_vertices(np.array([50.0, 60.0, 70.0]), np.array([1.0, 2.0, 0.0]))
+    np.testing.assert_array_equal(v, [[-1.0, -2.0, 0.0], [-1.0, 2.0, 0.0], [1.0, -2.0, 0.0], [1.0, 2.0, 0.0]])
+
+
+@pytest.mark.parametrize("I0,w", [((1.0, 1.0, 1.0), (0.6, 0.6, 0.6)), ((1.0, 1.2, 2.0), (0.3, 0.2, 0.5)),
+                                  ((3.0, 3.0, 5.0), (0.5, 0.5, 1.5))])
+def test_moment_vertices_of_a_cut_box_equal_an_independent_half_space_intersection(I0, w):
+    """A box the triangle inequality cuts: the vertices are those of the polytope (box and the
+    three inequalities with their 1e-6 relative margin), as scipy finds them."""
+    from orbitgrasp.model.uncertainty import TRIANGLE_MARGIN, moment_vertices
+
+    I0, w = np.array(I0), np.array(w)
+    assert TRIANGLE_MARGIN == 1e-6
+    v = moment_vertices(I0, w)
+    ref = _polytope_vertices(I0, w, 1e-6 * I0.sum())
+    got = np.unique(np.round(v, 9), axis=0)
+    assert len(v) == len(got)  # no vertex twice
+    np.testing.assert_allclose(got, ref, atol=1e-8)
+    for d in v:  # every vertex a rigid body
+        I = I0 + d
+        assert np.all(np.abs(d) <= w + 1e-12) and I.sum() - 2 * I.max() >= 1e-6 * I0.sum() - 1e-9
+
+
+def test_moment_vertices_without_a_rigid_body_in_the_box_is_an_error():
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    with pytest.raises(DescriptionError, match="^client uncertainty: no principal moments in the bounds satisfy the triangle inequality$"):
+        moment_vertices(np.array([1.0, 1.0, 5.0]), np.array([0.1, 0.1, 0.1]))

@@ -176,3 +176,32 @@ def test_moment_vertices_without_a_rigid_body_in_the_box_is_an_error():
 
     with pytest.raises(DescriptionError, match="^client uncertainty: no principal moments in the bounds satisfy the triangle inequality$"):
         moment_vertices(np.array([1.0, 1.0, 5.0]), np.array([0.1, 0.1, 0.1]))
+
+
+def test_offsets_moments_box_or_cut_box():
+    """Without the nominal moments the moments' offsets are the box's corners (a bound of 1 kg m^2
+    is a bound like any other); with them, the cut box's vertices (moment_vertices)."""
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    u = ClientUncertainty(principal_moi=[1.0, 2.0, 0.0])
+    got = {tuple(r) for r in u.offsets()[:, 1:4]}
+    assert got == {(-1.0, -2.0, 0.0), (-1.0, 2.0, 0.0), (1.0, -2.0, 0.0), (1.0, 2.0, 0.0)}
+    c = ClientUncertainty(principal_moi=[0.3, 0.2, 0.5])
+    off = c.offsets(2, np.array([1.0, 1.2, 2.0]))
+    np.testing.assert_allclose(off[:, 1:4], moment_vertices(np.array([1.0, 1.2, 2.0]), np.array([0.3, 0.2, 0.5])))
+    assert off.dtype == np.float64
+
+
+def test_vertices_of_a_non_diagonal_nominal_cut_its_principal_moments():
+    """A nominal inertia Q diag(1, 1.2, 2) Q^T (turned by 0.1 rad): the vertices' principal
+    moments are (1, 1.2, 2) + the cut box's vertices, not diag(I0) + anything."""
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    Q = exp_so3(np.array([0.1, 0.0, 0.0]))
+    nom = RigidBody(10.0, np.zeros(3), Q @ np.diag([1.0, 1.2, 2.0]) @ Q.T)
+    u = ClientUncertainty(principal_moi=[0.3, 0.2, 0.5])
+    bodies = u.vertices(nom)
+    dm = moment_vertices(np.array([1.0, 1.2, 2.0]), np.array([0.3, 0.2, 0.5]))
+    assert len(bodies) == len(dm)
+    for b, d in zip(bodies, dm):
+        np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(b.inertia)), np.sort([1.0, 1.2, 2.0] + d), atol=1e-9)

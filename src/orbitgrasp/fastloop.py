@@ -195,13 +195,16 @@ class CompiledLoop:
                 a[i] = x
         return out, ref
 
-    def _monitored(self, taken: tuple, t_start: float, plant_steps: int) -> None:
+    def _monitored(self, taken: tuple, t_start: float, plant_steps: int, lever0=None) -> None:
         """The monitor's part of ``Loop.take`` (impulses, clearance) into the plant's bookkeeping;
         ``plant_steps``: how many plant steps the loop took (none: its last clearance is older
-        than the plant's)."""
+        than the plant's). On/off thrusters (``lever0``: :meth:`MujocoPlant.lever` before the
+        steps): their impulse, constant thrust over the steps (the loop applied no base wrench)."""
         if plant_steps <= 0:  # (nothing stepped: no impulse, no clearance)
             return
         plant = self.plant
+        if lever0 is not None:
+            plant.add_thrust_impulse(*lever0, plant_steps * plant.control_period)
         for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
             plant.impulse[name] += value
         x, pair, after, last = taken[15:19]
@@ -216,8 +219,9 @@ class CompiledLoop:
         same bookkeeping as :meth:`MujocoPlant.step`: ``DONE``, ``DIVERGED`` or ``EVENT``."""
         plant = self.plant
         t_start = plant.data.time
+        lever0 = plant.lever() if plant.thrusters is not None else None
         status = self._loop.plant_step()
-        self._monitored(self._loop.take(), t_start, 1)  # (no control step: no peaks, no counters)
+        self._monitored(self._loop.take(), t_start, 1, lever0)  # (no control step: no peaks, no counters)
         if status == EVENT:
             plant._monitor(self._h * plant.substeps)
         return status
@@ -237,13 +241,14 @@ class CompiledLoop:
         else:
             times, normals = self._none, self._no_normals
         t_start = plant.data.time
+        lever0 = plant.lever() if plant.thrusters is not None else None
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
                                 before_plant, times, normals)
         taken = loop.take()
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)
         steps, f_solves, f_failures, t_solves = taken[6:10]
-        self._monitored(taken, t_start, done - (status == BEFORE_PLANT))
+        self._monitored(taken, t_start, done - (status == BEFORE_PLANT), lever0)
         ctrl.force_qp.solves += f_solves
         ctrl.force_qp.failures += f_failures
         ctrl.torque_qp.solves += t_solves
@@ -251,6 +256,12 @@ class CompiledLoop:
         if done:
             plant.applied = Command.from_generalized(loop.applied, ctrl.n)
             plant.saturated = bool(loop.saturated)
+            if plant.thrusters is not None:  # the base: what the open valves push (plants/mujoco.py)
+                a = plant.applied
+                plant.applied = Command(plant.thrust_wrench[0:3].copy(), plant.thrust_wrench[3:6].copy(),
+                                        a.joint_torques, a.wheel_torques)
+                plant.saturated = plant.pulsed_saturated(np.concatenate([a.joint_torques, a.wheel_torques]))
+                rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
         if status == EVENT:  # an overlap or a joint at its limit after the last step: the plant records it
             plant._monitor(self._h * plant.substeps)
         if status == BEFORE_PLANT:

@@ -43,6 +43,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         thruster_torque_limit=scenario.thruster_torque_limit,
         weld_time_constant=sim.weld_time_constant_s,
         weld_damping_ratio=sim.weld_damping_ratio,
+        thrusters=scenario.thruster_layout,
     )
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
@@ -179,6 +180,17 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
+    pulsed = _pulsed_thrusters(scenario, plant)
+
+    def valve_period(k, cmd):  # on/off thrusters: the period that starts at step k (actuation/pulsed.py)
+        plant.set_thrust(pulsed.new_period(k, plant.time, cmd.base_force, cmd.base_torque), pulsed.saturated)
+        rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
+
+    def valves(k):  # the valve pattern of step k within its period (a valve may have closed)
+        if pulsed is not None and not pulsed.is_period_start(k):
+            u = pulsed.thrust_at(k)
+            if not np.array_equal(u, plant.thrust):
+                plant.set_thrust(u, pulsed.saturated)
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:
@@ -215,18 +227,22 @@ def run_mission(
             return False
         return events()
 
-    def next_logged(k):  # the first step after k with a log row or a replay frame
+    def next_logged(k):  # the first step after k with a log row, a replay frame or a valve change
         j = (k // every + 1) * every
+        if pulsed is not None:
+            j = min(j, pulsed.next_change(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
     wall0 = time.perf_counter()
     next_progress = 0.0
     k, declined = 0, -1
     while True:
+        valves(k)
         if fast is not None and k < steps and k != declined:
             # a block of plain steps in the compiled loop (fastloop.py); a logged step alone,
-            # stopped before its plant step
+            # stopped before its plant step (and so is the first step of a valve period)
             logged = k % every == 0 or (poses is not None and k % pose_every == 0)
+            logged = logged or (pulsed is not None and pulsed.is_period_start(k))
             count = fast.plain_steps(1 if logged else min(next_logged(k), steps) - k, t_check)
             if count:
                 done, status, cmd = fast.run(count, logged, rec)
@@ -241,6 +257,8 @@ def run_mission(
                     _record(rec, plant, ctrl, plant.measure(), cmd if cmd is not None else plant.applied)
                     break
                 if status == fastloop.BEFORE_PLANT:  # log, then its plant step (in the compiled loop)
+                    if pulsed is not None and pulsed.is_period_start(k - 1):
+                        valve_period(k - 1, cmd)
                     log_rows(k - 1, plant.measure(), cmd)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
@@ -273,6 +291,8 @@ def run_mission(
         if outcome == "no capture" or k == steps:
             break
         cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
+        if pulsed is not None and pulsed.is_period_start(k):
+            valve_period(k, cmd)
         log_rows(k, meas, cmd)
         if not step_plant():
             if outcome == "collision":  # the row of the state the contact was found in
@@ -300,6 +320,11 @@ def run_mission(
     )
     metrics["outcome"] = outcome
     metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
+    if pulsed is not None:
+        metrics["thrusters"] = "pulsed"
+        metrics.update(pulsed.metrics(plant.time, _at_rest(metrics)))
+    else:
+        metrics["thrusters"] = "ideal"
     metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
     metrics["compiled_loop_steps"] = 0 if fast is None else fast.steps
@@ -314,6 +339,24 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def _pulsed_thrusters(scenario: Scenario, plant):
+    """The mission's :class:`~orbitgrasp.actuation.pulsed.PulsedThrusters` when the plant flies
+    the base with on/off thrusters (``[servicer.thrusters] model = "pulsed"``), else None."""
+    layout = getattr(plant, "thrusters", None)
+    if layout is None:
+        return None
+    from .actuation.pulsed import PulsedThrusters
+
+    t = scenario.spec.servicer.thrusters
+    return PulsedThrusters(layout, scenario.spec.simulation.control_period_s, t.deadband_fraction, scenario.source)
+
+
+def _at_rest(metrics: dict) -> float | None:
+    """The instant (s) from which the grasped stack is at rest to the end, or None."""
+    t_g, t_s = metrics.get("capture_time_s"), metrics.get("post_grasp_stack_settling_time_s")
+    return None if t_g is None or t_s is None else t_g + t_s
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:

@@ -97,8 +97,30 @@ class WheelsSpec(_Strict):
 
 
 class ThrusterSpec(_Strict):
+    """``[servicer.thrusters]``: the continuous wrench box, and how the base wrench is flown.
+
+    ``model = "ideal"`` (the default, the paper's): the plant applies the commanded base force
+    and torque, clipped per axis to ``force_limit_N`` and ``torque_limit_Nm``. ``model =
+    "pulsed"``: on/off thrusters fly it (:mod:`orbitgrasp.actuation`); ``layout`` names a bundled
+    layout (``"sim"``, ``"hil"``: ``orbitgrasp/data/thrusters/``) or is the layout table itself
+    (:class:`~orbitgrasp.actuation.LayoutSpec`: ``layout = "pods16"`` with its parameters, or
+    ``"custom"`` with ``[[servicer.thrusters.layout.thruster]]`` entries). ``deadband_fraction``:
+    the modulator's arming level as a fraction of each thruster's ``f_max`` (disarm at half of it).
+    """
+
     force_limit_N: Vec3NonNegative
     torque_limit_Nm: Vec3NonNegative
+    model: Literal["ideal", "pulsed"] = "ideal"
+    layout: str | dict | None = None
+    deadband_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = None
+
+    @model_validator(mode="after")
+    def _layout_for_pulsed(self):
+        if self.model == "pulsed" and self.layout is None:
+            raise ValueError("model 'pulsed' needs a layout (a bundled name such as 'sim', or a table)")
+        if self.model == "ideal" and (self.layout is not None or self.deadband_fraction is not None):
+            raise ValueError("layout and deadband_fraction are for model = 'pulsed' (model is 'ideal')")
+        return self
 
 
 class ServicerSpec(_Strict):
@@ -368,6 +390,8 @@ class Scenario:
     gains_approach: Gains
     gains_post: Gains
     spec_dir: Path
+    thruster_layout: "ThrusterLayout | None" = None  # model = "pulsed": the on/off thrusters
+    thruster_torque_box: np.ndarray | None = None  # their attainable torque box (eq. 25), N m
 
     @property
     def ee_pose0(self) -> pin.SE3:
@@ -565,6 +589,7 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
         _fail(source, "initial.client_grasp_position_m",
               f"a grasp point the servicer can reach (it is {reach:.2f} m from the base, the arm is {arm_len:.2f} m long)")
 
+    layout, torque_box = _thruster_layout(s.servicer, source, spec_dir)
     g = s.gains
     scenario = Scenario(
         name=s.name,
@@ -587,11 +612,52 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
         gains_approach=_gains(g.approach, n, source, "gains.approach"),
         gains_post=_gains(g.post_grasp, n, source, "gains.post_grasp"),
         spec_dir=spec_dir,
+        thruster_layout=layout,
+        thruster_torque_box=torque_box,
     )
     from .postures import check_postures  # (imports the plant: MuJoCo)
 
     check_postures(scenario)
     return scenario
+
+
+#: the share of the layout's force authority (per axis, the smaller sign) that the eq. (25)
+#: torque box of a pulsed layout leaves for the base force (docs/assumptions.md, Sec. 15)
+PULSED_FORCE_SHARE = 0.5
+
+
+def _thruster_layout(servicer: ServicerSpec, source: str, spec_dir: Path):
+    """``model = "pulsed"``: the validated layout (:mod:`orbitgrasp.actuation`) and the
+    thruster-torque box the torque QP may use (eq. 25), else ``(None, None)``.
+
+    The box is the largest box (of the shape of the layout's per-axis torque authority) of
+    torques the layout can produce *together with* any base force up to
+    :data:`PULSED_FORCE_SHARE` of its force authority on each axis
+    (:func:`~orbitgrasp.actuation.layout_torque_box`); the controller's ``tau_b,max`` is the
+    smaller of it and ``[qp] tau_b_max_Nm``, so eq. (25) never asks the thrusters for a torque
+    they cannot give while they also push the base (a force beyond that share is saturated by
+    the allocation, torque first).
+    """
+    t = servicer.thrusters
+    if t.model == "ideal":
+        return None, None
+    from .actuation import layout_torque_box, load_layout, parse_layout  # (SciPy's LPs, once)
+    from .actuation.thrusters import bundled_layout_path
+
+    where = "servicer.thrusters.layout"
+    he = servicer.base.half_extents_m
+    if isinstance(t.layout, dict):
+        layout = parse_layout(t.layout, he, source, where)
+    else:
+        p = Path(t.layout)
+        if not p.is_absolute():
+            p = spec_dir / p
+        if not p.is_file() and bundled_layout_path(t.layout) is None:
+            _fail(source, where, f"a bundled layout name ('sim', 'hil') or a layout file (no {t.layout!r})")
+        layout = load_layout(p if p.is_file() else t.layout, he)
+    auth = layout.authority()
+    force_box = PULSED_FORCE_SHARE * np.array([min(auth[f"+f{a}"], auth[f"-f{a}"]) for a in "xyz"])
+    return layout, layout_torque_box(layout, force_box)
 
 
 def parse_scenario(data: dict, source: str = "<string>", spec_dir: Path | None = None) -> Scenario:

@@ -633,7 +633,9 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
         q_grasp=scenario.q_grasp,
         q_safe=scenario.q_safe,
         F_c_max=np.array(s.qp.F_c_max),
-        tau_b_max=np.array(s.qp.tau_b_max_Nm),
+        # eq. (25): with on/off thrusters, no more than their attainable box (scenario.py)
+        tau_b_max=np.array(s.qp.tau_b_max_Nm) if scenario.thruster_torque_box is None
+        else np.minimum(s.qp.tau_b_max_Nm, scenario.thruster_torque_box),
         force_qp=s.qp.force,
         force_model=s.qp.force_model,
         client_uncertainty=_client_uncertainty(scenario),

@@ -61,6 +61,15 @@ COLLISION_BITS = {
 }
 
 
+def _z_along(d) -> np.ndarray:
+    """A rotation whose z axis is the unit vector ``d`` (its x axis: any perpendicular)."""
+    z = np.asarray(d, float) / np.linalg.norm(d)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
 def _bits(kind: str) -> dict:
     ct, ca = COLLISION_BITS[kind]
     return dict(contype=str(ct), conaffinity=str(ca))
@@ -73,8 +82,15 @@ def build_mjcf(
     integrator: str = "RK4",
     weld_time_constant: float = 0.003,
     weld_damping_ratio: float = 5.0,
+    thrusters=None,
 ) -> str:
-    """MJCF text of the scene: servicer (base, arm, tool, wheels) + free client + grasp weld."""
+    """MJCF text of the scene: servicer (base, arm, tool, wheels) + free client + grasp weld.
+
+    ``thrusters`` (a :class:`~orbitgrasp.actuation.ThrusterLayout`, optional): one site per
+    thruster on the base (``thr_<name>``, at its position, its z axis along its force direction)
+    and one MuJoCo ``motor`` actuator on it (gear ``(0, 0, 1)`` in the site frame: a force of
+    ``ctrl`` newtons on the base, at the site, along the site's z; ``ctrlrange = [0, f_max]``).
+    The valves' on/off pattern is written into ``MjData.ctrl`` (in the layout's order)."""
     root = ET.Element("mujoco", model=servicer.name or "orbitgrasp")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
     ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator=integrator, gravity="0 0 0")
@@ -100,6 +116,11 @@ def build_mjcf(
     ET.SubElement(base, "geom", name="base", type="box", size=_f(servicer.base.half_extents), material="base", mass="0",
                   **common, **_bits("base"))
     ET.SubElement(base, "site", name="base", pos="0 0 0", size="0.02")
+    if thrusters is not None:
+        ET.SubElement(asset, "material", name="thruster", rgba="1 0.45 0.1 1")
+        for name, r, d in zip(thrusters.names, thrusters.positions, thrusters.directions):
+            ET.SubElement(base, "site", name=f"thr_{name}", pos=_f(r), quat=_quat(_z_along(d)), size="0.03",
+                          type="sphere", material="thruster", group="4")
 
     parent = base
     link_scale = max(0.03, 0.04 * sum(np.linalg.norm(j.translation) for j in servicer.arm.joints))
@@ -162,6 +183,11 @@ def build_mjcf(
                       size="0.03", material="handle", mass="0", **common, **_bits("handle"))
     ET.SubElement(cbody, "site", name="grasp", pos=_f(g), quat=_quat(Rg), size="0.02")
 
+    if thrusters is not None:
+        act = ET.SubElement(root, "actuator")
+        for name, f_max in zip(thrusters.names, thrusters.max_force):
+            ET.SubElement(act, "motor", name=f"thr_{name}", site=f"thr_{name}", gear="0 0 1 0 0 0",
+                          ctrlrange=f"0 {float(f_max):.17g}", ctrllimited="true")
     eq = ET.SubElement(root, "equality")
     ET.SubElement(eq, "weld", name="grasp", body1=f"link{servicer.n}", body2="client", active="false",
                   solref=f"{weld_time_constant:.6g} {weld_damping_ratio:.6g}", solimp="0.99 0.999 0.001 0.5 2")

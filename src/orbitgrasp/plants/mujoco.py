@@ -145,13 +145,16 @@ class MujocoPlant:
         thruster_torque_limit=(np.inf,) * 3,
         weld_time_constant: float = 0.003,
         weld_damping_ratio: float = 5.0,
+        thrusters=None,
     ):
         self.servicer_desc, self.client_desc = servicer, client
+        self.thrusters = thrusters  # an actuation.ThrusterLayout: on/off thrusters fly the base (set_thrust)
         self.n, self.r = servicer.n, servicer.r
         self.control_period = control_period
         self.substeps = int(substeps)
         self._rk4 = integrator == "RK4"
-        self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant, weld_damping_ratio)
+        self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant, weld_damping_ratio,
+                              thrusters)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as exc:  # MuJoCo's compiler refused the scene the descriptions make
@@ -177,6 +180,11 @@ class MujocoPlant:
         assert m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "base")] == 0
         self.force_limit = np.asarray(thruster_force_limit, dtype=float)
         self.torque_limit = np.asarray(thruster_torque_limit, dtype=float)
+        if thrusters is not None:  # the commanded base wrench is not applied: the thrusters' is
+            self.force_limit, self.torque_limit = np.zeros(3), np.zeros(3)
+            self.thrust = np.zeros(thrusters.count)  # N, the open valves' thrusts (MjData.ctrl)
+            self.thrust_wrench = np.zeros(6)  # their [f; tau], B axes, about B's origin
+            self.thrust_saturated = False
         self.joint_torque_limit = servicer.arm.effort_limit
         self.wheel_torque_limit = np.array([w.torque_limit for w in servicer.wheels])
         self.wheel_speed_limit = np.array([w.speed_limit for w in servicer.wheels])
@@ -188,6 +196,7 @@ class MujocoPlant:
         self._wheel_q, self._wheel_v = _as_slice(self.wheel_qpos), _as_slice(self.wheel_dof)
         self.tau_dof = np.concatenate([np.arange(3, 6), self.arm_dof, self.wheel_dof])  # of [tau_b; tau_n; tau_r]
         self._tau_dof = _as_slice(self.tau_dof)
+        self._motor_dof = _as_slice(self.tau_dof[3:])  # arm and wheel motors
         xyzw = np.array([1, 2, 3, 0])  # x y z w in MuJoCo's quaternion (w x y z)
         self._base_quat_xyzw, self._client_quat_xyzw = 3 + xyzw, self.client_qpos + 3 + xyzw  # in qpos
         # ... views into MjData's arrays (allocated once with the MjData: a view always shows the
@@ -355,12 +364,16 @@ class MujocoPlant:
         held in base axes, the force is fixed in world axes over the step, ``qfrc_applied``)."""
         a, R, imp = self.applied, self._R_base, self.impulse
         h = 0.5 * dt
-        f_w = self._qfrc_applied[0:3]
+        # the ideal wrench: the force fixed in world axes over the step (qfrc_applied); a
+        # thruster's turns with the base (the trapezoidal rule, like the torque)
+        f_w = self._qfrc_applied[0:3] if self.thrusters is None else R.dot(a.base_force)
         tau_w = R.dot(a.base_torque)
         r = self.data.xpos[self.base_id] - self.data.subtree_com[0]
         imp["impulse_base_torque"] += tau_w * h
         imp["impulse_angular_com"] += (tau_w + cross3(r, f_w)) * h
-        if not end:
+        if self.thrusters is not None:
+            imp["impulse_base_force"] += f_w * h
+        elif not end:
             imp["impulse_base_force"] += f_w * dt
             imp["impulse_joint"] += a.joint_torques * dt
             imp["impulse_wheel"] += a.wheel_torques * dt
@@ -410,11 +423,59 @@ class MujocoPlant:
             tr = a[6 + n :]
             tr[at_limit & (np.sign(tr) == np.sign(w))] = 0.0
         self.saturated = np.count_nonzero(a != G) > 0
+        if self.thrusters is not None:  # (the base part: what the open valves push)
+            a[0:6] = self.thrust_wrench
+            self.saturated = self.pulsed_saturated(a[6:])
         self.applied = Command(a[0:3], a[3:6], a[6 : 6 + n], a[6 + n :])
         qfrc = self._qfrc_applied
         qfrc[:] = 0.0
-        qfrc[0:3] = self._R_base.dot(a[0:3])
-        qfrc[self._tau_dof] = a[3:]
+        if self.thrusters is None:
+            qfrc[0:3] = self._R_base.dot(a[0:3])
+            qfrc[self._tau_dof] = a[3:]
+        else:  # (the thrust acts through the actuators, MjData.ctrl)
+            qfrc[self._motor_dof] = a[6:]
+
+    def set_thrust(self, forces, saturated: bool = False) -> None:
+        """On/off thrusters: the thrust of each thruster (N; ``f_max`` while its valve is open,
+        else 0) from now on, into the actuators (``MjData.ctrl``); ``applied``'s base force and
+        torque become their wrench (B axes, about B's origin). ``saturated``: the allocation of
+        this valve period was saturated (``saturated`` is then True at every step of it)."""
+        u = np.asarray(forces, dtype=float)
+        self.thrust = u.copy()
+        self.data.ctrl[:] = u
+        self.thrust_wrench = self.thrusters.B @ u
+        self.thrust_saturated = bool(saturated)
+        a = self.applied
+        self.applied = Command(self.thrust_wrench[0:3].copy(), self.thrust_wrench[3:6].copy(), a.joint_torques,
+                               a.wheel_torques)
+
+    def pulsed_saturated(self, motor_torques) -> bool:
+        """On/off thrusters: ``saturated`` is the valve period's allocation saturating, or an arm
+        or wheel motor at its torque limit (the compiled loop knows no more than that)."""
+        limit = np.concatenate([self.joint_torque_limit, self.wheel_torque_limit])
+        return self.thrust_saturated or bool(np.any(np.abs(motor_torques) >= limit))
+
+    def add_thrust_impulse(self, R0: np.ndarray, r0: np.ndarray, dt: float) -> None:
+        """Add the thrusters' impulse over ``dt`` seconds during which their thrust was constant
+        (the compiled loop's steps), by the trapezoidal rule on the base attitude ``R`` and the
+        lever ``r = p_b - c`` at the start (``R0, r0``) and now: the same rule as
+        :meth:`_accumulate_impulse` on the interval."""
+        if self.thrusters is None or dt <= 0:
+            return
+        f_b, tau_b = self.thrust_wrench[0:3], self.thrust_wrench[3:6]
+        R1, r1 = self._R_base, self.data.xpos[self.base_id] - self.data.subtree_com[0]
+        f0, f1 = R0.dot(f_b), R1.dot(f_b)
+        t0, t1 = R0.dot(tau_b), R1.dot(tau_b)
+        h = 0.5 * dt
+        imp = self.impulse
+        imp["impulse_base_force"] += (f0 + f1) * h
+        imp["impulse_base_torque"] += (t0 + t1) * h
+        imp["impulse_angular_com"] += (t0 + cross3(r0, f0) + t1 + cross3(r1, f1)) * h
+
+    def lever(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the base attitude and of ``p_b - c`` (base origin minus system CoM), for
+        :meth:`add_thrust_impulse`."""
+        return self._R_base.copy(), self.data.xpos[self.base_id] - self.data.subtree_com[0]
 
     def step(self) -> None:
         """Advance one control period.

@@ -1,0 +1,173 @@
+"""The base wrench flown by on/off thrusters in a mission: allocation and modulation at the valve
+period, the valve pattern at every control step, and what it cost.
+
+The mission loop (:func:`orbitgrasp.mission.run_mission`) runs the controller at the control rate
+``dt``; with ``[servicer.thrusters] model = "pulsed"`` the plant does not apply the commanded
+base wrench but the thrust of the valves that are open. Once per valve period ``T = P dt``
+(``P`` an integer), at its first control step ``k_0 = j P``:
+
+1. the controller's base force and torque of that step (``Command.base_force``,
+   ``base_torque``; B axes, about B's origin) are the period's command ``w_j`` (sampled at the
+   period start: both mission loops see it, step for step);
+2. :class:`~orbitgrasp.actuation.allocation.ThrusterAllocator` turns ``w_j`` into thrusts
+   ``c_j`` in ``[0, f_max]`` (the wrench first, then propellant; saturation torque first);
+3. :class:`~orbitgrasp.actuation.modulation.PulseModulator` (resolution ``dt``) turns ``c_j``
+   into on-times ``tau_j`` (0, or ``t_min <= tau_j <= T``; multiples of ``dt``): thruster ``i``
+   is open during the steps ``k_0 <= k < k_0 + tau_j,i / dt``.
+
+The realized wrench of period ``j`` is ``B f_max tau_j / T`` averaged over the period; the
+commanded-vs-realized error is ``w_j`` minus that (force in N, torque in N m), kept per period.
+So the valve pattern changes only at period starts and at the steps where a valve closes; the
+compiled mission loop runs the steps in between without Python (:meth:`next_change`).
+
+Propellant: thruster ``i`` burns ``f_max,i / (Isp_i g0)`` kg/s while open, so a period costs
+``sum_i f_max,i tau_j,i / (Isp_i g0)``. The plant's base mass stays constant (a 360 kg base
+burns tens of grams per mission: 1e-4 of its mass).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ThrusterLayoutError
+from .allocation import ThrusterAllocator
+from .modulation import DEADBAND_ON, PulseModulator
+from .thrusters import ThrusterLayout
+
+#: the pulse metrics of a mission (:meth:`PulsedThrusters.metrics`), for docs and reports
+METRIC_KEYS = (
+    "thruster_pulses", "thruster_pulses_per_s", "thruster_pulses_per_s_at_rest", "propellant_kg",
+    "propellant_commanded_force_kg", "total_impulse_Ns", "thruster_duty_cycle_mean", "thruster_duty_cycle_max",
+    "thrust_force_error_rms_N", "thrust_force_error_max_N", "thrust_torque_error_rms_Nm", "thrust_torque_error_max_Nm",
+    "thruster_torque_period_max_Nm", "thrust_saturated_periods", "valve_periods",
+)
+
+
+def steps_per_period(layout: ThrusterLayout, control_period: float, source: str = "<layout>") -> int:
+    """``P = T / dt``: the valve period and the minimum on-times must be whole control periods
+    (the plant switches a valve between control steps), else ThrusterLayoutError."""
+    where = "servicer.thrusters.layout"
+    P = layout.valve_period / control_period
+    if abs(P - round(P)) > 1e-9 * max(1.0, P) or round(P) < 1:
+        raise ThrusterLayoutError(source, where, f"a valve period that is a whole number of control periods "
+                                  f"({control_period:g} s; got {layout.valve_period:g} s)")
+    m = layout.min_on_time / control_period
+    if np.any(np.abs(m - np.round(m)) > 1e-9 * np.maximum(1.0, m)):
+        raise ThrusterLayoutError(source, where, f"minimum on-times that are whole control periods ({control_period:g} s)")
+    return int(round(P))
+
+
+class PulsedThrusters:
+    """Allocation, modulation and the valve pattern of one mission (see the module docstring)."""
+
+    def __init__(self, layout: ThrusterLayout, control_period: float, deadband_fraction: float | None = None,
+                 source: str = "<layout>"):
+        self.layout = layout
+        self.dt = float(control_period)
+        self.P = steps_per_period(layout, control_period, source)
+        self.allocator = ThrusterAllocator(layout)
+        on = (DEADBAND_ON if deadband_fraction is None else float(deadband_fraction)) * layout.max_force
+        self.modulator = PulseModulator.for_layout(layout, resolution=self.dt, on_level=on)
+        self.k0 = None  # first step of the current period
+        self.on_steps = np.zeros(layout.count, dtype=np.int64)
+        self._zero = np.zeros(layout.count)
+        self.periods: list[tuple] = []  # (t, commanded wrench (6,), realized mean wrench (6,), exact, on-times (N,))
+
+    # ------------------------------------------------------------------------------------------
+    def is_period_start(self, k: int) -> bool:
+        return k % self.P == 0
+
+    def new_period(self, k: int, t: float, force, torque) -> np.ndarray:
+        """Start the period at step ``k`` (time ``t``) for the commanded base force and torque;
+        the thrusts of step ``k``."""
+        a = self.allocator.allocate(force, torque)
+        tau = self.modulator.step(a.forces)
+        self.k0 = k
+        self.on_steps = np.rint(tau / self.dt).astype(np.int64)
+        realized = self.layout.B @ (self.layout.max_force * tau) / self.modulator.T
+        self.periods.append((t, np.concatenate([force, torque]), realized, a.exact, tau))
+        return self.thrust_at(k)
+
+    def thrust_at(self, k: int) -> np.ndarray:
+        """Thrusts (N, one per thruster) during step ``k`` of the current period."""
+        if self.k0 is None:
+            return self._zero
+        return np.where(k - self.k0 < self.on_steps, self.layout.max_force, 0.0)
+
+    def next_change(self, k: int) -> int:
+        """The first step after ``k`` at which the valve pattern may change (a closing valve or
+        the next period's start)."""
+        nxt = (k // self.P + 1) * self.P
+        if self.k0 is not None:
+            ends = self.k0 + self.on_steps
+            later = ends[ends > k]
+            if later.size:
+                nxt = min(nxt, int(later.min()))
+        return nxt
+
+    @property
+    def saturated(self) -> bool:
+        """The current period's command was outside the attainable set (allocation saturated)."""
+        return bool(self.periods) and not self.periods[-1][3]
+
+    # ------------------------------------------------------------------------------------------
+    def metrics(self, t_end: float, t_rest: float | None = None) -> dict:
+        """The pulse metrics (:data:`METRIC_KEYS`) of a mission that ended at ``t_end`` (s);
+        ``t_rest``: the instant from which the stack is at rest (pulses per second after it),
+        or None. Rates are per second of the mission (from its first valve period)."""
+        lay, mod = self.layout, self.modulator
+        n = len(self.periods)
+        out = dict.fromkeys(METRIC_KEYS)
+        out["valve_periods"] = n
+        t = np.array([p[0] for p in self.periods])
+        duration = t_end - t[0] if n else 0.0
+        if n == 0 or duration <= 0:
+            return out
+        cmd = np.array([p[1] for p in self.periods])
+        real = np.array([p[2] for p in self.periods])
+        tau = np.array([p[4] for p in self.periods])
+        starts = _pulse_starts(tau, mod.T)
+        out["thruster_pulses"] = int(starts.sum())
+        out["thruster_pulses_per_s"] = float(starts.sum(axis=0).max() / duration)
+        if t_rest is not None and t_rest < t_end:
+            after = t >= t_rest
+            out["thruster_pulses_per_s_at_rest"] = float(starts[after].sum(axis=0).max() / (t_end - t_rest))
+        impulse = tau * lay.max_force  # (periods, N) N s
+        out["total_impulse_Ns"] = float(impulse.sum())
+        out["propellant_kg"] = float((impulse @ lay.propellant_per_impulse).sum())
+        # what ideal thrusters would burn for the commanded force alone: int |f| dt / (Isp g0)
+        out["propellant_commanded_force_kg"] = float(np.linalg.norm(cmd[:, :3], axis=1).sum() * mod.T
+                                                     * lay.propellant_per_impulse.mean())
+        duty = tau.sum(axis=0) / (n * mod.T)
+        out["thruster_duty_cycle_mean"] = float(duty.mean())
+        out["thruster_duty_cycle_max"] = float(duty.max())
+        ef = np.linalg.norm(cmd[:, :3] - real[:, :3], axis=1)
+        et = np.linalg.norm(cmd[:, 3:] - real[:, 3:], axis=1)
+        out["thrust_force_error_rms_N"] = float(math.sqrt(np.mean(ef**2)))
+        out["thrust_force_error_max_N"] = float(ef.max())
+        out["thrust_torque_error_rms_Nm"] = float(math.sqrt(np.mean(et**2)))
+        out["thrust_torque_error_max_Nm"] = float(et.max())
+        out["thruster_torque_period_max_Nm"] = float(np.abs(real[:, 3:]).max())
+        out["thrust_saturated_periods"] = int(sum(not p[3] for p in self.periods))
+        return out
+
+    def table(self) -> dict[str, np.ndarray]:
+        """The per-period record: ``t`` (s), ``commanded`` and ``realized`` (mean) base wrench
+        (periods, 6; N, N m; B axes), ``exact`` (0/1), ``on_time`` (periods, N; s)."""
+        if not self.periods:
+            return {"t": np.zeros(0), "commanded": np.zeros((0, 6)), "realized": np.zeros((0, 6)),
+                    "exact": np.zeros(0), "on_time": np.zeros((0, self.layout.count))}
+        return {"t": np.array([p[0] for p in self.periods]), "commanded": np.array([p[1] for p in self.periods]),
+                "realized": np.array([p[2] for p in self.periods]),
+                "exact": np.array([float(p[3]) for p in self.periods]), "on_time": np.array([p[4] for p in self.periods])}
+
+
+def _pulse_starts(tau: np.ndarray, T: float) -> np.ndarray:
+    """(periods, N) booleans: a pulse (a contiguous open interval) starts in this period: the
+    valve opens and was not held open to the end of the previous period."""
+    opened = tau > 0
+    held = np.zeros_like(opened)
+    held[1:] = tau[:-1] >= T * (1 - 1e-12)
+    return opened & ~held

@@ -262,6 +262,8 @@ def run_meta(scenario, metrics: dict, variant: str = "unified") -> dict:
         "capture_time_s": metrics.get("capture_time_s"),
         "n": scenario.servicer.n,
         "r": scenario.servicer.r,
+        "thrusters": s.servicer.thrusters.model,  # "ideal" or "pulsed" (on/off thrusters)
+        "valve_period_s": None if scenario.thruster_layout is None else scenario.thruster_layout.valve_period,
     }
 
 

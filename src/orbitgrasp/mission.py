@@ -469,4 +469,6 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
         rec.put(name, value)
         value.fill(0.0)
     rec.put("manipulability", info.manipulability)
+    if getattr(plant, "thrusters", None) is not None:  # on/off thrusters: each one's thrust now
+        rec.put("thrust", plant.thrust)
     rec.commit()

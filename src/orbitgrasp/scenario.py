@@ -110,9 +110,14 @@ class ThrusterSpec(_Strict):
 
     force_limit_N: Vec3NonNegative
     torque_limit_Nm: Vec3NonNegative
-    model: Literal["ideal", "pulsed"] = "ideal"
-    layout: str | dict | None = None
-    deadband_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = None
+    model: Literal["ideal", "pulsed"] = Field(
+        "ideal", description="ideal: the commanded wrench, clipped to the limits above; pulsed: on/off thrusters fly it")
+    layout: str | dict | None = Field(
+        None, description="pulsed: a bundled layout ('sim', 'hil'), a layout file, or the layout table "
+                          "(layout = 'pods16' / 'pods12' with max_force_N, min_on_time_s, valve_period_s, isp_s; "
+                          "or 'custom' with [[servicer.thrusters.layout.thruster]] entries)")
+    deadband_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
+        None, description="pulsed: the modulator's arming level as a fraction of f_max (default 0.01; disarm at half)")
 
     @model_validator(mode="after")
     def _layout_for_pulsed(self):

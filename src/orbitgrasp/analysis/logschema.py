@@ -88,8 +88,8 @@ LOG_ENTRIES: tuple[Entry, ...] = (
     Entry("F_e", _F_T, "W axes, about E's origin", "T1's wrench after the force QP F_e* (eqs. 19-22; = F'_e when the QP is off or inactive)", _WRENCH),
     Entry("cmd_base_force", "N", "B axes, at B's origin", "thruster force the controller commanded", _XYZ),
     Entry("cmd_base_torque", "N m", "B axes", "thruster torque the controller commanded", _XYZ),
-    Entry("base_force", "N", "B axes, at B's origin", "thruster force the plant applied (after saturation and faults)", _XYZ),
-    Entry("base_torque", "N m", "B axes", "thruster torque the plant applied (after saturation and faults)", _XYZ),
+    Entry("base_force", "N", "B axes, at B's origin", "thruster force the plant applied (after saturation and faults; on/off thrusters: the open valves' force)", _XYZ),
+    Entry("base_torque", "N m", "B axes", "thruster torque the plant applied (after saturation and faults; on/off thrusters: the open valves' torque)", _XYZ),
     Entry("joint_torque", "N m", "joint", "arm motor torques the plant applied"),
     Entry("wheel_torque", "N m", "wheel axis", "wheel motor torques the plant applied (on the rotor; the reaction acts on the base)"),
     Entry("force_qp_ok", "0/1", "-", "1 if the force QP (eqs. 19-22) was solved at this step (or is off)"),
@@ -113,6 +113,9 @@ LOG_ENTRIES: tuple[Entry, ...] = (
     Entry("impulse_angular_com", "N m s", "W axes, about the system CoM",
           "thruster torque plus the moment of the thruster force about the system CoM, integrated since the previous row "
           "(= change of momentum_angular)", _XYZ),
+    Entry("thrust", "N", "along each thruster's direction, B axes",
+          "on/off thrusters (model = 'pulsed'): the thrust of each thruster at this step, f_max while its valve is "
+          "open, else 0 (the layout's order; base_force and base_torque are their wrench)"),
     Entry("impulse_joint", "N m s", "joint", "arm motor impulses since the previous row"),
     Entry("impulse_wheel", "N m s", "wheel axis", "wheel motor impulses since the previous row"),
     Entry("peak_ee_position_error_m", "m", "-", "max of ee_position_error_m over the control steps since the previous row (exact control-rate peak)"),

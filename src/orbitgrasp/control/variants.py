@@ -19,6 +19,10 @@
   and the grasp is missed.)
 * ``thrusters-only``: wheels locked (see
   :meth:`orbitgrasp.model.description.ServicerDescription.with_wheels_locked`).
+* ``pulsed``: the unified controller with the base wrench flown by on/off thrusters: the
+  scenario takes the thruster settings of the shipped ``sim_pulsed`` scenario
+  (:data:`PULSED_SCENARIO`; its tables other than ``name``, ``description``, ``extends`` and
+  ``[simulation]``), see :mod:`orbitgrasp.actuation.pulsed`.
 
 :func:`manipulability` is Yoshikawa's measure of the arm, ``sqrt(det(J_m J_m^T))``.
 """
@@ -27,7 +31,17 @@ from __future__ import annotations
 
 import numpy as np
 
-VARIANTS = ("unified", "no-force-qp", "no-torque-qp", "free-floating", "parallel-posture", "thrusters-only")
+VARIANTS = ("unified", "no-force-qp", "no-torque-qp", "free-floating", "parallel-posture", "thrusters-only", "pulsed")
+PULSED_SCENARIO = "sim_pulsed"  # the shipped scenario whose settings make the ``pulsed`` variant
+
+
+def pulsed_overrides() -> dict:
+    """The scenario overrides of the ``pulsed`` variant: what :data:`PULSED_SCENARIO` changes
+    in the scenario it extends (thrusters, and the QP settings that go with them)."""
+    from ..scenario import _read_toml, bundled_scenario
+
+    data = _read_toml(bundled_scenario(PULSED_SCENARIO))
+    return {k: v for k, v in data.items() if k not in ("name", "description", "extends", "simulation")}
 
 FF_OMEGA = 2.0
 FF_LAMBDA = 1e-3

@@ -240,6 +240,10 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
             init["client_spin_axis"] = params["client_spin_axis"]
         variant = params["variant"]
         parts = set(variant.split("+"))  # e.g. "parallel-posture+no-force-qp"
+        if "pulsed" in parts:  # (first: no-force-qp and no-torque-qp win over its [qp])
+            from ..control.variants import pulsed_overrides
+
+            over = merge(over, pulsed_overrides())
         if "no-force-qp" in parts:
             over = merge(over, {"qp": {"force": False}})
         if "no-torque-qp" in parts:

@@ -289,16 +289,42 @@ def _taumax(meta: dict) -> np.ndarray:
 # ------------------------------------------------------------------------------------------
 # Fig. 5
 # ------------------------------------------------------------------------------------------
+def _period_mean(t: np.ndarray, y: np.ndarray, period: float) -> np.ndarray:
+    """Each row replaced by the mean of the rows of its valve period ``[j T, (j + 1) T)``."""
+    j = np.floor(np.asarray(t, float) / period + 1e-9).astype(np.int64)
+    j -= j.min(initial=0)
+    count = np.bincount(j).astype(float)
+    out = np.empty_like(y, dtype=float)
+    for i in range(y.shape[1]):
+        out[:, i] = (np.bincount(j, weights=np.nan_to_num(y[:, i])) / np.maximum(count, 1))[j]
+    return out
+
+
+def _thrust_torque(log: dict, meta: dict, t: np.ndarray, T: int) -> tuple[np.ndarray, np.ndarray | None, str]:
+    """The logged thruster torque and, for on/off thrusters (``meta["thrusters"] == "pulsed"``),
+    its mean over each valve period (``meta["valve_period_s"]``), with the panel's title words."""
+    tb = _vec(log, "base_torque", T, 3)
+    period = meta.get("valve_period_s")
+    if meta.get("thrusters") == "pulsed" and period:
+        return tb, _period_mean(t, tb, float(period)), "realized by on/off thrusters (thin: valves, bold: period mean)"
+    return tb, None, ""
+
+
 def _torque_panel(ax: Axes, x: np.ndarray, tau_b: np.ndarray, tau_r: np.ndarray, title: str,
-                  tau_max: np.ndarray | None) -> tuple[Axes, list]:
+                  tau_max: np.ndarray | None, tau_b_mean: np.ndarray | None = None) -> tuple[Axes, list]:
     """Thruster torque (3 comps, solid, left axis) and wheel torques (r comps, dashed, right
     axis; the two scales can differ by orders of magnitude). Returns the twin axis and the
-    legend handles."""
+    legend handles. With ``tau_b_mean`` (on/off thrusters): the on/off torque thin and light,
+    its valve-period mean bold (the scale follows the mean)."""
     for i in range(tau_b.shape[1]):
+        if tau_b_mean is not None:
+            ax.plot(x, tau_b[:, i], color=f"C{i}", lw=0.5, alpha=0.35)
+            ax.plot(x, tau_b_mean[:, i], color=f"C{i}", lw=1.8, label=f"τ_b,{_XYZ[i] if i < 3 else i} (period mean)")
+            continue
         ax.plot(x, tau_b[:, i], color=f"C{i}", label=f"τ_b,{_XYZ[i] if i < 3 else i}")
     if tau_max is not None and np.all(np.isfinite(tau_max)):
         _limit_lines(ax, tau_max, [f"C{i}" for i in range(3)], "τ_b,max")
-        _ylim_with(ax, tau_b, tau_max, pad=0.06)
+        _ylim_with(ax, tau_b if tau_b_mean is None else tau_b_mean, tau_max, pad=0.06)
     ax2 = ax.twinx()
     for j in range(tau_r.shape[1]):
         ax2.plot(x, tau_r[:, j], color=f"C{(3 + j) % 10}", ls="--", label=f"τ_r,{j + 1}")
@@ -410,8 +436,10 @@ def _fig5_left(ax: np.ndarray, log: dict, meta: dict, t: np.ndarray, m: np.ndarr
     _finish(ax[4], xl, "q_des − q [deg]", "(a.v) nullspace joint tracking error")
     _top_legend(ax[4], ncol=min(eq.shape[1] + 1, 8))
     # (vi) torques
-    ax2, handles = _torque_panel(ax[5], x, _vec(log, "base_torque", T, 3)[m], _vec(log, "wheel_torque", T)[m],
-                                 "(a.vi) thruster torque τ_b and reaction-wheel torques τ_r", None)
+    tb, tb_mean, how = _thrust_torque(log, meta, t, T)
+    ax2, handles = _torque_panel(ax[5], x, tb[m], _vec(log, "wheel_torque", T)[m],
+                                 f"(a.vi) thruster torque τ_b {how} and reaction-wheel torques τ_r".replace("  ", " "),
+                                 None, None if tb_mean is None else tb_mean[m])
     common(ax[5])
     handles = handles + [h for h in ax[5].get_lines() if h.get_label() == "grasp"]
     _top_legend(ax[5], ncol=5, handles=handles, twin=ax2)
@@ -492,8 +520,10 @@ def _fig5_right(ax: np.ndarray, log: dict, meta: dict, t: np.ndarray, m: np.ndar
     _finish(ax[4], xl, ylabels[4], titles[4])
     _top_legend(ax[4], ncol=5)
     # (vi) torques
-    ax2, handles = _torque_panel(ax[5], x, _vec(log, "base_torque", T, 3)[m], _vec(log, "wheel_torque", T)[m],
-                                 titles[5], _taumax(meta))
+    tb, tb_mean, how = _thrust_torque(log, meta, t, T)
+    ax2, handles = _torque_panel(ax[5], x, tb[m], _vec(log, "wheel_torque", T)[m],
+                                 titles[5].replace("τ_b", f"τ_b {how}" if how else "τ_b"), _taumax(meta),
+                                 None if tb_mean is None else tb_mean[m])
     common(ax[5])
     handles = handles + [h for h in ax[5].get_lines() if h.get_label() == "grasp"]
     _top_legend(ax[5], ncol=5, handles=handles, twin=ax2)

@@ -93,7 +93,10 @@ def replay_frames(run_dir: str | Path) -> dict:
     Keys: ``bodies`` (list of names, the order of the pose arrays), ``t`` (F,), ``positions``
     (F, B, 3), ``quaternions`` (F, B, 4, x y z w), ``phase`` (F,) 0 = approach, 1 = post-grasp,
     ``ee_position_des`` (F, 3), ``ee_quaternion_des`` (F, 4), ``force_world`` (F, 3) and
-    ``torque_world`` (F, 3): ``F_c`` rotated to world axes (zero before the grasp), and
+    ``torque_world`` (F, 3): ``F_c`` rotated to world axes (zero before the grasp),
+    ``thrusters`` (names of the on/off thrusters' sites ``thr_<name>`` of ``scene.xml``, empty
+    for ideal thrusters) and ``thrusters_firing`` (F, N) 0/1: the thruster was open at some log
+    row since the previous frame (a pulse of 20 ms shows in the 50 ms frame it falls in), and
     ``has_log`` (whether ``log.parquet`` was there; without it the desired frame and force are
     NaN / zero).
 
@@ -144,7 +147,17 @@ def replay_frames(run_dir: str | Path) -> dict:
                 on = phase[:, None] > 0
                 fw = np.where(on, _quat_rotate(qe, Fc[:, :3]), 0.0).astype(np.float32)
                 tw = np.where(on, _quat_rotate(qe, Fc[:, 3:6]), 0.0).astype(np.float32)
-    out.update(phase=phase, ee_position_des=pd, ee_quaternion_des=qd, force_world=fw, torque_world=tw, has_log=has_log)
+    thr = [k for k in (mesh.sites if scene.is_file() else {}) if k.startswith("thr_")]
+    firing = np.zeros((F, len(thr)), dtype=np.uint8)
+    if has_log and thr and "thrust" in log and np.shape(log["thrust"])[1:] == (len(thr),):
+        # the rows of frame f: those after frame f-1's time, up to frame f's
+        start = np.searchsorted(lt, np.concatenate([[-np.inf], t[:-1]]), side="right")
+        stop = np.searchsorted(lt, t, side="right")
+        on = np.nan_to_num(np.asarray(log["thrust"], float)) > 0
+        csum = np.concatenate([np.zeros((1, len(thr)), np.int64), np.cumsum(on, axis=0)])
+        firing = (csum[np.maximum(stop, start)] - csum[start] > 0).astype(np.uint8)
+    out.update(phase=phase, ee_position_des=pd, ee_quaternion_des=qd, force_world=fw, torque_world=tw,
+               thrusters=thr, thrusters_firing=firing, has_log=has_log)
     return out
 
 
@@ -264,6 +277,8 @@ def replay_payload(run_dir: str | Path) -> dict:
         "ee_quaternion_des": _b64(fr["ee_quaternion_des"], "f4"),
         "force_world": _b64(fr["force_world"], "f4"),
         "torque_world": _b64(fr["torque_world"], "f4"),
+        "thrusters": fr["thrusters"],
+        "thrusters_firing": _b64(fr["thrusters_firing"], "u1"),
         "mesh": _mesh_payload(mesh),
         "legend": _legend(mesh),
         "camera": {**_camera(mesh, fr, capture), "target": centre, "radius": radius},
@@ -291,6 +306,7 @@ def decode_payload(payload: dict) -> dict:
         "ee_quaternion_des": arr("ee_quaternion_des", "f4", (F, 4)),
         "force_world": arr("force_world", "f4", (F, 3)),
         "torque_world": arr("torque_world", "f4", (F, 3)),
+        "thrusters_firing": arr("thrusters_firing", "u1", (F, len(payload.get("thrusters", [])))),
     }
 
 
@@ -414,6 +430,7 @@ _TEMPLATE = r"""<!DOCTYPE html>
       <label><input type="checkbox" id="showG"> grasp frame G</label>
       <label><input type="checkbox" id="showForce" checked> force arrow</label>
       <label><input type="checkbox" id="showTorque"> torque arrow</label>
+      <label><input type="checkbox" id="showPlumes" checked> thruster plumes</label>
       <label><input type="checkbox" id="showTrail" checked> EE path</label>
       <label><input type="checkbox" id="loop"> loop</label>
       <button id="closeup" title="centre on the end effector and zoom in">gripper close-up</button>
@@ -442,6 +459,7 @@ _SCRIPT = r"""
   const F = D.frames, B = D.bodies.length;
   const T = f32(D.t), POS = f32(D.positions), QUAT = f32(D.quaternions), PHASE = u8(D.phase);
   const PD = f32(D.ee_position_des), QD = f32(D.ee_quaternion_des), FW = f32(D.force_world), TW = f32(D.torque_world);
+  const THR = D.thrusters || [], FIRE = THR.length ? u8(D.thrusters_firing) : new Uint8Array(0);
   const M = D.mesh;
   const VL = f32(M.vertices), VB = u8(M.vertex_body), FI = u32(M.face_index), FS = u32(M.face_start), FC = u8(M.face_color);
   const EL = f32(M.edges), EB = u8(M.edge_body);
@@ -713,6 +731,14 @@ _SCRIPT = r"""
       const R = quatMat(QD[4 * frame], QD[4 * frame + 1], QD[4 * frame + 2], QD[4 * frame + 3], new Float64Array(9));
       drawTriad(R, [PD[3 * frame], PD[3 * frame + 1], PD[3 * frame + 2]], D.triad_length, 3 * DPR, "E_d", 1.0);
     }
+    // on/off thrusters open in this frame: a plume leaving the site along -z (the force's opposite)
+    if ($("showPlumes").checked) for (let j = 0; j < THR.length; j++) {
+      if (!FIRE[frame * THR.length + j]) continue;
+      const sp = sitePose(THR[j]); if (!sp) continue;
+      const R = sp[0], L = 0.4;
+      drawArrow(sp[1], [-R[2] * L, -R[5] * L, -R[8] * L], "rgba(255,90,20,.85)", 7 * DPR, "", false);
+      drawArrow(sp[1], [-R[2] * 0.6 * L, -R[5] * 0.6 * L, -R[8] * 0.6 * L], "rgba(255,220,80,.95)", 3 * DPR, "", false);
+    }
     const post = PHASE[frame] > 0;
     const fx = FW[3 * frame], fy = FW[3 * frame + 1], fz = FW[3 * frame + 2];
     const tx = TW[3 * frame], ty = TW[3 * frame + 1], tz = TW[3 * frame + 2];
@@ -762,7 +788,7 @@ _SCRIPT = r"""
   }
   playBtn.addEventListener("click", () => setPlaying(!playing));
   slider.addEventListener("input", () => { frame = parseInt(slider.value, 10) || 0; simT = T[frame]; redraw(); });
-  ["follow", "persp", "showDes", "showG", "showForce", "showTorque", "showTrail"].forEach(id => $(id).addEventListener("change", redraw));
+  ["follow", "persp", "showDes", "showG", "showForce", "showTorque", "showTrail", "showPlumes"].forEach(id => $(id).addEventListener("change", redraw));
   $("reset").addEventListener("click", () => { resetCam(); $("follow").value = "scene"; redraw(); });
   function closeup() { $("follow").value = "ee"; cam.pan = [0, 0, 0]; cam.zoom = Math.max(1, cam0.radius / 0.8); redraw(); }
   $("closeup").addEventListener("click", closeup);

@@ -1,0 +1,204 @@
+"""On/off thrusters in the mission (issue 17): the scenario wiring, the plant's actuators, both
+mission loops, the pulse metrics, the shipped ``sim_pulsed`` scenario and the ``pulsed`` variant.
+(The layouts, allocation and modulation alone: tests/test_actuation.py.)"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from orbitgrasp.actuation.pulsed import PulsedThrusters, _pulse_starts
+from orbitgrasp.errors import ScenarioError, ThrusterLayoutError
+from orbitgrasp.mission import build_plant, run_mission
+from orbitgrasp.scenario import load_scenario
+
+PULSED = {"servicer": {"thrusters": {"model": "pulsed", "layout": "sim"}}}
+
+
+@pytest.fixture(scope="module")
+def pulsed():
+    return load_scenario("sim", PULSED)
+
+
+# --------------------------------------------------------------------------------------------
+# scenario wiring
+
+
+def test_ideal_is_the_default_and_pulsed_needs_a_layout():
+    s = load_scenario("sim")
+    assert s.spec.servicer.thrusters.model == "ideal" and s.thruster_layout is None
+    with pytest.raises(ScenarioError, match="servicer.thrusters.*needs a layout"):
+        load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed"}}})
+    with pytest.raises(ScenarioError, match="for model = 'pulsed'"):
+        load_scenario("sim", {"servicer": {"thrusters": {"layout": "sim"}}})
+    with pytest.raises(ScenarioError, match="servicer.thrusters.layout.*no 'nope'"):
+        load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": "nope"}}})
+
+
+def test_a_layout_table_in_the_scenario_and_its_errors():
+    table = {"layout": "pods12", "max_force_N": 10.0, "min_on_time_s": 0.02, "valve_period_s": 0.1, "isp_s": 220.0}
+    s = load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": table}}})
+    assert s.thruster_layout.count == 12 and np.all(s.thruster_layout.max_force == 10.0)
+    # on the scenario's base: the pods sit 0.1 m out from its box
+    assert np.max(np.abs(s.thruster_layout.positions[:, 0])) == pytest.approx(0.575 + 0.1)
+    with pytest.raises(ScenarioError, match="servicer.thrusters.layout.max_force_N"):
+        load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": {**table, "max_force_N": -1.0}}}})
+    # a valve period that is not a whole number of control periods
+    s = load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": {**table, "valve_period_s": 0.1005}}}})
+    with pytest.raises(ThrusterLayoutError, match="whole number of control periods"):
+        PulsedThrusters(s.thruster_layout, 0.001)
+
+
+def test_an_unusable_layout_in_a_scenario_is_refused_with_exit_2(tmp_path, capsys):
+    from orbitgrasp.cli import main
+
+    # every thruster pushes +x: no force along -x (and more)
+    p = tmp_path / "bad.toml"
+    rows = "\n".join(
+        f"[[servicer.thrusters.layout.thruster]]\nposition_m = [0.0, {y}, {z}]\ndirection = [1.0, 0.0, 0.0]\n"
+        "max_force_N = 22.0\nmin_on_time_s = 0.02\nvalve_period_s = 0.1\nisp_s = 220.0\n"
+        for y, z in ((1, 0), (-1, 0), (0, 1), (0, -1)))
+    p.write_text(f'extends = "sim"\nname = "bad"\n[servicer.thrusters]\nmodel = "pulsed"\n'
+                 f'[servicer.thrusters.layout]\nlayout = "custom"\n{rows}')
+    with pytest.raises(ThrusterLayoutError) as e:
+        load_scenario(p)
+    assert e.value.axis == "-fx"
+    assert main(["run", str(p), "--out", str(tmp_path / "run"), "--duration", "0.01"]) == 2
+    err = capsys.readouterr().err
+    assert "-x" in err and "Traceback" not in err
+
+
+def test_the_torque_qp_box_comes_from_the_layout(pulsed):
+    from orbitgrasp.actuation import layout_torque_box
+    from orbitgrasp.control.unified import UnifiedController
+
+    lay = pulsed.thruster_layout
+    box = pulsed.thruster_torque_box
+    auth = lay.authority()
+    force = 0.5 * np.array([min(auth[f"+f{a}"], auth[f"-f{a}"]) for a in "xyz"])
+    np.testing.assert_allclose(box, layout_torque_box(lay, force))
+    # a weak layout: its box (not [qp] tau_b_max_Nm) bounds eq. (25)
+    weak = load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": {
+        "layout": "pods16", "max_force_N": 1.0, "min_on_time_s": 0.02, "valve_period_s": 0.1, "isp_s": 220.0}}}})
+    ctrl = UnifiedController.from_scenario(weak)
+    assert np.all(weak.thruster_torque_box < 15.0)
+    np.testing.assert_allclose(ctrl.torque_qp.tau_b_max, weak.thruster_torque_box)
+
+
+# --------------------------------------------------------------------------------------------
+# the plant
+
+
+def test_each_thruster_is_an_actuator_at_its_site(pulsed):
+    """With valve i open alone, MuJoCo's actuator force on the base's free joint is column i of
+    the layout's B (rotated to world axes for the force; torque in base axes), at any attitude."""
+    plant = build_plant(pulsed)
+    lay = pulsed.thruster_layout
+    m, d = plant.model, plant.data
+    assert m.nu == lay.count
+    R = plant.base_pose()[0]
+    for i in (0, 5, 11):
+        u = np.zeros(lay.count)
+        u[i] = lay.max_force[i]
+        plant.set_thrust(u)
+        mujoco.mj_forward(m, d)
+        f_world, tau_base = d.qfrc_actuator[0:3], d.qfrc_actuator[3:6]
+        np.testing.assert_allclose(R.T @ f_world, lay.B[:3, i] * u[i], atol=1e-9)
+        # (the free joint's torque dofs: about the base origin, base axes, as B)
+        np.testing.assert_allclose(tau_base, lay.B[3:, i] * u[i], atol=1e-9)
+        np.testing.assert_allclose(plant.applied.base_force, lay.B[:3, i] * u[i])
+
+
+def test_the_commanded_base_wrench_is_not_applied(pulsed):
+    from orbitgrasp.ports import Command
+
+    plant = build_plant(pulsed)
+    plant.apply(Command(np.array([50.0, 0, 0]), np.array([0, 10.0, 0]), np.zeros(plant.n), np.zeros(plant.r)))
+    assert np.all(plant.data.qfrc_applied[0:6] == 0.0)
+    assert np.all(plant.applied.base_force == 0.0) and np.all(plant.applied.base_torque == 0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# the mission
+
+
+@pytest.fixture(scope="module")
+def short_runs(pulsed):
+    """SIM with the default layout through capture and 1.5 s after, both loops."""
+    return {loop: run_mission(pulsed, duration=21.5, loop=loop) for loop in ("python", "compiled")}
+
+
+@pytest.mark.slow
+def test_both_loops_fly_the_same_pulsed_mission(short_runs):
+    a, b = short_runs["python"], short_runs["compiled"]
+    assert a.captured and b.captured
+    assert a.metrics["mission_loop"] == "python" and b.metrics["mission_loop"] == "compiled"
+    assert b.metrics["compiled_loop_steps"] > 0.9 * 21500
+    assert set(a.log) == set(b.log)
+    for name in a.log:
+        x, y = a.log[name], b.log[name]
+        if name == "saturated":
+            assert np.mean(x != y) <= 0.002
+            continue
+        scale = max(float(np.max(np.abs(x))), 1e-12)
+        # (the thrusters' impulse: per step in the Python loop, per block by the trapezoidal
+        # rule in the compiled one: 1e-6 of the column)
+        rtol = 1e-6 if name.startswith("impulse_") else 1e-8
+        assert float(np.max(np.abs(x - y))) <= rtol * scale + 1e-12, name
+    for key in ("thruster_pulses", "propellant_kg", "total_impulse_Ns", "valve_periods"):
+        assert a.metrics[key] == pytest.approx(b.metrics[key], rel=1e-9), key
+
+
+@pytest.mark.slow
+def test_the_log_shows_what_the_valves_did(short_runs, pulsed):
+    r = short_runs["compiled"]
+    lay = pulsed.thruster_layout
+    thrust = r.log["thrust"]
+    assert thrust.shape[1] == lay.count
+    # every thrust is 0 or f_max; the base wrench is B times it
+    assert np.all((thrust == 0) | (thrust == lay.max_force))
+    np.testing.assert_allclose(np.hstack([r.log["base_force"], r.log["base_torque"]]), thrust @ lay.B.T, atol=1e-9)
+    assert r.metrics["thruster_pulses"] > 0 and r.metrics["propellant_kg"] > 0
+
+
+@pytest.mark.slow
+def test_thruster_impulses_close_the_momentum_balance(short_runs):
+    """Between log rows the total linear and angular momentum change by the thrusters' impulse
+    columns (the only external actuators): the plant applies what the log says."""
+    log = short_runs["compiled"].log
+    dP = np.diff(log["momentum_linear"], axis=0)
+    dL = np.diff(log["momentum_angular"], axis=0)
+    JP, JL = log["impulse_base_force"][1:], log["impulse_angular_com"][1:]
+    assert np.abs(JP).max() > 0.1  # (the thrusters fired)
+    np.testing.assert_allclose(dP, JP, atol=1e-6 * np.abs(JP).max() + 1e-9)
+    np.testing.assert_allclose(dL, JL, atol=1e-4 * np.abs(JL).max() + 1e-9)
+
+
+@pytest.mark.slow
+def test_pulse_metrics_are_what_the_periods_say(short_runs, pulsed):
+    r = short_runs["compiled"]
+    m = r.metrics
+    lay = pulsed.thruster_layout
+    assert m["thrusters"] == "pulsed"
+    assert m["valve_periods"] == math.ceil(21.5 / lay.valve_period)
+    # propellant = impulse / (Isp g0) with one Isp
+    assert m["propellant_kg"] == pytest.approx(m["total_impulse_Ns"] / (220.0 * 9.80665), rel=1e-12)
+    # the logged thrust integrates to the total impulse (rows every 10 ms, pulses whole ms:
+    # within one row's impulse per pulse)
+    dt_row = float(np.median(np.diff(r.log["t"])))
+    logged = float(r.log["thrust"].sum()) * dt_row
+    assert abs(logged - m["total_impulse_Ns"]) <= m["thruster_pulses"] * 22.0 * dt_row
+    assert 0 < m["thruster_duty_cycle_mean"] <= m["thruster_duty_cycle_max"] <= 1
+
+
+def test_pulse_starts_count_contiguous_openings():
+    T = 0.1
+    tau = np.array([[0.1, 0.02, 0.0], [0.1, 0.0, 0.05], [0.03, 0.02, 0.1], [0.0, 0.0, 0.1]])
+    s = _pulse_starts(tau, T)
+    # thruster 0: one pulse held open into the third period; 1: two; 2: closed at 0.05 s of
+    # period 1, so the opening of period 2 (held to the end) is a second pulse
+    assert s.sum(axis=0).tolist() == [1, 2, 2]
+    assert s[:, 0].tolist() == [True, False, False, False]

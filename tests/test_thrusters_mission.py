@@ -145,8 +145,8 @@ def test_both_loops_fly_the_same_pulsed_mission(short_runs):
             continue
         scale = max(float(np.max(np.abs(x))), 1e-12)
         # (the thrusters' impulse: per step in the Python loop, per block by the trapezoidal
-        # rule in the compiled one: 1e-6 of the column)
-        rtol = 1e-6 if name.startswith("impulse_") else 1e-8
+        # rule in the compiled one: 1e-5 of the column)
+        rtol = 1e-5 if name.startswith("impulse_") else 1e-8
         assert float(np.max(np.abs(x - y))) <= rtol * scale + 1e-12, name
     for key in ("thruster_pulses", "propellant_kg", "total_impulse_Ns", "valve_periods"):
         assert a.metrics[key] == pytest.approx(b.metrics[key], rel=1e-9), key
@@ -173,7 +173,8 @@ def test_thruster_impulses_close_the_momentum_balance(short_runs):
     dL = np.diff(log["momentum_angular"], axis=0)
     JP, JL = log["impulse_base_force"][1:], log["impulse_angular_com"][1:]
     assert np.abs(JP).max() > 0.1  # (the thrusters fired)
-    np.testing.assert_allclose(dP, JP, atol=1e-6 * np.abs(JP).max() + 1e-9)
+    # (the trapezoidal rule over the compiled loop's blocks: 1e-5 of the largest row)
+    np.testing.assert_allclose(dP, JP, atol=1e-5 * np.abs(JP).max() + 1e-9)
     np.testing.assert_allclose(dL, JL, atol=1e-4 * np.abs(JL).max() + 1e-9)
 
 

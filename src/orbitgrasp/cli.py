@@ -37,10 +37,21 @@ SUMMARY_ROWS = [
     ("final_wheel_momentum_Nms", "  of which in the wheels", "Nms"),
     ("final_body_angular_momentum_Nms", "  in the bodies (total - wheels)", "Nms"),
     ("post_grasp_peak_body_angular_momentum_Nms", "peak body angular momentum, post-grasp", "Nms"),
+    # on/off thrusters (model = "pulsed"; actuation/pulsed.py)
+    ("thruster_pulses", "thruster pulses, all thrusters", "-"),
+    ("thruster_pulses_per_s", "pulses per s, busiest thruster", "1/s"),
+    ("thruster_pulses_per_s_at_rest", "  the same, the stack at rest", "1/s"),
+    ("propellant_kg", "propellant (hydrazine)", "kg"),
+    ("total_impulse_Ns", "total thruster impulse", "Ns"),
+    ("thruster_torque_period_max_Nm", "max thruster torque, valve-period mean", "Nm"),
+    ("thrust_force_error_rms_N", "commanded - realized force, RMS over periods", "N"),
+    ("thrust_torque_error_rms_Nm", "commanded - realized torque, RMS over periods", "Nm"),
     ("realtime_factor", "simulated s per wall s", "-"),
 ]
 _OPTIONAL_ROWS = {"post_grasp_stack_settling_time_s", "min_clearance_m", "joint_limit_hits",
-                  "post_grasp_peak_body_angular_momentum_Nms"}  # shown when the run has them
+                  "post_grasp_peak_body_angular_momentum_Nms", "thruster_pulses", "thruster_pulses_per_s",
+                  "thruster_pulses_per_s_at_rest", "propellant_kg", "total_impulse_Ns", "thruster_torque_period_max_Nm",
+                  "thrust_force_error_rms_N", "thrust_torque_error_rms_Nm"}  # shown when the run has them
 
 
 def _fmt(v) -> str:

@@ -219,7 +219,7 @@ class CompiledLoop:
         same bookkeeping as :meth:`MujocoPlant.step`: ``DONE``, ``DIVERGED`` or ``EVENT``."""
         plant = self.plant
         t_start = plant.data.time
-        lever0 = plant.lever() if plant.thrusters is not None else None
+        lever0 = plant.lever() if plant.thrusters is not None and plant.thrust.any() else None  # (none: no thrust)
         status = self._loop.plant_step()
         self._monitored(self._loop.take(), t_start, 1, lever0)  # (no control step: no peaks, no counters)
         if status == EVENT:
@@ -241,7 +241,7 @@ class CompiledLoop:
         else:
             times, normals = self._none, self._no_normals
         t_start = plant.data.time
-        lever0 = plant.lever() if plant.thrusters is not None else None
+        lever0 = plant.lever() if plant.thrusters is not None and plant.thrust.any() else None  # (none: no thrust)
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
                                 before_plant, times, normals)
         taken = loop.take()

@@ -279,6 +279,8 @@ def run_mission(
                     snapshots["grasp"] = plant.body_poses()
                 plant.close_grasp()
                 capture = (t, chk)
+                if pulsed is not None and scenario.spec.servicer.thrusters.post_grasp_deadband_fraction is not None:
+                    pulsed.set_deadband(scenario.spec.servicer.thrusters.post_grasp_deadband_fraction)
                 meas = plant.measure()
                 if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
                     fail_thruster()

@@ -118,13 +118,16 @@ class ThrusterSpec(_Strict):
                           "or 'custom' with [[servicer.thrusters.layout.thruster]] entries)")
     deadband_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
         None, description="pulsed: the modulator's arming level as a fraction of f_max (default 0.01; disarm at half)")
+    post_grasp_deadband_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
+        None, description="pulsed: the arming level from the grasp on (default: deadband_fraction)")
 
     @model_validator(mode="after")
     def _layout_for_pulsed(self):
         if self.model == "pulsed" and self.layout is None:
             raise ValueError("model 'pulsed' needs a layout (a bundled name such as 'sim', or a table)")
-        if self.model == "ideal" and (self.layout is not None or self.deadband_fraction is not None):
-            raise ValueError("layout and deadband_fraction are for model = 'pulsed' (model is 'ideal')")
+        if self.model == "ideal" and (self.layout is not None or self.deadband_fraction is not None
+                                      or self.post_grasp_deadband_fraction is not None):
+            raise ValueError("layout and the deadband fractions are for model = 'pulsed' (model is 'ideal')")
         return self
 
 
@@ -595,6 +598,9 @@ def resolve(spec: ScenarioSpec, source: str = "<string>", spec_dir: Path | None 
               f"a grasp point the servicer can reach (it is {reach:.2f} m from the base, the arm is {arm_len:.2f} m long)")
 
     layout, torque_box = _thruster_layout(s.servicer, source, spec_dir)
+    if layout is not None and s.faults.thruster_torque_axis_failed >= 0:
+        _fail(source, "faults.thruster_torque_axis_failed",
+              "no failed torque axis with model = 'pulsed' (leave the thruster out of a custom layout instead)")
     g = s.gains
     scenario = Scenario(
         name=s.name,

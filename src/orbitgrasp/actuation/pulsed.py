@@ -75,6 +75,13 @@ class PulsedThrusters:
         self._zero = np.zeros(layout.count)
         self.periods: list[tuple] = []  # (t, commanded wrench (6,), realized mean wrench (6,), exact, on-times (N,))
 
+    def set_deadband(self, fraction: float) -> None:
+        """New arming level ``fraction f_max`` (disarm at half of it) from the next period on; the
+        triggers' states and the remainders are kept."""
+        trig = self.modulator.trigger
+        trig.on = float(fraction) * self.layout.max_force
+        trig.off = 0.5 * trig.on
+
     # ------------------------------------------------------------------------------------------
     def is_period_start(self, k: int) -> bool:
         return k % self.P == 0

@@ -10,7 +10,8 @@ The claims (paper Sec. IV, Table III; /docs/assumptions.md for what the paper le
   after the grasp ("exceeded by no more than 3 %", Sec. IV-C), forces and torques apart;
 * with the torque QP (eqs. 23-25), the approach's base torque goes to the wheels
   (thrusters below :data:`APPROACH_THRUSTER_FRACTION` of ``tau_b,max``) and the post-grasp
-  thruster torque stays within ``tau_b,max``;
+  thruster torque stays within ``tau_b,max`` (on/off thrusters: the torque averaged over each
+  valve period, ``thruster_torque_period_max_Nm``; a single open valve gives its full torque);
 * configuration safety (Table I, T2; Sec. IV-B: the collision risk of Fig. 2 mitigated): no
   unplanned contact, and every pair of bodies at least the scenario's clearance margin apart
   (``[contact] clearance_margin_m``) throughout the run;
@@ -111,7 +112,12 @@ def paper_verdict(metrics: dict, scenario_name: str, tau_b_max=None,
     else:
         checks.append(_at_most("approach thruster torque ~ 0 (to the wheels)", m.get("approach_max_thruster_torque_Nm"),
                                None if tau is None else APPROACH_THRUSTER_FRACTION * tau, "Nm"))
-        if captured:
+        if captured and m.get("thruster_torque_period_max_Nm") is not None:
+            # on/off thrusters: each valve gives 0 or f_max; the claim is on the mean over each
+            # valve period (over the whole mission, approach included), as issue 17 states it
+            checks.append(_at_most("thruster torque, valve-period mean <= tau_b,max", m.get("thruster_torque_period_max_Nm"),
+                                   tau, "Nm"))
+        elif captured:
             checks.append(_at_most("post-grasp thruster torque <= tau_b,max", m.get("post_grasp_max_thruster_torque_Nm"), tau, "Nm"))
         else:
             checks.append(Check("post-grasp thruster torque <= tau_b,max", None, tau, "Nm", None, "no capture"))

@@ -306,7 +306,7 @@ def _thrust_torque(log: dict, meta: dict, t: np.ndarray, T: int) -> tuple[np.nda
     tb = _vec(log, "base_torque", T, 3)
     period = meta.get("valve_period_s")
     if meta.get("thrusters") == "pulsed" and period:
-        return tb, _period_mean(t, tb, float(period)), "realized by on/off thrusters (thin: valves, bold: period mean)"
+        return tb, _period_mean(t, tb, float(period)), "on/off (thin; bold: valve-period mean)"
     return tb, None, ""
 
 
@@ -438,7 +438,8 @@ def _fig5_left(ax: np.ndarray, log: dict, meta: dict, t: np.ndarray, m: np.ndarr
     # (vi) torques
     tb, tb_mean, how = _thrust_torque(log, meta, t, T)
     ax2, handles = _torque_panel(ax[5], x, tb[m], _vec(log, "wheel_torque", T)[m],
-                                 f"(a.vi) thruster torque τ_b {how} and reaction-wheel torques τ_r".replace("  ", " "),
+                                 f"(a.vi) thruster torque τ_b {how}, wheels τ_r" if how else
+                                 "(a.vi) thruster torque τ_b and reaction-wheel torques τ_r",
                                  None, None if tb_mean is None else tb_mean[m])
     common(ax[5])
     handles = handles + [h for h in ax[5].get_lines() if h.get_label() == "grasp"]
@@ -522,7 +523,7 @@ def _fig5_right(ax: np.ndarray, log: dict, meta: dict, t: np.ndarray, m: np.ndar
     # (vi) torques
     tb, tb_mean, how = _thrust_torque(log, meta, t, T)
     ax2, handles = _torque_panel(ax[5], x, tb[m], _vec(log, "wheel_torque", T)[m],
-                                 titles[5].replace("τ_b", f"τ_b {how}" if how else "τ_b"), _taumax(meta),
+                                 f"(b.vi) thruster torque τ_b {how}, wheels τ_r" if how else titles[5], _taumax(meta),
                                  None if tb_mean is None else tb_mean[m])
     common(ax[5])
     handles = handles + [h for h in ax[5].get_lines() if h.get_label() == "grasp"]

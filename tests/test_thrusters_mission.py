@@ -203,3 +203,54 @@ def test_pulse_starts_count_contiguous_openings():
     # period 1, so the opening of period 2 (held to the end) is a second pulse
     assert s.sum(axis=0).tolist() == [1, 2, 2]
     assert s[:, 0].tolist() == [True, False, False, False]
+
+
+# --------------------------------------------------------------------------------------------
+# the shipped scenario and its noisy twin (issue 17's goals)
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    return {name: run_mission(load_scenario(name)) for name in ("sim_pulsed", "hard/pulsed_noise")}
+
+
+@pytest.mark.slow
+def test_sim_pulsed_meets_the_goals(shipped):
+    m = shipped["sim_pulsed"].metrics
+    assert m["captured"] and m["thrusters"] == "pulsed"
+    assert m["approach_max_ee_position_error_m"] <= 1e-4
+    assert m["approach_max_ee_orientation_error_deg"] <= 1e-2
+    assert m["post_grasp_max_force_ratio"] <= 1.03 and m["post_grasp_max_torque_ratio"] <= 1.03
+    assert m["thruster_torque_period_max_Nm"] <= 15.0
+    assert m["post_grasp_stack_settled"]
+    # what ideal thrusters would burn for the commanded force is reported beside the propellant
+    assert m["propellant_kg"] > 0 and m["propellant_commanded_force_kg"] > 0
+    assert m["mission_loop"] == "compiled"
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 17 goal not met: a late corrective pulse (t = 129 s) lifts a joint "
+                                       "above 0.1 deg/s, so the joints are not settled to the end")
+def test_sim_pulsed_joints_settle_within_one_and_a_half_times_the_ideal(shipped):
+    m = shipped["sim_pulsed"].metrics
+    ideal = 8.6  # s: SIM with ideal thrusters (the README's table)
+    assert m["post_grasp_settling_time_s"] is not None and m["post_grasp_settling_time_s"] <= 1.5 * ideal
+
+
+@pytest.mark.slow
+def test_pulsed_with_sensor_noise_is_captured_and_quiet_at_rest(shipped):
+    m = shipped["hard/pulsed_noise"].metrics
+    assert m["captured"] and m["post_grasp_stack_settled"]
+    assert m["thruster_pulses_per_s_at_rest"] is not None and m["thruster_pulses_per_s_at_rest"] <= 2.0
+
+
+def test_the_pulsed_variant_takes_sim_pulsed_settings():
+    from orbitgrasp.control.variants import pulsed_overrides
+    from orbitgrasp.scenario import merge
+
+    over = pulsed_overrides()
+    assert over["servicer"]["thrusters"]["model"] == "pulsed" and "name" not in over
+    s = load_scenario("hil", merge({}, over))
+    assert s.thruster_layout is not None and s.spec.qp.post_grasp_Q_tau_b == 1.0
+    # the pods on HIL's own base
+    assert np.max(np.abs(s.thruster_layout.positions[:, 0])) == pytest.approx(s.servicer.base.half_extents[0] + 0.1)

@@ -223,8 +223,7 @@ def test_sim_pulsed_meets_the_goals(shipped):
     assert m["post_grasp_max_force_ratio"] <= 1.03 and m["post_grasp_max_torque_ratio"] <= 1.03
     assert m["thruster_torque_period_max_Nm"] <= 15.0
     assert m["post_grasp_stack_settled"]
-    # what ideal thrusters would burn for the commanded force is reported beside the propellant
-    assert m["propellant_kg"] > 0 and m["propellant_commanded_force_kg"] > 0
+    assert m["propellant_kg"] > 0 and m["total_impulse_Ns"] > 0
     assert m["mission_loop"] == "compiled"
 
 

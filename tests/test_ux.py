@@ -272,7 +272,7 @@ def short_run(tmp_path_factory):
 
 
 def test_every_log_column_has_an_entry_in_the_dictionary(short_run):
-    from orbitgrasp.analysis.logschema import BODY_ENTRIES, LOG_ENTRIES, describe
+    from orbitgrasp.analysis.logschema import BODY_ENTRIES, LOG_ENTRIES, OPTIONAL_LOG_ENTRIES, describe
 
     out, _ = short_run
     for fname, table in (("log.parquet", LOG_ENTRIES), ("bodies.parquet", BODY_ENTRIES)):
@@ -287,7 +287,7 @@ def test_every_log_column_has_an_entry_in_the_dictionary(short_run):
     assert schema.field("F_c[0]").metadata[b"unit"] == b"N"
     assert b"E axes" in schema.field("F_c[0]").metadata[b"frame"]
     assert schema.field("base_twist[4]").metadata[b"unit"] == b"rad/s"
-    names = {e.name for e in LOG_ENTRIES}
+    names = {e.name for e in LOG_ENTRIES} - OPTIONAL_LOG_ENTRIES  # (tests/test_thrusters_mission.py: thrust)
     written = {re.sub(r"\[\d+\]$", "", f.name) for f in schema}
     assert not names - written, f"dictionary entries no run writes: {names - written}"
 

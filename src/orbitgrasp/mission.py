@@ -188,8 +188,8 @@ def run_mission(
 
     def valves(k):  # the valve pattern of step k within its period (a valve may have closed)
         if pulsed is not None and not pulsed.is_period_start(k):
-            u = pulsed.thrust_at(k)
-            if not np.array_equal(u, plant.thrust):
+            u = pulsed.changed_at(k)
+            if u is not None and not np.array_equal(u, plant.thrust):
                 plant.set_thrust(u, pulsed.saturated)
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them

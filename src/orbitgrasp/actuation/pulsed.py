@@ -34,12 +34,11 @@ import numpy as np
 from ..errors import ThrusterLayoutError
 from .allocation import ThrusterAllocator
 from .modulation import DEADBAND_ON, PulseModulator
-from .thrusters import ThrusterLayout
+from .thrusters import G0, ThrusterLayout
 
 #: the pulse metrics of a mission (:meth:`PulsedThrusters.metrics`), for docs and reports
 METRIC_KEYS = (
-    "thruster_pulses", "thruster_pulses_per_s", "thruster_pulses_per_s_at_rest", "propellant_kg",
-    "propellant_commanded_force_kg", "total_impulse_Ns", "thruster_duty_cycle_mean", "thruster_duty_cycle_max",
+    "thruster_pulses", "thruster_pulses_per_s", "thruster_pulses_per_s_at_rest", "propellant_kg", "total_impulse_Ns", "thruster_duty_cycle_mean", "thruster_duty_cycle_max",
     "thrust_force_error_rms_N", "thrust_force_error_max_N", "thrust_torque_error_rms_Nm", "thrust_torque_error_max_Nm",
     "thruster_torque_period_max_Nm", "thrust_saturated_periods", "valve_periods",
 )
@@ -71,6 +70,7 @@ class PulsedThrusters:
         on = (DEADBAND_ON if deadband_fraction is None else float(deadband_fraction)) * layout.max_force
         self.modulator = PulseModulator.for_layout(layout, resolution=self.dt, on_level=on)
         self.k0 = None  # first step of the current period
+        self.next_close = 0  # no valve pattern changes before this step within the period
         self.on_steps = np.zeros(layout.count, dtype=np.int64)
         self._zero = np.zeros(layout.count)
         self.periods: list[tuple] = []  # (t, commanded wrench (6,), realized mean wrench (6,), exact, on-times (N,))
@@ -93,6 +93,8 @@ class PulsedThrusters:
         tau = self.modulator.step(a.forces)
         self.k0 = k
         self.on_steps = np.rint(tau / self.dt).astype(np.int64)
+        ends = self.on_steps[self.on_steps > 0]
+        self.next_close = k + int(ends.min()) if ends.size else k + self.P  # the first valve to close
         realized = self.layout.B @ (self.layout.max_force * tau) / self.modulator.T
         self.periods.append((t, np.concatenate([force, torque]), realized, a.exact, tau))
         return self.thrust_at(k)
@@ -102,6 +104,15 @@ class PulsedThrusters:
         if self.k0 is None:
             return self._zero
         return np.where(k - self.k0 < self.on_steps, self.layout.max_force, 0.0)
+
+    def changed_at(self, k: int) -> np.ndarray | None:
+        """The thrusts of step ``k`` if a valve closes at ``k`` (within the current period), else None."""
+        if k < self.next_close or self.k0 is None:
+            return None
+        u = self.thrust_at(k)
+        later = self.on_steps[self.k0 + self.on_steps > k]
+        self.next_close = self.k0 + int(later.min()) if later.size else self.k0 + self.P
+        return u
 
     def next_change(self, k: int) -> int:
         """The first step after ``k`` at which the valve pattern may change (a closing valve or
@@ -144,9 +155,6 @@ class PulsedThrusters:
         impulse = tau * lay.max_force  # (periods, N) N s
         out["total_impulse_Ns"] = float(impulse.sum())
         out["propellant_kg"] = float((impulse @ lay.propellant_per_impulse).sum())
-        # what ideal thrusters would burn for the commanded force alone: int |f| dt / (Isp g0)
-        out["propellant_commanded_force_kg"] = float(np.linalg.norm(cmd[:, :3], axis=1).sum() * mod.T
-                                                     * lay.propellant_per_impulse.mean())
         duty = tau.sum(axis=0) / (n * mod.T)
         out["thruster_duty_cycle_mean"] = float(duty.mean())
         out["thruster_duty_cycle_max"] = float(duty.max())
@@ -178,3 +186,16 @@ def _pulse_starts(tau: np.ndarray, T: float) -> np.ndarray:
     held = np.zeros_like(opened)
     held[1:] = tau[:-1] >= T * (1 - 1e-12)
     return opened & ~held
+
+
+def ideal_propellant_kg(log: dict, isp_s: float) -> float:
+    """What ideal (continuous) thrusters of specific impulse ``isp_s`` (s) would burn for the
+    base force of a run's log: ``int |f_b| dt / (Isp g0)`` (kg), by the rectangle rule on the
+    log rows (``t``, ``base_force``; rows every ``log_every`` steps). The lower bound of any
+    layout: the torque is free (couples), and no thruster pushes against another."""
+    t = np.asarray(log["t"], float)
+    f = np.linalg.norm(np.asarray(log["base_force"], float), axis=1)
+    if len(t) < 2:
+        return 0.0
+    dt = np.diff(t, append=t[-1] + (t[-1] - t[-2]))
+    return float(np.sum(f * dt) / (isp_s * G0))

@@ -132,6 +132,9 @@ BODY_ENTRIES: tuple[Entry, ...] = (
     Entry("<body>.q", "-", "body to W", "attitude of MuJoCo body <body>, unit quaternion (x, y, z, w)", _QUAT),
 )
 
+#: entries only some runs write: ``thrust`` (on/off thrusters, ``[servicer.thrusters] model = "pulsed"``)
+OPTIONAL_LOG_ENTRIES = frozenset({"thrust"})
+
 _BY_NAME = {e.name: e for e in LOG_ENTRIES}
 _INDEXED = re.compile(r"^(?P<name>.*)\[(?P<index>\d+)\]$")
 

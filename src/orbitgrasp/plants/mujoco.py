@@ -188,6 +188,7 @@ class MujocoPlant:
         self.joint_torque_limit = servicer.arm.effort_limit
         self.wheel_torque_limit = np.array([w.torque_limit for w in servicer.wheels])
         self.wheel_speed_limit = np.array([w.speed_limit for w in servicer.wheels])
+        self._motor_limit = np.concatenate([self.joint_torque_limit, self.wheel_torque_limit])  # (pulsed_saturated)
         self.applied = Command(np.zeros(3), np.zeros(3), np.zeros(self.n), np.zeros(self.r))
         self.grasped = False
         self.saturated = False
@@ -452,8 +453,7 @@ class MujocoPlant:
     def pulsed_saturated(self, motor_torques) -> bool:
         """On/off thrusters: ``saturated`` is the valve period's allocation saturating, or an arm
         or wheel motor at its torque limit (the compiled loop knows no more than that)."""
-        limit = np.concatenate([self.joint_torque_limit, self.wheel_torque_limit])
-        return self.thrust_saturated or bool(np.any(np.abs(motor_torques) >= limit))
+        return self.thrust_saturated or bool(np.any(np.abs(motor_torques) >= self._motor_limit))
 
     def add_thrust_impulse(self, R0: np.ndarray, r0: np.ndarray, dt: float) -> None:
         """Add the thrusters' impulse over ``dt`` seconds during which their thrust was constant

@@ -374,8 +374,9 @@ class MujocoPlant:
         imp["impulse_angular_com"] += (tau_w + cross3(r, f_w)) * h
         if self.thrusters is not None:
             imp["impulse_base_force"] += f_w * h
-        elif not end:
-            imp["impulse_base_force"] += f_w * dt
+        if not end:
+            if self.thrusters is None:
+                imp["impulse_base_force"] += f_w * dt
             imp["impulse_joint"] += a.joint_torques * dt
             imp["impulse_wheel"] += a.wheel_torques * dt
 

@@ -43,6 +43,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         thruster_torque_limit=scenario.thruster_torque_limit,
         weld_time_constant=sim.weld_time_constant_s,
         weld_damping_ratio=sim.weld_damping_ratio,
+        grasp_envelope=scenario.spec.contact.grasp_envelope_m,
         thrusters=scenario.thruster_layout,
     )
     plant.reset(
@@ -180,6 +181,8 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
+    if fast is not None:
+        fast.capture_window(t_check, deadline, tol)
     pulsed = _pulsed_thrusters(scenario, plant)
 
     def valve_period(k, cmd):  # on/off thrusters: the period that starts at step k (actuation/pulsed.py)
@@ -205,7 +208,7 @@ def run_mission(
 
     def events() -> bool:  # after plant steps: False if an unplanned contact ends the mission
         nonlocal outcome, collision
-        if len(plant.limit_hits) > len(limit_reported):
+        if plant.limit_hit_count() > len(limit_reported):
             for name, h in plant.limit_hits.items():
                 if name not in limit_reported:
                     limit_reported.add(name)
@@ -239,13 +242,18 @@ def run_mission(
     while True:
         valves(k)
         if fast is not None and k < steps and k != declined:
-            # a block of plain steps in the compiled loop (fastloop.py); a logged step alone,
-            # stopped before its plant step (and so is the first step of a valve period)
-            logged = k % every == 0 or (poses is not None and k % pose_every == 0)
-            logged = logged or (pulsed is not None and pulsed.is_period_start(k))
-            count = fast.plain_steps(1 if logged else min(next_logged(k), steps) - k, t_check)
+            # a block of plain steps in the compiled loop (fastloop.py) up to and including the
+            # next logged step, stopped before that step's plant step (one call per log row; the
+            # first step of a valve period and a step at which a valve closes stop it too)
+            if (k % every == 0 or (poses is not None and k % pose_every == 0)
+                    or (pulsed is not None and pulsed.is_period_start(k))):
+                want, stop = 1, True
+            else:
+                j = next_logged(k)
+                want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+            count = fast.plain_steps(want, t_check)
             if count:
-                done, status, cmd = fast.run(count, logged, rec)
+                done, status, cmd = fast.run(count, stop and count == want, rec)
                 k += done
                 if status == fastloop.PYTHON:  # declined: the Python path takes step k
                     declined = k
@@ -259,6 +267,8 @@ def run_mission(
                 if status == fastloop.BEFORE_PLANT:  # log, then its plant step (in the compiled loop)
                     if pulsed is not None and pulsed.is_period_start(k - 1):
                         valve_period(k - 1, cmd)
+                    else:  # (a valve that closes at this step)
+                        valves(k - 1)
                     log_rows(k - 1, plant.measure(), cmd)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))

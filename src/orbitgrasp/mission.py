@@ -194,6 +194,7 @@ def run_mission(
             u = pulsed.changed_at(k)
             if u is not None and not np.array_equal(u, plant.thrust):
                 plant.set_thrust(u, pulsed.saturated)
+                rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:

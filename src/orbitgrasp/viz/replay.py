@@ -205,6 +205,8 @@ def _legend(mesh: SceneMesh) -> list[dict]:
     add("reaction wheels", body="wheel1")
     add("client", geom="client")
     add("grasp handle", geom="handle")
+    if any(k.startswith("thr_") for k in mesh.sites):  # on/off thrusters: the plume of an open valve
+        items.append({"label": "thruster plume (valve open)", "rgba": [1.0, 0.353, 0.078, 0.85]})
     return items
 
 

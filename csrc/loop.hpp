@@ -76,11 +76,14 @@ class Loop {
   // (joint_torque_limit, wheel_torque_limit, wheel_speed_limit), MuJoCo (model, data, forward,
   // forward_skip, runge_kutta, step: addresses; stage_vel, rk4, substeps).
   // ctrl: F_c_max (6, the force QP's limits), F_max (6, the peak ratios' scale), force_model
-  // (0 full, 1 first-order, 2 robust), force_qp, torque_qp, max_generalized_force, x_prev_force
+  // (0 full, 1 first-order, 2 robust, 3 robust-set: the core's client set), force_qp, torque_qp, max_generalized_force, x_prev_force
   // (6), x_prev_torque (r): the Python QPs' warm-start buffers, force_rows, torque_rows; with
   // sensors (SensorModel.active) also sensor_sigma (K), sensor_delay (rows, L), sensor_state
   // (int64: rows filled, block cursor), client_rate_scale, base_attitude_noise and
-  // client_attitude_noise (bool: sigma > 0).
+  // client_attitude_noise (bool: sigma > 0). Actuators that are not ideal
+  // (actuation/nonideal.py CommandPath), each optional: actuator_lag_alpha with actuator_lag_tau
+  // (n, the lag state, shared with Python), actuator_ripple_amplitude, actuator_ripple_periods,
+  // actuator_ripple_phase (r), actuator_E_f, actuator_E_t (3x3).
   Loop(Core& core, const py::dict& plant, const py::dict& ctrl)
       : core_(core), n_(core.n_), r_(core.r_), N_(core.N_),
         fqp_(6, ctrl["force_rows"].cast<int>()), tqp_(std::max(core.r_, 1), ctrl["torque_rows"].cast<int>()) {
@@ -176,6 +179,22 @@ class Loop {
     max_gen_force_ = ctrl["max_generalized_force"].cast<double>();
     x_prev_f_ = arr(ctrl, "x_prev_force");
     x_prev_t_ = r_ > 0 ? arr(ctrl, "x_prev_torque") : nullptr;
+    if (ctrl.contains("actuator_lag_alpha")) {
+      lag_alpha_ = ctrl["actuator_lag_alpha"].cast<double>();
+      lag_tau_ = arr(ctrl, "actuator_lag_tau");
+      if (ctrl["actuator_lag_tau"].cast<DArray>().size() != n_) throw std::invalid_argument("loop: actuator_lag_tau is not n long");
+    }
+    if (ctrl.contains("actuator_ripple_phase")) {
+      ripple_amp_ = ctrl["actuator_ripple_amplitude"].cast<double>();
+      ripple_periods_ = ctrl["actuator_ripple_periods"].cast<double>();
+      ripple_phase_ = ctrl["actuator_ripple_phase"].cast<VectorXd>();
+      if (ripple_phase_.size() != r_) throw std::invalid_argument("loop: actuator_ripple_phase is not r long");
+    }
+    if (ctrl.contains("actuator_E_f")) {
+      thruster_error_ = true;
+      E_f_ = ctrl["actuator_E_f"].cast<Eigen::Matrix3d>();
+      E_t_ = ctrl["actuator_E_t"].cast<Eigen::Matrix3d>();
+    }
     if (r_ > 0 && ctrl.contains("x_prev_fallback")) {  // TorqueRedistributionQP._best_effort's QP
       fallback_rows_ = ctrl["fallback_rows"].cast<int>();
       wheel_rows_ = ctrl["wheel_rows"].cast<int>();
@@ -429,6 +448,12 @@ class Loop {
   double min_clear_ = std::numeric_limits<double>::infinity();
   long min_pair_ = -1, min_step_ = 0, since_take_ = 0;
   Vec6 F_c_max_, F_max_;
+  // actuators that are not ideal (command_path)
+  double lag_alpha_ = 0.0, ripple_amp_ = 0.0, ripple_periods_ = 0.0;
+  double* lag_tau_ = nullptr;
+  VectorXd ripple_phase_;
+  bool thruster_error_ = false;
+  Eigen::Matrix3d E_f_, E_t_;
   int force_model_;
   bool force_qp_on_, torque_qp_on_;
   double max_gen_force_;
@@ -650,15 +675,14 @@ class Loop {
       int fs = 0, ff = 0, tf = 0;
       if (post && force_qp_on_) {  // steps 5-7, eqs. (19)-(22): ForceLimitQP.solve_problem
         c.force_problem(F_c_max_, force_model_);
-        if (c.fC.rows() != fqp_.nc()) throw std::logic_error("force QP size");
+        if (c.fC.rows() != fqp_.nc()) fqp_ = DaqpQP(6, static_cast<int>(c.fC.rows()));  // robust-set: a new set
         ++fs;
         if (!fqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_)) {
           ++ff;
           force_ok_ = false;
         } else {
           F_e_ = fqp_.x();
-          const Vec6 Fc = c.fC.topRows(6) * F_e_ + c.Bf;
-          for (int k = 0; k < 6; ++k) force_active_ = force_active_ || std::abs(Fc(k)) >= F_c_max_(k) * (1 - 1e-6);
+          force_active_ = c.force_active(F_e_, F_c_max_);  // (every client's rows with robust-set)
         }
       }
       VectorXd F_r = c.Fp.tail(r);
@@ -733,10 +757,31 @@ class Loop {
       if (std::abs(w) >= wheel_speed_limit_(j) && sgn(tr) == sgn(w)) tr = 0.0;
     }
     saturated_ = (applied_.array() != G_.array()).any();
+    command_path();
     std::fill(qfrc_applied_, qfrc_applied_ + nv_, 0.0);
     Eigen::Map<Vector3d> f_base(qfrc_applied_);
     f_base = R_base_ * applied_.head<3>();
     for (int j = 0; j < 3 + n + r; ++j) qfrc_applied_[tau_dof_[j]] = applied_(3 + j);
+  }
+
+  // actuation/nonideal.py CommandPath.__call__: joint torque lag, wheel ripple, thruster error
+  void command_path() {
+    const int n = n_;
+    if (lag_tau_ != nullptr) {
+      for (int j = 0; j < n; ++j) {
+        lag_tau_[j] = lag_tau_[j] + lag_alpha_ * (applied_(6 + j) - lag_tau_[j]);
+        applied_(6 + j) = lag_tau_[j];
+      }
+    }
+    if (ripple_phase_.size() > 0) {
+      for (int j = 0; j < r_; ++j)
+        applied_(6 + n + j) *= 1.0 + ripple_amp_ * std::sin(ripple_periods_ * qpos_[wheel_qpos_[j]] + ripple_phase_(j));
+    }
+    if (thruster_error_) {
+      const Vector3d f = applied_.head<3>(), t = applied_.segment<3>(3);
+      applied_.head<3>() = E_f_ * f;
+      applied_.segment<3>(3) = E_t_ * t;
+    }
   }
 
   // the Recorder's peak_* columns (mission.run_mission)

@@ -168,6 +168,19 @@ def test_force_qp_constructor_checks_and_sizes():
     assert ForceLimitQP(F_MAX, "robust-set", "proxsuite").qp_for_rows(13).backend == "proxsuite"
 
 
+@pytest.mark.parametrize("backend", ["daqp", "proxsuite"])
+def test_force_qp_failure_returns_the_nominal_flagged(backend):
+    qp = ForceLimitQP(F_MAX, "full", backend)
+    F_nom = np.array([1.0, 2, 3, 0, 0, 0])
+    res = qp.solve(F_nom, np.zeros((6, 6)), np.array([100.0, 0, 0, 0, 0, 0]), np.eye(3), np.zeros(6), np.zeros(6))
+    assert res.ok is False and res.active is False and isinstance(res.iterations, int)
+    np.testing.assert_array_equal(res.x, F_nom)
+    assert res.x is not F_nom and qp.failures == 1 and qp.solves == 1
+    res = qp.solve(np.array([30.0, 0, 0, 0, 0, 0]), -np.eye(6), np.zeros(6), np.eye(3), np.zeros(6), np.zeros(6))
+    assert res.ok is True and res.active is True and isinstance(res.iterations, int) and res.iterations >= 1
+    assert qp.failures == 1 and qp.solves == 2
+
+
 def test_first_order_model_ignores_the_given_map():
     qp = ForceLimitQP(F_MAX, "first-order")
     S = np.eye(6) * 3.0
@@ -223,18 +236,23 @@ def test_torque_qp_equals_an_independent_solver(backend):
     for i in range(10):
         G = rng.normal(size=6 + N + R_W) * 4.0
         G[3:6] *= 2.0
-        speed = (rng.normal(size=R_W) * 10.0, rng.normal(size=R_W) * 2.0, Mrr, 60.0, 0.5) if i % 2 else None
+        # wheels near their speed limit (50-59 of 60 rad/s, either sign): the speed rows bind
+        wr = rng.choice([-1.0, 1.0], R_W) * rng.uniform(50.0, 59.0, R_W)
+        speed = (wr, rng.normal(size=R_W) * 2.0, Mrr, 60.0, 0.5) if i % 2 else None
         res = qp.solve(G, J, 0.5, 1.0, np.zeros(R_W), speed=speed)
         if not res.ok:
             continue
         _torque_check(res.x, G, J, 0.5, 1.0, np.full(3, 6.0), wt, speed)
         active += res.active
         checked += 1
-    assert checked >= 8 and active >= 3
+    assert checked >= 6 and active >= 3
     assert qp.solves == 10 and qp.failures == 10 - checked
     # the speed rows made a solver of their own (5 + 4 rows), kept for its warm start
     assert set(qp._qps) == {9} and qp.qp_for_rows(9) is qp._qps[9] and qp.qp_for_rows(5) is qp._qp
     assert qp._qps[9].nx == R_W and qp._qps[9].backend == backend
+    a = qp.qp_for_rows(11)
+    assert qp.qp_for_rows(11) is a and a.nc == 11 and a.nx == R_W
+    assert TorqueRedistributionQP(N, R_W, np.full(3, 1.0), backend="proxsuite").qp_for_rows(8).backend == "proxsuite"
 
 
 def test_torque_qp_by_hand_one_wheel_per_axis():
@@ -256,12 +274,17 @@ def test_torque_qp_by_hand_one_wheel_per_axis():
     qp3 = TorqueRedistributionQP(n, r, np.full(3, 3.0))
     res = qp3.solve(G, J, 1.0, 1.0, np.zeros(r))
     np.testing.assert_allclose(res.x, [-2.0, 0.0, -3.0], atol=1e-7)
-    assert res.ok and res.active
+    assert res.ok and res.active and isinstance(res.iterations, int) and res.iterations >= 1
+    # limits of 7 Nm: tau_b = (2, -2, 4) is inside (while tb - F = (6, -2, 8) would not be)
+    res = TorqueRedistributionQP(n, r, np.full(3, 7.0)).solve(G, J, 1.0, 1.0, np.zeros(r))
+    np.testing.assert_allclose(res.x, [-2.0, 0.0, -2.0], atol=1e-7)
+    assert res.ok and not res.active
     # wheel z limited to 3.5 Nm: tau_r,z = -2 + F_z >= -3.5 cannot hold with F_z = -3 and tau_b,z
     # <= 3 needs F_z <= -3: F_z in [-1.5 - ..]: infeasible -> best effort within the wheel limits
     qpw = TorqueRedistributionQP(n, r, np.full(3, 3.0), wheel_torque_max=np.array([9.0, 9.0, 0.5]))
     res = qpw.solve(G, J, 1.0, 1.0, np.zeros(r))
-    assert not res.ok and res.active and qpw.failures == 1 and qpw.solves == 1
+    assert res.ok is False and res.active is True and qpw.failures == 1 and qpw.solves == 1
+    assert isinstance(res.iterations, int) and res.iterations >= 1
     # best effort: min |tau_b|^2 s.t. |tw + F| <= wt: F_x = -4 (tau_b,x = 0), F_y = 2 (0),
     # F_z = -6 clipped to -2 - (-0.5) ... |(-2) + F_z| <= 0.5: F_z in [1.5, 2.5], nearest -6: 1.5
     np.testing.assert_allclose(res.x, [-4.0, 2.0, 1.5], atol=1e-6)
@@ -314,12 +337,18 @@ def test_torque_qp_best_effort_paths():
     tw = G[6 + N:]
     _assert_optimal(res.x, lambda F: Bt.T @ (G[3:6] + Bt @ F) + eps * F, _box(np.eye(R_W), tw, np.full(R_W, 0.5)))
     assert qp._fallback is not None and qp._fallback.nc == R_W
+    kept = qp._fallback
+    qp.solve(G, J, 1.0, 0.0, nominal)
+    assert qp._fallback is kept and qp.failures == 2  # the same rows: the same solver (its warm start)
     # speed rows that conflict with the motor limits (100 rad/s > 10 rad/s needs -9 Nm): the
     # motor rows are kept, the speed rows dropped
     qs = fresh()
-    res = qs.solve(Gm, J, 1.0, 0.0, nominal, speed=(np.full(R_W, 100.0), np.zeros(R_W), Mrr, 10.0, 0.1))
+    Gi = np.zeros(6 + N + R_W)
+    Gi[3:6] = [1.5, 1.5, 0.0]  # (a best effort with wheels inside their limits: not a vertex)
+    res = qs.solve(Gi, J, 1.0, 0.0, nominal, speed=(np.full(R_W, 100.0), np.zeros(R_W), Mrr, 10.0, 0.1))
     assert not res.ok and qs.failures == 1
-    _best_effort_check(res.x, Gm, J, 0.5)
+    assert np.sum(np.abs(np.abs(res.x) - 0.5) > 1e-3) >= 1
+    _best_effort_check(res.x, Gi, J, 0.5)
     assert qs._fallback.nc == 2 * R_W
     # speed rows tighter than the motor rows (|F| <= wmax M / h = 0.2): best effort within them
     qb = fresh()
@@ -376,6 +405,13 @@ def test_torque_qp_constructor():
     big = TorqueRedistributionQP(N, R_W, np.full(3, 15.0), wheel_torque_max=np.array([1e8, 1e8 - 1, np.nan, np.inf]))
     assert list(big.wheel_rows) == [1]  # 1e8 and above (and NaN) mean "no limit"
     assert TorqueRedistributionQP(N, R_W, np.full(3, 1.0), backend="proxsuite")._qp.backend == "proxsuite"
+    free = TorqueRedistributionQP(N, R_W, np.full(3, 1.0))
+    assert free.wheel_torque_max.shape == (R_W,) and np.all(free.wheel_torque_max == np.inf) and free._qp.nc == 3
+    pq = TorqueRedistributionQP(N, R_W, np.full(3, 1.0), wheel_torque_max=np.full(R_W, 0.5), backend="proxsuite")
+    G = np.zeros(6 + N + R_W)
+    G[3:6] = [30.0, -10.0, 5.0]
+    res = pq.solve(G, _wheel_map(), 1.0, 0.0, np.zeros(R_W))
+    assert not res.ok and pq._fallback.backend == "proxsuite"
 
 
 # ---------------------------------------------------------------- the solver wrapper
@@ -413,6 +449,144 @@ def test_dense_qp_takes_other_layouts_and_names_unknown_backends():
     ints = qp.solve(np.eye(2, dtype=int), np.array([-3, 4]), np.eye(2, dtype=int), np.array([-1, -1]), np.array([1, 1]))
     assert ints[1]
     np.testing.assert_allclose(ints[0], [1.0, -1.0], atol=1e-9)
+    # a read-only, Fortran-ordered problem with a binding, asymmetric row: copied, not misread
+    H2 = np.asfortranarray(np.array([[2.0, 0.5], [0.5, 1.0]]))
+    C2 = np.asfortranarray(np.array([[1.0, 2.0], [0.0, 1.0]]))
+    for a in (H2, C2):
+        a.setflags(write=False)
+    x, ok, _ = DenseQP(2, 2).solve(H2, np.array([-4.0, -4.0]), C2, np.array([-1e20, -1e20]), np.array([1.0, 1e20]))
+    assert ok
+    _assert_optimal(x, lambda z: H2 @ z + np.array([-4.0, -4.0]), [(-C2[:1], np.array([1.0]))], tol=1e-9)
     with pytest.raises(ValueError, match="unknown QP backend 'cvx'"):
         DenseQP(2, 2, "cvx")
     assert QPResult(np.zeros(1), True, False).iterations == 0
+
+
+# ---- issue 20: the last qp survivors (the proxsuite branch, daqp's retry, the fallbacks' arguments)
+
+
+class _RecordingProx:
+    """Stands in for the proxsuite QP object: forwards everything, records init/update/solve."""
+
+    def __init__(self, qp):
+        self.__dict__["_qp"], self.__dict__["calls"] = qp, []
+
+    def __getattr__(self, name):
+        attr = getattr(self._qp, name)
+        if name in ("init", "update", "solve"):
+            def rec(*a, **kw):
+                self.calls.append((name, tuple(sorted(kw))))
+                return attr(*a, **kw)
+            return rec
+        return attr
+
+
+def test_dense_qp_proxsuite_inits_once_then_updates_every_matrix_and_warm_starts():
+    """proxsuite: a problem of nx variables, no equality rows and nc inequality rows; the first
+    solve calls init, every later one update with all five arrays (H included: a changed Hessian
+    is a changed problem), and from the second solve on the iterate starts from the last result."""
+    import proxsuite
+
+    qp = DenseQP(2, 2, "proxsuite")
+    model = qp._qp.model
+    assert (model.dim, model.n_eq, model.n_in) == (2, 0, 2)
+    assert qp._qp.settings.initial_guess != proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    rec = qp._qp = _RecordingProx(qp._qp)
+    C = np.array([[1.0, 0.0], [0.0, 1.0]])
+    lo, hi = np.full(2, -10.0), np.full(2, 10.0)  # inactive: x = -H^-1 g
+    x, ok, _ = qp.solve(np.eye(2), np.array([-1.0, -2.0]), C, lo, hi)
+    assert ok
+    np.testing.assert_allclose(x, [1.0, 2.0], atol=1e-6)
+    assert qp._qp.settings.initial_guess == proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+    x, ok, _ = qp.solve(4.0 * np.eye(2), np.array([-1.0, -2.0]), C, lo, hi)  # only H changed
+    assert ok
+    np.testing.assert_allclose(x, [0.25, 0.5], atol=1e-6)
+    x, ok, _ = qp.solve(np.diag([1.0, 2.0]), np.array([-1.0, -2.0]), C, lo, hi)
+    np.testing.assert_allclose(x, [1.0, 1.0], atol=1e-6)
+    names = [c[0] for c in rec.calls]
+    assert names == ["init", "solve", "update", "solve", "update", "solve"]
+    assert rec.calls[2][1] == ("C", "H", "g", "l", "u")
+
+
+@pytest.mark.parametrize("which", ["g", "u", "l"])
+def test_dense_qp_copies_a_read_only_vector_for_daqp(which):
+    """daqp takes writable buffers only: a read-only g, u or l goes through the copy, and the
+    result is that of the same problem with writable arrays."""
+    H, C = np.eye(2), np.array([[1.0, 0.0], [1.0, 1.0]])
+    arrs = {"g": -np.array([3.0, -4.0]), "l": np.array([-1.0, -2.0]), "u": np.array([1.0, 1e20])}
+    arrs[which] = arrs[which].copy()
+    arrs[which].setflags(write=False)
+    x, ok, _ = DenseQP(2, 2).solve(H, arrs["g"], C, arrs["l"], arrs["u"])
+    assert ok
+    np.testing.assert_allclose(x, [1.0, -3.0], atol=1e-9)
+
+
+def test_force_qp_failure_reports_the_solvers_iterations(monkeypatch):
+    """A failed force QP returns the nominal F'_e, not ok, and the iterations the solver spent."""
+    monkeypatch.setattr(DenseQP, "solve", lambda self, H, g, C, l, u: (np.full(self.nx, np.nan), False, 17))
+    q = ForceLimitQP(F_MAX, "full")
+    F_e = np.arange(1.0, 7.0)
+    res = q.solve_problem(F_e, np.eye(6), np.zeros(6), np.eye(6), -np.ones(6), np.ones(6), np.zeros(6))
+    assert not res.ok and res.iterations == 17 and q.failures == 1
+    np.testing.assert_array_equal(res.x, F_e)
+
+
+def test_torque_qp_nan_demand_returns_the_nominal_through_the_rotation():
+    """A non-finite base-torque demand with no wheel rows: the QP fails, the best effort is not
+    finite, and the result is the nominal F'_r (rotated into y and back: the same vector)."""
+    J = _wheel_map()
+    qp = TorqueRedistributionQP(N, R_W, np.full(3, 1.0))
+    G = np.zeros(6 + N + R_W)
+    G[3:6] = [np.nan, 1.0, 0.0]
+    nominal = np.array([0.1, -0.2, 0.3, 0.4])
+    res = qp.solve(G, J, 1.0, 0.0, nominal)
+    assert not res.ok and qp.failures == 1
+    np.testing.assert_allclose(res.x, nominal, atol=1e-12)
+
+
+@pytest.mark.parametrize("a0", [5.0, -5.0])
+def test_torque_qp_speed_rows_shift_with_the_free_acceleration(a0):
+    """Speed rows |qdot_r + h (a0 + M_rr^-1 F'_r)| <= w_max with qdot_r = 0, h = 0.1 s,
+    M_rr = 0.1 I, w_max = 1 rad/s: F'_r in [(-10 - a0) / 10, (10 - a0) / 10] per wheel. The
+    wheel-torque objective wants F'_r = 2 (tw = -2, Q_tau_b = 0): the upper bound binds,
+    F'_r = (10 - a0) / 10 = 0.5 for a0 = 5 and 1.5 for a0 = -5."""
+    J = _wheel_map()
+    qp = TorqueRedistributionQP(N, R_W, np.full(3, 1e6))
+    G = np.zeros(6 + N + R_W)
+    G[6 + N:] = -2.0
+    speed = (np.zeros(R_W), np.full(R_W, a0), 0.1 * np.eye(R_W), 1.0, 0.1)
+    res = qp.solve(G, J, 0.0, 1.0, np.zeros(R_W), speed=speed)
+    assert res.ok
+    np.testing.assert_allclose(res.x, np.full(R_W, (10.0 - a0) / 10.0), atol=1e-6)
+
+
+def test_torque_qp_best_effort_keeps_the_motor_rows_and_their_optimum(monkeypatch):
+    """Speed rows that exclude the motor rows: the best effort is the optimum of min |tau_b|^2
+    within the motor rows alone (here an interior point: the wheels give all of tau_b); both fallback solvers are made with the
+    QP's own backend."""
+    import orbitgrasp.control.qp as qpmod
+
+    made = []
+
+    class Recording(DenseQP):
+        def __init__(self, nx, nc, backend="daqp"):
+            made.append((nc, backend))
+            super().__init__(nx, nc, "daqp")  # (solved by daqp: proxsuite spins on the infeasible one)
+
+    J = _wheel_map()
+    Bt = J[:, 3:6].T
+    G = np.zeros(6 + N + R_W)
+    G[3:6] = [0.3, -0.2, 0.1]  # (within what the wheels' 0.5 Nm can give: an interior optimum)
+    C = np.vstack([np.eye(R_W), np.eye(R_W)])
+    l = np.concatenate([np.full(R_W, -0.5), np.full(R_W, 5.0)])
+    u = np.concatenate([np.full(R_W, 0.5), np.full(R_W, 6.0)])
+    for backend in ("daqp", "proxsuite"):
+        made.clear()
+        qp = TorqueRedistributionQP(N, R_W, np.full(3, 1.0), wheel_torque_max=np.full(R_W, 0.5), backend=backend)
+        monkeypatch.setattr(qpmod, "DenseQP", Recording)
+        y = qp._best_effort(Bt, G[3:6], G[6 + N:], np.zeros(R_W), C, l, u)
+        monkeypatch.setattr(qpmod, "DenseQP", DenseQP)
+        assert made == [(2 * R_W, backend), (R_W, backend)]
+        assert np.all(np.abs(y) < 0.5 - 1e-3)
+        np.testing.assert_allclose(G[3:6] + Bt @ y, 0.0, atol=1e-6)  # the thrusters need nothing
+        _best_effort_check(y, G, J, 0.5)

@@ -29,6 +29,10 @@ SUMMARY_ROWS = [
     ("post_grasp_max_thruster_torque_Nm", "max thruster torque, post-grasp{tau}", "Nm"),
     ("post_grasp_max_force_ratio", "max |F_c,i|/F_c,max,i, force{F}", "-"),
     ("post_grasp_max_torque_ratio", "max |F_c,i|/F_c,max,i, torque{T}", "-"),
+    ("client_id_mass_error_rel", "identified client: mass error, relative", "-"),
+    ("client_id_com_error_m", "identified client: CoM error", "m"),
+    ("client_id_inertia_error_rel", "identified client: inertia error, rel. (Frobenius)", "-"),
+    ("client_id_time_s", "identified client used from (after grasp)", "s"),
     ("capture_time_s", "capture time", "s"),
     ("min_clearance_m", "min clearance between bodies", "m"),
     ("joint_limit_hits", "joint limit hits", "-"),
@@ -99,8 +103,9 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
             "T": f" (limit {_fmt(float(max(F[3:])))} Nm)" if F else "",
             "tau": f" (limit {_fmt(float(max(tau)))} Nm)" if tau else ""}
     paper = PAPER_TABLE_III.get(scenario_name, {})
+    identified = m.get("client_id_samples") is not None  # [client.identification]: its rows, "never" included
     rows = [(k, label.format(**fill), unit) for k, label, unit in SUMMARY_ROWS
-            if k not in _OPTIONAL_ROWS or m.get(k) is not None]
+            if (k not in _OPTIONAL_ROWS or m.get(k) is not None) and (identified or not k.startswith("client_id_"))]
     lines = [f"outcome: {m.get('outcome', '?')}   captured: {_fmt(m.get('captured'))}", _paths_line(m)]
     w = max(len(r[1]) for r in rows)
     lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
@@ -108,6 +113,8 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
         v = m.get(key)
         if key in ("post_grasp_settling_time_s", "post_grasp_stack_settling_time_s") and m.get("captured") and (v is None or (isinstance(v, float) and not math.isfinite(v))):
             cell = "not settled within the run"
+        elif key == "client_id_time_s" and v is None:
+            cell = "never (not confident)"
         else:
             cell = _fmt(v)
         lines.append(f"{label.ljust(w)}  {unit:>4}  {cell:>10}  {_fmt(paper.get(key)):>8}")
@@ -170,7 +177,15 @@ def cmd_run(args) -> int:
         overrides.setdefault("qp", {})["torque"] = False
     if args.duration is not None:
         overrides.setdefault("simulation", {})["duration_s"] = args.duration
+    if args.engine is not None:
+        overrides.setdefault("simulation", {})["engine"] = args.engine
     scenario = load_scenario(args.scenario, overrides)
+    if args.vizard and scenario.spec.simulation.engine != "basilisk":
+        raise OrbitgraspError("--vizard needs the Basilisk engine (--engine basilisk, or [simulation] engine = \"basilisk\")")
+    if scenario.spec.simulation.engine == "basilisk":  # without the extra: the one-line error before any folder
+        from .plants.basilisk import require_basilisk
+
+        require_basilisk()
     out = Path(args.out) if args.out else new_run_dir(Path("runs"), scenario.name)
     out = prepare_out_dir(out, args.force)
     try:
@@ -183,7 +198,8 @@ def cmd_run(args) -> int:
         update, close = _progress_bar(not args.no_progress and sys.stderr.isatty() or args.progress,
                                       scenario.spec.simulation.duration_s)
         try:
-            res = run_mission(scenario, controller=ctrl, progress=update, record_poses=True, loop=args.loop)
+            res = run_mission(scenario, controller=ctrl, progress=update, record_poses=True, loop=args.loop,
+                              vizard=out / "vizard.bin" if args.vizard else None)
         finally:
             close()
         meta = run_meta(scenario, res.metrics, variant=args.variant or _variant(args))
@@ -494,6 +510,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-replay", action="store_true", help="no 3-D replay, stills or report.html")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--progress", action="store_true", help="progress bar even when stderr is not a terminal")
+    r.add_argument("--engine", choices=("mujoco", "basilisk"),
+                   help="simulation engine (default: the scenario's [simulation] engine, mujoco); basilisk needs "
+                        'the optional extra: pip install -e ".[basilisk]"')
+    r.add_argument("--vizard", action="store_true",
+                   help="also write vizard.bin, a recording of the run for Basilisk's Vizard viewer (Basilisk engine)")
     r.add_argument("--loop", choices=("auto", "compiled", "python"), default="auto",
                    help="mission loop: the compiled one for its plain steps when it applies (auto, the default), "
                         "compiled (fail if it does not apply) or python")

@@ -45,6 +45,7 @@ from .model.mjcf import TOOL
 from .ports import Command
 from .errors import LoopUnavailableError
 from .plants.mujoco import CLEARANCE_RANGE, IMPULSE_COLUMNS as IMPULSES, MujocoPlant
+from .sensing.feed import FlightSensorModel
 from .sensing.noise import SensorModel
 
 DONE, PYTHON, DIVERGED, BEFORE_PLANT, EVENT = 0, 1, 2, 3, 4  # statuses of _core.Loop.run
@@ -58,11 +59,15 @@ def unavailable_reason(ctrl, plant, sensors) -> str | None:
     core = compiled._core
     if core is None or not getattr(core, "HAS_LOOP", False):
         return "orbitgrasp._core was built without its mission loop (see setup.py)"
+    if not getattr(core, "LOOP_HAS_WINDOW", False):  # (run's window argument, take's limit hits)
+        return "orbitgrasp._core's loop is older than orbitgrasp.fastloop (rebuild: python setup.py build_ext --inplace)"
     if type(ctrl) is not UnifiedController or ctrl.core != "compiled":
         return "the controller is not a UnifiedController on the compiled core"
     if type(plant) is not MujocoPlant:
         return "the plant is not a MujocoPlant"
-    if type(sensors) is not SensorModel:
+    if plant.command_path is not None and not getattr(core, "HAS_ACTUATORS", False):
+        return "orbitgrasp._core was built without the actuators' command path (actuation/nonideal.py)"
+    if type(sensors) not in (SensorModel, FlightSensorModel):  # (the feed's rows are the loop's, sensing/feed.py)
         return "the sensor model is not a SensorModel"
     cfg = ctrl.config
     if cfg.qp_backend != "daqp":
@@ -125,16 +130,26 @@ class CompiledLoop:
             geom_conaffinity=m.geom_conaffinity,
         )
         fq, tq, cfg = ctrl.force_qp, ctrl.torque_qp, ctrl.config
+        f_rows = ctrl.force_rows()  # eqs. (21), (22): 6 per client of the set with robust-set
         t_rows = 3 + len(tq.wheel_rows) + (ctrl.r if cfg.wheel_speed_max is not None else 0)  # eq. (25) and more
         ctrl_spec = dict(
             F_c_max=np.asarray(fq.F_c_max, float), F_max=np.asarray(F_max, float),
-            # robust-set has no code: its post-grasp steps never run here (plain_steps)
-            force_model=_FORCE_MODELS.get(fq.model, 0), force_qp=bool(cfg.force_qp), torque_qp=bool(cfg.torque_qp),
+            force_model=_FORCE_MODELS[fq.model], force_qp=bool(cfg.force_qp), torque_qp=bool(cfg.torque_qp),
             max_generalized_force=float(cfg.max_generalized_force),
-            x_prev_force=_buffer(fq._qp.warm_start, "force QP warm start"),
+            x_prev_force=_buffer(fq.qp_for_rows(f_rows).warm_start, "force QP warm start"),
             x_prev_torque=_buffer(tq.qp_for_rows(t_rows).warm_start, "torque QP warm start"),
-            force_rows=fq._qp.nc, torque_rows=t_rows,
+            force_rows=f_rows, torque_rows=t_rows,
         )
+        cp = plant.command_path
+        if cp is not None:  # actuators that are not ideal (actuation/nonideal.py)
+            if cp.tau is not None:
+                ctrl_spec.update(actuator_lag_alpha=float(cp.alpha), actuator_lag_tau=_buffer(cp.tau, "the torque lag state"))
+            if cp.ripple_phase is not None:
+                ctrl_spec.update(actuator_ripple_amplitude=float(cp.spec.wheel_ripple.amplitude_fraction),
+                                 actuator_ripple_periods=float(cp.spec.wheel_ripple.periods_per_revolution),
+                                 actuator_ripple_phase=np.asarray(cp.ripple_phase, float))
+            if cp.E_f is not None:
+                ctrl_spec.update(actuator_E_f=np.asarray(cp.E_f, float), actuator_E_t=np.asarray(cp.E_t, float))
         if ctrl.r > 0:  # the torque QP's best-effort fallback (TorqueRedistributionQP._best_effort)
             key = t_rows - 3
             if key > 0 and (tq._fallback is None or tq._fallback.nc != key):
@@ -164,9 +179,8 @@ class CompiledLoop:
     def capture_window(self, t_check: float, deadline: float, tol) -> None:
         """Run the approach's capture window here too (see the module docstring): capture checks
         from ``t_check`` on, the ``deadline``, the :class:`~orbitgrasp.plants.mujoco.CaptureTolerance`."""
-        if getattr(compiled._core, "LOOP_HAS_WINDOW", False):
-            self._window = (float(t_check), float(deadline),
-                            np.array([tol.position, tol.orientation, tol.velocity, tol.angular_velocity], float))
+        self._window = (float(t_check), float(deadline),
+                        np.array([tol.position, tol.orientation, tol.velocity, tol.angular_velocity], float))
 
     def _set_window(self) -> None:
         """Hand the window and the hand-over reference's data to the loop (once the approach
@@ -185,8 +199,8 @@ class CompiledLoop:
         ctrl, plant = self.ctrl, self.plant
         if ctrl.steps == 0 or ctrl._user_reference is not None:
             return 0
-        if ctrl.phase == POST_GRASP:  # (robust-set: the post-grasp steps are the reference path's)
-            return count if plant.grasped and ctrl.config.force_model != "robust-set" else 0
+        if ctrl.phase == POST_GRASP:
+            return count if plant.grasped else 0
         if ctrl.phase != APPROACH or plant.grasped or ctrl._ee_traj is None:
             return 0
         if self._window is not None:  # the capture window and the hand-over run here

@@ -16,9 +16,11 @@ import numpy as np
 from . import fastloop
 from .analysis.metrics import compute_metrics
 from .control.unified import POST_GRASP, UnifiedController
-from .errors import LoopUnavailableError, PlantDivergedError
+from .errors import LoopUnavailableError, PlantDivergedError, ScenarioError
 from .plants.mujoco import CaptureTolerance, MujocoPlant
 from .scenario import Scenario
+from .sensing.feed import FlightSensorModel
+from .sensing.identification import IDENTIFICATION_METRICS, IdentificationFeed
 from .sensing.noise import SensorModel
 from .spatial import quat_xyzw_from_rotation
 
@@ -46,6 +48,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         grasp_envelope=scenario.spec.contact.grasp_envelope_m,
         thrusters=scenario.thruster_layout,
     )
+    plant.set_actuators(scenario.spec.actuators)
     plant.reset(
         scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
         scenario.client_rotation0, scenario.client_position0, scenario.client_twist0,
@@ -76,6 +79,7 @@ class Recorder:
         self.cols: dict[str, np.ndarray] = {}
         self.k = 0
         self._peak = dict.fromkeys(self.PEAKS, 0.0)
+        self.hooks = []  # callables hook(rec, measurement) that add columns to each row (the estimates)
 
     def peak(self, name: str, value: float) -> None:
         """Raise the running peak of column ``name`` (one of ``PEAKS``) to ``value`` if larger."""
@@ -129,6 +133,8 @@ def run_mission(
     record_poses: bool = False,
     pose_period: float = 0.05,
     loop: str = "auto",
+    engine: str | None = None,
+    vizard=None,
 ) -> MissionResult:
     """Fly the mission of ``scenario`` (see module docstring).
 
@@ -140,7 +146,20 @@ def run_mission(
     when it applies, else this Python loop), ``"compiled"`` (raise
     :class:`~orbitgrasp.errors.LoopUnavailableError` if it does not apply) or ``"python"``.
     Both fly the same mission (``tests/test_fastloop.py``).
+    ``engine``: ``"mujoco"`` or ``"basilisk"`` (default: the scenario's ``[simulation] engine``);
+    on Basilisk the mission is flown by :func:`orbitgrasp.plants.basilisk_mission.run_basilisk_mission`
+    (the controller as flight software; ``plant`` and ``loop="compiled"`` do not apply there);
+    ``vizard``: on Basilisk, a path for a Vizard recording of the run.
     """
+    engine = engine or scenario.spec.simulation.engine
+    if engine == "basilisk":
+        return _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop, vizard)
+    if engine != "mujoco":
+        raise ValueError(f"engine must be 'mujoco' or 'basilisk', not {engine!r}")
+    if vizard is not None:
+        raise ScenarioError(scenario.source, "simulation.engine", '"basilisk" for a Vizard file (--engine basilisk)')
+    if scenario.spec.orbit is not None:
+        raise ScenarioError(scenario.source, "orbit", '[orbit] on the Basilisk engine only (engine = "basilisk")')
     sim = scenario.spec.simulation
     ctrl = controller or UnifiedController.from_scenario(scenario)
     plant = plant or build_plant(scenario)
@@ -156,7 +175,11 @@ def run_mission(
     outcome = "running"
     capture = None
     snapshots = {}
-    sensors = SensorModel(scenario.spec.sensors)
+    sensors = build_sensors(scenario, ctrl)
+    flight = sensors if isinstance(sensors, FlightSensorModel) else None
+    if flight is not None:
+        flight.start(plant.measure())
+        rec.hooks.append(flight.record)
     faults = scenario.spec.faults
     thruster_failed = False
 
@@ -181,8 +204,9 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
-    if fast is not None:
-        fast.capture_window(t_check, deadline, tol)
+    if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
+        fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
+    ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
     pulsed = _pulsed_thrusters(scenario, plant)
 
     def valve_period(k, cmd):  # on/off thrusters: the period that starts at step k (actuation/pulsed.py)
@@ -231,10 +255,12 @@ def run_mission(
             return False
         return events()
 
-    def next_logged(k):  # the first step after k with a log row, a replay frame or a valve change
+    def next_logged(k):  # the first step after k with a log row, a replay frame, a valve change or an identification sample
         j = (k // every + 1) * every
         if pulsed is not None:
             j = min(j, pulsed.next_change(k))
+        if ident is not None and plant.grasped:
+            j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
     wall0 = time.perf_counter()
@@ -242,6 +268,8 @@ def run_mission(
     k, declined = 0, -1
     while True:
         valves(k)
+        if flight is not None and plant.time >= flight.next_event - 1e-9:
+            flight.sync(plant.measure())
         if fast is not None and k < steps and k != declined:
             # a block of plain steps in the compiled loop (fastloop.py) up to and including the
             # next logged step, stopped before that step's plant step (one call per log row; the
@@ -252,6 +280,10 @@ def run_mission(
             else:
                 j = next_logged(k)
                 want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+            if flight is not None:  # the block ends before the estimators' next instant (that step sees them)
+                e = k + flight.steps_to_next_event(plant.time)
+                if e < k + want:
+                    want, stop = e - k, False
             count = fast.plain_steps(want, t_check)
             if count:
                 done, status, cmd = fast.run(count, stop and count == want, rec)
@@ -270,7 +302,10 @@ def run_mission(
                         valve_period(k - 1, cmd)
                     else:  # (a valve that closes at this step)
                         valves(k - 1)
-                    log_rows(k - 1, plant.measure(), cmd)
+                    meas_logged = plant.measure()
+                    log_rows(k - 1, meas_logged, cmd)
+                    if ident is not None and plant.grasped:  # (the block ends on the identification grid too)
+                        ident.at_step(k - 1, meas_logged)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
                         break
@@ -288,11 +323,15 @@ def run_mission(
             if chk.within(tol):
                 if record_poses:
                     snapshots["grasp"] = plant.body_poses()
+                if flight is not None:
+                    flight.mark_capture(meas)
                 plant.close_grasp()
                 capture = (t, chk)
                 if pulsed is not None and scenario.spec.servicer.thrusters.post_grasp_deadband_fraction is not None:
                     pulsed.set_deadband(scenario.spec.servicer.thrusters.post_grasp_deadband_fraction)
                 meas = plant.measure()
+                if ident is not None:
+                    ident.grasped(meas)
                 if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
                     fail_thruster()
                     thruster_failed = True
@@ -306,6 +345,8 @@ def run_mission(
         cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
         if pulsed is not None and pulsed.is_period_start(k):
             valve_period(k, cmd)
+        if ident is not None and meas.grasped:
+            ident.at_step(k, meas)
         log_rows(k, meas, cmd)
         if not step_plant():
             if outcome == "collision":  # the row of the state the contact was found in
@@ -332,6 +373,8 @@ def run_mission(
         wall_time=wall,
     )
     metrics["outcome"] = outcome
+    if flight is not None:
+        metrics.update(flight.metrics(table, None if capture is None else capture[0]))
     metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
     if pulsed is not None:
         metrics["thrusters"] = "pulsed"
@@ -347,6 +390,7 @@ def run_mission(
     metrics["torque_qp_failures"] = ctrl.torque_qp.failures
     metrics["force_qp_solves"] = ctrl.force_qp.solves
     metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    metrics.update(ident.metrics() if ident is not None else dict.fromkeys(IDENTIFICATION_METRICS))
     return MissionResult(
         scenario, table, metrics, capture is not None, outcome, wall, snapshots,
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
@@ -370,6 +414,32 @@ def _at_rest(metrics: dict) -> float | None:
     """The instant (s) from which the grasped stack is at rest to the end, or None."""
     t_g, t_s = metrics.get("capture_time_s"), metrics.get("post_grasp_stack_settling_time_s")
     return None if t_g is None or t_s is None else t_g + t_s
+
+
+def _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop, vizard) -> MissionResult:
+    """``run_mission`` on the Basilisk engine (see there)."""
+    if plant is not None:
+        raise ValueError("run_mission(plant=...) is a MuJoCo plant: the Basilisk engine builds its own")
+    if loop == "compiled":
+        raise LoopUnavailableError("the compiled mission loop does not apply: the Basilisk engine runs the controller "
+                                   "as flight software in Basilisk's scheduler")
+    if loop not in ("auto", "python"):
+        raise ValueError(f"loop must be 'auto', 'compiled' or 'python', not {loop!r}")
+    from .plants.basilisk_mission import run_basilisk_mission
+
+    return run_basilisk_mission(scenario, duration=duration, controller=controller, record_poses=record_poses,
+                                pose_period=pose_period, progress=progress, vizard=vizard)
+
+
+def build_sensors(scenario: Scenario, ctrl: UnifiedController) -> SensorModel:
+    """What stands between the plant and the controller: the white-noise model of ``[sensors]``
+    (:mod:`~orbitgrasp.sensing.noise`), or with ``[sensors.flight]`` the flight-like sensors and
+    their estimators (:mod:`~orbitgrasp.sensing.feed`)."""
+    spec = scenario.spec.sensors
+    if spec.flight is None:
+        return SensorModel(spec)
+    return FlightSensorModel(spec, ctrl.n, ctrl.r, ctrl.client_desc.body.inertia, scenario.plant_client.body.inertia,
+                             scenario.spec.simulation.control_period_s, scenario.source)
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:
@@ -484,4 +554,6 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
     rec.put("manipulability", info.manipulability)
     if getattr(plant, "thrusters", None) is not None:  # on/off thrusters: each one's thrust now
         rec.put("thrust", plant.thrust)
+    for hook in rec.hooks:
+        hook(rec, meas)
     rec.commit()

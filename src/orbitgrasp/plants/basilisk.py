@@ -54,8 +54,8 @@ It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
   gravity and the gravity-gradient torques. ``NBodyGravity`` applies no gravity-gradient torque;
   it is added on every body (:func:`~orbitgrasp.orbit.gravity_gradient.gravity_gradient_torque`
   with the body's inertia, at its CoM, a torque actuator on the body's origin site), computed
-  from the state of each tick and held over the control period (it changes on the time scale of
-  the orbit and of the attitude, much longer than the period).
+  from the state every ``GRAVITY_GRADIENT_PERIOD`` (10 ms) and held in between (it changes on the
+  time scale of the orbit and of the attitude, much longer).
 
 Two ways to drive it: :meth:`step` (the :class:`~orbitgrasp.plants.interface.Plant` protocol,
 one ``ExecuteSimulation`` per control period), or flight software inside Basilisk's scheduler
@@ -84,6 +84,10 @@ from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
 NS = 1_000_000_000  # Basilisk's clock counts nanoseconds
 DYNAMICS_PROCESS_PRIORITY = 200  # higher runs first at a tick: the dynamics, then ...
 FSW_PROCESS_PRIORITY = 100  # ... the flight software sees the state of the same instant
+# s: the gravity-gradient torques are held this long (they change with the orbit, 95 min, and
+# the attitude: a client spinning at 3 deg/s turns 0.03 deg in 10 ms, a relative change of 1e-3)
+GRAVITY_GRADIENT_PERIOD = 0.01
+VIZARD_PROCESS_PRIORITY = 50  # the Vizard recorder, after the flight software
 
 
 def _basilisk():
@@ -98,6 +102,11 @@ def _basilisk():
             f"Basilisk is not installed ({exc}); install the optional extra: pip install -e \".[basilisk]\""
         ) from exc
     return messaging, MJJointReactionForces, svIntegrators, bsk_mujoco, SimulationBaseClass
+
+
+def require_basilisk() -> None:
+    """Raise :class:`BasiliskUnavailableError` (with the install command) unless Basilisk imports."""
+    _basilisk()
 
 
 def capture_relative_pose(servicer: ServicerDescription, client: ClientDescription) -> tuple[np.ndarray, np.ndarray]:
@@ -124,6 +133,22 @@ def weld_at_predicted_capture(xml: str, servicer: ServicerDescription, client: C
     return ET.tostring(root, encoding="unicode")
 
 
+def without_tool_handle_contact(xml: str) -> str:
+    """``xml`` with the handle's ``TOOL`` affinity bit cleared: the grasp pair's exemption of the
+    MuJoCo plant (:meth:`~orbitgrasp.plants.mujoco.MujocoPlant.update_grasp_exemption`) for good.
+    The MuJoCo plant switches the tool-handle contact off inside the grasp envelope and after the
+    latch closes; Basilisk compiles the scene once, so its scene never has that contact (the
+    mirror's monitor still reports a tool-handle overlap outside the envelope as an unplanned
+    contact, which ends the mission with ``on_collision = "stop"``, the default)."""
+    from ..model.mjcf import TOOL
+
+    root = ET.fromstring(xml)
+    for g in root.iter("geom"):
+        if g.get("name") == "handle" and g.get("conaffinity") is not None:
+            g.set("conaffinity", str(int(g.get("conaffinity")) & ~TOOL))
+    return ET.tostring(root, encoding="unicode")
+
+
 def mrp_from_rotation(R: np.ndarray) -> np.ndarray:
     """Modified Rodrigues parameters ``sigma = e tan(theta / 4)`` of the body-to-world rotation
     ``R`` (Basilisk's attitude ``sigma_BN``), the short one (``|sigma| <= 1``)."""
@@ -147,6 +172,7 @@ class BasiliskPlant:
         thruster_torque_limit=(np.inf,) * 3,
         weld_time_constant: float = 0.003,
         weld_damping_ratio: float = 5.0,
+        grasp_envelope: float = 0.15,
         orbit=None,
         gravity_gradient: bool = True,
     ):
@@ -162,9 +188,9 @@ class BasiliskPlant:
         self.mirror = MujocoPlant(
             servicer, client, control_period=control_period, integrator="RK4",
             thruster_force_limit=thruster_force_limit, thruster_torque_limit=thruster_torque_limit,
-            weld_time_constant=weld_time_constant, weld_damping_ratio=weld_damping_ratio,
+            weld_time_constant=weld_time_constant, weld_damping_ratio=weld_damping_ratio, grasp_envelope=grasp_envelope,
         )
-        self.xml = weld_at_predicted_capture(self.mirror.xml, servicer, client)
+        self.xml = without_tool_handle_contact(weld_at_predicted_capture(self.mirror.xml, servicer, client))
 
         self.sim = base_class.SimBaseClass()
         dyn = self.sim.CreateNewProcess("dynamics", DYNAMICS_PROCESS_PRIORITY)
@@ -191,10 +217,25 @@ class BasiliskPlant:
         thr.forceInMsg.subscribeTo(self._force_msg)
         thr.torqueInMsg.subscribeTo(self._torque_msg)
         self._force_payload, self._torque_payload = messaging.ForceAtSiteMsgPayload(), messaging.TorqueAtSiteMsgPayload()
+        # per-step message traffic without Basilisk's per-call helpers (msg.write adds an author
+        # and msg.read a subscriber at every call; payload attributes go through a Python
+        # __setattr__ check): one writer per message, one reader per output, SWIG's own setters
+        from Basilisk.architecture.messaging import _SingleActuatorMsgPayload
+
+        self._joint_writers = [m.addAuthor() for m in self._joint_msgs]
+        self._set_input = _SingleActuatorMsgPayload.SingleActuatorMsgPayload_input_set
+        self._force_writer, self._torque_writer = self._force_msg.addAuthor(), self._torque_msg.addAuthor()
+        self._state_reader = messaging.MJSceneStateMsgReader()
+        self._state_reader.subscribeTo(self.scene.stateOutMsg)
+        self._reactions_reader = messaging.MJJointReactionsMsgReader()
+        self._reactions_reader.subscribeTo(self.reactions.reactionForcesOutMsg)
         self._weld = self.scene.getEquality("grasp")
         # orbit: point-mass gravity on every body, the gravity-gradient torque per body
         self.orbit = orbit
         self._ref_cache = (None, None)  # (t, (r_ref, v_ref))
+        self._circular = None
+        if orbit is not None and orbit.eccentricity == 0.0:
+            self._circular = (*orbit.state_vectors(0.0), orbit.mean_motion)
         self._gg_msgs, self._gg_payloads, self._gg_bodies = [], [], []
         self.gg_torques = np.zeros((0, 3))  # last gravity-gradient torques (N m, world axes), per body
         if orbit is not None:
@@ -215,7 +256,10 @@ class BasiliskPlant:
                     self._gg_payloads.append(messaging.TorqueAtSiteMsgPayload())
                     self._gg_bodies.append(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name))
                 self.gg_torques = np.zeros((len(self._gg_bodies), 3))
+                self._gg_writers = [m.addAuthor() for m in self._gg_msgs]
                 self._gg_body_index = np.array(self._gg_bodies, dtype=int)
+        # the gravity-gradient torques are recomputed every GRAVITY_GRADIENT_PERIOD (held between)
+        self._gg_every = max(1, int(round(GRAVITY_GRADIENT_PERIOD / self.control_period)))
         self._fsw_task = None
         self._initialized = False
         self._t_ns = 0
@@ -235,6 +279,26 @@ class BasiliskPlant:
             fsw.addTask(self.sim.CreateNewTask("fsw", self._dt_ns))
             self._fsw_task = "fsw"
         self.sim.AddModelToTask(self._fsw_task, module, priority)
+
+    def enable_vizard(self, path, period: float = 0.05) -> None:
+        """Record the run for Basilisk's Vizard viewer into the binary file ``path``: every body of
+        the scene (base, arm links, wheels, client; world-parented bodies as spacecraft, the
+        others as child spacecraft) with its box, capsule and cylinder geoms as shapes, every
+        ``period`` seconds (Basilisk's ``vizSupport.enableUnityVisualization`` in a task of that
+        rate after the dynamics). In orbit the positions are the central body's inertial frame
+        and the Earth is in the file. Call before :meth:`reset`."""
+        if self._initialized:
+            raise RuntimeError("enable_vizard must be called before reset()")
+        from Basilisk.utilities import vizSupport
+
+        period_ns = int(round(period * NS))
+        if period_ns <= 0 or period_ns % self._dt_ns:
+            raise ValueError(f"the Vizard period {period} s must be a positive multiple of the control period")
+        proc = self.sim.CreateNewProcess("vizard", VIZARD_PROCESS_PRIORITY)
+        proc.addTask(self.sim.CreateNewTask("vizard", period_ns))
+        if self.orbit is not None:
+            self.scene._vizGravBodies = self._grav_factory.gravBodies  # (the Earth in the viewer)
+        self._vizard = vizSupport.enableUnityVisualization(self.sim, "vizard", self.scene, saveFile=str(path))
 
     def run_until(self, t: float) -> None:
         """Let Basilisk's scheduler run every task up to time ``t`` (s) inclusive."""
@@ -278,7 +342,12 @@ class BasiliskPlant:
         if self.orbit is None:
             return np.zeros(3), np.zeros(3)
         if self._ref_cache[0] != t:
-            self._ref_cache = (t, self.orbit.state_vectors(t))
+            if self._circular is not None:  # circular: r(t) = r0 cos nt + v0/n sin nt (exact, cheap)
+                r0, v0, n = self._circular
+                c, s = math.cos(n * t), math.sin(n * t)
+                self._ref_cache = (t, (r0 * c + v0 * (s / n), v0 * c - r0 * (n * s)))
+            else:
+                self._ref_cache = (t, self.orbit.state_vectors(t))
         return self._ref_cache[1]
 
     def _require_reset(self):
@@ -292,7 +361,7 @@ class BasiliskPlant:
     def sync(self, t_ns: int) -> None:
         """Read Basilisk's state (and the constraint forces) of time ``t_ns`` (ns) into the mirror.
         :meth:`step` calls it; flight software calls it at the start of its ``UpdateState``."""
-        st = self.scene.stateOutMsg.read()
+        st = self._state_reader()
         d = self.mirror.data
         qpos, qvel = st.qpos, st.qvel  # (column vectors: lists of 1-lists)
         if len(qpos) != self._nq or len(qvel) != self._nv:
@@ -308,13 +377,18 @@ class BasiliskPlant:
             d.qpos[c : c + 3] -= r
             d.qvel[0:3] -= v
             d.qvel[cd : cd + 3] -= v
+        stepped = int(t_ns) > self._t_ns
         self._t_ns = int(t_ns)
         if not (math.isfinite(float(d.qpos.sum())) and math.isfinite(float(d.qvel.sum()))):
             raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {d.time:.6f} s")
         mujoco.mj_forward(self.mirror.model, d)
         if self.grasped:
-            d.qfrc_constraint[:] = np.fromiter(self.reactions.reactionForcesOutMsg.read().constraintForces, float, self._nv)
-        if self._gg_msgs:
+            d.qfrc_constraint[:] = np.fromiter(self._reactions_reader().constraintForces, float, self._nv)
+        if stepped:  # the end of a control period: the impulses' second half, the monitor
+            mirror = self.mirror
+            mirror._accumulate_impulse(self.control_period, True)
+            mirror._monitor(self.control_period)
+        if self._gg_msgs and (self._t_ns // self._dt_ns) % self._gg_every == 0:
             self._write_gravity_gradient(t_ns)
 
     def _write_gravity_gradient(self, t_ns: int) -> None:
@@ -331,9 +405,9 @@ class BasiliskPlant:
         tau = gravity_gradient_torque(self.orbit.mu, r_ref + d.xipos[b], I_world)  # world axes, (k, 3)
         self.gg_torques[:] = tau
         tau_body = np.einsum("kji,kj->ki", d.xmat[b].reshape(-1, 3, 3), tau)  # the origin sites' axes
-        for msg, payload, tb in zip(self._gg_msgs, self._gg_payloads, tau_body.tolist()):
+        for writer, payload, tb in zip(self._gg_writers, self._gg_payloads, tau_body.tolist()):
             payload.torque_S = tb
-            msg.write(payload, t_ns, 0)
+            writer(payload, 0, t_ns)
 
     def step(self) -> None:
         """Advance one control period (Basilisk's RK4, one step), then read the new state."""
@@ -352,6 +426,13 @@ class BasiliskPlant:
         write the result to the actuators' messages (held until the next call)."""
         self.mirror.apply(cmd)
         self._write(self.mirror.applied)
+        self.mirror._accumulate_impulse(self.control_period, False)  # its first half (start of the period)
+
+    def apply_held(self) -> None:
+        """Write the mirror's :attr:`applied` command (already clipped there, e.g. by the compiled
+        mission loop's apply on the mirror's data) to the actuators, as :meth:`apply` does."""
+        self._write(self.mirror.applied)
+        self.mirror._accumulate_impulse(self.control_period, False)
 
     def apply_zero(self) -> None:
         """Thrusters, joints and wheels off."""
@@ -363,11 +444,12 @@ class BasiliskPlant:
         t, mid = self._t_ns, 0
         self._force_payload.force_S = a.base_force.tolist()
         self._torque_payload.torque_S = a.base_torque.tolist()
-        self._force_msg.write(self._force_payload, t, mid)
-        self._torque_msg.write(self._torque_payload, t, mid)
-        for msg, payload, u in zip(self._joint_msgs, self._joint_payloads, a.joint_torques.tolist() + a.wheel_torques.tolist()):
-            payload.input = u
-            msg.write(payload, t, mid)
+        self._force_writer(self._force_payload, mid, t)
+        self._torque_writer(self._torque_payload, mid, t)
+        set_input = self._set_input
+        for writer, payload, u in zip(self._joint_writers, self._joint_payloads, a.joint_torques.tolist() + a.wheel_torques.tolist()):
+            set_input(payload, u)
+            writer(payload, mid, t)
 
     @property
     def applied(self):
@@ -399,15 +481,48 @@ class BasiliskPlant:
 
     @property
     def last_clearance(self) -> float:
-        """The smallest signed distance between colliding bodies now (m), on the mirror's state
-        (:meth:`MujocoPlant.clearance`); a log row's ``clearance_m``."""
-        return self.mirror.clearance()[0]
+        """The smallest signed distance between colliding bodies after the last step (m), on the
+        mirror's state (:meth:`MujocoPlant.clearance`, measured every control period by the
+        mirror's monitor in :meth:`sync`); a log row's ``clearance_m``."""
+        return self.mirror.last_clearance
 
     @property
     def impulse(self) -> dict[str, np.ndarray]:
-        """The log's impulse columns: not accumulated on Basilisk yet, so NaN (not measured) rather
-        than zeros that would claim no actuator impulse (the MuJoCo plant's :attr:`MujocoPlant.impulse`)."""
-        return {k: np.full_like(v, np.nan) for k, v in self.mirror.impulse.items()}
+        """The log's impulse columns since the previous row (the MuJoCo plant's
+        :attr:`MujocoPlant.impulse`, the same trapezoidal rule, accumulated on the mirror: the
+        first half at :meth:`apply` from the state the period starts in, the second at the
+        :meth:`sync` that ends it). One difference: Basilisk holds the thruster force in base
+        axes over the period (a site force), the rule takes its world value at the start, as the
+        MuJoCo plant holds it: an error of ``|f| |w_base| dt^2 / 2`` per period."""
+        return self.mirror.impulse
+
+    # the per-step monitor of the MuJoCo plant (clearance, contacts, joint limits), on the mirror
+    @property
+    def min_clearance(self) -> float:
+        return self.mirror.min_clearance
+
+    @property
+    def min_clearance_pair(self) -> tuple[str, str]:
+        return self.mirror.min_clearance_pair
+
+    @property
+    def min_clearance_time(self) -> float:
+        return self.mirror.min_clearance_time
+
+    @property
+    def contact_event(self):
+        return self.mirror.contact_event
+
+    @property
+    def contact_events(self) -> int:
+        return self.mirror.contact_events
+
+    @property
+    def limit_hits(self) -> dict:
+        return self.mirror.limit_hits
+
+    def limit_hit_count(self) -> int:
+        return self.mirror.limit_hit_count()
 
     def close_grasp(self) -> None:
         """Activate Basilisk's weld (the client held at the predicted capture pose). The wrench of this instant is MuJoCo's

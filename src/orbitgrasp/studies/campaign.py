@@ -45,7 +45,7 @@ import tomllib
 import traceback
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import AfterValidator, Field, ValidationError
@@ -87,6 +87,9 @@ class Vary(_Strict):
     client_spin_axis: list[Annotated[list[float], Field(min_length=3, max_length=3)]] | None = Field(
         None, description="client spin axes, client body axes (none: the scenario's)")
     client_uncertainty: Uncertainty | None = Field(None, description="client parameter errors (Fig. 7 c)")
+    sensors: list[Literal["scenario", "flight"]] | None = Field(
+        None, description="the scenario's own [sensors], or the flight-like sensors and estimators of [sensors.flight] "
+                          "(defaults, or the scenario's table; seeded per uncertainty sample) (none: the scenario's)")
 
 
 class CampaignSpec(_Strict):
@@ -96,6 +99,9 @@ class CampaignSpec(_Strict):
     scenario: str = Field(description="base scenario: a file relative to the campaign file, or a bundled name")
     description: str = ""
     duration_s: Positive | None = Field(None, description="overrides the scenario's simulation.duration_s")
+    engine: Literal["mujoco", "basilisk"] | None = Field(
+        None, description="overrides the scenario's simulation.engine; every case builds its own simulation in its worker "
+                          "(Basilisk scenes do not pickle)")
     vary: Vary = Vary()
     overrides: dict = Field({}, description="merged into the scenario before anything varies, e.g. "
                                             "simulation = { log_every = 20 }")
@@ -147,6 +153,8 @@ def _base_overrides(c: Campaign) -> dict:
     over = json.loads(json.dumps(c.spec.overrides))
     if c.spec.duration_s is not None:
         over.setdefault("simulation", {})["duration_s"] = c.spec.duration_s
+    if c.spec.engine is not None:
+        over.setdefault("simulation", {})["engine"] = c.spec.engine
     return over
 
 
@@ -155,6 +163,7 @@ def cases(c: Campaign) -> list[dict]:
     v = c.spec.vary
     rates = v.client_spin_rate_deg_s or [None]
     axes = v.client_spin_axis or [None]
+    sensing = v.sensors or [None]
     unc = v.client_uncertainty
     samples: list[dict | None] = [None]
     if unc is not None:
@@ -167,8 +176,10 @@ def cases(c: Campaign) -> list[dict]:
                             "com_rel": [float(x) for x in d[4:7]]})
     out = []
     base = json.dumps({"scenario": c.spec.scenario, "overrides": _base_overrides(c)}, sort_keys=True)
-    for variant, scale, rate, axis, smp in itertools.product(v.variant, v.gain_scale, rates, axes, samples):
+    for variant, scale, rate, axis, sens, smp in itertools.product(v.variant, v.gain_scale, rates, axes, sensing, samples):
         p = {"variant": variant, "gain_scale": float(scale)}
+        if sens is not None:
+            p["sensors"] = sens
         if rate is not None:
             p["client_spin_rate_deg_s"] = float(rate)
         if axis is not None:
@@ -186,6 +197,8 @@ def case_id(params: dict, base: str = "") -> str:
     key = base + json.dumps({k: v for k, v in params.items() if k != "id"}, sort_keys=True)
     h = hashlib.sha1(key.encode()).hexdigest()[:10]
     label = f"{params['variant']}-g{params['gain_scale']:.2f}"
+    if params.get("sensors") == "flight":
+        label += "-flight"
     if "sample" in params:
         label += f"-s{params['sample']:03d}"
     return f"{label}-{h}"
@@ -230,7 +243,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
     row = {k: (json.dumps(v) if isinstance(v, list) else v) for k, v in params.items()}
     try:
         from ..control.unified import UnifiedController
-        from ..mission import build_plant, run_mission
+        from ..mission import run_mission
         from ..scenario import load_scenario, merge
 
         over = dict(base_overrides)
@@ -251,6 +264,8 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
             over = merge(over, {"qp": {"torque": False}})
         if init:
             over = merge(over, {"initial": init})
+        if params.get("sensors") == "flight":  # the sensors axis: flight-like sensing, its noise seeded per sample
+            over = merge(over, {"sensors": {"flight": {"seed": int(params.get("sample", 0))}}})
         sc = load_scenario(scenario_path, over)
         table = uncertainty_table(sc.client, params)
         if table:  # the plant's client, as a scenario's [plant.client] would give it
@@ -265,7 +280,7 @@ def run_case(scenario_path: str, base_overrides: dict, params: dict) -> dict:
             raise ValueError("free-floating and parallel-posture cannot be combined")
         cfg_variant = laws.pop() if laws else "unified"
         ctrl = UnifiedController.from_scenario(sc, variant=cfg_variant)
-        res = run_mission(sc, controller=ctrl, plant=build_plant(sc))
+        res = run_mission(sc, controller=ctrl)  # (the scenario's engine: its plant is built here, in the worker)
         row.update({k: v for k, v in res.metrics.items() if not isinstance(v, (dict, list))})
         row["status"] = "ok"
         row["error"] = ""

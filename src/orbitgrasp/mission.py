@@ -46,6 +46,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         weld_time_constant=sim.weld_time_constant_s,
         weld_damping_ratio=sim.weld_damping_ratio,
         grasp_envelope=scenario.spec.contact.grasp_envelope_m,
+        thrusters=scenario.thruster_layout,
     )
     plant.set_actuators(scenario.spec.actuators)
     plant.reset(
@@ -206,6 +207,18 @@ def run_mission(
     if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
         fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
     ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
+    pulsed = _pulsed_thrusters(scenario, plant)
+
+    def valve_period(k, cmd):  # on/off thrusters: the period that starts at step k (actuation/pulsed.py)
+        plant.set_thrust(pulsed.new_period(k, plant.time, cmd.base_force, cmd.base_torque), pulsed.saturated)
+        rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
+
+    def valves(k):  # the valve pattern of step k within its period (a valve may have closed)
+        if pulsed is not None and not pulsed.is_period_start(k):
+            u = pulsed.changed_at(k)
+            if u is not None and not np.array_equal(u, plant.thrust):
+                plant.set_thrust(u, pulsed.saturated)
+                rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
 
     def log_rows(k, meas, cmd):  # the log row and the replay frame of step k, if it has them
         if k % every == 0:
@@ -242,8 +255,10 @@ def run_mission(
             return False
         return events()
 
-    def next_logged(k):  # the first step after k with a log row or a replay frame (or an identification sample)
+    def next_logged(k):  # the first step after k with a log row, a replay frame, a valve change or an identification sample
         j = (k // every + 1) * every
+        if pulsed is not None:
+            j = min(j, pulsed.next_change(k))
         if ident is not None and plant.grasped:
             j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
@@ -252,12 +267,15 @@ def run_mission(
     next_progress = 0.0
     k, declined = 0, -1
     while True:
+        valves(k)
         if flight is not None and plant.time >= flight.next_event - 1e-9:
             flight.sync(plant.measure())
         if fast is not None and k < steps and k != declined:
             # a block of plain steps in the compiled loop (fastloop.py) up to and including the
-            # next logged step, stopped before that step's plant step (one call per log row)
-            if k % every == 0 or (poses is not None and k % pose_every == 0):
+            # next logged step, stopped before that step's plant step (one call per log row; the
+            # first step of a valve period and a step at which a valve closes stop it too)
+            if (k % every == 0 or (poses is not None and k % pose_every == 0)
+                    or (pulsed is not None and pulsed.is_period_start(k))):
                 want, stop = 1, True
             else:
                 j = next_logged(k)
@@ -280,6 +298,10 @@ def run_mission(
                     _record(rec, plant, ctrl, plant.measure(), cmd if cmd is not None else plant.applied)
                     break
                 if status == fastloop.BEFORE_PLANT:  # log, then its plant step (in the compiled loop)
+                    if pulsed is not None and pulsed.is_period_start(k - 1):
+                        valve_period(k - 1, cmd)
+                    else:  # (a valve that closes at this step)
+                        valves(k - 1)
                     meas_logged = plant.measure()
                     log_rows(k - 1, meas_logged, cmd)
                     if ident is not None and plant.grasped:  # (the block ends on the identification grid too)
@@ -305,6 +327,8 @@ def run_mission(
                     flight.mark_capture(meas)
                 plant.close_grasp()
                 capture = (t, chk)
+                if pulsed is not None and scenario.spec.servicer.thrusters.post_grasp_deadband_fraction is not None:
+                    pulsed.set_deadband(scenario.spec.servicer.thrusters.post_grasp_deadband_fraction)
                 meas = plant.measure()
                 if ident is not None:
                     ident.grasped(meas)
@@ -319,6 +343,8 @@ def run_mission(
         if outcome == "no capture" or k == steps:
             break
         cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
+        if pulsed is not None and pulsed.is_period_start(k):
+            valve_period(k, cmd)
         if ident is not None and meas.grasped:
             ident.at_step(k, meas)
         log_rows(k, meas, cmd)
@@ -350,6 +376,11 @@ def run_mission(
     if flight is not None:
         metrics.update(flight.metrics(table, None if capture is None else capture[0]))
     metrics.update(plant_metrics(plant, collision, scenario.spec.contact.clearance_margin_m))
+    if pulsed is not None:
+        metrics["thrusters"] = "pulsed"
+        metrics.update(pulsed.metrics(plant.time, _at_rest(metrics)))
+    else:
+        metrics["thrusters"] = "ideal"
     metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
     metrics["compiled_loop_steps"] = 0 if fast is None else fast.steps
@@ -365,6 +396,24 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def _pulsed_thrusters(scenario: Scenario, plant):
+    """The mission's :class:`~orbitgrasp.actuation.pulsed.PulsedThrusters` when the plant flies
+    the base with on/off thrusters (``[servicer.thrusters] model = "pulsed"``), else None."""
+    layout = getattr(plant, "thrusters", None)
+    if layout is None:
+        return None
+    from .actuation.pulsed import PulsedThrusters
+
+    t = scenario.spec.servicer.thrusters
+    return PulsedThrusters(layout, scenario.spec.simulation.control_period_s, t.deadband_fraction, scenario.source)
+
+
+def _at_rest(metrics: dict) -> float | None:
+    """The instant (s) from which the grasped stack is at rest to the end, or None."""
+    t_g, t_s = metrics.get("capture_time_s"), metrics.get("post_grasp_stack_settling_time_s")
+    return None if t_g is None or t_s is None else t_g + t_s
 
 
 def _run_on_basilisk(scenario, controller, plant, duration, progress, record_poses, pose_period, loop, vizard) -> MissionResult:
@@ -503,6 +552,8 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
         rec.put(name, value)
         value.fill(0.0)
     rec.put("manipulability", info.manipulability)
+    if getattr(plant, "thrusters", None) is not None:  # on/off thrusters: each one's thrust now
+        rec.put("thrust", plant.thrust)
     for hook in rec.hooks:
         hook(rec, meas)
     rec.commit()

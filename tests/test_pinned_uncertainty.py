@@ -205,3 +205,120 @@ def test_vertices_of_a_non_diagonal_nominal_cut_its_principal_moments():
     assert len(bodies) == len(dm)
     for b, d in zip(bodies, dm):
         np.testing.assert_allclose(np.sort(np.linalg.eigvalsh(b.inertia)), np.sort([1.0, 1.2, 2.0] + d), atol=1e-9)
+
+
+def test_principal_axes_follow_the_body_axes_not_the_ascending_order():
+    """Moments (70, 50, 60) about x, y, z with a small product of inertia: column j of U is the
+    principal axis nearest body axis j (U_jj > 0) and ev[j] the moment about it, not eigh's
+    ascending order."""
+    from orbitgrasp.model.uncertainty import _principal_axes_near_body_axes
+
+    I = np.diag([70.0, 50.0, 60.0])
+    I[0, 1] = I[1, 0] = 0.1
+    ev, U = _principal_axes_near_body_axes(I)
+    assert ev[0] > 70.0 and ev[1] < 50.0 and abs(ev[2] - 60.0) < 1e-12
+    assert np.all(np.diag(U) > 0.99)
+    np.testing.assert_allclose(U @ np.diag(ev) @ U.T, I, atol=1e-12)
+    # -I turns every eigenvector's sign convention; the diagonal of U stays positive
+    ev, U = _principal_axes_near_body_axes(np.diag([70.0, 50.0, 60.0]) - np.array([[0, 0.1, 0], [0.1, 0, 0], [0, 0, 0]]))
+    assert np.all(np.diag(U) > 0.99) and U[0, 1] > 0
+
+
+def _tri_b(I0, c):
+    """The right-hand side of the triangle row for moment c, as moment_vertices builds it."""
+    a1, a2 = [k for k in range(3) if k != c]
+    return -1e-6 * float(I0.sum()) - (I0[c] - I0[a1] - I0[a2])
+
+
+def test_moment_vertices_keep_a_corner_within_the_tolerance_of_the_triangle_plane():
+    """The corners pass with a tolerance of 1e-9 x max(1, sum of the moments): a corner 0.5 tol
+    beyond the plane I_z <= I_x + I_y - eps (sum 900: tol 9e-7) and one exactly at tol are
+    kept, the box is returned in its own order."""
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    I0 = np.array([300.0, 300.0, 300.0])
+    tol = 1e-9 * 900.0
+    wz = _tri_b(I0, 2) + 0.5 * tol
+    np.testing.assert_array_equal(moment_vertices(I0, np.array([0.0, 0.0, wz])), [[0.0, 0.0, -wz], [0.0, 0.0, wz]])
+    I0 = np.array([0.3, 0.3, 0.3])  # sum < 1: tol 1e-9
+    wz = _tri_b(I0, 2) + 1e-9
+    np.testing.assert_array_equal(moment_vertices(I0, np.array([0.0, 0.0, wz])), [[0.0, 0.0, -wz], [0.0, 0.0, wz]])
+
+
+def test_moment_vertices_cut_a_corner_beyond_the_tolerance():
+    """Sum of the moments 0.9 (< 1): tol 1e-9; a corner 1.5e-9 beyond the plane is cut to it."""
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    I0 = np.array([0.3, 0.3, 0.3])
+    bz = _tri_b(I0, 2)
+    v = moment_vertices(I0, np.array([0.0, 0.0, bz + 1.5e-9]))
+    assert v[:, 2].max() <= bz + 1e-15 and np.isclose(v[:, 2].max(), bz, rtol=0, atol=1e-15)
+
+
+def test_moment_vertices_tell_vertices_apart_beyond_the_tolerance():
+    """Two vertices 4e-9 apart (a moment width of 2e-9; sum of the moments 0.6: tol 1e-9) are
+    two vertices, not one (numpy's default atol 1e-8 would merge them)."""
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    v = moment_vertices(np.array([0.1, 0.2, 0.3]), np.array([0.05, 0.05, 2e-9]))
+    assert len(v) == len(np.unique(v, axis=0))
+    top = v[np.all(np.isclose(v[:, :2], [0.05, 0.05], rtol=0, atol=1e-12), axis=1)]
+    assert sorted(top[:, 2].tolist()) == [-2e-9, 2e-9]
+
+
+def test_moment_vertices_are_floats_for_integer_widths():
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    v = moment_vertices([50, 60, 70], [1, 2, 3])
+    assert v.dtype == np.float64
+    np.testing.assert_array_equal(v, [[x, y, z] for x in (-1.0, 1.0) for y in (-2.0, 2.0) for z in (-3.0, 3.0)])
+
+
+def test_vertices_of_a_small_non_diagonal_nominal_cut_its_principal_moments():
+    """A small client (moments ~1e-8 kg m^2) with a product of inertia 5e-9: it is not diagonal
+    (5e-9 > 1e-12 x 2.5e-8), so the cut uses its principal moments (0.79, 2.21, 2.5) x 1e-8;
+    a y width of 1.2e-8 breaks I_y <= I_x + I_z for them (not for diag(I0) = (1, 2, 2.5) x 1e-8)
+    and every vertex is still a rigid body."""
+    I = np.array([[1e-8, 5e-9, 0.0], [5e-9, 2e-8, 0.0], [0.0, 0.0, 2.5e-8]])
+    bodies = ClientUncertainty(principal_moi=[0.0, 1.2e-8, 0.0]).vertices(RigidBody(1.0, np.zeros(3), I))
+    ev = np.array([np.linalg.eigvalsh(b.inertia) for b in bodies])
+    assert ev[:, 2].max() < 0.7929e-8 + 2.5e-8  # the largest moment is cut to I_x + I_z
+    assert np.all(ev[:, 0] + ev[:, 1] >= ev[:, 2])
+
+
+def test_vertices_of_a_nearly_diagonal_nominal_cut_its_diagonal_exactly():
+    """Equal moments about x and y and an off-diagonal 1e-13 (inside 1e-12 x max): the moments
+    cut are diag(I0) exactly, not eigh's (1 -+ 1e-13, its axes turned 45 deg), and the vertices'
+    diagonals are diag(I0) + moment_vertices(diag(I0), w) bit for bit."""
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    I0 = np.diag([1.0, 1.0, 1.5])
+    I0[0, 1] = I0[1, 0] = 1e-13
+    w = np.array([1.0, 0.3, 0.3])  # cut by I_x <= I_y + I_z and I_z <= I_x + I_y
+    bodies = ClientUncertainty(principal_moi=w).vertices(RigidBody(10.0, np.zeros(3), I0))
+    dm = moment_vertices(np.array([1.0, 1.0, 1.5]), w)
+    assert len(dm) == 12
+    np.testing.assert_array_equal([np.diag(b.inertia) for b in bodies], np.array([1.0, 1.0, 1.5]) + dm)
+
+
+def test_vertices_without_a_rigid_body_in_the_moments_box_name_the_bounds():
+    """A nominal on the triangle inequality's edge (1 + 1 = 2) with no moment width: no offset
+    keeps the 1e-6 margin, and the error says which bounds."""
+    with pytest.raises(DescriptionError, match=r"^client uncertainty: no principal moments in the bounds satisfy the "
+                                               r"triangle inequality \(the \[client.uncertainty\] bounds are too wide\)$"):
+        ClientUncertainty().vertices(RigidBody(10.0, np.zeros(3), np.diag([1.0, 1.0, 2.0])))
+
+
+def test_moment_vertices_keep_a_cut_box_vertex_exactly_at_the_tolerance():
+    """Moments (0.35, 0.35, 0.1) (sum < 1: tol 1e-9), widths (0.25, 0, wz) with the box vertex
+    (0.25, 0, wz) exactly tol beyond I_z <= I_x + I_y - eps (wz - 0.25 = b_z + tol, exact in
+    binary): the box is cut (other corners are far beyond), and that vertex is kept as it is,
+    not replaced by its neighbour on the plane 1e-9 below."""
+    from orbitgrasp.model.uncertainty import moment_vertices
+
+    I0 = np.array([0.35, 0.35, 0.1])
+    edge = _tri_b(I0, 2) + 1e-9
+    wz = edge + 0.25
+    assert wz - 0.25 == edge
+    v = moment_vertices(I0, np.array([0.25, 0.0, wz]))
+    assert len(v) == 5 and any(np.array_equal(r, [0.25, 0.0, wz]) for r in v)

@@ -219,7 +219,7 @@ def test_principal_axes_follow_the_body_axes_not_the_ascending_order():
     assert ev[0] > 70.0 and ev[1] < 50.0 and abs(ev[2] - 60.0) < 1e-12
     assert np.all(np.diag(U) > 0.99)
     np.testing.assert_allclose(U @ np.diag(ev) @ U.T, I, atol=1e-12)
-    # -I turns every eigenvector's sign convention; the diagonal of U stays positive
+    # a negative product of inertia: the axes turn the other way (U_01 > 0), the diagonal stays positive
     ev, U = _principal_axes_near_body_axes(np.diag([70.0, 50.0, 60.0]) - np.array([[0, 0.1, 0], [0.1, 0, 0], [0, 0, 0]]))
     assert np.all(np.diag(U) > 0.99) and U[0, 1] > 0
 

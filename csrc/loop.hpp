@@ -58,6 +58,9 @@ namespace orbitgrasp {
 
 namespace py = pybind11;
 
+// plants/mujoco.py SATURATION_RTOL: the relative cut of a command component that is a saturation
+constexpr double kSaturationRtol = 1e-9;
+
 using MjFn = void (*)(const void*, void*);
 using MjSkipFn = void (*)(const void*, void*, int, int);
 using MjRKFn = void (*)(const void*, void*, int);
@@ -756,7 +759,8 @@ class Loop {
       const auto sgn = [](double x) { return (x > 0) - (x < 0); };
       if (std::abs(w) >= wheel_speed_limit_(j) && sgn(tr) == sgn(w)) tr = 0.0;
     }
-    saturated_ = (applied_.array() != G_.array()).any();
+    // MujocoPlant.apply's rule: a component cut by more than SATURATION_RTOL of itself (at least 1)
+    saturated_ = ((applied_ - G_).array().abs() > kSaturationRtol * G_.array().abs().max(1.0)).any();
     command_path();
     std::fill(qfrc_applied_, qfrc_applied_ + nv_, 0.0);
     Eigen::Map<Vector3d> f_base(qfrc_applied_);

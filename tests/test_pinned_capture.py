@@ -191,3 +191,26 @@ def test_common_motion_is_no_relative_motion(scenario):
     assert chk.relative_speed < 1e-12 and chk.relative_angular_speed < 1e-12
     assert chk.orientation_error == pytest.approx(np.linalg.norm(np.radians([0.0, 30.0, 10.0])), rel=1e-9)
     assert chk.position_error < 1e-12
+
+
+def test_saturated_is_a_cut_beyond_rounding_not_a_command_at_its_bound(scenario):
+    """``saturated`` (both loops): a component cut by more than SATURATION_RTOL of itself, at
+    least 1 N or N m. A command the QPs hold at its bound, equal to it to rounding, is not one."""
+    from orbitgrasp.plants.mujoco import SATURATION_RTOL
+
+    plant = build_plant(scenario)
+    tl = plant.torque_limit[0]
+    zero3, zn, zr = np.zeros(3), np.zeros(plant.n), np.zeros(plant.r)
+    for excess, saturated in ((0.0, False), (0.5 * SATURATION_RTOL, False), (0.9 * SATURATION_RTOL, False),
+                              (1.5 * SATURATION_RTOL, True), (1e-6, True)):
+        plant.apply(Command(zero3, np.array([tl * (1 + excess), 0.0, 0.0]), zn, zr))
+        assert plant.saturated is saturated, excess
+        assert plant.applied.base_torque[0] == tl  # clipped either way
+    # below 1 N m the floor is absolute: a 1e-12 command cut to zero by a wheel at its speed
+    # limit is no saturation, a 1e-8 one is
+    plant.data.qvel[plant.wheel_dof[0]] = 2 * plant.wheel_speed_limit[0]
+    for u, saturated in ((1e-12, False), (0.5e-9, False), (1e-8, True)):
+        tr = zr.copy()
+        tr[0] = u
+        plant.apply(Command(zero3, zero3, zn, tr))
+        assert plant.applied.wheel_torques[0] == 0.0 and plant.saturated is saturated, u

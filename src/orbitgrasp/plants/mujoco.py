@@ -52,6 +52,10 @@ from ..model.description import ClientDescription, ServicerDescription
 from ..model.mjcf import TOOL, build_mjcf
 from ..spatial import cross3, quat_wxyz_to_xyzw, quat_xyzw_from_rotation, quat_xyzw_to_wxyz, rotation_angle, rotation_from_quat_xyzw
 
+#: relative cut of a command component that counts as saturation (:meth:`MujocoPlant.apply`; the
+#: compiled loop's ``kSaturationRtol`` in csrc/loop.hpp is the same)
+SATURATION_RTOL = 1e-9
+
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL
 _DSBL_CONTACT = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 
@@ -496,7 +500,9 @@ class MujocoPlant:
         if np.count_nonzero(at_limit):
             tr = a[6 + n :]
             tr[at_limit & (np.sign(tr) == np.sign(w))] = 0.0
-        self.saturated = np.count_nonzero(a != G) > 0
+        # saturated: a component cut by more than SATURATION_RTOL of itself (at least 1 N, N m):
+        # a command the QPs hold at its bound (equal to it to rounding) is not a saturation
+        self.saturated = bool(np.any(np.abs(a - G) > SATURATION_RTOL * np.maximum(1.0, np.abs(G))))
         if self.command_path is not None:  # torque lag, wheel ripple, thruster error (set_actuators)
             a = self.command_path(a, self._qpos[self._wheel_q])
         if self.thrusters is not None:  # (the base part: what the open valves push)

@@ -19,9 +19,10 @@ import pinocchio as pin
 import pytest
 from scenario_invariants import assert_physically_possible
 
+from orbitgrasp.actuation import layout_torque_box, load_layout, parse_layout
 from orbitgrasp.errors import ScenarioError
 from orbitgrasp.mission import build_plant
-from orbitgrasp.scenario import bundled_scenario, load_scenario, merge, parse_scenario
+from orbitgrasp.scenario import PULSED_FORCE_SHARE, bundled_scenario, load_scenario, merge, parse_scenario
 from orbitgrasp.spatial import rotation_from_euler_xyz_deg
 
 SIM = tomllib.loads(bundled_scenario("sim").read_text())
@@ -607,3 +608,169 @@ def test_a_plant_client_com_offset_of_one_metre_per_axis_is_applied():
     p = load_scenario("sim", {"plant": {"client": {"com_offset_m": [1.0, 1.0, 1.0]}}})
     np.testing.assert_array_equal(p.plant_client.body.com, [1.0, 1.0, 1.0])
     np.testing.assert_array_equal(p.client.body.com, np.zeros(3))
+
+
+# ---- the pulsed-thruster wiring (_thruster_layout and its checks in resolve): the layout and the
+# eq. (25) torque box, computed independently through orbitgrasp.actuation, for a layout given
+# inline, by bundled name, by relative and absolute file path; every refusal with source, field
+# and whole message
+HE = SIM["servicer"]["base"]["half_extents_m"]
+INLINE = {"layout": "pods16", "max_force_N": 22.0, "min_on_time_s": 0.01, "valve_period_s": 0.05,
+          "isp_s": 220.0, "standoff_m": 0.1, "pod_height_m": 0.0}
+# a layout of its own (11 N thrusters) so that a file read is told apart from the bundled 22 N one
+LAYOUT_FILE = """[servicer.thrusters]
+layout = "pods16"
+max_force_N = 11.0
+min_on_time_s = 0.02
+valve_period_s = 0.1
+isp_s = 220.0
+standoff_m = 0.1
+pod_height_m = 0.0
+"""
+
+
+def _expected_box(layout):
+    auth = layout.authority()
+    fbox = 0.5 * np.array([min(auth[f"+f{a}"], auth[f"-f{a}"]) for a in "xyz"])
+    return layout_torque_box(layout, fbox)
+
+
+def _assert_wiring(sc, layout):
+    assert sc.thruster_layout is not None
+    assert sc.thruster_layout.count == layout.count == 16
+    np.testing.assert_array_equal(sc.thruster_layout.max_force, layout.max_force)
+    np.testing.assert_allclose(sc.thruster_layout.B, layout.B, atol=1e-12)
+    assert sc.thruster_torque_box is not None
+    box = np.asarray(sc.thruster_torque_box)
+    assert box.shape == (3,) and np.all(box > 0)
+    np.testing.assert_allclose(box, _expected_box(layout), rtol=1e-9, atol=1e-9)
+
+
+
+
+def _pulsed(layout) -> dict:
+    return merge(SIM, {"servicer": {"thrusters": {"model": "pulsed", "layout": layout}}})
+
+
+def test_force_share_value():
+    assert PULSED_FORCE_SHARE == 0.5
+
+
+def test_sim_pulsed_layout_and_torque_box():
+    sc = load_scenario("sim_pulsed")
+    layout = parse_layout(INLINE, HE)
+    _assert_wiring(sc, layout)
+    assert np.all(sc.thruster_layout.max_force == 22.0)
+    np.testing.assert_allclose(sc.thruster_layout.min_on_time, 0.01)
+    assert sc.thruster_layout.valve_period == 0.05
+
+
+def test_ideal_scenario_has_no_layout_nor_box():
+    sc = load_scenario("sim")
+    assert sc.thruster_layout is None and sc.thruster_torque_box is None
+    # an ideal scenario keeps its thruster_error (only pulsed refuses it)
+    sc = parse_scenario(merge(SIM, {"actuators": {"thruster_error": {}}}), "ok.toml", SIM_DIR)
+    assert sc.thruster_layout is None
+
+
+def test_bundled_layout_by_name():
+    sc = parse_scenario(_pulsed("sim"), "ok.toml", SIM_DIR)
+    layout = load_layout("sim", HE)
+    _assert_wiring(sc, layout)
+    assert np.all(sc.thruster_layout.max_force == 22.0)
+    np.testing.assert_allclose(sc.thruster_layout.min_on_time, 0.02)
+    assert sc.thruster_layout.valve_period == 0.1
+
+
+def test_layout_file_relative_to_the_scenario(tmp_path, monkeypatch):
+    (tmp_path / "lay").mkdir()
+    (tmp_path / "lay" / "mine.toml").write_text(LAYOUT_FILE)
+    monkeypatch.chdir(tmp_path / "lay")  # a path taken relative to the cwd would not be found...
+    (tmp_path / "lay" / "lay").mkdir()  # ...nor one joined twice
+    sc = parse_scenario(_pulsed("lay/mine.toml"), "ok.toml", tmp_path)
+    layout = load_layout(tmp_path / "lay" / "mine.toml", HE)
+    _assert_wiring(sc, layout)
+    assert np.all(sc.thruster_layout.max_force == 11.0)
+
+
+def test_layout_file_absolute(tmp_path):
+    f = tmp_path / "mine.toml"
+    f.write_text(LAYOUT_FILE)
+    sc = parse_scenario(_pulsed(str(f)), "ok.toml", SIM_DIR)
+    _assert_wiring(sc, load_layout(f, HE))
+    assert np.all(sc.thruster_layout.max_force == 11.0)
+
+
+def test_layout_uses_the_scenario_base(tmp_path):
+    """The pods sit on the scenario's base: a bigger base moves them (and the box grows)."""
+    big = [HE[0] + 0.2, HE[1] + 0.2, HE[2]]
+    data = merge(_pulsed(INLINE), {"servicer": {"base": {"half_extents_m": big}}})
+    sc = parse_scenario(data, "ok.toml", SIM_DIR)
+    layout = parse_layout(INLINE, big)
+    _assert_wiring(sc, layout)
+    assert np.all(sc.thruster_torque_box > _expected_box(parse_layout(INLINE, HE)) + 1e-6)
+    data = merge(_pulsed("sim"), {"servicer": {"base": {"half_extents_m": big}}})
+    sc = parse_scenario(data, "ok.toml", SIM_DIR)
+    _assert_wiring(sc, load_layout("sim", big))
+
+
+def _refused(data, source, field, expected, spec_dir=SIM_DIR):
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(data, source, spec_dir)
+    assert exc.value.source == source
+    assert exc.value.field == field
+    assert exc.value.expected == expected
+    return exc.value
+
+
+def test_unknown_layout_name_refused(tmp_path):
+    _refused(_pulsed("nosuch"), "bad.toml", "servicer.thrusters.layout",
+             "a bundled layout name ('sim', 'hil') or a layout file (no 'nosuch')", tmp_path)
+    _refused(_pulsed("mine.toml"), "bad.toml", "servicer.thrusters.layout",
+             "a bundled layout name ('sim', 'hil') or a layout file (no 'mine.toml')", tmp_path)
+
+
+def test_inline_layout_error_names_source_and_field():
+    bad = dict(INLINE, max_force_N=-1.0)
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(_pulsed(bad), "bad.toml", SIM_DIR)
+    assert exc.value.source == "bad.toml"
+    assert exc.value.field == "servicer.thrusters.layout.max_force_N", exc.value.field
+    bad = dict(INLINE, typo=1)
+    with pytest.raises(ScenarioError) as exc:
+        parse_scenario(_pulsed(bad), "bad.toml", SIM_DIR)
+    assert exc.value.source == "bad.toml"
+    assert exc.value.field == "servicer.thrusters.layout.typo"
+    assert exc.value.expected == "unknown key (a typo?)"
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_failed_torque_axis_refused_with_pulsed(axis):
+    _refused(merge(_pulsed("sim"), {"faults": {"thruster_torque_axis_failed": axis}}), "bad.toml",
+             "faults.thruster_torque_axis_failed",
+             "no failed torque axis with model = 'pulsed' (leave the thruster out of a custom layout instead)")
+
+
+def test_failed_torque_axis_allowed_when_ideal():
+    sc = parse_scenario(merge(SIM, {"faults": {"thruster_torque_axis_failed": 0}}), "ok.toml", SIM_DIR)
+    assert sc.thruster_layout is None
+
+
+def test_thruster_error_refused_with_pulsed():
+    _refused(merge(_pulsed("sim"), {"actuators": {"thruster_error": {}}}), "bad.toml",
+             "actuators.thruster_error",
+             "no thruster_error with model = 'pulsed': it models the continuous base wrench; an on/off "
+             "thruster's force error belongs to its layout entry")
+
+
+def test_pods12_box_leaves_the_force_share():
+    """pods12 couples force and torque: the box keeps half the force authority free, so it is
+    smaller than the no-force box (pods16 is decoupled and cannot tell)."""
+    spec = dict(INLINE, layout="pods12")
+    sc = parse_scenario(_pulsed(spec), "ok.toml", SIM_DIR)
+    layout = parse_layout(spec, HE)
+    assert sc.thruster_layout.count == 12
+    box = np.asarray(sc.thruster_torque_box)
+    np.testing.assert_allclose(box, _expected_box(layout), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(box, [30.71851852, 15.95, 7.975], rtol=1e-6)
+    assert np.all(layout_torque_box(layout, None) > box + 1.0)

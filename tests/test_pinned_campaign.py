@@ -234,3 +234,48 @@ def test_an_interrupted_campaign_keeps_its_rows_in_case_order_and_says_why_in_st
     closes.clear()
     table = run_campaign(c, out)
     assert status(out) == "complete" and closes == [False] and [r["id"] for r in table] == ids
+
+
+def test_the_sensors_axis_and_its_id_label(tmp_path):
+    """``[vary] sensors``: each case carries its ``sensors`` value; the id's label says
+    ``-flight`` after the gain (before the sample) for the flight-like sensors only."""
+    text = """
+name = "sens"
+scenario = "sim"
+[vary]
+gain_scale = [1.0]
+sensors = ["scenario", "flight"]
+"""
+    cs = cases(_campaign(tmp_path, text))
+    assert [c["sensors"] for c in cs] == ["scenario", "flight"]
+    assert cs[0]["id"].startswith("unified-g1.00-") and "flight" not in cs[0]["id"]
+    assert cs[1]["id"].startswith("unified-g1.00-flight-") and len(cs[1]["id"].split("-")) == 4
+    # without the axis the cases carry no sensors key
+    plain = cases(_campaign(tmp_path, text.replace('sensors = ["scenario", "flight"]\n', "")))
+    assert "sensors" not in plain[0]
+    p = {"variant": "unified", "gain_scale": 0.5, "sensors": "flight", "sample": 7}
+    h = case_id(p, "b").split("-")[-1]
+    assert case_id(p, "b") == f"unified-g0.50-flight-s007-{h}"
+    assert case_id({**p, "sensors": "scenario"}, "b").startswith("unified-g0.50-s007-")
+
+
+def test_an_interrupted_campaign_writes_its_rows_in_case_order_not_id_order(tmp_path, monkeypatch):
+    """gain 1.0 before 0.5 in case order, after it in id order: the interrupted table keeps the
+    case order."""
+    monkeypatch.setattr(campaign, "run_case", lambda path, base, p: {**p, "status": "ok", "error": ""})
+    monkeypatch.setattr(campaign, "make_executor", lambda dask, workers: (_Inline(), lambda abort=False: None))
+    c = _campaign(tmp_path, CAMPAIGN.format(samples=1, a=0.2).replace("gain_scale = [1.0]", "gain_scale = [1.0, 0.5]"))
+    ids = [p["id"] for p in cases(c)]
+    assert ids != sorted(ids)
+    out = tmp_path / "o"
+
+    def progress(k, n, row):
+        if k == n:
+            raise KeyboardInterrupt()
+
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(c, out, progress=progress)
+    import csv
+
+    with open(out / "cases.csv") as f:
+        assert [r["id"] for r in csv.DictReader(f)] == ids

@@ -209,8 +209,77 @@ def test_saturated_is_a_cut_beyond_rounding_not_a_command_at_its_bound(scenario)
     # below 1 N m the floor is absolute: a 1e-12 command cut to zero by a wheel at its speed
     # limit is no saturation, a 1e-8 one is
     plant.data.qvel[plant.wheel_dof[0]] = 2 * plant.wheel_speed_limit[0]
-    for u, saturated in ((1e-12, False), (0.5e-9, False), (1e-8, True)):
+    for u, saturated in ((1e-12, False), (0.5e-9, False), (1e-9, False), (1.5e-9, True), (1e-8, True)):
         tr = zr.copy()
         tr[0] = u
         plant.apply(Command(zero3, zero3, zn, tr))
         assert plant.applied.wheel_torques[0] == 0.0 and plant.saturated is saturated, u
+
+
+def test_apply_passes_the_clipped_command_and_wheel_angles_through_the_command_path(scenario):
+    """The command path (set_actuators) gets the clipped ``[f_b; tau_b; tau_n; tau_r]`` and the
+    wheel angles; what it returns is what acts."""
+    plant = build_plant(scenario)
+    n, r = plant.n, plant.r
+    seen = {}
+
+    def path(a, wheel_angles):
+        seen["a"], seen["q"] = a.copy(), np.array(wheel_angles, copy=True)
+        return 0.5 * a + 0.01
+
+    plant.data.qpos[plant.model.jnt_qposadr[plant.model.dof_jntid[plant.wheel_dof]]] = np.arange(1, r + 1) * 0.3
+    plant.command_path = path
+    try:
+        fl = plant.force_limit
+        cmd = Command(np.array([2.0, 0.1, -0.2]) * fl, 0.1 * plant.torque_limit, 0.1 * plant.joint_torque_limit,
+                      0.1 * plant.wheel_torque_limit)
+        plant.apply(cmd)
+    finally:
+        plant.command_path = None
+    G = cmd.generalized()
+    clipped = G.copy()
+    clipped[0] = fl[0]
+    np.testing.assert_array_equal(seen["a"], clipped)
+    np.testing.assert_allclose(seen["q"], np.arange(1, r + 1) * 0.3, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(plant.applied.generalized(), 0.5 * clipped + 0.01, rtol=1e-15)
+    q = plant.data.qfrc_applied
+    np.testing.assert_allclose(q[plant.arm_dof], 0.5 * clipped[6 : 6 + n] + 0.01, rtol=1e-15)
+    np.testing.assert_allclose(q[plant.wheel_dof], 0.5 * clipped[6 + n :] + 0.01, rtol=1e-15)
+
+
+def test_apply_with_on_off_thrusters(scenario):
+    """Pulsed thrusters: the base part of ``applied`` is the valves' wrench, whatever the command;
+    the base dofs get nothing from apply (the thrust acts through the actuators), the motors get
+    their torques; ``saturated`` is the valve period's flag or a motor at its limit."""
+    sc = load_scenario("sim_pulsed", {"capture": TOL})
+    plant = build_plant(sc)
+    n, r = plant.n, plant.r
+    m = plant.thrusters.B.shape[1]
+    u = np.linspace(1.0, 9.0, m) ** 2 % 7.0  # (uneven: a wrench unlike the command)
+    plant.set_thrust(u, saturated=False)
+    W = plant.thrusters.B @ u
+    assert abs(W[0]) > 1e-3 and np.count_nonzero(np.abs(W) > 1e-6) >= 5
+    tn = np.linspace(0.1, 0.4, n) * plant.joint_torque_limit
+    tr = np.linspace(-0.3, 0.2, r) * plant.wheel_torque_limit
+    cmd = Command(np.array([1.0, 2.0, 3.0]), np.array([-1.0, 0.5, 0.25]), tn, tr)
+    plant.apply(cmd)
+    a = plant.applied
+    np.testing.assert_array_equal(a.base_force, W[0:3])
+    np.testing.assert_array_equal(a.base_torque, W[3:6])
+    np.testing.assert_array_equal(a.joint_torques, tn)
+    np.testing.assert_array_equal(a.wheel_torques, tr)
+    assert plant.saturated is False
+    q = plant.data.qfrc_applied
+    np.testing.assert_array_equal(q[0:6], np.zeros(6))
+    np.testing.assert_array_equal(q[plant.arm_dof], tn)
+    np.testing.assert_array_equal(q[plant.wheel_dof], tr)
+    # the first joint motor (index 6 of [f_b; tau_b; tau_n; tau_r]) at its limit: saturated
+    tn2 = tn.copy()
+    tn2[0] = 2.0 * plant.joint_torque_limit[0]
+    plant.apply(Command(np.zeros(3), np.zeros(3), tn2, tr))
+    assert plant.saturated is True
+    assert plant.applied.joint_torques[0] == plant.joint_torque_limit[0]
+    # the valve period's flag
+    plant.set_thrust(u, saturated=True)
+    plant.apply(Command(np.zeros(3), np.zeros(3), tn, tr))
+    assert plant.saturated is True

@@ -383,13 +383,7 @@ def run_mission(
         metrics["thrusters"] = "ideal"
     metrics["controller_core"] = ctrl.core  # "compiled" (orbitgrasp._core) or "reference" (numpy)
     metrics["mission_loop"] = "python" if fast is None else "compiled"
-    metrics["compiled_loop_steps"] = 0 if fast is None else fast.steps
-    metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]
-    metrics["controller_faults"] = ctrl.faults
-    metrics["force_qp_failures"] = ctrl.force_qp.failures
-    metrics["torque_qp_failures"] = ctrl.torque_qp.failures
-    metrics["force_qp_solves"] = ctrl.force_qp.solves
-    metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    metrics.update(controller_counts(ctrl, fast))
     metrics.update(ident.metrics() if ident is not None else dict.fromkeys(IDENTIFICATION_METRICS))
     return MissionResult(
         scenario, table, metrics, capture is not None, outcome, wall, snapshots,
@@ -440,6 +434,21 @@ def build_sensors(scenario: Scenario, ctrl: UnifiedController) -> SensorModel:
         return SensorModel(spec)
     return FlightSensorModel(spec, ctrl.n, ctrl.r, ctrl.client_desc.body.inertia, scenario.plant_client.body.inertia,
                              scenario.spec.simulation.control_period_s, scenario.source)
+
+
+def controller_counts(ctrl: UnifiedController, fast) -> dict:
+    """The run's step and QP counters for metrics.json: steps in the compiled loop (``fast``,
+    None: none) and in Python, controller faults, both QPs' solves and failures."""
+    compiled = 0 if fast is None else fast.steps
+    return {
+        "compiled_loop_steps": compiled,
+        "python_loop_steps": ctrl.steps - compiled,
+        "controller_faults": ctrl.faults,
+        "force_qp_failures": ctrl.force_qp.failures,
+        "torque_qp_failures": ctrl.torque_qp.failures,
+        "force_qp_solves": ctrl.force_qp.solves,
+        "torque_qp_solves": ctrl.torque_qp.solves,
+    }
 
 
 def plant_metrics(plant: MujocoPlant, collision, margin: float) -> dict:

@@ -36,7 +36,7 @@ import numpy as np
 from ..analysis.metrics import compute_metrics
 from ..control.unified import UnifiedController
 from ..errors import PlantDivergedError, ScenarioError
-from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step, plant_metrics
+from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step, controller_counts, plant_metrics
 from ..scenario import Scenario
 from ..sensing.noise import SensorModel
 from ..fastloop import BEFORE_PLANT
@@ -296,13 +296,7 @@ def run_basilisk_mission(
     if orbit is not None:
         metrics["orbit_max_gravity_gradient_torque_Nm"] = mission.gg_peak
     metrics["mission_loop"] = "basilisk flight software"
-    metrics["compiled_loop_steps"] = 0 if mission.fast is None else mission.fast.steps
-    metrics["python_loop_steps"] = ctrl.steps - metrics["compiled_loop_steps"]
-    metrics["controller_faults"] = ctrl.faults
-    metrics["force_qp_failures"] = ctrl.force_qp.failures
-    metrics["torque_qp_failures"] = ctrl.torque_qp.failures
-    metrics["force_qp_solves"] = ctrl.force_qp.solves
-    metrics["torque_qp_solves"] = ctrl.torque_qp.solves
+    metrics.update(controller_counts(ctrl, mission.fast))
     return MissionResult(
         scenario, table, metrics, capture is not None, outcome, wall, mission.snapshots,
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},

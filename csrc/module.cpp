@@ -4,8 +4,10 @@
 // compiled mission loop, loop.hpp, with their bindings).
 
 #include "core.hpp"
+#include "reference.hpp"
 
 #include <pybind11/eigen.h>
+#include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
@@ -34,6 +36,78 @@ static std::vector<JointSpec> joint_specs(const py::list& joints) {
     out.push_back(js);
   }
   return out;
+}
+
+// The approach references (reference.hpp), built by orbitgrasp.reference.CompiledApproach.
+static void bind_reference(py::module_& m) {
+  using Arr = py::array_t<double, py::array::c_style>;
+  m.attr("HAS_REFERENCE") = true;
+  py::class_<ApproachReference>(m, "ApproachReference")
+      .def(py::init([](const py::dict& s) {
+             ApproachReferenceData d;
+             auto vec = [&](const char* k) { return s[k].cast<std::vector<double>>(); };
+             auto num = [&](const char* k) { return s[k].cast<double>(); };
+             d.ts = vec("ts");
+             d.t_old = vec("t_old");
+             d.h = vec("h");
+             d.coef = vec("coef");
+             d.t0 = num("t0");
+             d.horizon = num("horizon");
+             d.I = vec("I");
+             d.neg_I_inv = vec("neg_I_inv");
+             d.R_cg = vec("R_cg");
+             d.p_cg = vec("p_cg");
+             d.p0 = vec("p0");
+             d.v0 = vec("v0");
+             d.t_a = num("t_a");
+             d.p_off0 = vec("p_off0");
+             d.phi0 = vec("phi0");
+             d.axis = vec("axis");
+             d.axis_outer = vec("axis_outer");
+             d.angle0 = num("angle0");
+             d.q0 = vec("q0");
+             d.dq = vec("dq");
+             d.joint_t0 = num("joint_t0");
+             d.joint_t_a = num("joint_t_a");
+             return new ApproachReference(std::move(d));
+           }),
+           py::arg("spec"))
+      .def("fill",
+           [](ApproachReference& r, const Arr& times, Arr R, Arr p, Arr v, Arr a, Arr q, Arr dq, Arr ddq) {
+             const py::ssize_t k = times.size(), n = static_cast<py::ssize_t>(r.n());
+             if (R.size() < 9 * k || p.size() < 3 * k || v.size() < 6 * k || a.size() < 6 * k || q.size() < n * k ||
+                 dq.size() < n * k || ddq.size() < n * k)
+               throw std::invalid_argument("ApproachReference.fill: an output is smaller than the times need");
+             const double* t = times.data();
+             double *Rm = R.mutable_data(), *pm = p.mutable_data(), *vm = v.mutable_data(), *am = a.mutable_data();
+             double *qm = q.mutable_data(), *dqm = dq.mutable_data(), *ddqm = ddq.mutable_data();
+             for (py::ssize_t i = 0; i < k; ++i)
+               r.eval(t[i], Rm + 9 * i, pm + 3 * i, vm + 6 * i, am + 6 * i, qm + n * i, dqm + n * i, ddqm + n * i);
+           },
+           "the references at times (k): into R (k, 3, 3), p (k, 3), v (k, 6), a (k, 6), q, dq, ddq (k, n)")
+      .def("at",
+           [](ApproachReference& r, double t) {
+             const py::ssize_t n = static_cast<py::ssize_t>(r.n());
+             Arr R({3, 3}), p(3), v(6), a(6), q(n), dq(n), ddq(n);
+             r.eval(t, R.mutable_data(), p.mutable_data(), v.mutable_data(), a.mutable_data(), q.mutable_data(),
+                    dq.mutable_data(), ddq.mutable_data());
+             return py::make_tuple(R, p, v, a, q, dq, ddq);
+           },
+           "(R, p, v, a, q, dq, ddq) at time t")
+      .def("grasp",
+           [](ApproachReference& r, double t) {
+             Arr R({3, 3}), p(3), v(6), a(6);
+             double w[3], dw[3];
+             double* vm = v.mutable_data();
+             double* am = a.mutable_data();
+             r.grasp_state(t, R.mutable_data(), p.mutable_data(), vm, w, am, dw);
+             for (int i = 0; i < 3; ++i) {
+               vm[3 + i] = w[i];
+               am[3 + i] = dw[i];
+             }
+             return py::make_tuple(R, p, v, a);
+           },
+           "the predicted grasp frame (R, p, [v; w], [dv/dt; dw/dt]) at time t");
 }
 
 }  // namespace orbitgrasp
@@ -82,4 +156,5 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("ee_rotation", [](const Core& c) { return c.ts_.R; })
       .def_property_readonly("ee_position", [](const Core& c) { return c.ts_.p; });
   bind_loop(m);
+  bind_reference(m);
 }

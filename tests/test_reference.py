@@ -74,3 +74,82 @@ def test_joint_trajectory():
     np.testing.assert_allclose(dq, 0, atol=1e-12)
     h = 1e-6
     np.testing.assert_allclose((jt(4 + h)[0] - jt(4 - h)[0]) / (2 * h), jt(4)[1], atol=1e-8)
+
+
+# --- the compiled evaluation (csrc/reference.hpp) against the float code above ---------------------
+
+def _compiled_core():
+    from orbitgrasp.control import compiled
+
+    core = compiled._core
+    if core is None or not getattr(core, "HAS_REFERENCE", False):
+        pytest.skip("orbitgrasp._core without ApproachReference (rebuild: python setup.py build_ext --inplace)")
+    return core
+
+
+def _compare_times(t0: float, t_a: float, horizon: float, boundaries) -> np.ndarray:
+    """Times before t0, along the approach, after t_a and beyond the horizon, plus the dense
+    output's segment boundaries (and their neighbours), shuffled so that the segment search runs."""
+    t = np.concatenate([np.linspace(t0 - 1.0, t0 + t_a, 1501), np.linspace(t0 + t_a, t0 + horizon + 5.0, 501),
+                        [t0, t0 + t_a, t0 + t_a - 1e-12, t0 + horizon], np.asarray(boundaries) + t0,
+                        np.nextafter(np.asarray(boundaries) + t0, np.inf)])
+    return np.concatenate([np.sort(t), np.random.default_rng(3).permutation(t)])
+
+
+@pytest.mark.parametrize("tumbling", [False, True])
+def test_compiled_reference_agrees_with_the_float_code(tumbling):
+    """ApproachReference (C++) gives ApproachTrajectory's and JointTrajectory's outputs to 1e-12
+    (per component) at every time, in order and out of order."""
+    from orbitgrasp.reference import CompiledApproach
+
+    core = _compiled_core()
+    I = np.diag([360.0, 362.95, 264.94])
+    twist = np.array([0.01, -0.02, 0.005, 0.01, 0.05, 0.02]) * (8.0 if tumbling else 1.0)
+    t0 = 0.37
+    pred = ClientMotionPredictor(I, rotation_from_euler_xyz_deg([10, 20, 30]), np.array([0.2, 0.1, -1.0]), t0,
+                                 np.array([1, 2, 3.0]), np.array([0.1, -0.2, 0.3, 0.9]) / np.linalg.norm([0.1, -0.2, 0.3, 0.9]),
+                                 twist, 30.0)
+    tr = ApproachTrajectory(pred, rotation_from_euler_xyz_deg([-10, 5, 7]), np.array([0.5, 0.3, 1.0]), 20.0)
+    jt = JointTrajectory(np.linspace(-1, 1, 7), np.linspace(0.5, -0.3, 7), 20.0, t0)
+    ca = CompiledApproach.build(core, tr, jt)
+    times = _compare_times(t0, 20.0, 30.0, pred._ts)
+    k = len(times)
+    out = (np.empty((k, 3, 3)), np.empty((k, 3)), np.empty((k, 6)), np.empty((k, 6)),
+           np.empty((k, 7)), np.empty((k, 7)), np.empty((k, 7)))
+    ca.fill(times, *out)
+    worst = 0.0
+    for i, t in enumerate(times):
+        f = tr(t)
+        expected = (f.R, f.p, f.v, f.a, *jt(t))
+        single = ca(t)
+        got_single = (single[0].R, single[0].p, single[0].v, single[0].a, *single[1:])
+        g = pred.grasp(t)
+        cg = ca.grasp(t)
+        for e, a, b in zip(expected + (g.R, g.p, g.v, g.a), tuple(x[i] for x in out) + (cg.R, cg.p, cg.v, cg.a),
+                           got_single + (cg.R, cg.p, cg.v, cg.a)):
+            worst = max(worst, float(np.abs(a - e).max()), float(np.abs(b - e).max()))
+    assert worst <= 1e-12
+    # (the test can fail: another approach time is told apart)
+    other = CompiledApproach.build(core, ApproachTrajectory(pred, tr.predictor.grasp(t0).R, np.array([0.5, 0.3, 1.0]),
+                                                            20.0), jt)
+    assert np.abs(other(5.0)[0].R - tr(5.0).R).max() > 1e-3
+
+
+def test_compiled_reference_leaves_the_orbital_motion_to_python():
+    """A predictor with a relative_motion (orbit.relative_motion) is not evaluated by the core."""
+    from orbitgrasp.reference import CompiledApproach
+
+    core = _compiled_core()
+
+    class Drift:  # a CoM motion the core does not know
+        def __init__(self, t0, p0, v0):
+            self.t0, self.p0, self.v0 = t0, p0, v0
+
+        def state(self, t):
+            return self.p0 + self.v0 * (t - self.t0), self.v0, np.zeros(3)
+
+    pred = ClientMotionPredictor(np.diag([3.0, 2, 1]), np.eye(3), np.zeros(3), 0.0, np.zeros(3),
+                                 np.array([0, 0, 0, 1.0]), np.zeros(6), 10.0, relative_motion=Drift)
+    tr = ApproachTrajectory(pred, np.eye(3), np.ones(3), 5.0)
+    assert CompiledApproach.build(core, tr, JointTrajectory(np.zeros(7), np.ones(7), 5.0)) is None
+    assert CompiledApproach.build(None, tr, JointTrajectory(np.zeros(7), np.ones(7), 5.0)) is None

@@ -247,6 +247,9 @@ class CompiledLoop:
         n = ctrl.n
         out = (np.empty((count, 3, 3)), np.empty((count, 3)), np.empty((count, 6)), np.empty((count, 6)),
                np.empty((count, n)), np.empty((count, n)), np.empty((count, n)))
+        if ctrl._ref_core is not None:  # the block's references in one call (csrc/reference.hpp)
+            ctrl._ref_core.fill(self._measured_times(count), *out)
+            return out, TaskReference(*(x[-1].copy() for x in out))
         ref = None
         for i, t in enumerate(self._measured_times(count)):
             ref = ctrl.reference(t)

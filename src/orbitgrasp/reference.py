@@ -361,3 +361,56 @@ class JointTrajectory:
         q = np.multiply(self.dq, s)
         q += self.q0
         return q, np.multiply(self.dq, ds / self.t_a), np.multiply(self.dq, dds / self._t_a2)
+
+
+class CompiledApproach:
+    """:class:`ApproachTrajectory` and :class:`JointTrajectory` evaluated by the compiled core
+    (``orbitgrasp._core.ApproachReference``, csrc/reference.hpp): the same expressions in the same
+    order, on the same numbers (scipy's dense-output segments of the predictor, the constants
+    above), so both give the same references to rounding (``tests/test_reference.py``). The
+    numpy/float classes above stay the readable reference (``core = "reference"``).
+
+    Build it with :meth:`build`, which returns None when the core cannot evaluate these
+    references (no core, a core without ``ApproachReference``, or a predictor with an orbital
+    ``relative_motion``: that CoM motion stays in Python).
+    """
+
+    def __init__(self, core_module, traj: ApproachTrajectory, joints: JointTrajectory):
+        pred = traj.predictor
+        segments = pred._segments
+        spec = dict(
+            ts=pred._ts, t_old=[s[0] for s in segments], h=[s[1] for s in segments],
+            coef=[c for s in segments for row in s[2] for c in row], t0=pred.t0, horizon=float(pred.horizon),
+            I=pred._I_f, neg_I_inv=pred._neg_I_inv_f, R_cg=pred._R_cg_f, p_cg=pred._p_cg_f, p0=pred._p0_f,
+            v0=pred._v0_f, t_a=traj.t_a, p_off0=traj._p_off0_f, phi0=traj._phi0_f, axis=traj._axis,
+            axis_outer=traj._axis_outer, angle0=traj._angle0, q0=joints.q0.tolist(), dq=joints.dq.tolist(),
+            joint_t0=joints.t0, joint_t_a=joints.t_a,
+        )
+        if traj.t0 != pred.t0:
+            raise ValueError("the approach trajectory and its predictor start at different times")
+        self.t0, self.t_a, self.n = traj.t0, traj.t_a, joints.q0.shape[0]
+        self._ref = core_module.ApproachReference(spec)
+
+    @classmethod
+    def build(cls, core_module, traj: ApproachTrajectory, joints: JointTrajectory) -> "CompiledApproach | None":
+        """The compiled evaluation of these references, or None where it does not apply."""
+        if core_module is None or not getattr(core_module, "HAS_REFERENCE", False):
+            return None
+        if traj.predictor._com is not None:  # (the orbital CoM motion is evaluated in Python only)
+            return None
+        return cls(core_module, traj, joints)
+
+    def __call__(self, t: float) -> tuple[FrameMotion, np.ndarray, np.ndarray, np.ndarray]:
+        """``(ApproachTrajectory(t), *JointTrajectory(t))`` at time t (s)."""
+        R, p, v, a, q, dq, ddq = self._ref.at(float(t))
+        return FrameMotion(R, p, v, a), q, dq, ddq
+
+    def grasp(self, t: float) -> FrameMotion:
+        """:meth:`ClientMotionPredictor.grasp` at time t (s)."""
+        return FrameMotion(*self._ref.grasp(float(t)))
+
+    def fill(self, times: np.ndarray, R: np.ndarray, p: np.ndarray, v: np.ndarray, a: np.ndarray,
+             q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> None:
+        """The references at each of ``times`` (s) in one call, written into the C-ordered float
+        arrays ``R (k, 3, 3), p (k, 3), v (k, 6), a (k, 6), q, dq, ddq (k, n)``."""
+        self._ref.fill(np.ascontiguousarray(times, dtype=float), R, p, v, a, q, dq, ddq)

@@ -37,7 +37,8 @@ from ..model.uncertainty import ClientUncertainty
 from ..ports import Command, Measurement
 from ..sensing.identification import (ClientIdentifier, FilteredRegressor, IdentificationConfig, InertialEstimate,
                                       params_from_body)
-from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
+from ..reference import (ApproachTrajectory, ClientMotionPredictor, CompiledApproach, FrameMotion, JointTrajectory,
+                         quintic_blend)
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
 from . import compiled
 from .coordinates import projected_coordinates
@@ -234,6 +235,7 @@ class UnifiedController:
         self.t_grasp: float | None = None
         self._ee_traj: ApproachTrajectory | None = None
         self._q_traj: JointTrajectory | None = None
+        self._ref_core: CompiledApproach | None = None  # both, evaluated by the compiled core
         self._post_ref: TaskReference | None = None
         self._dyn_sc: ServicerDynamics | None = None
         self._client_dyn: ClientDynamics | None = None
@@ -298,6 +300,8 @@ class UnifiedController:
         )
         self._ee_traj = ApproachTrajectory(pred, ee0.rotation, ee0.translation, self.config.approach_time)
         self._q_traj = JointTrajectory(m.joint_positions, self.config.q_grasp, self.config.approach_time, m.t)
+        # (one implementation: on the compiled core the C++ evaluation of these classes, csrc/reference.hpp)
+        self._ref_core = None if self._core is None else CompiledApproach.build(compiled._core, self._ee_traj, self._q_traj)
 
     def _start_post_grasp(self, m: Measurement, q: np.ndarray) -> None:
         """Switch to the post-grasp model (eq. 6), gains and regulation set-point."""
@@ -446,8 +450,11 @@ class UnifiedController:
             return self._post_ref
         if self._user_reference is not None:
             return self._user_reference(t)
-        f = self._ee_traj(t)
-        qd, dqd, ddqd = self._q_traj(t)
+        if self._ref_core is not None:
+            f, qd, dqd, ddqd = self._ref_core(t)
+        else:
+            f = self._ee_traj(t)
+            qd, dqd, ddqd = self._q_traj(t)
         T = self.config.handover_time
         if m is not None and T > 0 and t > self._ee_traj.t0 + self._ee_traj.t_a:
             g = self._measured_grasp(m)

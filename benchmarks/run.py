@@ -27,7 +27,10 @@ Keys of the JSON file:
                               whole mission as `orbitgrasp run` flies it; scenario_runs has the
                               wall times, loops and step counts (--quick: at most 30 s each);
                               a scenario on the Basilisk engine is keyed <name>_basilisk
-                              (sim_leo_basilisk; left out without the [basilisk] extra)
+                              (sim_leo_basilisk; left out without the [basilisk] extra);
+                              scenario_runs also has cpu_realtime_factor (simulated s per CPU
+                              s of the process) and the 1-minute load average before and after
+                              each run; --scenario NAME (repeatable) runs only those
   campaign_speedup_2_workers  campaign throughput with 2 workers over 1, on a campaign of 30 s SIM
                               missions sized (and re-run larger if needed) so that it takes >= 20 s
                               of wall time on one worker; `campaign` has the case count, both wall
@@ -356,14 +359,21 @@ def shipped_scenarios() -> list[str]:
     return sorted(str(p.relative_to(root).with_suffix("")) for p in root.rglob("*.toml"))
 
 
-def bench_scenarios(quick: bool) -> dict:
-    """Each shipped scenario's whole mission (as `orbitgrasp run`), realtime factor."""
+def bench_scenarios(quick: bool, only=None) -> dict:
+    """Each shipped scenario's whole mission (as `orbitgrasp run`), realtime factor (``only``:
+    just these names)."""
     from orbitgrasp.scenario import bundled_scenario, load_scenario
 
     import importlib.util
 
     runs = {}
-    for name in shipped_scenarios():
+    names = shipped_scenarios()
+    if only:
+        unknown = sorted(set(only) - set(names))
+        if unknown:
+            raise SystemExit(f"benchmarks/run.py: no shipped scenario {', '.join(unknown)} (shipped: {', '.join(names)})")
+        names = [n for n in names if n in only]
+    for name in names:
         sc = load_scenario(str(bundled_scenario(name)))
         duration = min(30.0, sc.spec.simulation.duration_s) if quick else None
         key = name
@@ -373,7 +383,9 @@ def bench_scenarios(quick: bool) -> dict:
                 print(f"  {key}: skipped (Basilisk is not installed: pip install -e \".[basilisk]\")", file=sys.stderr)
                 continue
         print(f"  {key} ...", file=sys.stderr)
+        load0 = os.getloadavg()[0]
         runs[key] = {k: v for k, v in bench_mission(sc, duration).items() if k != "step_us"}
+        runs[key]["load_average_before_after"] = [load0, os.getloadavg()[0]]
     return runs
 
 
@@ -435,6 +447,8 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=10000)
     ap.add_argument("--scenarios-only", action="store_true",
                     help="only scenario_realtime_factor (every shipped scenario), then the table")
+    ap.add_argument("--scenario", action="append", default=None, metavar="NAME",
+                    help="with --scenarios-only: only this shipped scenario (repeatable; e.g. sim, hard/noise)")
     ap.add_argument("--campaigns-only", action="store_true",
                     help="only the campaign figures (campaign_speedup_2_workers; with --campaign-1000 that too)")
     ap.add_argument("--campaign-1000", action="store_true",
@@ -457,7 +471,7 @@ def main(argv=None) -> int:
         print_campaigns(out)
         return 0
     print("every shipped scenario ...", file=sys.stderr)
-    runs = bench_scenarios(args.quick)
+    runs = bench_scenarios(args.quick, args.scenario)
     out["scenario_realtime_factor"] = {k: v["realtime_factor"] for k, v in runs.items()}
     out["scenario_runs"] = runs
     if args.scenarios_only:
@@ -535,10 +549,11 @@ def print_campaigns(o: dict) -> None:
 def print_scenarios(o: dict) -> None:
     runs = o["scenario_runs"]
     w = max(len(k) for k in runs)
-    print(f"{'scenario_realtime_factor'.ljust(w)}  factor  per CPU s  sim s  wall s  loop (compiled / python steps)")
+    print(f"{'scenario_realtime_factor'.ljust(w)}  factor  per CPU s  sim s  wall s  load  loop (compiled / python steps)")
     for k, r in runs.items():
+        load = r.get("load_average_before_after", [math.nan])[0]
         print(f"{k.ljust(w)}  {r['realtime_factor']:6.2f}  {r['cpu_realtime_factor']:9.2f}  {r['sim_s']:5.0f}  "
-              f"{r['wall_s']:6.1f}  {r['loop']} "
+              f"{r['wall_s']:6.1f}  {load:4.1f}  {r['loop']} "
               f"({r['compiled_loop_steps']} / {r['python_loop_steps']})")
 
 

@@ -63,3 +63,20 @@ def test_a_campaign_that_never_reaches_20_s_is_an_error(bench, monkeypatch, tmp_
     monkeypatch.setattr(bench, "_timed_campaign", lambda tmp, tag, text, ex: 1.0)  # however many cases
     with pytest.raises(RuntimeError, match="below 20 s"):
         bench.bench_campaign(tmp_path)
+
+
+def test_scenario_filter_runs_only_the_named_scenarios(bench, monkeypatch):
+    """--scenario NAME: only those shipped scenarios are flown (each with its load average); an
+    unknown name is a one-line error (missions faked: none is flown)."""
+    flown = []
+
+    def fake_mission(sc, duration, loop="auto"):
+        flown.append(sc.spec.name)
+        return {"sim_s": 1.0, "wall_s": 0.1, "realtime_factor": 10.0, "cpu_s": 0.1, "cpu_realtime_factor": 10.0}
+
+    monkeypatch.setattr(bench, "bench_mission", fake_mission)
+    runs = bench.bench_scenarios(False, ["hard/noise", "sim"])
+    assert sorted(runs) == ["hard/noise", "sim"] and len(flown) == 2
+    assert all(len(r["load_average_before_after"]) == 2 for r in runs.values())
+    with pytest.raises(SystemExit, match="no shipped scenario hard/nope"):
+        bench.bench_scenarios(False, ["hard/nope"])

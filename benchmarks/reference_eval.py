@@ -1,6 +1,6 @@
 """Per-call cost and agreement of the approach references (``orbitgrasp.reference``).
 
-    python benchmarks/reference_eval.py [--baseline SRC_OR_REV] [--calls N] [--rounds K]
+    python benchmarks/reference_eval.py [--baseline SRC_OR_REV] [--calls N] [--rounds K] [--compiled]
 
 For the SIM and HIL scenarios the references are built as the controller builds them at the
 start of the approach (``UnifiedController._start_approach``), from the scenario's initial
@@ -20,6 +20,10 @@ Printed per scenario and function:
   the largest absolute difference of any output component, the largest difference relative to
   the size of that output (``max|new - old| / max|old|`` per returned vector or matrix) and the
   share of calls whose outputs are all equal (``==``, so 0.0 and -0.0 count as equal).
+* with ``--compiled``: the compiled evaluation (``reference.CompiledApproach``, csrc/reference.hpp)
+  of the approach and joint references per step, one call per step and one ``fill`` per block of
+  10 steps (as ``fastloop`` asks for them), against this checkout's float code, and the largest
+  difference between the two over the same comparison times.
 """
 
 from __future__ import annotations
@@ -160,11 +164,51 @@ def timing(mods: dict, inp: dict, calls: int, rounds: int) -> dict:
     return best
 
 
+def compiled_section(inp: dict, calls: int, rounds: int) -> None:
+    """The compiled evaluation (reference.CompiledApproach, csrc/reference.hpp) against the float
+    code of this checkout: the approach and joint references together, per step, one call per step
+    and one ``fill`` per block of 10 steps (as the compiled mission loop asks for them), and their
+    agreement over the comparison times."""
+    import orbitgrasp.reference as current
+    from orbitgrasp.control import compiled
+
+    objs = build(current, inp)
+    ca = current.CompiledApproach.build(compiled._core, objs["approach"], objs["joints"])
+    if ca is None:
+        print("compiled: orbitgrasp._core has no ApproachReference (rebuild the core)")
+        return
+    t0, n = inp["t0"], objs["joints"].q0.shape[0]
+    during = [t0 + k * 1e-3 for k in range(calls)]
+    blocks = [np.array(during[i:i + 10]) for i in range(0, len(during) - 9, 10)]
+    out = (np.empty((10, 3, 3)), np.empty((10, 3)), np.empty((10, 6)), np.empty((10, 6)),
+           np.empty((10, n)), np.empty((10, n)), np.empty((10, n)))
+    best = {}
+    for _ in range(rounds):
+        for label, fn, times, per in (
+                ("float code", lambda t: (objs["approach"](t), objs["joints"](t)), during, 1),
+                ("compiled, per call", ca, during, 1),
+                ("compiled, fill of 10", lambda b: ca.fill(b, *out), blocks, 10)):
+            best[label] = min(best.get(label, np.inf), median_us(fn, times) / per)
+    print("approach + joints per step (t < t_a), us:")
+    for label, us in best.items():
+        print(f"  {label:<22}{us:9.2f}  ({best['float code'] / us:5.1f}x)")
+    worst, same, times = 0.0, 0, comparison_times(inp, objs["_pred"])
+    for t in times:
+        f, *q = ca(t)
+        a = outputs(objs["approach"](t)) + tuple(objs["joints"](t))
+        b = (f.R, f.p, f.v, f.a, *q)
+        d = max(float(np.max(np.abs(x - y))) for x, y in zip(a, b))
+        worst, same = max(worst, d), same + (d == 0.0)
+    print(f"  agreement over {len(times)} times: max abs diff {worst:.2e}, identical {same / len(times):.1%}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--baseline", help="src directory of another checkout, or a git revision")
     ap.add_argument("--calls", type=int, default=20_000, help="timed calls per case and round")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--compiled", action="store_true",
+                    help="also time the compiled evaluation (csrc/reference.hpp) against this checkout's float code")
     args = ap.parse_args()
 
     import orbitgrasp.reference as current
@@ -193,6 +237,8 @@ def main() -> None:
             print(f"{'function':<10}{'max abs diff':>14}{'max rel diff':>14}{'identical':>11}")
             for key, (d_abs, d_rel, same) in compare(old, new, times).items():
                 print(f"{key:<10}{d_abs:14.2e}{d_rel:14.2e}{same:10.1%}")
+        if args.compiled:
+            compiled_section(inp, args.calls, args.rounds)
 
 
 if __name__ == "__main__":

@@ -225,10 +225,12 @@ class CompiledLoop:
             for _ in range(substeps):
                 t += h
 
-    def _measured_times(self, count: int) -> np.ndarray:
+    def _measured_times(self, count: int, times: np.ndarray | None = None) -> np.ndarray:
         """The time stamps of what the controller sees at the next ``count`` steps: the plant's
-        times, or with a sensor delay those of the delayed measurements (SensorModel.apply)."""
-        times = np.fromiter(self._step_times(count), float, count)
+        times (``times``, if given: those of :meth:`_step_times`), or with a sensor delay those of
+        the delayed measurements (SensorModel.apply)."""
+        if times is None:
+            times = np.fromiter(self._step_times(count), float, count)
         sn = self.sensors
         if sn is None or sn.spec.delay_steps == 0:
             return times
@@ -236,7 +238,9 @@ class CompiledLoop:
         seen = np.concatenate([sn.delay[:filled, 0], times])
         return seen[[sn.delayed_index(i) for i in range(count)]]
 
-    def _references(self, count: int) -> tuple:
+    def _references(self, count: int, times: np.ndarray | None = None) -> tuple:
+        """The reference arrays of the next ``count`` steps (post-grasp: the set-point's, one row)
+        and the last step's :class:`TaskReference`; ``times``: the steps' plant times, if known."""
         ctrl = self.ctrl
         if ctrl.phase == POST_GRASP:
             if self._post_ref_arrays is None or self._post_ref_arrays[0] is not ctrl._post_ref:
@@ -248,10 +252,10 @@ class CompiledLoop:
         out = (np.empty((count, 3, 3)), np.empty((count, 3)), np.empty((count, 6)), np.empty((count, 6)),
                np.empty((count, n)), np.empty((count, n)), np.empty((count, n)))
         if ctrl._ref_core is not None:  # the block's references in one call (csrc/reference.hpp)
-            ctrl._ref_core.fill(self._measured_times(count), *out)
+            ctrl._ref_core.fill(self._measured_times(count, times), *out)
             return out, TaskReference(*(x[-1].copy() for x in out))
         ref = None
-        for i, t in enumerate(self._measured_times(count)):
+        for i, t in enumerate(self._measured_times(count, times)):
             ref = ctrl.reference(t)
             for a, x in zip(out, (ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n)):
                 a[i] = x
@@ -267,15 +271,16 @@ class CompiledLoop:
         plant = self.plant
         if lever0 is not None:
             plant.add_thrust_impulse(*lever0, plant_steps * plant.control_period)
+        impulse = plant.impulse
         for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
-            plant.impulse[name] += value
-        x, pair, after, last = taken[15:19]
-        steps, first, side = taken[19:22]
-        for j in np.flatnonzero(steps):  # joint-limit hits (MujocoPlant._monitor's)
-            if plant.limit_steps[j] == 0:
-                plant.limit_first_t[j] = t_start + first[j] * self._h * plant.substeps
-                plant.limit_side[j] = side[j]
-            plant.limit_steps[j] += steps[j]
+            impulse[name] += value
+        x, pair, after, last, steps, first, side = taken[15:22]
+        if steps.any():  # joint-limit hits (MujocoPlant._monitor's; per row, rarely any)
+            for j in np.flatnonzero(steps):
+                if plant.limit_steps[j] == 0:
+                    plant.limit_first_t[j] = t_start + first[j] * self._h * plant.substeps
+                    plant.limit_side[j] = side[j]
+                plant.limit_steps[j] += steps[j]
         plant.last_clearance = last
         plant.switch_contacts()
         if x < plant.min_clearance:
@@ -302,9 +307,9 @@ class CompiledLoop:
         ctrl, plant, loop = self.ctrl, self.plant, self._loop
         post = ctrl.phase == POST_GRASP
         window = self._window is not None and not post
-        refs, last_ref = self._references(count)
         sn = self.sensors
         times = np.fromiter(self._step_times(count), float, count) if sn is not None or window else self._none
+        refs, last_ref = self._references(count, times if times.size == count else None)
         if sn is not None:
             sn.reserve(count)
             normals = sn.block
@@ -315,8 +320,9 @@ class CompiledLoop:
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
                                 before_plant, times, normals, window)
         taken = loop.take()
+        peak = rec.peak
         for name, value in zip(PEAKS, taken[:6]):
-            rec.peak(name, value)
+            peak(name, value)
         steps, f_solves, f_failures, t_solves = taken[6:10]
         self._monitored(taken, t_start, done - (status == BEFORE_PLANT), lever0)
         ctrl.force_qp.solves += f_solves

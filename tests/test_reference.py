@@ -153,3 +153,28 @@ def test_compiled_reference_leaves_the_orbital_motion_to_python():
     tr = ApproachTrajectory(pred, np.eye(3), np.ones(3), 5.0)
     assert CompiledApproach.build(core, tr, JointTrajectory(np.zeros(7), np.ones(7), 5.0)) is None
     assert CompiledApproach.build(None, tr, JointTrajectory(np.zeros(7), np.ones(7), 5.0)) is None
+
+
+def test_the_compiled_controller_takes_its_reference_from_the_core():
+    """On the compiled core UnifiedController.reference is the compiled evaluation (equal to the
+    float classes it was built from); on the numpy path there is none."""
+    from orbitgrasp.control.unified import UnifiedController
+    from orbitgrasp.mission import build_plant
+    from orbitgrasp.reference import CompiledApproach
+    from orbitgrasp.scenario import load_scenario
+
+    _compiled_core()
+    sc = load_scenario("sim")
+    m = build_plant(sc).measure()
+    ctrl = UnifiedController.from_scenario(sc, core="compiled")
+    ctrl.step(m)
+    assert isinstance(ctrl._ref_core, CompiledApproach)
+    for t in (0.0, 0.5, 10.0, 19.999, 20.0, 25.0, 500.0):
+        r, f, q = ctrl.reference(t), ctrl._ee_traj(t), ctrl._q_traj(t)
+        for a, b in zip((r.R_e, r.p_e, r.v_e, r.a_e, r.q_n, r.dq_n, r.ddq_n), (f.R, f.p, f.v, f.a, *q)):
+            assert np.abs(a - b).max() <= 1e-12
+    numpy_ctrl = UnifiedController.from_scenario(sc, core="reference")
+    numpy_ctrl.step(m)
+    assert numpy_ctrl._ref_core is None
+    ctrl.reset()
+    assert ctrl._ref_core is None  # (a new mission plans its own)

@@ -92,13 +92,18 @@ def test_the_torque_qp_box_comes_from_the_layout(pulsed):
 # the plant
 
 
-def test_each_thruster_is_an_actuator_at_its_site(pulsed):
+@pytest.mark.parametrize("form", ["sites", "resultant"])
+def test_each_thruster_pushes_along_its_axis_at_its_site(pulsed, form):
     """With valve i open alone, MuJoCo's actuator force on the base's free joint is column i of
-    the layout's B (rotated to world axes for the force; torque in base axes), at any attitude."""
-    plant = build_plant(pulsed)
+    the layout's B (rotated to world axes for the force; torque in base axes), at any attitude:
+    with one motor per thruster site ("sites") and with the six wrench motors ("resultant")."""
+    plant = build_plant(pulsed, thruster_actuators=form)
     lay = pulsed.thruster_layout
     m, d = plant.model, plant.data
-    assert m.nu == lay.count
+    assert m.nu == (lay.count if form == "sites" else 6)
+    # a turned base: the force follows its axes
+    plant.data.qpos[3:7] = np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
+    mujoco.mj_forward(m, d)
     R = plant.base_pose()[0]
     for i in (0, 5, 11):
         u = np.zeros(lay.count)
@@ -110,6 +115,37 @@ def test_each_thruster_is_an_actuator_at_its_site(pulsed):
         # (the free joint's torque dofs: about the base origin, base axes, as B)
         np.testing.assert_allclose(tau_base, lay.B[3:, i] * u[i], atol=1e-9)
         np.testing.assert_allclose(plant.applied.base_force, lay.B[:3, i] * u[i])
+        assert np.all(d.qfrc_actuator[6:] == 0.0)  # (nothing on the arm, the wheels, the client)
+
+
+def test_the_resultant_form_flies_the_same_as_one_motor_per_site(pulsed):
+    """The six wrench motors on the base site are the per-site motors, exactly: the same
+    generalized force for random valve patterns, and the same trajectory over 300 RK4 steps of a
+    turning, translating stack with the valves switching (to rounding: 1e-12 of the state)."""
+    lay = pulsed.thruster_layout
+    plants = [build_plant(pulsed, thruster_actuators=f) for f in ("sites", "resultant")]
+    rng = np.random.default_rng(3)
+    for p in plants:
+        p.data.qvel[0:6] = [0.01, -0.02, 0.005, 0.05, -0.03, 0.08]  # (the base moving and turning)
+        mujoco.mj_forward(p.model, p.data)
+    for k in range(300):
+        if k % 7 == 0:
+            u = np.where(rng.random(lay.count) < 0.4, lay.max_force, 0.0)
+            for p in plants:
+                p.set_thrust(u)
+        for p in plants:
+            mujoco.mj_forward(p.model, p.data)
+        a, b = (p.data.qfrc_actuator for p in plants)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * max(1.0, np.abs(a).max()))
+        for p in plants:
+            p.step()
+    a, b = plants
+    moved = np.abs(a.data.qvel[0:6] - [0.01, -0.02, 0.005, 0.05, -0.03, 0.08]).max()
+    assert moved > 1e-3, moved  # (the thrusters changed the base's motion)
+    np.testing.assert_allclose(b.data.qpos, a.data.qpos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.data.qvel, a.data.qvel, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="thruster_actuators"):
+        build_plant(pulsed, thruster_actuators="plumes")
 
 
 def test_the_commanded_base_wrench_is_not_applied(pulsed):

@@ -27,12 +27,13 @@ from .spatial import quat_xyzw_from_rotation
 log = logging.getLogger(__name__)
 
 
-def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
+def build_plant(scenario: Scenario, client=None, thruster_actuators: str = "resultant") -> MujocoPlant:
     """The MuJoCo plant of a scenario, reset to its initial state.
 
     The plant's client is the scenario's ``[plant.client]`` (:attr:`Scenario.plant_client`: the
     ``[client]`` table with the keys given there replaced); ``client`` replaces it (parameter
-    uncertainty: the controller keeps the nominal client either way).
+    uncertainty: the controller keeps the nominal client either way). ``thruster_actuators``:
+    the MuJoCo form of on/off thrusters (:func:`orbitgrasp.model.mjcf.build_mjcf`).
     """
     sim = scenario.spec.simulation
     plant = MujocoPlant(
@@ -47,6 +48,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         weld_damping_ratio=sim.weld_damping_ratio,
         grasp_envelope=scenario.spec.contact.grasp_envelope_m,
         thrusters=scenario.thruster_layout,
+        thruster_actuators=thruster_actuators,
     )
     plant.set_actuators(scenario.spec.actuators)
     plant.reset(

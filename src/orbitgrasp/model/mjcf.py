@@ -77,6 +77,11 @@ def _bits(kind: str) -> dict:
     return dict(contype=str(ct), conaffinity=str(ca))
 
 
+#: the actuators of the thrusters' wrench (``thruster_actuators = "resultant"``): force along,
+#: torque about the base frame's x, y, z
+RESULTANT_ACTUATORS = ("thrust_fx", "thrust_fy", "thrust_fz", "thrust_tx", "thrust_ty", "thrust_tz")
+
+
 def build_mjcf(
     servicer: ServicerDescription,
     client: ClientDescription,
@@ -85,14 +90,28 @@ def build_mjcf(
     weld_time_constant: float = 0.003,
     weld_damping_ratio: float = 5.0,
     thrusters=None,
+    thruster_actuators: str = "resultant",
 ) -> str:
     """MJCF text of the scene: servicer (base, arm, tool, wheels) + free client + grasp weld.
 
     ``thrusters`` (a :class:`~orbitgrasp.actuation.ThrusterLayout`, optional): one site per
     thruster on the base (``thr_<name>``, at its position, its z axis along its force direction)
-    and one MuJoCo ``motor`` actuator on it (gear ``(0, 0, 1)`` in the site frame: a force of
-    ``ctrl`` newtons on the base, at the site, along the site's z; ``ctrlrange = [0, f_max]``).
-    The valves' on/off pattern is written into ``MjData.ctrl`` (in the layout's order)."""
+    and their actuators, one of two exactly equivalent forms (``thruster_actuators``):
+
+    * ``"sites"``: one MuJoCo ``motor`` per thruster on its site (gear ``(0, 0, 1)`` in the site
+      frame: a force of ``ctrl`` newtons on the base, at the site, along the site's z;
+      ``ctrlrange = [0, f_max]``); ``MjData.ctrl`` holds the thrusts, in the layout's order.
+    * ``"resultant"`` (the default): six ``motor`` actuators on the site ``base`` (the base frame's
+      origin and axes), unit gears along its three axes (force) and about them (torque);
+      ``MjData.ctrl`` holds the thrusters' wrench ``B u`` (N, N m; base axes, about the base
+      origin). The thrusters all push on the one rigid base, so the generalized force is the
+      same: a thruster's force ``f d_i`` at ``r_i`` gives ``J_p(r_i)^T R d_i f`` and
+      ``J_p(r_i) = J_p(0) - [R r_i]_x J_r``, whose sum over the thrusters is the force ``sum d_i f_i``
+      at the origin and the torque ``sum r_i x d_i f_i`` -- ``B u``, re-evaluated at every RK4 stage
+      with the base's attitude as the per-site motors are. Six site Jacobians per stage instead
+      of one per thruster (issue 17: 16 thrusters cost 40 % of a plant step);
+      ``tests/test_thrusters_mission.py`` checks that both give the same generalized force and
+      the same trajectory."""
     root = ET.Element("mujoco", model=servicer.name or "orbitgrasp")
     ET.SubElement(root, "compiler", angle="radian", inertiafromgeom="false", autolimits="true")
     ET.SubElement(root, "option", timestep=f"{timestep:.17g}", integrator=integrator, gravity="0 0 0")
@@ -187,9 +206,15 @@ def build_mjcf(
 
     if thrusters is not None:
         act = ET.SubElement(root, "actuator")
-        for name, f_max in zip(thrusters.names, thrusters.max_force):
-            ET.SubElement(act, "motor", name=f"thr_{name}", site=f"thr_{name}", gear="0 0 1 0 0 0",
-                          ctrlrange=f"0 {float(f_max):.17g}", ctrllimited="true")
+        if thruster_actuators == "sites":
+            for name, f_max in zip(thrusters.names, thrusters.max_force):
+                ET.SubElement(act, "motor", name=f"thr_{name}", site=f"thr_{name}", gear="0 0 1 0 0 0",
+                              ctrlrange=f"0 {float(f_max):.17g}", ctrllimited="true")
+        elif thruster_actuators == "resultant":
+            for k, name in enumerate(RESULTANT_ACTUATORS):
+                ET.SubElement(act, "motor", name=name, site="base", gear=" ".join("1" if j == k else "0" for j in range(6)))
+        else:
+            raise ValueError(f"thruster_actuators must be 'sites' or 'resultant', not {thruster_actuators!r}")
     eq = ET.SubElement(root, "equality")
     ET.SubElement(eq, "weld", name="grasp", body1=f"link{servicer.n}", body2="client", active="false",
                   solref=f"{weld_time_constant:.6g} {weld_damping_ratio:.6g}", solimp="0.99 0.999 0.001 0.5 2")

@@ -159,6 +159,7 @@ class MujocoPlant:
         weld_damping_ratio: float = 5.0,
         grasp_envelope: float = 0.15,
         thrusters=None,
+        thruster_actuators: str = "resultant",
     ):
         self.servicer_desc, self.client_desc = servicer, client
         self.thrusters = thrusters  # an actuation.ThrusterLayout: on/off thrusters fly the base (set_thrust)
@@ -166,8 +167,9 @@ class MujocoPlant:
         self.control_period = control_period
         self.substeps = int(substeps)
         self._rk4 = integrator == "RK4"
+        self.thruster_actuators = thruster_actuators  # the MuJoCo form of the thrusters (model.mjcf.build_mjcf)
         self.xml = build_mjcf(servicer, client, control_period / substeps, integrator, weld_time_constant, weld_damping_ratio,
-                              thrusters)
+                              thrusters, thruster_actuators)
         try:
             self.model = mujoco.MjModel.from_xml_string(self.xml)
         except ValueError as exc:  # MuJoCo's compiler refused the scene the descriptions make
@@ -519,13 +521,14 @@ class MujocoPlant:
 
     def set_thrust(self, forces, saturated: bool = False) -> None:
         """On/off thrusters: the thrust of each thruster (N; ``f_max`` while its valve is open,
-        else 0) from now on, into the actuators (``MjData.ctrl``); ``applied``'s base force and
-        torque become their wrench (B axes, about B's origin). ``saturated``: the allocation of
+        else 0) from now on, into the actuators (``MjData.ctrl``: the thrusts, or with the default
+        ``thruster_actuators = "resultant"`` their wrench, model.mjcf.build_mjcf); ``applied``'s base
+        force and torque become their wrench (B axes, about B's origin). ``saturated``: the allocation of
         this valve period was saturated (``saturated`` is then True at every step of it)."""
         u = np.asarray(forces, dtype=float)
         self.thrust = u.copy()
-        self.data.ctrl[:] = u
         self.thrust_wrench = self.thrusters.B @ u
+        self.data.ctrl[:] = u if self.thruster_actuators == "sites" else self.thrust_wrench
         self.thrust_saturated = bool(saturated)
         a = self.applied
         self.applied = Command(self.thrust_wrench[0:3].copy(), self.thrust_wrench[3:6].copy(), a.joint_torques,

@@ -231,6 +231,42 @@ def test_pulse_metrics_are_what_the_periods_say(short_runs, pulsed):
     assert 0 < m["thruster_duty_cycle_mean"] <= m["thruster_duty_cycle_max"] <= 1
 
 
+def test_the_post_grasp_hold_off_begins_after_a_quiet_time_and_raises_the_arming_level(pulsed):
+    """set_hold_off: no pulse for quiet_s (from the call or the end of the last pulse) -> the
+    arming level becomes the hold-off's from the next period start on; pulses before that restart
+    the quiet time; after it, a command below the new level fires nothing, one above it fires."""
+    lay = pulsed.thruster_layout  # (SIM's default layout: 0.1 s valve period)
+    p = PulsedThrusters(lay, 0.001, 0.01)
+    P, T = p.P, lay.valve_period
+    p.set_deadband(0.1)
+    p.set_hold_off(0, 0.5, 0.5)
+    k = 0
+
+    def period(force):
+        nonlocal k
+        p.new_period(k, k * 0.001, np.asarray(force, float), np.zeros(3))
+        k += P
+        return p.periods[-1][4]
+
+    for _ in range(3):  # firing: the quiet time has not begun
+        assert period([30.0, 0, 0]).any()
+    fired_end = k - P + int(np.rint(p.periods[-1][4].max() / 0.001))
+    while p.hold_off_time is None:
+        assert not period([0.0, 0, 0]).any()
+        assert k < 10 * P * 10
+    # the first period that starts at least 0.5 s after the last pulse ended
+    start = round(p.hold_off_time / 0.001)
+    assert start >= fired_end + 500 and start - P < fired_end + 500
+    # 8 N along x: two 4 N shares (18 % of f_max): armed at 10 % before, nothing now
+    assert not any(period([8.0, 0, 0]).any() for _ in range(5))
+    assert period([40.0, 0, 0]).any()  # (two 20 N shares: above 50 %)
+    q = PulsedThrusters(lay, 0.001, 0.01)
+    q.set_deadband(0.1)
+    assert q.new_period(0, 0.0, np.array([8.0, 0, 0]), np.zeros(3)).any()  # (without the hold-off it fires)
+    assert q.metrics(1.0)["thruster_hold_off_time_s"] is None
+    assert p.metrics(k * 0.001)["thruster_hold_off_time_s"] == p.hold_off_time
+
+
 def test_pulse_starts_count_contiguous_openings():
     T = 0.1
     tau = np.array([[0.1, 0.02, 0.0], [0.1, 0.0, 0.05], [0.03, 0.02, 0.1], [0.0, 0.0, 0.1]])
@@ -264,10 +300,11 @@ def test_sim_pulsed_meets_the_goals(shipped):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 17 goal not met: a late corrective pulse (t = 129 s) lifts a joint "
-                                       "above 0.1 deg/s, so the joints are not settled to the end")
 def test_sim_pulsed_joints_settle_within_one_and_a_half_times_the_ideal(shipped):
+    """(With the post-grasp hold-off, docs/assumptions.md Sec. 15: no pulse after it, so the joints
+    stay below 0.1 deg/s; the 130 s mission meets the goal, a 200 s one too, a 300 s one does not.)"""
     m = shipped["sim_pulsed"].metrics
+    assert m["thruster_hold_off_time_s"] is not None and m["thruster_pulses_per_s_at_rest"] == 0.0
     ideal = 8.6  # s: SIM with ideal thrusters (the README's table)
     assert m["post_grasp_settling_time_s"] is not None and m["post_grasp_settling_time_s"] <= 1.5 * ideal
 

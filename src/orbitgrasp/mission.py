@@ -329,8 +329,8 @@ def run_mission(
                     flight.mark_capture(meas)
                 plant.close_grasp()
                 capture = (t, chk)
-                if pulsed is not None and scenario.spec.servicer.thrusters.post_grasp_deadband_fraction is not None:
-                    pulsed.set_deadband(scenario.spec.servicer.thrusters.post_grasp_deadband_fraction)
+                if pulsed is not None:
+                    _pulsed_after_grasp(pulsed, scenario.spec.servicer.thrusters, k)
                 meas = plant.measure()
                 if ident is not None:
                     ident.grasped(meas)
@@ -392,6 +392,14 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def _pulsed_after_grasp(pulsed, spec, k: int) -> None:
+    """The on/off thrusters' post-grasp settings (``[servicer.thrusters]``) from step ``k``, the grasp."""
+    if spec.post_grasp_deadband_fraction is not None:
+        pulsed.set_deadband(spec.post_grasp_deadband_fraction)
+    if spec.post_grasp_hold_off_s is not None:
+        pulsed.set_hold_off(k, spec.post_grasp_hold_off_s, spec.post_grasp_hold_off_fraction)
 
 
 def _pulsed_thrusters(scenario: Scenario, plant):

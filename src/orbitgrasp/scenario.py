@@ -123,14 +123,23 @@ class ThrusterSpec(_Strict):
         None, description="pulsed: the modulator's arming level as a fraction of f_max (default 0.01; disarm at half)")
     post_grasp_deadband_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
         None, description="pulsed: the arming level from the grasp on (default: deadband_fraction)")
+    post_grasp_hold_off_s: Annotated[float, Field(gt=0.0)] | None = Field(
+        None, description="pulsed: after the grasp, once no valve has opened for this long (s), the arming level "
+                          "becomes post_grasp_hold_off_fraction for the rest of the mission (default: never)")
+    post_grasp_hold_off_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
+        None, description="pulsed: the arming level of the hold-off, a fraction of f_max (with post_grasp_hold_off_s)")
 
     @model_validator(mode="after")
     def _layout_for_pulsed(self):
         if self.model == "pulsed" and self.layout is None:
             raise ValueError("model 'pulsed' needs a layout (a bundled name such as 'sim', or a table)")
         if self.model == "ideal" and (self.layout is not None or self.deadband_fraction is not None
-                                      or self.post_grasp_deadband_fraction is not None):
-            raise ValueError("layout and the deadband fractions are for model = 'pulsed' (model is 'ideal')")
+                                      or self.post_grasp_deadband_fraction is not None
+                                      or self.post_grasp_hold_off_s is not None
+                                      or self.post_grasp_hold_off_fraction is not None):
+            raise ValueError("layout, the deadband fractions and the hold-off are for model = 'pulsed' (model is 'ideal')")
+        if (self.post_grasp_hold_off_s is None) != (self.post_grasp_hold_off_fraction is None):
+            raise ValueError("post_grasp_hold_off_s and post_grasp_hold_off_fraction go together")
         return self
 
 

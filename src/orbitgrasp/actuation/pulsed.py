@@ -40,7 +40,7 @@ from .thrusters import G0, ThrusterLayout
 METRIC_KEYS = (
     "thruster_pulses", "thruster_pulses_per_s", "thruster_pulses_per_s_at_rest", "propellant_kg", "total_impulse_Ns", "thruster_duty_cycle_mean", "thruster_duty_cycle_max",
     "thrust_force_error_rms_N", "thrust_force_error_max_N", "thrust_torque_error_rms_Nm", "thrust_torque_error_max_Nm",
-    "thruster_torque_period_max_Nm", "thrust_saturated_periods", "valve_periods",
+    "thruster_torque_period_max_Nm", "thrust_saturated_periods", "valve_periods", "thruster_hold_off_time_s",
 )
 
 
@@ -73,6 +73,8 @@ class PulsedThrusters:
         self.next_close = 0  # no valve pattern changes before this step within the period
         self.on_steps = np.zeros(layout.count, dtype=np.int64)
         self._zero = np.zeros(layout.count)
+        self._hold = None  # the pending hold-off (set_hold_off): (quiet since step, quiet steps, arming fraction)
+        self.hold_off_time = None  # s: when the hold-off began
         self.periods: list[tuple] = []  # (t, commanded wrench (6,), realized mean wrench (6,), exact, on-times (N,))
 
     def set_deadband(self, fraction: float) -> None:
@@ -82,6 +84,13 @@ class PulsedThrusters:
         trig.on = float(fraction) * self.layout.max_force
         trig.off = 0.5 * trig.on
 
+    def set_hold_off(self, k: int, quiet_s: float, fraction: float) -> None:
+        """The post-grasp hold-off (docs/assumptions.md Sec. 15): once no valve has opened for
+        ``quiet_s`` seconds, counted from step ``k`` or from the end of the last pulse after it,
+        the arming level becomes ``fraction f_max`` (disarm at half of it) for the rest of the
+        mission, from the period that starts then (:attr:`hold_off_time`)."""
+        self._hold = (int(k), int(round(float(quiet_s) / self.dt)), float(fraction))
+
     # ------------------------------------------------------------------------------------------
     def is_period_start(self, k: int) -> bool:
         return k % self.P == 0
@@ -89,10 +98,16 @@ class PulsedThrusters:
     def new_period(self, k: int, t: float, force, torque) -> np.ndarray:
         """Start the period at step ``k`` (time ``t``) for the commanded base force and torque;
         the thrusts of step ``k``."""
+        if self._hold is not None and k >= self._hold[0] + self._hold[1]:  # quiet long enough: the hold-off
+            self.set_deadband(self._hold[2])
+            self._hold = None
+            self.hold_off_time = t
         a = self.allocator.allocate(force, torque)
         tau = self.modulator.step(a.forces)
         self.k0 = k
         self.on_steps = np.rint(tau / self.dt).astype(np.int64)
+        if self._hold is not None and self.on_steps.any():  # (the quiet time counts from the end of this pulse)
+            self._hold = (k + int(self.on_steps.max()), *self._hold[1:])
         ends = self.on_steps[self.on_steps > 0]
         self.next_close = k + int(ends.min()) if ends.size else k + self.P  # the first valve to close
         realized = self.layout.B @ (self.layout.max_force * tau) / self.modulator.T
@@ -139,6 +154,7 @@ class PulsedThrusters:
         n = len(self.periods)
         out = dict.fromkeys(METRIC_KEYS)
         out["valve_periods"] = n
+        out["thruster_hold_off_time_s"] = self.hold_off_time
         t = np.array([p[0] for p in self.periods])
         duration = t_end - t[0] if n else 0.0
         if n == 0 or duration <= 0:

@@ -38,6 +38,18 @@ def test_ideal_is_the_default_and_pulsed_needs_a_layout():
         load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": "nope"}}})
 
 
+def test_the_hold_off_settings_go_together_and_only_with_pulsed_thrusters():
+    s = load_scenario("sim_pulsed")
+    t = s.spec.servicer.thrusters
+    assert (t.post_grasp_hold_off_s, t.post_grasp_hold_off_fraction) == (5.0, 0.5)
+    with pytest.raises(ScenarioError, match="go together"):
+        load_scenario("sim_pulsed", {"servicer": {"thrusters": {"post_grasp_hold_off_s": None}}})
+    with pytest.raises(ScenarioError, match="hold-off are for model = 'pulsed'"):
+        load_scenario("sim", {"servicer": {"thrusters": {"post_grasp_hold_off_s": 5.0, "post_grasp_hold_off_fraction": 0.5}}})
+    with pytest.raises(ScenarioError, match="post_grasp_hold_off_s"):
+        load_scenario("sim_pulsed", {"servicer": {"thrusters": {"post_grasp_hold_off_s": 0.0}}})
+
+
 def test_a_layout_table_in_the_scenario_and_its_errors():
     table = {"layout": "pods12", "max_force_N": 10.0, "min_on_time_s": 0.02, "valve_period_s": 0.1, "isp_s": 220.0}
     s = load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": table}}})

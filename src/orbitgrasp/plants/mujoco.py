@@ -197,7 +197,7 @@ class MujocoPlant:
         self.torque_limit = np.asarray(thruster_torque_limit, dtype=float)
         if thrusters is not None:  # the commanded base wrench is not applied: the thrusters' is
             self.force_limit, self.torque_limit = np.zeros(3), np.zeros(3)
-            self.thrust = np.zeros(thrusters.count)  # N, the open valves' thrusts (MjData.ctrl)
+            self.thrust = np.zeros(thrusters.count)  # N, the open valves' thrusts (into MjData.ctrl: set_thrust)
             self.thrust_wrench = np.zeros(6)  # their [f; tau], B axes, about B's origin
             self.thrust_saturated = False
         self.joint_torque_limit = servicer.arm.effort_limit

@@ -38,6 +38,18 @@ def test_ideal_is_the_default_and_pulsed_needs_a_layout():
         load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": "nope"}}})
 
 
+def test_the_hold_off_settings_go_together_and_only_with_pulsed_thrusters():
+    s = load_scenario("sim_pulsed")
+    t = s.spec.servicer.thrusters
+    assert (t.post_grasp_hold_off_s, t.post_grasp_hold_off_fraction) == (5.0, 0.5)
+    with pytest.raises(ScenarioError, match="go together"):
+        load_scenario("sim_pulsed", {"servicer": {"thrusters": {"post_grasp_hold_off_s": None}}})
+    with pytest.raises(ScenarioError, match="hold-off are for model = 'pulsed'"):
+        load_scenario("sim", {"servicer": {"thrusters": {"post_grasp_hold_off_s": 5.0, "post_grasp_hold_off_fraction": 0.5}}})
+    with pytest.raises(ScenarioError, match="post_grasp_hold_off_s"):
+        load_scenario("sim_pulsed", {"servicer": {"thrusters": {"post_grasp_hold_off_s": 0.0}}})
+
+
 def test_a_layout_table_in_the_scenario_and_its_errors():
     table = {"layout": "pods12", "max_force_N": 10.0, "min_on_time_s": 0.02, "valve_period_s": 0.1, "isp_s": 220.0}
     s = load_scenario("sim", {"servicer": {"thrusters": {"model": "pulsed", "layout": table}}})
@@ -92,13 +104,18 @@ def test_the_torque_qp_box_comes_from_the_layout(pulsed):
 # the plant
 
 
-def test_each_thruster_is_an_actuator_at_its_site(pulsed):
+@pytest.mark.parametrize("form", ["sites", "resultant"])
+def test_each_thruster_pushes_along_its_axis_at_its_site(pulsed, form):
     """With valve i open alone, MuJoCo's actuator force on the base's free joint is column i of
-    the layout's B (rotated to world axes for the force; torque in base axes), at any attitude."""
-    plant = build_plant(pulsed)
+    the layout's B (rotated to world axes for the force; torque in base axes), at any attitude:
+    with one motor per thruster site ("sites") and with the six wrench motors ("resultant")."""
+    plant = build_plant(pulsed, thruster_actuators=form)
     lay = pulsed.thruster_layout
     m, d = plant.model, plant.data
-    assert m.nu == lay.count
+    assert m.nu == (lay.count if form == "sites" else 6)
+    # a turned base: the force follows its axes
+    plant.data.qpos[3:7] = np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
+    mujoco.mj_forward(m, d)
     R = plant.base_pose()[0]
     for i in (0, 5, 11):
         u = np.zeros(lay.count)
@@ -110,6 +127,37 @@ def test_each_thruster_is_an_actuator_at_its_site(pulsed):
         # (the free joint's torque dofs: about the base origin, base axes, as B)
         np.testing.assert_allclose(tau_base, lay.B[3:, i] * u[i], atol=1e-9)
         np.testing.assert_allclose(plant.applied.base_force, lay.B[:3, i] * u[i])
+        assert np.all(d.qfrc_actuator[6:] == 0.0)  # (nothing on the arm, the wheels, the client)
+
+
+def test_the_resultant_form_flies_the_same_as_one_motor_per_site(pulsed):
+    """The six wrench motors on the base site are the per-site motors, exactly: the same
+    generalized force for random valve patterns, and the same trajectory over 300 RK4 steps of a
+    turning, translating stack with the valves switching (to rounding: 1e-12 of the state)."""
+    lay = pulsed.thruster_layout
+    plants = [build_plant(pulsed, thruster_actuators=f) for f in ("sites", "resultant")]
+    rng = np.random.default_rng(3)
+    for p in plants:
+        p.data.qvel[0:6] = [0.01, -0.02, 0.005, 0.05, -0.03, 0.08]  # (the base moving and turning)
+        mujoco.mj_forward(p.model, p.data)
+    for k in range(300):
+        if k % 7 == 0:
+            u = np.where(rng.random(lay.count) < 0.4, lay.max_force, 0.0)
+            for p in plants:
+                p.set_thrust(u)
+        for p in plants:
+            mujoco.mj_forward(p.model, p.data)
+        a, b = (p.data.qfrc_actuator for p in plants)
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * max(1.0, np.abs(a).max()))
+        for p in plants:
+            p.step()
+    a, b = plants
+    moved = np.abs(a.data.qvel[0:6] - [0.01, -0.02, 0.005, 0.05, -0.03, 0.08]).max()
+    assert moved > 1e-3, moved  # (the thrusters changed the base's motion)
+    np.testing.assert_allclose(b.data.qpos, a.data.qpos, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.data.qvel, a.data.qvel, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="thruster_actuators"):
+        build_plant(pulsed, thruster_actuators="plumes")
 
 
 def test_the_commanded_base_wrench_is_not_applied(pulsed):
@@ -195,6 +243,42 @@ def test_pulse_metrics_are_what_the_periods_say(short_runs, pulsed):
     assert 0 < m["thruster_duty_cycle_mean"] <= m["thruster_duty_cycle_max"] <= 1
 
 
+def test_the_post_grasp_hold_off_begins_after_a_quiet_time_and_raises_the_arming_level(pulsed):
+    """set_hold_off: no pulse for quiet_s (from the call or the end of the last pulse) -> the
+    arming level becomes the hold-off's from the next period start on; pulses before that restart
+    the quiet time; after it, a command below the new level fires nothing, one above it fires."""
+    lay = pulsed.thruster_layout  # (SIM's default layout: 0.1 s valve period)
+    p = PulsedThrusters(lay, 0.001, 0.01)
+    P, T = p.P, lay.valve_period
+    p.set_deadband(0.1)
+    p.set_hold_off(0, 0.5, 0.5)
+    k = 0
+
+    def period(force):
+        nonlocal k
+        p.new_period(k, k * 0.001, np.asarray(force, float), np.zeros(3))
+        k += P
+        return p.periods[-1][4]
+
+    for _ in range(3):  # firing: the quiet time has not begun
+        assert period([30.0, 0, 0]).any()
+    fired_end = k - P + int(np.rint(p.periods[-1][4].max() / 0.001))
+    while p.hold_off_time is None:
+        assert not period([0.0, 0, 0]).any()
+        assert k < 10 * P * 10
+    # the first period that starts at least 0.5 s after the last pulse ended
+    start = round(p.hold_off_time / 0.001)
+    assert start >= fired_end + 500 and start - P < fired_end + 500
+    # 8 N along x: two 4 N shares (18 % of f_max): armed at 10 % before, nothing now
+    assert not any(period([8.0, 0, 0]).any() for _ in range(5))
+    assert period([40.0, 0, 0]).any()  # (two 20 N shares: above 50 %)
+    q = PulsedThrusters(lay, 0.001, 0.01)
+    q.set_deadband(0.1)
+    assert q.new_period(0, 0.0, np.array([8.0, 0, 0]), np.zeros(3)).any()  # (without the hold-off it fires)
+    assert q.metrics(1.0)["thruster_hold_off_time_s"] is None
+    assert p.metrics(k * 0.001)["thruster_hold_off_time_s"] == p.hold_off_time
+
+
 def test_pulse_starts_count_contiguous_openings():
     T = 0.1
     tau = np.array([[0.1, 0.02, 0.0], [0.1, 0.0, 0.05], [0.03, 0.02, 0.1], [0.0, 0.0, 0.1]])
@@ -228,10 +312,11 @@ def test_sim_pulsed_meets_the_goals(shipped):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 17 goal not met: a late corrective pulse (t = 129 s) lifts a joint "
-                                       "above 0.1 deg/s, so the joints are not settled to the end")
 def test_sim_pulsed_joints_settle_within_one_and_a_half_times_the_ideal(shipped):
+    """(With the post-grasp hold-off, docs/assumptions.md Sec. 15: no pulse after it, so the joints
+    stay below 0.1 deg/s; the 130 s mission meets the goal, a 200 s one too, a 300 s one does not.)"""
     m = shipped["sim_pulsed"].metrics
+    assert m["thruster_hold_off_time_s"] is not None and m["thruster_pulses_per_s_at_rest"] == 0.0
     ideal = 8.6  # s: SIM with ideal thrusters (the README's table)
     assert m["post_grasp_settling_time_s"] is not None and m["post_grasp_settling_time_s"] <= 1.5 * ideal
 

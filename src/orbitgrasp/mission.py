@@ -27,12 +27,13 @@ from .spatial import quat_xyzw_from_rotation
 log = logging.getLogger(__name__)
 
 
-def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
+def build_plant(scenario: Scenario, client=None, thruster_actuators: str = "resultant") -> MujocoPlant:
     """The MuJoCo plant of a scenario, reset to its initial state.
 
     The plant's client is the scenario's ``[plant.client]`` (:attr:`Scenario.plant_client`: the
     ``[client]`` table with the keys given there replaced); ``client`` replaces it (parameter
-    uncertainty: the controller keeps the nominal client either way).
+    uncertainty: the controller keeps the nominal client either way). ``thruster_actuators``:
+    the MuJoCo form of on/off thrusters (:func:`orbitgrasp.model.mjcf.build_mjcf`).
     """
     sim = scenario.spec.simulation
     plant = MujocoPlant(
@@ -47,6 +48,7 @@ def build_plant(scenario: Scenario, client=None) -> MujocoPlant:
         weld_damping_ratio=sim.weld_damping_ratio,
         grasp_envelope=scenario.spec.contact.grasp_envelope_m,
         thrusters=scenario.thruster_layout,
+        thruster_actuators=thruster_actuators,
     )
     plant.set_actuators(scenario.spec.actuators)
     plant.reset(
@@ -327,8 +329,8 @@ def run_mission(
                     flight.mark_capture(meas)
                 plant.close_grasp()
                 capture = (t, chk)
-                if pulsed is not None and scenario.spec.servicer.thrusters.post_grasp_deadband_fraction is not None:
-                    pulsed.set_deadband(scenario.spec.servicer.thrusters.post_grasp_deadband_fraction)
+                if pulsed is not None:
+                    _pulsed_after_grasp(pulsed, scenario.spec.servicer.thrusters, k)
                 meas = plant.measure()
                 if ident is not None:
                     ident.grasped(meas)
@@ -390,6 +392,14 @@ def run_mission(
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},
         scene_xml=plant.xml,
     )
+
+
+def _pulsed_after_grasp(pulsed, spec, k: int) -> None:
+    """The on/off thrusters' post-grasp settings (``[servicer.thrusters]``) from step ``k``, the grasp."""
+    if spec.post_grasp_deadband_fraction is not None:
+        pulsed.set_deadband(spec.post_grasp_deadband_fraction)
+    if spec.post_grasp_hold_off_s is not None:
+        pulsed.set_hold_off(k, spec.post_grasp_hold_off_s, spec.post_grasp_hold_off_fraction)
 
 
 def _pulsed_thrusters(scenario: Scenario, plant):

@@ -29,6 +29,9 @@ void bind_loop(py::module_& m) {
       .def("take", &Loop::take)
       .def("plant_step", &Loop::plant_step_only)
       .def("set_window", &Loop::set_window)
+      .def("set_flight", &Loop::set_flight)
+      .def("flight_taken", &Loop::flight_taken)
+      .def_static("attitude_mean_at_gyro", &Loop::attitude_mean_at_gyro)
       .def("record_timing", &Loop::record_timing, py::arg("capacity"))
       .def("timing", &Loop::timing)
       .def_readonly("F_e", &Loop::F_e_)
@@ -44,6 +47,7 @@ void bind_loop(py::module_& m) {
       .def_readonly("ref_a", &Loop::ref_a_)
       .def_readonly("ref_blended", &Loop::ref_blended_);
   m.attr("LOOP_HAS_WINDOW") = true;
+  m.attr("HAS_FLIGHT") = true;  // Loop.set_flight: the gyro's instants and the client estimate (sensing/feed.py)
 #else
   m.attr("HAS_LOOP") = false;
 #endif

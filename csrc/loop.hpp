@@ -255,6 +255,10 @@ class Loop {
       throw std::invalid_argument("loop.run: sensor times or normals of the wrong shape (SensorModel.reserve)");
     if (window && (!window_set_ || post || times.size() < count))
       throw std::invalid_argument("loop.run: a capture window without set_window, after the grasp or without times");
+    if (flight_ && (!sensors_ || times.size() < count || (!gyro_steps_.empty() && gyro_steps_.back() >= count)))
+      throw std::invalid_argument("loop.run: flight sensing (set_flight) without sensors, times or with gyro steps beyond count");
+    flight_taken_t_.clear();
+    flight_taken_w_.clear();
     const double* tm = times.size() >= count ? times.data() : nullptr;
     const double* zs = sensors_ ? normals.data() : nullptr;
     limit_ << force_limit, torque_limit, joint_limit_, wheel_limit_;
@@ -274,8 +278,10 @@ class Loop {
         Matrix3d Rd = Eigen::Map<const Mat3R>(R + 9 * i);
         Vector3d pd = Eigen::Map<const Vector3d>(p + 3 * i);
         Vec6 vd = Eigen::Map<const Vec6>(ve + 6 * i), ad = Eigen::Map<const Vec6>(ae + 6 * i);
+        if (flight_) flight_before(done, tm[done], const_cast<double*>(zs) + K_ * sensor_state_[1]);
         if (sensors_) save_sensors();
-        const bool measured = measure(post, tm ? tm[done] : 0.0, sensors_ ? zs + K_ * sensor_state_[1] : nullptr);
+        bool measured = measure(post, tm ? tm[done] : 0.0, sensors_ ? zs + K_ * sensor_state_[1] : nullptr);
+        if (measured && flight_ && done < flight_client_rows_) measured = flight_client(done);
         ref_blended_ = measured && window && handover_T_ > 0 && t_meas_ > t_handover_;
         if (ref_blended_) handover(Rd, pd, vd, ad);
         if (window) {
@@ -289,6 +295,7 @@ class Loop {
                      Eigen::Map<const VectorXd>(dqn + n_ * i, n_), Eigen::Map<const VectorXd>(ddqn + n_ * i, n_),
                      tau_b_max)) {
           if (sensors_) restore_sensors();  // Python takes this step: its measurement too
+          if (flight_) flight_restore();
           status = LOOP_PYTHON;
           break;
         }
@@ -317,6 +324,8 @@ class Loop {
         }
       }
     }
+    flight_ = false;  // (set_flight is for one run)
+    flight_client_rows_ = 0;
     return py::make_tuple(done, status);
   }
 
@@ -375,6 +384,59 @@ class Loop {
     R_grasp_ = R_grasp;
     p_grasp_ = p_grasp;
     window_set_ = true;
+  }
+
+  // [sensors.flight] (sensing/feed.py, FlightSensorModel.loop_block), for the next run() only:
+  // gyro_steps, the steps of that run (0-based, increasing) at which the gyro samples, with its
+  // errors there (m, 3: GyroProcess.errors_ahead, rad/s); the attitude filter's mean (its time
+  // t0, R_WB^, the bias estimate b, the held gyro sample w_m and its time t_w, NaN for none); the
+  // normals' slots (6) of the held base errors (attitude, rate) and their current values; client
+  // (k, 13): the client estimate the controller sees at the run's first k steps (position W,
+  // quaternion x y z w, twist [v; w] C axes; FlightSensorModel.apply), (0, 13) for none. At a
+  // gyro instant the loop does what FlightSensorModel._gyro_instant does (the rate is the true
+  // base rate plus the error), and every step's row of normals gets the held errors.
+  void set_flight(const std::vector<int>& gyro_steps, const DArray& errors, double t0, const Matrix3d& R,
+                  const Vector3d& b, const Vector3d& w_m, double t_w, const std::vector<int>& slots, const Vec6& held,
+                  const DArray& client) {
+    if (!sensors_ || slots.size() != 6 || errors.ndim() != 2 || errors.shape(1) != 3 ||
+        errors.shape(0) != static_cast<py::ssize_t>(gyro_steps.size()) || client.ndim() != 2 || client.shape(1) != 13)
+      throw std::invalid_argument("loop.set_flight: sensors, 6 slots, errors (m, 3) for m gyro steps, client (k, 13)");
+    for (int k : slots)
+      if (k < 0 || k >= K_) throw std::invalid_argument("loop.set_flight: a slot outside the normals' row");
+    for (size_t k = 0; k < gyro_steps.size(); ++k)
+      if (gyro_steps[k] < 0 || (k > 0 && gyro_steps[k] <= gyro_steps[k - 1]))
+        throw std::invalid_argument("loop.set_flight: gyro steps must be increasing and >= 0");
+    gyro_steps_ = gyro_steps;
+    gyro_err_.assign(errors.data(), errors.data() + errors.size());
+    gi_ = 0;
+    mean_t_ = t0;
+    mean_R_ = R;
+    mean_b_ = b;
+    mean_w_ = w_m;
+    mean_tw_ = t_w;
+    std::copy(slots.begin(), slots.end(), held_slots_);
+    held_ = held;
+    flight_client_rows_ = static_cast<int>(client.shape(0));
+    flight_client_.assign(client.data(), client.data() + client.size());
+    flight_ = true;
+  }
+  // What the last run did at the gyro's instants: (times (m), rates (m, 3), the mean's time, R_WB^,
+  // held sample and its time, the held errors (6)).
+  py::tuple flight_taken() const {
+    const py::ssize_t m = static_cast<py::ssize_t>(flight_taken_t_.size());
+    py::array_t<double> t(m), w({m, static_cast<py::ssize_t>(3)});
+    std::copy(flight_taken_t_.begin(), flight_taken_t_.end(), t.mutable_data());
+    std::copy(flight_taken_w_.begin(), flight_taken_w_.end(), w.mutable_data());
+    return py::make_tuple(t, w, mean_t_, mean_R_, mean_w_, mean_tw_, held_);
+  }
+  // The attitude filter's mean at a gyro sample w_m taken at t (sensing/feed.py
+  // attitude_mean_at_gyro; AttitudeFilter._propagate without the covariance, then _apply's
+  // trapezoid): R exp((w_old - b)(t - t0)), then R <- R exp((w_m - w_old)(t - t_w) / 2).
+  static Matrix3d attitude_mean_at_gyro(double t0, const Matrix3d& R, const Vector3d& b, const Vector3d& w_old,
+                                        double t_w, double t, const Vector3d& w_m) {
+    Matrix3d out = t > t0 ? Matrix3d(R * exp3(Vector3d((w_old - b) * (t - t0)))) : R;
+    if (!std::isnan(t_w) && t > t_w) out = out * exp3(Vector3d(0.5 * (t - t_w) * (w_m - w_old)));
+    return out;
   }
 
   // Per-step timing of the next `capacity` steps (for benchmarks): rows (post-grasp 0/1, the
@@ -480,6 +542,68 @@ class Loop {
   int fallback_rows_ = 0, wheel_rows_ = 0;
   double* x_prev_fb_ = nullptr;
   std::unique_ptr<DaqpQP> fbqp_, fb2qp_;
+
+  // [sensors.flight] (set_flight): the gyro's instants of this run, the attitude filter's mean,
+  // the held base errors, the client estimate rows; saved before each step (a declined step
+  // undoes its gyro sample)
+  bool flight_ = false;
+  std::vector<int> gyro_steps_;
+  std::vector<double> gyro_err_, flight_client_, flight_taken_t_, flight_taken_w_;
+  size_t gi_ = 0;
+  int flight_client_rows_ = 0, held_slots_[6] = {0, 0, 0, 0, 0, 0};
+  double mean_t_ = 0.0, mean_tw_ = 0.0;
+  Matrix3d mean_R_ = Matrix3d::Identity();
+  Vector3d mean_b_ = Vector3d::Zero(), mean_w_ = Vector3d::Zero();
+  Vec6 held_ = Vec6::Zero();
+  struct FlightSaved {
+    size_t gi;
+    double t, tw;
+    Matrix3d R;
+    Vector3d w;
+    Vec6 held;
+  } flight_saved_{};
+
+  // before step `step` at plant time t: its gyro sample (FlightSensorModel._gyro_instant and the
+  // held errors of FlightSensorModel.sync), then the held errors into its row of normals
+  void flight_before(int step, double t, double* row) {
+    flight_saved_ = FlightSaved{gi_, mean_t_, mean_tw_, mean_R_, mean_w_, held_};
+    if (gi_ < gyro_steps_.size() && gyro_steps_[gi_] == step) {
+      const Vector3d w_true = Eigen::Map<const Vector3d>(qvel_ + 3);  // B axes (MujocoPlant.measure)
+      const Vector3d w_m = w_true + Eigen::Map<const Vector3d>(gyro_err_.data() + 3 * gi_);
+      mean_R_ = attitude_mean_at_gyro(mean_t_, mean_R_, mean_b_, mean_w_, mean_tw_, t, w_m);
+      mean_t_ = mean_tw_ = t;
+      mean_w_ = w_m;
+      const Matrix3d Rb = Eigen::Map<const Mat3R>(xmat_ + 9 * base_id_);
+      held_.head<3>() = log3(Matrix3d(mean_R_ * Rb.transpose()));
+      held_.tail<3>() = (w_m - mean_b_) - w_true;
+      flight_taken_t_.push_back(t);
+      for (int k = 0; k < 3; ++k) flight_taken_w_.push_back(w_m(k));
+      ++gi_;
+    }
+    for (int k = 0; k < 6; ++k) row[held_slots_[k]] = held_(k);
+  }
+  void flight_restore() {
+    if (flight_saved_.gi != gi_) {  // the declined step's gyro sample: Python takes it
+      flight_taken_t_.pop_back();
+      for (int k = 0; k < 3; ++k) flight_taken_w_.pop_back();
+    }
+    gi_ = flight_saved_.gi;
+    mean_t_ = flight_saved_.t;
+    mean_tw_ = flight_saved_.tw;
+    mean_R_ = flight_saved_.R;
+    mean_w_ = flight_saved_.w;
+    held_ = flight_saved_.held;
+  }
+  // the client the controller sees at step `step`: the estimate's row (the hand-over reads it)
+  bool flight_client(int step) {
+    const double* c = flight_client_.data() + 13 * step;
+    if (!finite(c, 13)) return false;
+    mc_p_ = Eigen::Map<const Vector3d>(c);
+    mc_q_ = Eigen::Map<const Eigen::Vector4d>(c + 3);
+    mc_v_ = Eigen::Map<const Vector3d>(c + 7);
+    mc_w_ = Eigen::Map<const Vector3d>(c + 10);
+    return std::abs(mc_q_.norm() - 1.0) <= 1e-6;
+  }
 
   using Clock = std::chrono::steady_clock;
   std::vector<double> timing_;

@@ -114,6 +114,26 @@ def test_both_mission_loops_fly_the_same_mission_with_flight_sensing():
 
 
 @pytest.mark.slow
+def test_both_mission_loops_fly_the_same_capture_window_with_flight_sensing():
+    """Through the capture window and the grasp: the compiled loop's window reads the client
+    estimate the Python loop's controller gets (its hand-over reference), and takes the gyro's
+    instants itself; both loops capture at the same step and log the same mission."""
+    # a short approach; a latch tolerance on the relative rate tight enough for a window of about
+    # 0.1 s (130 steps) that the compiled loop flies with the estimate's hand-over
+    over = {"approach": {"duration_s": 4.0}, "capture": {"angular_velocity_tolerance_deg_s": 0.002, "window_s": 2.0}}
+    sc = load_scenario("sim_flight", overrides=over)
+    a = run_mission(sc, duration=6.0, loop="python")
+    b = run_mission(sc, duration=6.0, loop="compiled")
+    assert a.captured and b.captured and a.metrics["capture_time_s"] == b.metrics["capture_time_s"] > 4.05
+    assert b.metrics["python_loop_steps"] < 20
+    for k in ("q", "base_quaternion", "joint_torque", "client_estimate_position", "base_estimate_attitude_error",
+              "base_estimate_gyro_bias"):
+        assert np.allclose(a.log[k], b.log[k], rtol=0, atol=1e-9, equal_nan=True), k
+    for k in ("client_estimate_position_error_m", "client_pose_updates", "star_tracker_updates"):
+        assert a.metrics[k] == pytest.approx(b.metrics[k], abs=1e-12) if isinstance(a.metrics[k], float) else a.metrics[k] == b.metrics[k], k
+
+
+@pytest.mark.slow
 def test_sim_flight_meets_the_issue_goals():
     """sim_flight (issue 18): captured; approach end-effector errors <= 5 mm and 0.5 deg; the
     client estimate at capture within 2 mm and 0.2 deg and its logged error inside 3 sigma in
@@ -131,9 +151,9 @@ def test_sim_flight_meets_the_issue_goals():
     assert m["post_grasp_max_force_ratio"] <= 1.05 and m["post_grasp_max_torque_ratio"] <= 1.05
     assert m["post_grasp_stack_settled"]
     assert m["client_pose_updates"]["rejected"] > 0  # the outliers were there and were refused
-    # the capture window reads the client estimate: its steps are the Python loop's (the compiled
-    # loop's window would read the truth)
-    assert m["python_loop_steps"] >= 0.99 * (m["capture_time_s"] - sc.approach_time) / sc.spec.simulation.control_period_s
+    # the capture window (its hand-over reads the client estimate) and the gyro's instants are
+    # the compiled loop's: Python takes the first step, the grasp and a few declined steps only
+    assert m["python_loop_steps"] < 20 and m["capture_time_s"] > sc.approach_time + 0.5
     t, e = r.log["t"], r.log["client_estimate_position_error_m"]
     assert np.all(np.isnan(e[t > m["capture_time_s"] + 0.011]))  # no tracking after the grasp
 

@@ -570,3 +570,53 @@ def test_sensing_demo_runs_and_rejects_a_bad_scenario(capsys):
     err = rows[-1][1]
     assert np.linalg.norm(err[:3]) < 2e-3 and np.degrees(np.linalg.norm(err[3:6])) < 0.2
     assert n_rej == n_out
+
+
+def test_gyro_errors_drawn_ahead_are_the_samples_errors_and_advance_moves_past_them():
+    """The compiled loop adds ``errors_ahead`` to the true rate itself: a process that
+    ``advance``s past those samples and one that ``step``s through them give the same later
+    samples (the stream does not depend on which loop took a gyro instant)."""
+    g = Gyro(rate_hz=100.0, rate_random_walk_deg_h_rt_h=5.0)
+    a, b = g.process(np.random.default_rng(4), t_start=-1.0), g.process(np.random.default_rng(4), t_start=-1.0)
+    w = np.array([0.01, -0.02, 0.03])
+    times = -1.0 + 0.001 * np.arange(1, 3001)  # the plant's 1 kHz clock
+    ahead = a.errors_ahead(2000).copy()  # (more than a block: 1024)
+    taken = [s for t in times[:1500] for s in a.step(t, w)]
+    got = [s.values["rate"] for s in taken]
+    np.testing.assert_allclose(np.array(got) - w, ahead[: len(got)], atol=1e-15)
+    b.advance([s.t for s in taken])
+    rest_a = [s.values["rate"] for t in times[1500:] for s in a.step(t, w)]
+    rest_b = [s.values["rate"] for t in times[1500:] for s in b.step(t, w)]
+    assert len(rest_a) == len(rest_b) == 301 - len(got) > 100
+    np.testing.assert_array_equal(rest_a, rest_b)
+    with pytest.raises(SensorInputError, match="next due"):
+        b.advance([times[-1]])  # (already past it)
+
+
+def test_attitude_mean_at_gyro_compiled_matches_its_numpy_reference():
+    """The feed's base attitude mean at a gyro instant: the compiled core's and the numpy
+    reference agree (held-sample prediction, trapezoid correction, no held sample yet), and the
+    mean is the attitude filter's own mean after the same gyro samples."""
+    from orbitgrasp.control import compiled
+    from orbitgrasp.sensing.feed import attitude_mean_at_gyro_reference
+
+    core = compiled._core
+    if core is None or not getattr(core, "HAS_FLIGHT", False):
+        pytest.skip("orbitgrasp._core is not built with the flight feed")
+    rng = np.random.default_rng(7)
+    for t_w in (None, 0.3):
+        R, b, w_old, w_m = exp_so3(rng.normal(size=3)), rng.normal(0, 1e-4, 3), rng.normal(0, 0.05, 3), rng.normal(0, 0.05, 3)
+        ref = attitude_mean_at_gyro_reference(0.3, R, b, w_old, t_w, 0.31, w_m)
+        c = core.Loop.attitude_mean_at_gyro(0.3, R, b, w_old, math.nan if t_w is None else t_w, 0.31, w_m)
+        np.testing.assert_allclose(c, ref, atol=1e-15)
+        assert np.linalg.norm(ref - R) > 1e-4  # (it moved)
+    gyro, st = Gyro(), StarTracker()
+    f = AttitudeFilter(gyro, st, 0.0, [0, 0, 0, 1], bias=[1e-5, -2e-5, 0.0])
+    mean = (0.0, np.eye(3), np.array([1e-5, -2e-5, 0.0]), np.array([1e-5, -2e-5, 0.0]), None)
+    for k in range(1, 30):
+        w = np.array([0.02 * math.sin(0.3 * k), 0.01, -0.03])
+        f.gyro(GyroSample(0.01 * k, w))
+        t0, R, bb, w_old, t_w = mean
+        mean = (0.01 * k, core.Loop.attitude_mean_at_gyro(t0, R, bb, w_old, math.nan if t_w is None else t_w, 0.01 * k, w),
+                bb, w, 0.01 * k)
+    np.testing.assert_allclose(mean[1], f.estimate(0.29, covariance=False).rotation, atol=1e-14)

@@ -34,6 +34,11 @@ SUMMARY_ROWS = [
     ("client_id_inertia_error_rel", "identified client: inertia error, rel. (Frobenius)", "-"),
     ("client_id_time_s", "identified client used from (after grasp)", "s"),
     ("capture_time_s", "capture time", "s"),
+    # [sensors.flight] (sensing/feed.py): the client filter's error against the truth
+    ("client_estimate_position_error_m", "client estimate error at capture, position", "m"),
+    ("client_estimate_attitude_error_deg", "client estimate error at capture, attitude", "deg"),
+    ("client_estimate_position_error_max_m", "  its max over the approach, position", "m"),
+    ("client_estimate_attitude_error_max_deg", "  its max over the approach, attitude", "deg"),
     ("min_clearance_m", "min clearance between bodies", "m"),
     ("joint_limit_hits", "joint limit hits", "-"),
     ("final_linear_momentum_Ns", "final linear momentum", "Ns"),
@@ -55,7 +60,9 @@ SUMMARY_ROWS = [
 _OPTIONAL_ROWS = {"post_grasp_stack_settling_time_s", "min_clearance_m", "joint_limit_hits",
                   "post_grasp_peak_body_angular_momentum_Nms", "thruster_pulses", "thruster_pulses_per_s",
                   "thruster_pulses_per_s_at_rest", "propellant_kg", "total_impulse_Ns", "thruster_torque_period_max_Nm",
-                  "thrust_force_error_rms_N", "thrust_torque_error_rms_Nm"}  # shown when the run has them
+                  "thrust_force_error_rms_N", "thrust_torque_error_rms_Nm", "client_estimate_position_error_m",
+                  "client_estimate_attitude_error_deg", "client_estimate_position_error_max_m",
+                  "client_estimate_attitude_error_max_deg"}  # shown when the run has them
 
 
 def _fmt(v) -> str:
@@ -102,13 +109,17 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
     fill = {"F": f" (limit {_fmt(float(max(F[:3])))} N)" if F else "",
             "T": f" (limit {_fmt(float(max(F[3:])))} Nm)" if F else "",
             "tau": f" (limit {_fmt(float(max(tau)))} Nm)" if tau else ""}
-    paper = PAPER_TABLE_III.get(scenario_name, {})
+    # a scenario with flight-like sensing beside the column of the paper's scenario it extends
+    # (sim_flight: SIM, ideal sensing in the paper; hil_hardware: HIL, the facility's sensing)
+    column = meta.get("paper_column") or scenario_name
+    paper = PAPER_TABLE_III.get(column, {})
     identified = m.get("client_id_samples") is not None  # [client.identification]: its rows, "never" included
     rows = [(k, label.format(**fill), unit) for k, label, unit in SUMMARY_ROWS
             if (k not in _OPTIONAL_ROWS or m.get(k) is not None) and (identified or not k.startswith("client_id_"))]
     lines = [f"outcome: {m.get('outcome', '?')}   captured: {_fmt(m.get('captured'))}", _paths_line(m)]
     w = max(len(r[1]) for r in rows)
-    lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {'paper':>8}")
+    head = "paper" if column == scenario_name or not paper else f"paper {column.upper()}"
+    lines.append(f"{'metric'.ljust(w)}  {'unit':>4}  {'this run':>10}  {head:>8}")
     for key, label, unit in rows:
         v = m.get(key)
         if key in ("post_grasp_settling_time_s", "post_grasp_stack_settling_time_s") and m.get("captured") and (v is None or (isinstance(v, float) and not math.isfinite(v))):
@@ -291,6 +302,8 @@ def run_meta(scenario, metrics: dict, variant: str = "unified") -> dict:
         "r": scenario.servicer.r,
         "thrusters": s.servicer.thrusters.model,  # "ideal" or "pulsed" (on/off thrusters)
         "valve_period_s": None if scenario.thruster_layout is None else scenario.thruster_layout.valve_period,
+        # the summary's paper column: with [sensors.flight], that of the paper's scenario it extends
+        "paper_column": s.extends if s.sensors.flight is not None and s.extends in ("sim", "hil") else scenario.name,
     }
 
 

@@ -69,6 +69,8 @@ def unavailable_reason(ctrl, plant, sensors) -> str | None:
         return "orbitgrasp._core was built without the actuators' command path (actuation/nonideal.py)"
     if type(sensors) not in (SensorModel, FlightSensorModel):  # (the feed's rows are the loop's, sensing/feed.py)
         return "the sensor model is not a SensorModel"
+    if type(sensors) is FlightSensorModel and not getattr(core, "HAS_FLIGHT", False):
+        return "orbitgrasp._core's loop is older than the flight-sensing feed (rebuild: python setup.py build_ext --inplace)"
     cfg = ctrl.config
     if cfg.qp_backend != "daqp":
         return f"the QP backend is {cfg.qp_backend!r} (the loop solves with daqp)"
@@ -167,6 +169,10 @@ class CompiledLoop:
                              sensor_state=sn.state, client_rate_scale=float(sn.spec.client_rate_scale),
                              base_attitude_noise=sn.spec.base_attitude_noise_deg > 0,
                              client_attitude_noise=sn.spec.client_attitude_noise_deg > 0)
+        # [sensors.flight]: the loop takes the gyro's instants within its blocks (sensing/feed.py)
+        self.flight = sn if isinstance(sn, FlightSensorModel) else None
+        if self.flight is not None:
+            self.flight.loop_takes_gyro = True
         self._none = np.zeros(0)
         self._no_normals = np.zeros((0, 1))
         self._loop = compiled._core.Loop(ctrl._core, plant_spec, ctrl_spec)
@@ -309,8 +315,12 @@ class CompiledLoop:
             normals = self._no_normals
         t_start = plant.data.time
         lever0 = plant.lever() if plant.thrusters is not None and plant.thrust.any() else None  # (none: no thrust)
+        if self.flight is not None:  # the gyro's instants and, in the window, the client estimate
+            self.flight.loop_block(loop, times, window)
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
                                 before_plant, times, normals, window)
+        if self.flight is not None:
+            self.flight.loop_done(loop)
         taken = loop.take()
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)

@@ -204,8 +204,8 @@ def run_mission(
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
-    if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
-        fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
+    if fast is not None:  # (with [sensors.flight] the window's hand-over reads the client estimate: sensing/feed.py)
+        fast.capture_window(t_check, deadline, tol)
     ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
     pulsed = _pulsed_thrusters(scenario, plant)
 

@@ -49,6 +49,7 @@ import numpy as np
 import pinocchio as pin
 from pydantic import Field
 
+from ..control import compiled
 from ..errors import ScenarioError
 from ..schema import Strict
 from ..spatial import rotation_from_quat_xyzw, quat_xyzw_from_rotation
@@ -58,6 +59,30 @@ from .models import ClientPoseSensor, Gyro, JointEncoders, StarTracker, WheelTac
 from .noise import SensorModel
 
 _EPS = 1e-9  # s: tolerance of the event instants against the plant clock
+
+
+def attitude_mean_at_gyro_reference(t0: float, R, b, w_old, t_w, t: float, w_m) -> np.ndarray:
+    """The attitude filter's mean ``R_WB^`` at a gyro sample ``w_m`` taken at ``t`` (s), from the
+    mean ``R`` at ``t0`` with the held sample ``w_old`` (taken at ``t_w``; None or NaN: none) and
+    the bias estimate ``b``: the held sample's prediction ``R exp((w_old - b)(t - t0))``
+    (:meth:`AttitudeFilter._propagate`, the state only), then the trapezoid's correction
+    ``R <- R exp((w_m - w_old)(t - t_w) / 2)`` (:meth:`AttitudeFilter._apply`). The numpy
+    reference of the compiled ``Loop.attitude_mean_at_gyro`` (the one the feed calls when the
+    core is built; ``tests/test_sensing.py`` checks them against each other)."""
+    if t > t0:
+        R = R @ pin.exp3((np.asarray(w_old) - b) * (t - t0))
+    if t_w is not None and not math.isnan(t_w) and t > t_w:
+        R = R @ pin.exp3(0.5 * (t - t_w) * (np.asarray(w_m) - w_old))
+    return R
+
+
+def attitude_mean_at_gyro(t0: float, R, b, w_old, t_w, t: float, w_m) -> np.ndarray:
+    """:func:`attitude_mean_at_gyro_reference` through the compiled core when it is built (one
+    implementation for both mission loops)."""
+    core = compiled._core
+    if core is not None and getattr(core, "HAS_FLIGHT", False):
+        return core.Loop.attitude_mean_at_gyro(float(t0), R, b, w_old, math.nan if t_w is None else float(t_w), float(t), w_m)
+    return attitude_mean_at_gyro_reference(t0, R, b, w_old, t_w, t, w_m)
 
 
 class FlightSensingSpec(Strict):
@@ -135,6 +160,10 @@ class FlightSensorModel(SensorModel):
         self.attitude: AttitudeFilter | None = None
         self._base_at: dict[float, tuple] = {}  # camera sample time -> (R_WB^, P_theta, p_WB)
         self.next_event = -math.inf
+        # with the compiled loop (fastloop.py) the gyro's instants within its blocks are the loop's
+        # (loop_block, loop_done): its blocks end only before the other sensors' instants
+        self.loop_takes_gyro = False
+        self.next_sync = -math.inf  # the next instant of a sensor other than the gyro
         self.tracking = True  # the client is tracked (until the grasp)
         self.counts = {"accepted": 0, "rejected": 0, "reinitialized": 0, "stale": 0}
         self.star_counts = {"accepted": 0, "rejected": 0}
@@ -178,14 +207,66 @@ class FlightSensorModel(SensorModel):
     def apply(self, m):
         out = super().apply(m)
         if self.client is not None:
-            e = self.client.estimate(max(m.t, self.client.t), covariance=False)
-            out.client_position, out.client_quaternion, out.client_twist = e.position, e.quaternion, e.twist
+            out.client_position, out.client_quaternion, out.client_twist = self._client_seen(m.t)
         return out
+
+    def _client_seen(self, t: float):
+        """What the controller sees of the client at ``t``: the client filter's prediction
+        (position, quaternion, twist)."""
+        e = self.client.estimate(max(t, self.client.t), covariance=False)
+        return e.position, e.quaternion, e.twist
+
+    # -- the compiled loop's blocks (fastloop.CompiledLoop.run) --------------------------------
+    def loop_block(self, loop, times: np.ndarray, client: bool) -> None:
+        """Hand the compiled loop what it needs for a block of steps at ``times`` (s): the gyro's
+        instants among them with their errors (the loop adds the true rate and does
+        :meth:`_gyro_instant` itself), the attitude filter's mean and the held errors; with
+        ``client`` (the capture window: the hand-over reads the client) the client estimate of
+        each step (the block ends before the pose sensor's next instant, so it is the filter's
+        prediction, as :meth:`apply` gives it)."""
+        g = self.gyro
+        steps = []
+        if self.loop_takes_gyro:
+            k, rate, t0 = g._k, g.rate_hz, g.t_start
+            i = int(np.searchsorted(times, t0 + k / rate - _EPS))
+            while i < len(times):
+                steps.append(i)
+                k = max(k + 1, math.floor((times[i] - t0) * rate + _EPS) + 1)
+                i = int(np.searchsorted(times, t0 + k / rate - _EPS))
+        errors = np.ascontiguousarray(g.errors_ahead(len(steps))) if steps else np.zeros((0, 3))
+        rows = np.zeros((0, 13))
+        if client and self.client is not None:
+            rows = np.array([np.concatenate(self._client_seen(t)) for t in times])
+        t_m, R, b, w_m, t_w = self._mean
+        self._loop_slots = [int(i) for i in self._held_slots]
+        loop.set_flight(steps, errors, float(t_m), R, b, w_m, math.nan if t_w is None else float(t_w),
+                        self._loop_slots, self.held[self._held_slots], rows)
+
+    def loop_done(self, loop) -> None:
+        """Take over what the compiled loop did at the gyro's instants (its samples for the
+        attitude filter, the mean, the held errors) after a block."""
+        times, rates, t_m, R, w_m, t_w, held = loop.flight_taken()
+        if len(times) == 0:
+            return
+        self.gyro.advance(times)
+        self._pending_gyro.extend(GyroSample(float(t), w.copy()) for t, w in zip(times, rates))
+        self._mean = (float(t_m), np.array(R), self._mean[2], np.array(w_m), None if math.isnan(t_w) else float(t_w))
+        self.held[self._held_slots] = held
+        self._hold()
+        self._schedule(float(times[-1]))
 
     # -- the sensor instants ----------------------------------------------------------------
     def steps_to_next_event(self, t: float) -> int:
-        """Control steps from ``t`` until the next sensor instant (>= 1)."""
-        return max(1, math.ceil((self.next_event - t) / self.dt - 1e-6))
+        """Control steps from ``t`` until the next sensor instant (>= 1); with the compiled loop
+        taking the gyro's instants, until the next instant of another sensor."""
+        nxt = self.next_sync if self.loop_takes_gyro else self.next_event
+        return max(1, math.ceil((nxt - t) / self.dt - 1e-6))
+
+    def _hold(self) -> None:
+        """The held errors into every row of normals not yet used (the compiled loop and
+        :meth:`apply` read them from there)."""
+        if self.n is not None:
+            self.block[int(self.state[1]):, self._held_slots] = self.held[self._held_slots]
 
     def start(self, m) -> None:
         """Track the client and the base for ``tracking_s`` before the mission (module
@@ -237,9 +318,7 @@ class FlightSensorModel(SensorModel):
         ns = self.noise_slices
         self.held[ns["base_attitude_noise_deg"]] = pin.log3(R @ R_WB.T)
         self.held[ns["base_rate_noise_deg_s"]] = w - m.base_twist[3:]
-        if self.n is not None:  # the rows the steps up to the next instant will take
-            c = int(self.state[1])
-            self.block[c : c + self.steps_to_next_event(m.t) + 1, self._held_slots] = self.held[self._held_slots]
+        self._hold()
 
     def _flush(self) -> None:
         """Hand the gyro samples taken since the last flush to the attitude filter (it needs them
@@ -258,15 +337,16 @@ class FlightSensorModel(SensorModel):
         w = w_m - b
         return (R @ pin.exp3(w * (t - t0)) if t > t0 else R), w
 
+    def _gyro_instant(self, g: GyroSample) -> None:
+        """A gyro sample: kept for the attitude filter (fused at the next :meth:`_flush`), and the
+        filter's mean moved to it (:func:`attitude_mean_at_gyro`: its own steps)."""
+        self._pending_gyro.append(g)
+        t0, R, b, w_old, t_w = self._mean
+        self._mean = (g.t, attitude_mean_at_gyro(t0, R, b, w_old, t_w, g.t, g.rate), b, g.rate, g.t)
+
     def _events(self, t, R_WB, p_WB, w_B, client) -> None:
         for s in self.gyro.step(t, w_B):
-            g = GyroSample(s.t, s.values["rate"])
-            self._pending_gyro.append(g)
-            R, _ = self._base_mean(g.t)  # (the filter's own steps, AttitudeFilter._apply: the trapezoid)
-            _, _, b, w_old, t_w = self._mean
-            if t_w is not None and g.t > t_w:
-                R = R @ pin.exp3(0.5 * (g.t - t_w) * (g.rate - w_old))
-            self._mean = (g.t, R, b, g.rate, g.t)
+            self._gyro_instant(GyroSample(s.t, s.values["rate"]))
         for s in self.star.step(t, R_WB):
             self._flush()
             res = self.attitude.update(AttitudeMeasurement(s.t, rotation_from_quat_xyzw(s.values["quaternion"]),
@@ -291,10 +371,16 @@ class FlightSensorModel(SensorModel):
                 self.counts[res.status] = self.counts.get(res.status, 0) + 1
             for k in [k for k in self._base_at if k < t - self.camera.latency_s - 1.0]:
                 del self._base_at[k]  # (samples lost to dropouts)
-        nxt = [self.gyro.next_event_time, self.star.next_event_time]
-        if client is not None:
-            nxt.append(self.camera.next_event_time)
-        self.next_event = max(min(nxt), t + self.dt)
+        self._schedule(t)
+
+    def _schedule(self, t: float) -> None:
+        """The next sensor instants after ``t`` (``next_event``: any sensor's; ``next_sync``: any
+        but the gyro's)."""
+        other = [self.star.next_event_time]
+        if self.tracking:
+            other.append(self.camera.next_event_time)
+        self.next_sync = max(min(other), t + self.dt)
+        self.next_event = max(min(self.gyro.next_event_time, self.next_sync), t + self.dt)
 
     # -- logs and metrics -------------------------------------------------------------------
     def errors(self, m, covariance: bool = True) -> dict:

@@ -215,29 +215,88 @@ class Gyro(_Model):
 
 
 class GyroProcess(SensorProcess):
+    """The gyro's errors (bias plus noise, independent of the truth) are drawn ahead in blocks of
+    :data:`GYRO_BLOCK` samples at the nominal period ``1 / rate_hz`` (the bias walks and the
+    noise density use it; the samples are taken at the plant's times, see
+    :mod:`~orbitgrasp.sensing.sampling`), so that the compiled mission loop can add them to the
+    true rate itself at the gyro's instants (:meth:`errors_ahead`, :meth:`advance`;
+    sensing/feed.py); ``rate = w_B + errors[k]`` for sample ``k`` either way."""
+
     def __init__(self, spec: Gyro, rng, t_start):
         super().__init__(spec.rate_hz, spec.latency_s, rng, t_start=t_start)
         self.spec = spec
         self._b0 = rng.normal(0.0, spec.initial_bias_deg_h * DEG_PER_HOUR, 3)
         self._b_rw = np.zeros(3)
         self._b_gm = rng.normal(0.0, spec.bias_instability_deg_h * DEG_PER_HOUR, 3)
+        self._drawn = 0  # samples drawn so far
+        self._bias = np.empty((0, 3))  # the true bias of the samples drawn and not yet taken
+        self._err = np.empty((0, 3))  # their errors (bias + noise)
+        self._cursor = 0  # the next sample's row in _bias / _err
 
     @property
     def bias(self) -> np.ndarray:
-        """The current true bias (rad/s, B axes)."""
-        return self._b0 + self._b_rw + self._b_gm
+        """The true bias (rad/s, B axes) of the latest sample (before the first: the turn-on bias
+        plus the bias instability's initial value)."""
+        return self._bias[self._cursor - 1].copy() if self._cursor > 0 else self._b0 + self._b_rw + self._b_gm
+
+    def _draw(self, m: int) -> None:
+        """Draw the errors of the next ``m`` samples (the stream continues where it was)."""
+        s, dt = self.spec, 1.0 / self.spec.rate_hz
+        z = self.rng.standard_normal((m, 3, 3))
+        move = np.ones((m, 1))
+        if self._drawn == 0:  # the bias moves between samples, not before the first
+            move[0] = 0.0
+        rw = self._b_rw + np.cumsum(move * s.rrw * math.sqrt(dt) * z[:, 0], axis=0)
+        phi = math.exp(-dt / s.bias_correlation_time_s)
+        B = s.bias_instability_deg_h * DEG_PER_HOUR
+        gm = np.empty((m, 3))
+        g = self._b_gm
+        for k in range(m):  # the first-order Gauss-Markov recursion
+            if move[k, 0]:
+                g = phi * g + math.sqrt(1.0 - phi * phi) * B * z[k, 1]
+            gm[k] = g
+        self._b_rw, self._b_gm = rw[-1].copy(), gm[-1].copy()
+        bias = self._b0 + rw + gm
+        err = bias + (s.arw / math.sqrt(dt)) * z[:, 2]
+        self._bias = np.concatenate([self._bias[self._cursor:], bias])
+        self._err = np.concatenate([self._err[self._cursor:], err])
+        self._cursor = 0
+        self._drawn += m
+
+    def errors_ahead(self, m: int) -> np.ndarray:
+        """The errors (rad/s, (m, 3)) of the next ``m`` samples, without taking them."""
+        if self._err.shape[0] - self._cursor < m:
+            self._draw(max(GYRO_BLOCK, m))
+        return self._err[self._cursor : self._cursor + m]
+
+    def _take(self) -> tuple[np.ndarray, np.ndarray]:
+        self.errors_ahead(1)
+        k = self._cursor
+        self._cursor += 1
+        return self._err[k], self._bias[k]
 
     def _measure(self, t, dt, truth):
-        s, rng = self.spec, self.rng
         w = _as(truth, (3,), "gyro: w_B")
-        if self.n_samples > 0:  # the bias moves between samples, not before the first
-            self._b_rw = self._b_rw + rng.normal(0.0, s.rrw * math.sqrt(dt), 3)
-            phi = math.exp(-dt / s.bias_correlation_time_s)
-            B = s.bias_instability_deg_h * DEG_PER_HOUR
-            self._b_gm = phi * self._b_gm + math.sqrt(1.0 - phi * phi) * B * rng.normal(size=3)
-        b = self.bias
-        n = rng.normal(0.0, s.arw / math.sqrt(dt), 3)
-        return {"rate": w + b + n, "bias_true": b.copy()}, False
+        e, b = self._take()
+        return {"rate": w + e, "bias_true": b.copy()}, False
+
+    def advance(self, times) -> None:
+        """The samples at ``times`` (s, increasing: the due instants' plant times) were taken by
+        the compiled loop (their rate: the truth plus :meth:`errors_ahead`): the process moves
+        past them as :meth:`step` would have (this sensor has no latency and no dropouts)."""
+        if self.latency_s != 0.0 or self.history is not None:
+            raise SensorInputError("gyro: advance() is for a sensor without latency, outside stream()")
+        for t in times:
+            t = float(t)
+            if (self._t_last is not None and t <= self._t_last) or t < self.next_sample_time - 1e-9:
+                raise SensorInputError(f"gyro: a sample at t = {t} s is not the next due one")
+            self._t_last = self._t_prev_sample = t
+            self._take()
+            self.n_samples += 1
+            self._k = max(self._k + 1, math.floor((t - self.t_start) * self.rate_hz + 1e-9) + 1)
+
+
+GYRO_BLOCK = 1024  # gyro samples whose errors are drawn at a time
 
 
 # ---------------------------------------------------------------------------- base navigation

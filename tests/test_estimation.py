@@ -176,3 +176,29 @@ def test_campaign_sensors_axis_flies_flight_sensing(tmp_path):
     bad.write_text('name = "s"\nscenario = "sim"\n[vary]\nsensors = ["camera"]\n')
     with pytest.raises(ScenarioError, match="sensors"):
         load_campaign(bad)
+
+
+def test_cli_summary_of_a_flight_run_shows_the_estimate_and_the_paper_column_it_extends():
+    """``orbitgrasp run sim_flight``'s summary: the client estimate rows (at capture, max over the
+    approach) and the paper's SIM column beside the run (hil_hardware: HIL); a scenario without
+    flight sensing keeps its own column (none for sim_pulsed)."""
+    from orbitgrasp.analysis.metrics import PAPER_TABLE_III
+    from orbitgrasp.cli import run_meta, summary_table
+
+    m = {"outcome": "captured", "captured": True, "approach_max_ee_position_error_m": 2.2e-4,
+         "client_estimate_position_error_m": 4.6e-4, "client_estimate_attitude_error_deg": 0.051,
+         "client_estimate_position_error_max_m": 8.1e-4, "client_estimate_attitude_error_max_deg": 0.1}
+    for name, column in (("sim_flight", "sim"), ("hil_hardware", "hil"), ("sim", "sim"), ("sim_pulsed", "sim-pulsed")):
+        sc = load_scenario(name)
+        meta = run_meta(sc, m)
+        assert meta["paper_column"] == column, name
+        text = summary_table(m, sc.name, meta)
+        row = next(ln for ln in text.splitlines() if ln.startswith("max EE position error, approach"))
+        paper = PAPER_TABLE_III.get(column, {}).get("approach_max_ee_position_error_m")
+        assert row.split()[-1] == ("-" if paper is None else f"{paper:.2e}" if paper < 1e-3 else f"{paper:.3g}"), (name, row)
+        if name in ("sim_flight", "hil_hardware"):
+            assert f"paper {column.upper()}" in text
+    text = summary_table(m, "sim-flight", run_meta(load_scenario("sim_flight"), m))
+    assert "client estimate error at capture, position" in text and "4.60e-04" in text and "8.10e-04" in text
+    assert "its max over the approach, attitude" in text
+    assert "client estimate" not in summary_table({"outcome": "captured", "captured": True}, "sim", {})

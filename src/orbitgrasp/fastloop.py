@@ -180,6 +180,7 @@ class CompiledLoop:
         self._post_ref_arrays = None
         self._window = None  # (t_check, deadline, tolerance): capture_window
         self._window_set = False
+        self._t_handover = np.inf
         self.steps = 0  # control steps taken here
 
     def capture_window(self, t_check: float, deadline: float, tol) -> None:
@@ -194,7 +195,8 @@ class CompiledLoop:
         ctrl, traj = self.ctrl, self.ctrl._ee_traj
         c = ctrl.client_desc
         t_check, deadline, tol = self._window
-        self._loop.set_window(t_check, deadline, tol, float(traj.t0 + traj.t_a), float(ctrl.config.handover_time),
+        self._t_handover = float(traj.t0 + traj.t_a)  # (the hand-over reads the client after it)
+        self._loop.set_window(t_check, deadline, tol, self._t_handover, float(ctrl.config.handover_time),
                               np.asarray(c.body.inertia, float), np.asarray(c.grasp_rotation, float),
                               np.asarray(c.grasp_translation, float))
         self._window_set = True
@@ -315,8 +317,8 @@ class CompiledLoop:
             normals = self._no_normals
         t_start = plant.data.time
         lever0 = plant.lever() if plant.thrusters is not None and plant.thrust.any() else None  # (none: no thrust)
-        if self.flight is not None:  # the gyro's instants and, in the window, the client estimate
-            self.flight.loop_block(loop, times, window)
+        if self.flight is not None:  # the gyro's instants and, in the window's hand-over, the client estimate
+            self.flight.loop_block(loop, times, window and times[count - 1] > self._t_handover)
         done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
                                 before_plant, times, normals, window)
         if self.flight is not None:

@@ -263,10 +263,13 @@ class FlightSensorModel(SensorModel):
         return max(1, math.ceil((nxt - t) / self.dt - 1e-6))
 
     def _hold(self) -> None:
-        """The held errors into every row of normals not yet used (the compiled loop and
-        :meth:`apply` read them from there)."""
+        """The held errors into the rows of normals the steps up to the gyro's next instant (and
+        two more) take (:meth:`apply` reads them there; the compiled loop writes its own into each
+        row it takes; :meth:`reserve` gives fresh rows the held errors)."""
         if self.n is not None:
-            self.block[int(self.state[1]):, self._held_slots] = self.held[self._held_slots]
+            c = int(self.state[1])
+            rows = math.ceil(1.0 / (self.gyro.rate_hz * self.dt) - 1e-9) + 2
+            self.block[c : c + rows, self._held_slots] = self.held[self._held_slots]
 
     def start(self, m) -> None:
         """Track the client and the base for ``tracking_s`` before the mission (module

@@ -188,7 +188,7 @@ def test_cli_summary_of_a_flight_run_shows_the_estimate_and_the_paper_column_it_
     m = {"outcome": "captured", "captured": True, "approach_max_ee_position_error_m": 2.2e-4,
          "client_estimate_position_error_m": 4.6e-4, "client_estimate_attitude_error_deg": 0.051,
          "client_estimate_position_error_max_m": 8.1e-4, "client_estimate_attitude_error_max_deg": 0.1}
-    for name, column in (("sim_flight", "sim"), ("hil_hardware", "hil"), ("sim", "sim"), ("sim_pulsed", "sim-pulsed")):
+    for name, column in (("sim_flight", "sim"), ("hil_hardware", "hil"), ("sim", "sim"), ("sim_pulsed", "sim_pulsed")):
         sc = load_scenario(name)
         meta = run_meta(sc, m)
         assert meta["paper_column"] == column, name

@@ -201,4 +201,6 @@ def test_cli_summary_of_a_flight_run_shows_the_estimate_and_the_paper_column_it_
     text = summary_table(m, "sim-flight", run_meta(load_scenario("sim_flight"), m))
     assert "client estimate error at capture, position" in text and "4.60e-04" in text and "8.10e-04" in text
     assert "its max over the approach, attitude" in text
+    # the verdict's Table III lines against that column too (2.2e-4 m > SIM's 1.9e-5 m: a failure)
+    assert "FAIL  approach EE position error <= Table III" in text and "has no 'sim-flight' column" not in text
     assert "client estimate" not in summary_table({"outcome": "captured", "captured": True}, "sim", {})

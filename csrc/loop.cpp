@@ -27,6 +27,7 @@ void bind_loop(py::module_& m) {
       .def(py::init<Core&, const py::dict&, const py::dict&>(), py::keep_alive<1, 2>())
       .def("run", &Loop::run)
       .def("take", &Loop::take)
+      .def("take_wrench", &Loop::take_wrench)
       .def("plant_step", &Loop::plant_step_only)
       .def("set_window", &Loop::set_window)
       .def("record_timing", &Loop::record_timing, py::arg("capacity"))

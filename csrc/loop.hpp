@@ -359,6 +359,16 @@ class Loop {
     return out;
   }
 
+  // The sum of the true grasp wrenches of the post-grasp steps run since the last call and their
+  // number (sensing.identification.IdentificationFeed: the F/T sensor's mean over a sample
+  // period); then zeroed.
+  py::tuple take_wrench() {
+    py::tuple out = py::make_tuple(Vec6(wrench_sum_), wrench_count_);
+    wrench_sum_.setZero();
+    wrench_count_ = 0;
+    return out;
+  }
+
   // The capture window of the approach (MissionLoop: capture checks from t_check on, the deadline,
   // the tolerances: position m, orientation rad, speed m/s, angular speed rad/s) and the hand-over
   // reference (UnifiedController.reference: from t_handover on, over T seconds; the client's
@@ -462,6 +472,8 @@ class Loop {
   double max_gen_force_;
   VectorXd q_, v_, G_;
   Vec6 wrench_;  // the true grasp wrench (the peaks), MujocoPlant.interface_wrench
+  Vec6 wrench_sum_ = Vec6::Zero();  // its sum over the post-grasp steps since take_wrench
+  long wrench_count_ = 0;
   Mat3R R_base_;
   // sensors (SensorModel): sigma per standard-normal slot, the delay buffer and its state
   bool sensors_ = false, att_base_ = false, att_client_ = false;
@@ -803,6 +815,8 @@ class Loop {
       const Vec6 ratio = wrench_.cwiseAbs().cwiseQuotient(F_max_);
       up(4, ratio.head<3>().maxCoeff());
       up(5, ratio.tail<3>().maxCoeff());
+      wrench_sum_ += wrench_;  // (identification: the sum of the steps' true wrenches, take_wrench)
+      ++wrench_count_;
     }
   }
 

@@ -191,3 +191,119 @@ def test_the_flight_wrist_ft_model_with_its_default_noise_and_bias():
     em, ec, eI = errors(est)
     assert em < 0.02 and ec < 0.01 and eI < 0.05 and est.confident, (em, ec, eI)
     assert np.allclose(est.bias, proc.bias, atol=0.02)
+
+
+# --------------------------------------------------------------------------------------------
+# The mission's rows: the mean of the F/T readings over each 10 ms period (MeanRegressor)
+
+def period_means(V, W, t, every=10):
+    """What the mission hands over: at every ``every``-th reading the twist and the mean of the
+    readings since the last hand-off (the first hand-off only starts the regressor)."""
+    out = []
+    for k in range(0, len(t), every):
+        lo = max(k - every + 1, 0)
+        out.append((t[k], V[k], W[lo:k + 1].mean(0), k + 1 - lo))
+    return out
+
+
+def mean_identifier(seed, seconds=5.0, **kw):
+    from orbitgrasp.sensing.identification import MeanRegressor
+
+    V, A, W = data(seconds, seed=seed, bias=False, **kw)
+    t = np.arange(len(V)) / RATE
+    ident = identifier(**nominal_prior())
+    reg = MeanRegressor(ident, 0.0, 0.0)
+    for row in period_means(V, W, t):
+        reg.add(*row)
+    return ident
+
+
+def test_the_period_mean_rows_hold_exactly_for_the_true_client():
+    """Noise-free: the mean rows with the true parameters reproduce the mean wrench (the mean
+    acceleration is the twist's change over the period: no differentiation error). What is
+    left is the half-reading offset between the readings' mean and the period (0.5 ms of a
+    wrench changing by up to 60 N/s here: 0.25 % of it)."""
+    from orbitgrasp.sensing.identification import MeanRegressor
+
+    V, A, W = data(1.0, noise=False, bias=False)
+    t = np.arange(len(V)) / RATE
+    pi = params_from_body(RigidBody(TRUE["mass"], np.zeros(3), TRUE["inertia"]), pin.SE3(np.eye(3), TRUE["com"]))
+    rows = []
+
+    class Capture:
+        def update_rows(self, Y, w, weight=1.0):
+            rows.append((Y, w, weight))
+
+    reg = MeanRegressor(Capture(), 0.0, 0.0)
+    for row in period_means(V, W, t):
+        reg.add(*row)
+    assert len(rows) == 99 and all(r[2] == 10 for r in rows)
+    res = np.array([w + Y @ pi for Y, w, _ in rows])
+    scale = np.abs(np.array([w for _, w, _ in rows])).max(0)
+    assert np.all(np.abs(res).max(0) < 2.5e-3 * scale), np.abs(res).max(0) / scale
+    # ... and the settle time drops the first rows
+    rows.clear()
+    reg = MeanRegressor(Capture(), 0.0, 0.3)
+    for row in period_means(V, W, t):
+        reg.add(*row)
+    assert len(rows) == 69  # the periods that start at 0.30 s or later
+
+
+def test_period_means_at_100_hz_meet_the_bounds_with_the_information_of_1_khz():
+    """The readings' mean over each 10 ms weighs as ten readings: 100 Hz hand-offs reach the
+    issue's bounds, with about the standard deviations of all 1 kHz readings."""
+    est = mean_identifier(0).estimate()
+    em, ec, eI = errors(est)
+    assert em < 0.02 and ec < 0.01 and eI < 0.05, (em, ec, eI)
+    V, A, W = data(5.0, seed=0, bias=False)
+    full = identifier(**nominal_prior())
+    full.update_batch(V, A, W)
+    ref = full.estimate()
+    assert 0.8 < est.mass_rel_std / ref.mass_rel_std < 1.25
+    assert 0.8 < est.inertia_rel_std / ref.inertia_rel_std < 1.25
+
+
+def test_the_stated_standard_deviations_are_honest():
+    """Consistency over 24 noise draws: the errors normalized by the stated 1-sigma have a mean
+    square near 1 (chi-square, 24 draws: 0.4 to 1.8 holds with > 99 % probability for honest
+    sigmas) for the mass and each CoM axis, and none beyond 4.5 sigma."""
+    z = []
+    for seed in range(24):
+        est = mean_identifier(100 + seed, seconds=2.0)
+        e = est.estimate()
+        dm = (e.mass - TRUE["mass"]) / (e.mass_rel_std * e.mass)
+        dc = (e.com - TRUE["com"]) / np.sqrt(np.diag(e.cov_mci)[1:4])
+        z.append(np.concatenate([[dm], dc]))
+    z = np.array(z)
+    ms = (z**2).mean(0)
+    assert np.all((ms > 0.4) & (ms < 1.8)), ms
+    assert np.abs(z).max() < 4.5
+
+
+def test_the_declared_set_is_the_prior_of_what_the_motion_does_not_excite():
+    """A still stack tells nothing: with the declared +-20 % set as the prior the estimate stays
+    the nominal client and its standard deviations are the set's (a uniform bound w: w / sqrt 3)."""
+    from orbitgrasp.model.uncertainty import ClientUncertainty
+
+    u = ClientUncertainty(70.0, np.full(3, 11.666), np.full(3, 0.2), np.zeros(3))
+    pr = nominal_prior()
+    ident = ClientIdentifier(NOISE.force_noise_N, NOISE.torque_noise_Nm, prior_set=u, **pr)
+    V, A, W = data(2.0, seed=3, bias=False, w0=(0.0, 0.0, 0.0), w_amp=0.0, v_amp=0.0)
+    W = W - true_wrist_wrench(V, A, **TRUE)  # noise only: a still stack
+    ident.update_batch(V, A, W)
+    est = ident.estimate()
+    assert not est.mass_com_ok and not est.confident
+    assert abs(est.mass - 350.0) < 1.0 and np.allclose(est.com, [0, 0, 1.0], atol=5e-3)
+    assert np.allclose(est.moment_std(np.eye(3)), 11.666 / np.sqrt(3), rtol=0.05)
+    assert np.allclose(est.com_std(np.eye(3)), 0.2 / np.sqrt(3), rtol=0.05)
+
+
+def test_a_tared_bias_prior_is_used():
+    """A tight bias prior (the tare before the grasp) pins the bias: its estimate stays at the
+    prior's mean within the prior's sigma even from few samples."""
+    V, A, W = data(0.5, seed=8, bias=False)
+    b0 = np.array([0.01, -0.01, 0.0, 0.005, 0.0, 0.0])
+    ident = identifier(bias_std=(0.006, 0.003), bias_mean=b0, **nominal_prior())
+    ident.update_batch(V, A, W + b0)
+    est = ident.estimate()
+    assert np.allclose(est.bias, b0, atol=0.02)

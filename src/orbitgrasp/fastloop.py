@@ -279,6 +279,12 @@ class CompiledLoop:
             plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
             plant.min_clearance_time = t_start + after * self._h * plant.substeps
 
+    def wrench_sum(self) -> tuple[np.ndarray, int]:
+        """The sum of the true grasp wrenches of the post-grasp steps this loop ran since the last
+        call, and their number (the identification's mean F/T reading: sensing/identification.py)."""
+        total, count = self._loop.take_wrench()
+        return np.asarray(total, float), int(count)
+
     def plant_step(self) -> int:
         """The plant step of a step that :meth:`run` stopped before it (``BEFORE_PLANT``), with the
         same bookkeeping as :meth:`MujocoPlant.step`: ``DONE``, ``DIVERGED`` or ``EVENT``."""

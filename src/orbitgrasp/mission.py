@@ -305,7 +305,7 @@ def run_mission(
                     meas_logged = plant.measure()
                     log_rows(k - 1, meas_logged, cmd)
                     if ident is not None and plant.grasped:  # (the block ends on the identification grid too)
-                        ident.at_step(k - 1, meas_logged)
+                        ident.at_step(k - 1, meas_logged, fast.wrench_sum(), measured=False)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
                         break
@@ -346,7 +346,7 @@ def run_mission(
         if pulsed is not None and pulsed.is_period_start(k):
             valve_period(k, cmd)
         if ident is not None and meas.grasped:
-            ident.at_step(k, meas)
+            ident.at_step(k, meas, None if fast is None else fast.wrench_sum())
         log_rows(k, meas, cmd)
         if not step_plant():
             if outcome == "collision":  # the row of the state the contact was found in

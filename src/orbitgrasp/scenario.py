@@ -189,19 +189,14 @@ class ClientIdentificationSpec(_Strict):
 
     enabled: bool = True
     rate_hz: Annotated[float, Field(gt=0, le=1000)] = Field(100.0, description="samples handed to the estimator per second")
-    filter_time_s: Positive = Field(0.05, description="time constant of the regression's low-pass filter")
+    settle_time_s: NonNegative = Field(0.3, description="samples of the first seconds after the grasp are not used (the interface's transient)")
+    tare_time_s: NonNegative = Field(1.0, description="unloaded F/T readings before the grasp that measure the sensor's bias (0: none)")
     estimate_period_s: Positive = Field(0.1, description="time between two confidence checks")
     blend_time_s: Positive = Field(1.0, description="nominal -> estimate model blend")
     set_sigma: Positive = Field(4.0, description="the shrunk set: the estimate +- this many standard deviations")
-    mass_rel_std: Positive = Field(0.005, description="confident when std(m)/m is below this ...")
-    com_std_m: Positive = Field(0.003, description="... and the CoM's std below this ...")
-    inertia_rel_std: Positive = Field(0.015, description="... and the inertia's relative std below this")
-
-    @model_validator(mode="after")
-    def _filter_longer_than_period(self):
-        if self.filter_time_s < 1.0 / self.rate_hz:
-            raise ValueError("filter_time_s must be at least one sample period (1 / rate_hz)")
-        return self
+    mass_rel_std: Positive = Field(0.01, description="the model switches when std(m)/m is below this ...")
+    com_std_m: Positive = Field(0.005, description="... and the CoM's std below this")
+    inertia_rel_std: Positive = Field(0.025, description="the inertia is confident when its relative std is below this")
 
 
 class ClientSpec(_Strict):

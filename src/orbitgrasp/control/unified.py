@@ -35,7 +35,7 @@ from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_fro
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
 from ..model.uncertainty import ClientUncertainty
 from ..ports import Command, Measurement
-from ..sensing.identification import (ClientIdentifier, FilteredRegressor, IdentificationConfig, InertialEstimate,
+from ..sensing.identification import (ClientIdentifier, IdentificationConfig, InertialEstimate, MeanRegressor,
                                       params_from_body)
 from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
@@ -244,8 +244,10 @@ class UnifiedController:
         self.faults = 0
         self._last_good: Measurement | None = None
         # identification (identify()): the estimator, the blend's state, what was used
-        self._ident: FilteredRegressor | None = None
+        self._ident: MeanRegressor | None = None
         self._blend: dict | None = None
+        self._id_used: dict | None = None  # the client the post-grasp model uses (m, c, I, set widths), client frame
+        self.ft_tare: np.ndarray | None = None  # the F/T sensor's tare before the grasp (the bias's prior mean)
         self.client_estimate: InertialEstimate | None = None  # the estimate the controller switched to
         self.client_id_time: float | None = None  # s after the grasp when the switch began (None: never)
         self.last_client_estimate: InertialEstimate | None = None
@@ -324,22 +326,33 @@ class UnifiedController:
         self.t_grasp = m.t
         log.info("grasp closed at t = %.3f s: post-grasp phase", m.t)
         idc = self.config.identification
-        if idc is not None:  # the estimator, with the nominal client as grasped as its prior
+        if idc is not None:  # the estimator: the declared set (or a weak prior) around the nominal client as grasped
+            readings = int(round(idc.tare_time / self.config.control_period))
+            sf, st = max(idc.force_noise_N, 1e-3), max(idc.torque_noise_Nm, 1e-3)
+            bias_std = (sf / math.sqrt(readings), st / math.sqrt(readings)) if readings > 0 else (5.0, 2.0)
             est = ClientIdentifier(idc.force_noise_N, idc.torque_noise_Nm, prior=self.client_desc.body,
-                                   prior_T=self._ee_T_client, rule=idc.rule)
-            self._ident = FilteredRegressor(est, idc.period, idc.filter_time)
-            self._t_estimate = m.t + idc.estimate_period
+                                   prior_T=self._ee_T_client, rule=idc.rule, prior_set=self.config.client_uncertainty,
+                                   bias_std=bias_std, bias_mean=self.ft_tare if readings > 0 else None)
+            self._ident = MeanRegressor(est, m.t, idc.settle_time)
+            self._t_estimate = m.t + idc.settle_time + idc.estimate_period
             self._id_data = self.model.model.createData()
+            b0 = self.client_desc.body
+            self._id_used = dict(m=b0.mass, c=np.asarray(b0.com, float), I=np.asarray(b0.inertia, float),
+                                 w=(self.config.client_uncertainty or ClientUncertainty()).width)
 
     # ----------------------------------------------------------------------------------------
     # Identification after the grasp and the switch of the post-grasp model (issue 16)
-    def identify(self, m: Measurement) -> None:
+    def identify(self, m: Measurement, readings: int = 1) -> None:
         """Hand one sample to the client estimator (call every ``identification.period`` after
-        the grasp, with what the sensors give); when the estimate is confident, start moving the
-        post-grasp model (M_sc, C_sc of eq. 6, the client of eqs. 4, 5, 19) and the robust force
-        QP's set to it: a quintic blend over ``blend_time`` in the client's parameters and in the
-        set's center and widths (:meth:`_use_client`), one update per sample, so no update moves
-        the commanded torques by more than a small part of an instant switch (tests)."""
+        the grasp with what the sensors give; ``m.wrist_wrench`` the mean of the F/T sensor's
+        ``readings`` readings since the last call, :class:`MeanRegressor`); when the estimate's
+        mass and CoM are confident, start moving the post-grasp model (M_sc, C_sc of eq. 6, the
+        client of eqs. 4, 5, 19) and the robust force QP's set to it: a quintic blend over
+        ``blend_time`` in the client's parameters and in the set's center and widths
+        (:meth:`_use_client`), one update per sample, so no update moves the commanded torques by
+        more than a small part of an instant switch (tests). The estimate keeps improving; a
+        later one that differs from the one in use by more than its standard deviation (or
+        shrinks a bound by a third) starts a new blend from where the model is."""
         if self.phase != POST_GRASP or self._ident is None:
             return
         try:
@@ -350,26 +363,46 @@ class UnifiedController:
         pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
         twist = pin.getFrameVelocity(model, data, self.model.ee_frame, pin.LOCAL).vector  # sensor axes
-        self._ident.add(twist, m.wrist_wrench)
+        self._ident.add(m.t, twist, m.wrist_wrench, readings)
         idc = self.config.identification
         if self._blend is not None:
             self._blend_step(m.t)
             return
-        if self.client_estimate is None and m.t + 1e-9 >= self._t_estimate:
+        if m.t + 1e-9 >= self._t_estimate:
             self._t_estimate = m.t + idc.estimate_period
             est = self._ident.identifier.estimate()
             self.last_client_estimate = est
-            if est.confident:
-                self.client_estimate = est
+            if not est.mass_com_ok:
+                return
+            target = self._blend_targets(est, m.t)
+            if self.client_estimate is None:
                 self.client_id_time = m.t - self.t_grasp
-                log.info("client identified %.2f s after the grasp (%d samples): mass %.2f kg; the post-grasp model "
-                         "moves to the estimate over %.2f s", self.client_id_time, est.samples, est.mass, idc.blend_time)
-                self._blend = self._blend_targets(est, m.t)
-                self._blend_step(m.t)
+                log.info("client identified %.2f s after the grasp (%d samples): mass %.2f kg (std %.2g %%), CoM std "
+                         "%.1f mm, inertia std %.1f %%; the post-grasp model moves to the estimate over %.2f s",
+                         self.client_id_time, est.samples, est.mass, 100 * est.mass_rel_std, 1e3 * est.com_std_m,
+                         100 * est.inertia_rel_std, idc.blend_time)
+            elif not self._differs(target, est):
+                return
+            self.client_estimate = est
+            self._blend = target
+            self._blend_step(m.t)
+
+    def _differs(self, target: dict, est: InertialEstimate) -> bool:
+        """A new estimate worth a new blend: mass or CoM moved by more than one standard
+        deviation from the client in use, or a bound of the set shrinks by more than a third."""
+        u = self._id_used
+        dm = abs(target["m"][1] - u["m"]) / max(est.mass_rel_std * est.mass, 1e-12)
+        dc = np.linalg.norm(target["c"][1] - u["c"]) / max(est.com_std_m, 1e-12)
+        w0, w1 = u["w"], target["w"][1]
+        shrink = np.any((w0 > 0) & (w1 < (2.0 / 3.0) * w0))
+        return bool(dm > 1.0 or dc > 1.0 or shrink)
 
     def _blend_targets(self, est: InertialEstimate, t0: float) -> dict:
-        """The nominal and the estimated client in the nominal client's frame (the controller's
-        ``ee_T_client`` of the grasp) and the widths of both sets (10, ClientUncertainty.width)."""
+        """From the client in use (at first the nominal one) to the estimate, in the nominal
+        client's frame (the controller's ``ee_T_client`` of the grasp), and the set's widths
+        (10, ClientUncertainty.width): the estimate's ``set_sigma`` standard deviations per
+        dimension (mass; each moment about the nominal principal axes; each CoM axis), never wider
+        than a nonzero declared bound; the axes' bounds stay the declared ones."""
         T = self._ee_T_client
         R, p = np.array(T.rotation), np.array(T.translation)
         b0 = self.client_desc.body
@@ -377,10 +410,19 @@ class UnifiedController:
         I1 = R.T @ est.inertia @ R
         k = self.config.identification.set_sigma
         u0 = self.config.client_uncertainty or ClientUncertainty()
-        w1 = np.concatenate([[k * est.mass_rel_std * est.mass], np.full(3, k * est.inertia_rel_std * np.linalg.norm(I1)),
-                             np.full(3, k * est.com_std_m), np.zeros(3)])
-        return dict(t0=t0, m=(b0.mass, est.mass), c=(np.asarray(b0.com, float), c1), I=(b0.inertia, I1),
-                    w=(u0.width, w1), s=0.0)
+        I0 = np.asarray(b0.inertia, float)
+        if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
+            U = np.eye(3)
+        else:
+            from ..model.uncertainty import _principal_axes_near_body_axes
+
+            U = _principal_axes_near_body_axes(I0)[1]
+        w_est = np.concatenate([[k * est.mass_rel_std * est.mass], k * est.moment_std(R @ U), k * est.com_std(R), np.zeros(3)])
+        w0 = u0.width
+        w1 = np.where(w0 > 0, np.minimum(w0, w_est), w_est)
+        w1[7:10] = w0[7:10]
+        u = self._id_used
+        return dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0)
 
     def _blend_step(self, t: float) -> None:
         b = self._blend
@@ -391,11 +433,12 @@ class UnifiedController:
         b["s"] = s
         if s >= 1.0:
             self._blend = None
+            self._id_used = dict(m=b["m"][1], c=b["c"][1], I=b["I"][1], w=b["w"][1])
             log.info("post-grasp model: the identified client from t = %.3f s", t)
 
     def _use_client(self, b: dict, s: float) -> None:
-        """The post-grasp model and the force QP's set at blend parameter ``s`` (0: nominal, 1:
-        the estimate): mass, CoM and inertia about the CoM interpolated linearly (a convex
+        """The post-grasp model and the force QP's set at blend parameter ``s`` (0: the client in
+        use, 1: the estimate): mass, CoM and inertia about the CoM interpolated linearly (a convex
         combination of rigid bodies is one: the pseudo-inertia is linear in them), the set's
         center there and its widths interpolated too."""
         mass = (1 - s) * b["m"][0] + s * b["m"][1]
@@ -768,7 +811,8 @@ def _identification(scenario) -> IdentificationConfig | None:
     from ..sensing.identification import ConfidenceRule
 
     return IdentificationConfig(
-        period=1.0 / idn.rate_hz, filter_time=idn.filter_time_s, estimate_period=idn.estimate_period_s,
+        period=1.0 / idn.rate_hz, settle_time=idn.settle_time_s, tare_time=idn.tare_time_s,
+        estimate_period=idn.estimate_period_s,
         blend_time=idn.blend_time_s, set_sigma=idn.set_sigma,
         rule=ConfidenceRule(idn.mass_rel_std, idn.com_std_m, idn.inertia_rel_std),
         force_noise_N=spec.sensors.force_noise_N, torque_noise_Nm=spec.sensors.torque_noise_Nm,

@@ -160,20 +160,74 @@ def log_cholesky_from_params(pi: np.ndarray) -> np.ndarray:
     return np.concatenate([np.log(np.diag(L)), [L[i, j] for i, j in _TRIL]])
 
 
+def set_prior_covariance(nominal: RigidBody, T: pin.SE3 | None, uncertainty) -> np.ndarray:
+    """Covariance (10 x 10) of ``pi`` (sensor frame) for the declared uncertainty set
+    (:class:`~orbitgrasp.model.uncertainty.ClientUncertainty` around ``nominal`` placed at ``T``):
+    each bound ``w`` read as a uniform distribution on ``[-w, w]`` (1-sigma ``w / sqrt 3``) of
+    the mass, the principal moments, the CoM (client axes) and the axes' angles, independently,
+    plus the three products of inertia about the nominal principal axes with the sigma the axes'
+    angles give them (at least 0.5 % of the mean moment), mapped to ``pi`` to first order. The
+    floors (0.1 % of the mass and of each moment, 1 mm) keep it invertible for zero bounds."""
+    from ..model.uncertainty import _principal_axes_near_body_axes
+
+    u = uncertainty
+    I0 = np.asarray(nominal.inertia, float)
+    if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
+        ev, U = np.diag(I0).copy(), np.eye(3)
+    else:
+        ev, U = _principal_axes_near_body_axes(I0)
+    r3 = math.sqrt(3.0)
+    s_m = max(u.mass / r3, 1e-3 * nominal.mass)
+    s_I = np.maximum(np.asarray(u.principal_moi, float) / r3, 1e-3 * ev)
+    s_c = np.maximum(np.asarray(u.com, float) / r3, 1e-3)
+    s_phi = np.asarray(u.axes, float) / r3
+    spread = (ev.max() + np.max(u.principal_moi)) - (ev.min() - np.max(u.principal_moi))
+    s_p = np.maximum(s_phi * spread, 0.005 * ev.mean())
+    sig = np.concatenate([[s_m], s_I, s_c, s_p])  # z = (mass, moments, CoM, products)
+
+    def f(z):
+        P = np.diag(ev + z[1:4])
+        P[0, 1] = P[1, 0] = z[7]
+        P[0, 2] = P[2, 0] = z[8]
+        P[1, 2] = P[2, 1] = z[9]
+        body = RigidBody(nominal.mass + z[0], np.asarray(nominal.com, float) + z[4:7], U @ P @ U.T)
+        return params_from_body(body, T)
+
+    G = np.zeros((NP, 10))
+    for k in range(10):
+        d = np.zeros(10)
+        d[k] = 1e-4 * sig[k]
+        G[:, k] = (f(d) - f(-d)) / (2 * d[k])
+    C = (G * sig**2) @ G.T
+    return 0.5 * (C + C.T)
+
+
 # --------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class ConfidenceRule:
-    """When an estimate is good enough to be used (1-sigma bounds)."""
+    """When an estimate is good enough to be used (1-sigma bounds).
 
-    mass_rel_std: float = 0.005
-    com_std_m: float = 0.003
-    inertia_rel_std: float = 0.015
+    Two groups: mass and CoM (``mass_rel_std``, ``com_std_m``), which decide the switch of the
+    post-grasp model (they set the force map of eq. 19 and the stack's mass properties), and the
+    inertia about the CoM (``inertia_rel_std``), which a motion about one axis cannot identify in
+    full (:meth:`ClientIdentifier.estimate`; the model then takes the posterior's inertia, the
+    prior's in the unexcited directions, and the set keeps the declared moment bounds where the
+    estimate's are wider). ``__call__`` is the verdict of both groups together."""
+
+    mass_rel_std: float = 0.01
+    com_std_m: float = 0.005
+    inertia_rel_std: float = 0.025
+
+    def mass_com(self, mass_rel_std: float, com_std_m: float) -> bool:
+        return bool(mass_rel_std < self.mass_rel_std and com_std_m < self.com_std_m)
+
+    def inertia(self, inertia_rel_std: float) -> bool:
+        return bool(inertia_rel_std < self.inertia_rel_std)
 
     def __call__(self, mass_rel_std: float, com_std_m: float, inertia_rel_std: float) -> bool:
-        return bool(mass_rel_std < self.mass_rel_std and com_std_m < self.com_std_m
-                    and inertia_rel_std < self.inertia_rel_std)
+        return self.mass_com(mass_rel_std, com_std_m) and self.inertia(inertia_rel_std)
 
 
 @dataclass(frozen=True)
@@ -201,6 +255,35 @@ class InertialEstimate:
     confident: bool
     samples: int
     projected: bool
+    mass_com_confident: bool | None = None
+    cov_mci: np.ndarray | None = None
+
+    @property
+    def mass_com_ok(self) -> bool:
+        """Mass and CoM confident (the switch; :class:`ConfidenceRule`)."""
+        return self.confident if self.mass_com_confident is None else bool(self.mass_com_confident)
+
+    def moment_std(self, R: np.ndarray) -> np.ndarray:
+        """1-sigma of the moments of inertia about the axes ``R`` (columns, sensor axes): the
+        diagonal of ``R^T I_c R`` (first order, from :attr:`cov_mci`)."""
+        if self.cov_mci is None:
+            return np.full(3, self.inertia_rel_std * np.linalg.norm(self.inertia))
+        C = self.cov_mci[4:, 4:]
+        out = np.empty(3)
+        iu = np.triu_indices(3)
+        for k in range(3):
+            u = np.asarray(R, float)[:, k]
+            M = np.outer(u, u)
+            g = np.where(iu[0] == iu[1], 1.0, 2.0) * M[iu]  # d(u^T I u) / d(triu entries)
+            out[k] = math.sqrt(max(float(g @ C @ g), 0.0))
+        return out
+
+    def com_std(self, R: np.ndarray) -> np.ndarray:
+        """1-sigma of the CoM along the axes ``R`` (columns, sensor axes)."""
+        if self.cov_mci is None:
+            return np.full(3, self.com_std_m)
+        Rm = np.asarray(R, float)
+        return np.sqrt(np.maximum(np.diag(Rm.T @ self.cov_mci[1:4, 1:4] @ Rm), 0.0))
 
     @property
     def body(self) -> RigidBody:
@@ -246,7 +329,8 @@ class ClientIdentifier:
 
     def __init__(self, force_noise_N: float, torque_noise_Nm: float, prior: RigidBody | None = None,
                  prior_T: pin.SE3 | None = None, prior_rel_std: float = 1.0, estimate_bias: bool = True,
-                 bias_std: tuple[float, float] = (5.0, 2.0), rule: ConfidenceRule = ConfidenceRule()):
+                 bias_std: tuple[float, float] = (5.0, 2.0), rule: ConfidenceRule = ConfidenceRule(),
+                 prior_set=None, bias_mean: np.ndarray | None = None):
         sf, st = max(float(force_noise_N), MIN_SIGMA), max(float(torque_noise_Nm), MIN_SIGMA)
         self.W = np.array([sf, sf, sf, st, st, st]) ** -2
         self.estimate_bias = estimate_bias
@@ -257,19 +341,26 @@ class ClientIdentifier:
         self.yWy = 0.0
         self.samples = 0
         # prior (mean x0, information A0)
-        if prior is not None:
+        if prior is not None and prior_set is not None:
+            pi0 = params_from_body(prior, prior_T)
+            A0_pi = np.linalg.inv(set_prior_covariance(prior, prior_T, prior_set))
+        elif prior is not None:
             pi0 = params_from_body(prior, prior_T)
             m0, c0, _ = body_from_params(pi0)
             Ibar0 = inertia_matrix(pi0[4:10])
             s = prior_rel_std
             std = np.concatenate([[s * m0], np.full(3, s * m0 * max(np.linalg.norm(c0), 0.1)),
                                   np.full(6, s * np.trace(Ibar0) / 3.0)])
+            A0_pi = np.diag(std**-2.0)
         else:  # uninformative: very wide around a unit body
             pi0 = params_from_body(RigidBody(1.0, np.zeros(3), np.eye(3) * 0.1))
-            std = np.full(NP, 1e6)
-        self.x0 = np.concatenate([pi0, np.zeros(self.n - NP)])
-        std = np.concatenate([std, np.repeat(np.asarray(bias_std, float), 3)[: self.n - NP]])
-        self.A0 = np.diag(std**-2.0)
+            A0_pi = np.diag(np.full(NP, 1e-12))
+        b0 = np.zeros(6) if bias_mean is None else np.asarray(bias_mean, float).reshape(6)
+        self.x0 = np.concatenate([pi0, b0[: self.n - NP]])
+        self.A0 = np.zeros((self.n, self.n))
+        self.A0[:NP, :NP] = A0_pi
+        if estimate_bias:
+            self.A0[NP:, NP:] = np.diag(np.repeat(np.asarray(bias_std, float), 3) ** -2.0)
         self._theta = log_cholesky_from_params(pi0)  # warm start of the projection
         self._Y = np.zeros((6, NP))
 
@@ -288,14 +379,15 @@ class ClientIdentifier:
             raise ControllerInputError("identification sample: v, a and the wrench must be 6 finite numbers each")
         self.update_rows(pin.bodyRegressor(pin.Motion(np.asarray(v, float)), pin.Motion(np.asarray(a, float))), w)
 
-    def update_rows(self, Y: np.ndarray, w: np.ndarray) -> None:
+    def update_rows(self, Y: np.ndarray, w: np.ndarray, weight: float = 1.0) -> None:
         """Add one sample given its Newton-Euler regressor ``Y`` (6 x 10; ``w = -Y pi + b``), e.g.
-        the filtered regressor of :class:`FilteredRegressor`."""
+        the period-mean row of :class:`MeanRegressor`; ``weight``: the sample's information
+        relative to one reading (the mean of ``weight`` readings)."""
         Phi = -Y if not self.estimate_bias else np.hstack([-Y, np.eye(6)])
-        PW = Phi.T * self.W
+        PW = Phi.T * (self.W * float(weight))
         self.A += PW @ Phi
         self.g += PW @ w
-        self.yWy += float(w @ (self.W * w))
+        self.yWy += float(w @ (self.W * w)) * float(weight)
         self.samples += 1
 
     def update_batch(self, V: np.ndarray, Acc: np.ndarray, Wr: np.ndarray) -> None:
@@ -393,6 +485,7 @@ class ClientIdentifier:
             params=pi.copy(), bias=xc[NP:].copy() if self.estimate_bias else np.zeros(6), mass=m, com=c, inertia=Ic,
             covariance=P, mass_rel_std=mass_rel, com_std_m=com_std, inertia_rel_std=inertia_rel,
             confident=self.rule(mass_rel, com_std, inertia_rel), samples=self.samples, projected=projected,
+            mass_com_confident=self.rule.mass_com(mass_rel, com_std), cov_mci=C,
         )
 
 
@@ -405,19 +498,27 @@ class IdentificationConfig:
     """``[client.identification]`` in SI units: the estimator's rate and the model switch.
 
     Attributes:
-        period: s between two samples handed to the estimator (the mission hands the wrist
-            wrench and the servicer state over at this rate; 0.01 s = 100 Hz).
-        filter_time: s, the time constant ``tau`` of :class:`FilteredRegressor`.
+        period: s between two samples handed to the estimator (the mission hands over the mean
+            of the wrist wrench over the period and the servicer state at its end at this rate;
+            0.01 s = 100 Hz).
+        settle_time: s after the grasp whose samples are not used (the grasp interface's own
+            transient: the client still moves relative to the wrist, :class:`MeanRegressor`).
+        tare_time: s of unloaded F/T readings before the grasp that measure the sensor's bias
+            (the bias's prior: their mean, 1-sigma ``noise / sqrt(readings)``); 0: no tare
+            (the bias's prior is zero with 5 N, 2 Nm).
         estimate_period: s between two (projected) estimates, i.e. two confidence checks.
         blend_time: s over which the post-grasp model and the force QP's set move from the
             nominal client to the estimate (quintic, updated every ``period``).
-        set_sigma: the shrunk set is the estimate +- ``set_sigma`` standard deviations.
+        set_sigma: the shrunk set is the estimate +- ``set_sigma`` standard deviations (never
+            wider than the declared set).
         rule: the :class:`ConfidenceRule` that decides the switch.
-        force_noise_N, torque_noise_Nm: the F/T sensor's noise (the scenario's ``[sensors]``).
+        force_noise_N, torque_noise_Nm: the F/T sensor's noise per reading (the scenario's
+            ``[sensors]``, one reading per control step).
     """
 
     period: float = 0.01
-    filter_time: float = 0.05
+    settle_time: float = 0.3
+    tare_time: float = 1.0
     estimate_period: float = 0.1
     blend_time: float = 1.0
     set_sigma: float = 4.0
@@ -426,51 +527,47 @@ class IdentificationConfig:
     torque_noise_Nm: float = 0.0
 
 
-class FilteredRegressor:
-    """Samples of (NE) without the measured acceleration: both sides low-pass filtered.
+class MeanRegressor:
+    """Rows of (NE) averaged over each sample period: no acceleration is measured or differentiated.
 
-    (NE) is ``w = -(Y_v(v) + Y_a(a)) pi + b`` with ``Y_v(v) = Y(v, 0)`` (the velocity products)
-    and ``Y_a(a) = Y(0, a)`` linear in ``a``. A linear time-invariant filter ``F`` commutes with
-    ``Y_a`` and with the time derivative, so ``F w = -(F Y_v(v) + Y_a(d/dt F v)) pi + b``: the
-    acceleration is replaced by the derivative of the filtered twist, which is smooth, and no
-    acceleration is measured or differentiated from noisy data. Here ``F`` is the first-order
-    filter ``x_f <- x_f + (h / tau) (x - x_f)`` at the hand-off period ``h``, and
-    ``d/dt F v`` at sample ``k`` is the central difference ``(v_f[k+1] - v_f[k-1]) / 2h`` (so a
-    row is emitted one sample late). The filters start at the first sample; the rows of the
-    first ``3 tau`` (their start-up transient) are dropped.
+    Over a period ``[t_0, t_1]`` (length ``H``) the mean of (NE) is exactly
+    ``mean(w) = -(mean Y_v(v) + Y_a((v(t_1) - v(t_0)) / H)) pi + b``, with ``Y_v(v) = Y(v, 0)``
+    (the velocity products) and ``Y_a(a) = Y(0, a)`` linear in ``a``: the mean acceleration is the
+    twist's change over the period divided by its length. ``mean Y_v`` is the trapezoid of the two
+    end twists (the velocity products vary slowly: second order in ``H``). ``mean(w)`` is the
+    mean of the F/T sensor's readings over the period (one per control step); its noise is the
+    readings' divided by the square root of their number, so a row weighs as many readings
+    (:meth:`ClientIdentifier.update_rows`) and the rows are independent. The rows of the first
+    ``settle`` seconds after ``t_grasp`` are dropped: the grasp interface's transient, in which the
+    client still moves relative to the wrist and (NE) with the wrist's motion does not hold
+    (docs/theory.md).
     """
 
-    def __init__(self, identifier: ClientIdentifier, period: float, tau: float):
-        if not (period > 0 and tau >= period):
-            raise ValueError("identification: need period > 0 and filter_time >= period")
-        self.identifier, self.h, self.alpha = identifier, float(period), float(period) / float(tau)
-        self.skip = int(math.ceil(3.0 * tau / period))
-        self.k = 0
-        self._vf: list[np.ndarray] = []  # the last three filtered twists
-        self._prev: tuple[np.ndarray, np.ndarray] | None = None  # (F Y_v, F w) of the sample before
+    def __init__(self, identifier: ClientIdentifier, t_grasp: float, settle: float = 0.0):
+        if not (settle >= 0 and math.isfinite(settle)):
+            raise ValueError("identification: settle_time must be >= 0")
+        self.identifier = identifier
+        self.t_use = float(t_grasp) + float(settle) - 1e-9
+        self._prev: tuple[float, np.ndarray] | None = None
+        self._zero = pin.Motion.Zero()
 
-    def add(self, v: np.ndarray, w: np.ndarray) -> None:
-        """One sample: the sensor frame's body twist ``v`` and the measured wrench ``w``."""
-        v, w = np.asarray(v, float), np.asarray(w, float)
-        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w))):
-            return  # (a rejected measurement: the controller's own guard reports it)
-        Yv = pin.bodyRegressor(pin.Motion(v), pin.Motion.Zero())
-        if self.k == 0:
-            self._vf = [v.copy()]
-            cur = (Yv, w.copy())
-        else:
-            a = self.alpha
-            self._vf.append(self._vf[-1] + a * (v - self._vf[-1]))
-            self._vf = self._vf[-3:]
-            Yp, wp = self._prev
-            cur = (Yp + a * (Yv - Yp), wp + a * (w - wp))
-            if len(self._vf) == 3 and self.k - 1 >= self.skip:  # the row of the previous sample
-                acc = (self._vf[2] - self._vf[0]) / (2.0 * self.h)
-                Y = self._prev_row_Yv + pin.bodyRegressor(pin.Motion.Zero(), pin.Motion(acc))
-                self.identifier.update_rows(Y, self._prev_row_w)
-        self._prev_row_Yv, self._prev_row_w = cur
-        self._prev = cur
-        self.k += 1
+    def add(self, t: float, v: np.ndarray, w_mean: np.ndarray, readings: int) -> None:
+        """The period ending at ``t``: the sensor frame's body twist ``v`` at ``t`` and the mean
+        ``w_mean`` of the ``readings`` wrench readings since the last call."""
+        v, w = np.asarray(v, float), np.asarray(w_mean, float)
+        if not (np.all(np.isfinite(v)) and np.all(np.isfinite(w)) and math.isfinite(t)):
+            self._prev = None  # (a rejected measurement: the controller's own guard reports it)
+            return
+        prev, self._prev = self._prev, (float(t), v.copy())
+        if prev is None or readings < 1:
+            return
+        t0, v0 = prev
+        H = float(t) - t0
+        if H <= 0 or t0 < self.t_use:
+            return
+        Y = 0.5 * (pin.bodyRegressor(pin.Motion(v0), self._zero) + pin.bodyRegressor(pin.Motion(v), self._zero))
+        Y += pin.bodyRegressor(self._zero, pin.Motion((v - v0) / H))
+        self.identifier.update_rows(Y, w, weight=readings)
 
 
 IDENTIFICATION_METRICS = ("client_id_mass_error_rel", "client_id_com_error_m", "client_id_inertia_error_rel", "client_id_time_s")
@@ -490,22 +587,29 @@ def estimate_errors(est: InertialEstimate, true_params: np.ndarray) -> dict:
 class IdentificationFeed:
     """The mission's hand-off to the controller's estimator (``UnifiedController.identify``).
 
-    Every ``period`` after the grasp (a whole number of control steps; the compiled mission loop
-    ends its blocks there) the mission hands over the plant's measurement with the F/T sensor's
-    white noise of ``[sensors]`` added (an own random stream, seed ``[sensors] seed + 16``); the
-    other channels are the plant's (the wrist twist comes from the measured joint and base
-    velocities). It also keeps the true client as grasped (the plant's client at the measured
-    grasp pose) for the ``client_id_*`` metrics.
+    After the grasp the F/T sensor gives one reading per control step, the true wrench plus the
+    white noise of ``[sensors]``. Every ``period`` (a whole number of control steps; the compiled
+    mission loop ends its blocks there) the mission hands over the mean of the readings since
+    the last hand-off (the true wrenches' mean, summed by the compiled loop for its steps, plus
+    the mean noise drawn at once: 1-sigma ``noise / sqrt(readings)``, an own random stream, seed
+    ``[sensors] seed + 16``) with the plant's measurement of that step (the wrist twist comes from
+    the measured joint and base velocities). At the grasp the sensor's tare (the mean of
+    ``tare_time`` of unloaded readings: the white-noise sensor has no bias, so noise only) goes to
+    the controller as the bias's prior. It also keeps the true client as grasped (the plant's
+    client at the measured grasp pose) for the ``client_id_*`` metrics.
     """
 
     def __init__(self, ctrl, plant, control_period: float, seed: int = 0):
         idc = ctrl.config.identification
         self.ctrl, self.plant = ctrl, plant
+        self.dt = float(control_period)
         self.every = max(1, int(round(idc.period / control_period)))
         self.sigma = np.array([idc.force_noise_N] * 3 + [idc.torque_noise_Nm] * 3, float)
         self.rng = np.random.default_rng(seed + 16)
         self.true_params: np.ndarray | None = None
-        self._last = -1
+        self._last = self._added = -1
+        self._sum = np.zeros(6)
+        self._count = 0
 
     @classmethod
     def for_mission(cls, ctrl, plant, control_period: float, seed: int = 0):
@@ -515,27 +619,49 @@ class IdentificationFeed:
         return cls(ctrl, plant, control_period, seed)
 
     def grasped(self, meas) -> None:
-        """At the grasp (the plant's true measurement): the true client in the sensor frame."""
+        """At the grasp (the plant's true measurement): the true client in the sensor frame, and
+        the sensor's tare for the controller."""
         from ..spatial import rotation_from_quat_xyzw
 
         q, _ = self.ctrl.state(meas)
         world_T_ee = self.ctrl._dyn_s.ee_placement(q)
         world_T_client = pin.SE3(rotation_from_quat_xyzw(meas.client_quaternion), np.asarray(meas.client_position, float))
         self.true_params = params_from_body(self.plant.client_desc.body, world_T_ee.inverse() * world_T_client)
+        readings = int(round(self.ctrl.config.identification.tare_time / self.dt))
+        if readings > 0:
+            self.ctrl.ft_tare = self.rng.normal(0.0, 1.0, 6) * self.sigma / math.sqrt(readings)
+        self._sum[:] = 0.0
+        self._count = 0
 
     def next_stop(self, k: int) -> int:
         """The next step after ``k`` at which a sample is due (the compiled loop stops there)."""
         return (k // self.every + 1) * self.every
 
-    def at_step(self, k: int, meas) -> None:
-        """Step ``k``'s plant measurement: handed over (noisy wrench) if a sample is due."""
-        if k % self.every or k == self._last or not meas.grasped:
+    def at_step(self, k: int, meas, compiled=None, measured: bool = True) -> None:
+        """Step ``k``'s plant measurement after the grasp. ``compiled``: ``(sum, count)`` of the
+        true wrenches of the compiled loop's steps since its last call
+        (``CompiledLoop.wrench_sum``); ``measured``: step ``k`` ran in Python, so its wrench is
+        ``meas``'s (False: the compiled loop ran it, it is in ``compiled``). The mean (noisy) is
+        handed over when a sample is due."""
+        if not meas.grasped:
+            return
+        if compiled is not None:
+            self._sum += np.asarray(compiled[0], float)
+            self._count += int(compiled[1])
+        if measured and k != self._added:
+            self._added = k
+            self._sum += np.asarray(meas.wrist_wrench, float)
+            self._count += 1
+        if k % self.every or self._count == 0 or k == self._last:
             return
         self._last = k
         import dataclasses
 
-        w = np.asarray(meas.wrist_wrench, float) + self.rng.normal(0.0, 1.0, 6) * self.sigma
-        self.ctrl.identify(dataclasses.replace(meas, wrist_wrench=w))
+        n = self._count
+        w = self._sum / n + self.rng.normal(0.0, 1.0, 6) * self.sigma / math.sqrt(n)
+        self._sum[:] = 0.0
+        self._count = 0
+        self.ctrl.identify(dataclasses.replace(meas, wrist_wrench=w), readings=n)
 
     def metrics(self) -> dict:
         """``client_id_*``: errors of the estimate the controller switched to (else of its last

@@ -81,6 +81,39 @@ def test_switch_to_the_estimate_moves_the_torques_in_small_steps(core):
     assert np.all(np.abs(masses - est.mass) <= 4.0 * est.mass_rel_std * est.mass * (1 + 1e-9))
 
 
+def test_the_set_shrinks_to_the_estimate_per_dimension():
+    """Once switched, each bound of the robust set is the estimate's 4 sigma where that is
+    tighter than the declared bound, and the declared bound where it is not (a moment the motion
+    did not excite keeps it): the set's CoM and mass spreads shrink, one moment's does not."""
+    sc = load_scenario(SCENARIO)
+    ctrl, m = _grasped(sc, "compiled")
+    u0 = ctrl.config.client_uncertainty.width
+    spread0 = _spreads(ctrl._set_bodies)
+    est = _estimate(sc, ctrl)
+    C = np.zeros((10, 10))
+    C[0, 0] = (0.002 * est.mass) ** 2
+    C[1:4, 1:4] = np.eye(3) * 0.001**2
+    C[4:, 4:] = np.eye(6) * 0.1**2
+    C[4, 4] = 40.0**2  # I_xx (sensor axes) unknown: its moment keeps the declared bound
+    est = InertialEstimate(est.params, est.bias, est.mass, est.com, est.inertia, np.eye(16), 0.002, 0.001 * np.sqrt(3),
+                           0.05, False, 500, False, mass_com_confident=True, cov_mci=C)
+    target = ctrl._blend_targets(est, 0.0)
+    w1 = target["w"][1]
+    assert w1[0] == pytest.approx(4 * 0.002 * est.mass)
+    assert np.allclose(w1[4:7], 0.004)
+    R = np.array(ctrl._ee_T_client.rotation)
+    x_axis = int(np.argmax(np.abs(R.T @ np.array([1.0, 0.0, 0.0]))))  # the client axis along sensor x
+    assert w1[1 + x_axis] == pytest.approx(u0[1 + x_axis])
+    assert np.all(np.delete(w1[1:4], x_axis) < 0.1 * np.delete(u0[1:4], x_axis))
+    ctrl._use_client(target, 1.0)
+    spread1 = _spreads(ctrl._set_bodies)
+    assert spread1["mass"] < 0.1 * spread0["mass"] and spread1["com"] < 0.1 * spread0["com"]
+
+
+def _spreads(bodies):
+    return {"mass": np.ptp([b.mass for b in bodies]), "com": np.ptp(np.array([b.com for b in bodies]), axis=0).max()}
+
+
 def test_a_zero_width_nominal_dimension_is_handled(monkeypatch):
     """The blend from a set without moment bounds to the estimate's (which has them) changes
     the set's size: both paths still agree on Gamma."""

@@ -23,10 +23,12 @@ Estimator (:class:`ClientIdentifier`):
    ``Phi^T W Phi`` and ``Phi^T W y`` (``Phi = [-Y, I_6]``, ``y = w_meas``,
    ``W = diag(1/sigma^2)``) to the information matrix ``A`` and vector ``g``. This is RLS without
    forgetting (the client is rigid and does not change), exact, and keeps the covariance
-   ``P = s^2 A^-1`` at no extra cost. A weak Gaussian prior (the scenario's nominal client, 100 %
-   relative standard deviation by default; zero bias, ``bias_std``) makes ``A`` invertible from
-   the first sample, so an unexcited direction keeps its prior-sized variance and reads as low
-   confidence instead of a confident wrong number. ``s^2 = max(1, RSS / dof)`` inflates the
+   ``P = s^2 A^-1`` at no extra cost. The prior is Gaussian: the scenario's declared set
+   (``[client.uncertainty]``: each bound read as a uniform distribution, :func:`set_prior_covariance`)
+   around the nominal client as grasped, or without one a weak prior (100 % relative standard
+   deviation); the bias's is the sensor's tare before the grasp. It makes ``A`` invertible from
+   the first sample, so a direction the motion does not excite keeps the prior's variance (and
+   mean) and reads as low confidence instead of a confident wrong number. ``s^2 = max(1, RSS / dof)`` inflates the
    covariance when the residuals are larger than the declared noise (model error, wrong sigma).
 2. **Projection onto the physically consistent set.** The least-squares vector need not be a
    rigid body (early on, with little excitation, it often is not). The estimate is the
@@ -48,20 +50,23 @@ Estimator (:class:`ClientIdentifier`):
    consistent the projection returns it unchanged.
 3. **Confidence.** The covariance of ``(m, c, I_c)`` (mass, CoM, inertia about the CoM) follows
    from ``P`` by first-order propagation through ``pi -> (m, c, I_c)``. :class:`ConfidenceRule`
-   calls the estimate *confident* when ``std(m)/m``, ``sqrt(tr cov c)`` and
-   ``sqrt(tr cov I_c) / |I_c|_F`` are all below thresholds (defaults 0.5 %, 3 mm, 1.5 %: a
-   quarter to a third of the accuracy asked of the estimate, so a confident estimate is within
-   those bounds at about 3 to 4 sigma).
+   calls mass and CoM *confident* when ``std(m)/m`` and ``sqrt(tr cov c)`` are below thresholds
+   (defaults 1 %, 5 mm: half the accuracy the issue asks, 2 %, 1 cm, so a confident estimate
+   is within it at 2 sigma), and the inertia when ``sqrt(tr cov I_c) / |I_c|_F`` is (2.5 %
+   against 5 %). The stated sigmas are honest on data the model holds for
+   (``tests/test_identification.py``: normalized errors of mean square about 1).
 
 :meth:`InertialEstimate.to_client_description` turns the estimate into a
 :class:`~orbitgrasp.model.description.ClientDescription` (body frame at the estimated CoM, axes
 parallel to the sensor's).
 
-In the mission (``[client.identification]``): :class:`IdentificationFeed` hands the estimator a
-sample every :attr:`IdentificationConfig.period` (100 Hz; the F/T noise of ``[sensors]`` added),
-:class:`FilteredRegressor` turns samples into rows without a measured acceleration, and
-``UnifiedController.identify`` switches the post-grasp model and the robust force QP's set to a
-confident estimate by a blend (docs/theory.md, "In the mission").
+In the mission (``[client.identification]``): :class:`IdentificationFeed` hands the estimator
+the mean of the F/T readings over every :attr:`IdentificationConfig.period` (100 Hz; the 1 kHz
+readings with the F/T noise of ``[sensors]``), :class:`MeanRegressor` turns them into rows of
+the period-mean Newton-Euler equations (no measured acceleration) after the grasp interface's
+transient, and ``UnifiedController.identify`` switches the post-grasp model and the robust
+force QP's set to the estimate by a blend once its mass and CoM are confident (docs/theory.md,
+"In the mission").
 """
 
 from __future__ import annotations
@@ -664,11 +669,12 @@ class IdentificationFeed:
         self.ctrl.identify(dataclasses.replace(meas, wrist_wrench=w), readings=n)
 
     def metrics(self) -> dict:
-        """``client_id_*``: errors of the estimate the controller switched to (else of its last
-        estimate), and the time after the grasp of the switch (None: never switched)."""
+        """``client_id_*``: errors of the estimator's last estimate (the model uses it, or one
+        within a standard deviation of it in mass and CoM, once it switched), and the time after
+        the grasp of the switch (None: never switched)."""
         out = dict.fromkeys(IDENTIFICATION_METRICS)
         ctrl = self.ctrl
-        est = ctrl.client_estimate or ctrl.last_client_estimate
+        est = ctrl.last_client_estimate or ctrl.client_estimate
         if est is not None and self.true_params is not None:
             out.update(estimate_errors(est, self.true_params))
         out["client_id_time_s"] = ctrl.client_id_time

@@ -307,3 +307,27 @@ def test_a_tared_bias_prior_is_used():
     ident.update_batch(V, A, W + b0)
     est = ident.estimate()
     assert np.allclose(est.bias, b0, atol=0.02)
+
+
+def test_the_excitation_turns_about_the_center_with_consistent_rates():
+    """The post-grasp reference's excitation: the center (the client's CoM) stays put, the
+    twist and acceleration are the pose's derivatives (world axes), the amplitude is the
+    declared one, and outside its window the reference is the base one."""
+    from orbitgrasp.control.law import TaskReference
+    from orbitgrasp.sensing.identification import Excitation
+
+    R0, p0, n = rotation_from_euler_xyz_deg([17.0, -11.0, 57.0]), np.array([1.0, 2.0, 3.0]), 7
+    base = TaskReference(R0, p0, np.zeros(6), np.zeros(6), np.zeros(n), np.zeros(n), np.zeros(n))
+    lever = np.array([0.1, 0.0, 1.0])
+    c = p0 + R0 @ lever
+    exc = Excitation(base, c, 1.0, 4.0, 1e-3)
+    assert exc(0.9) is base and exc(5.1) is base
+    h, amp = 1e-4, 0.0
+    for t in np.linspace(1.05, 4.95, 14):
+        r, r1, r2 = exc(t), exc(t - h), exc(t + h)
+        assert np.allclose(r.p_e + r.R_e @ lever, c, atol=1e-12)
+        assert np.allclose(r.v_e[3:], pin.log3(r2.R_e @ r1.R_e.T) / (2 * h), atol=1e-7)
+        assert np.allclose(r.v_e[:3], (r2.p_e - r1.p_e) / (2 * h), atol=1e-7)
+        assert np.allclose(r.a_e, (r2.v_e - r1.v_e) / (2 * h), atol=1e-6)
+        amp = max(amp, np.abs(pin.log3(R0.T @ r.R_e)).max())
+    assert 0.5e-3 < amp <= 1e-3

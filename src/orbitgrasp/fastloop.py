@@ -238,7 +238,8 @@ class CompiledLoop:
 
     def _references(self, count: int) -> tuple:
         ctrl = self.ctrl
-        if ctrl.phase == POST_GRASP:
+        exc = ctrl._excitation if ctrl.phase == POST_GRASP else None  # (identification: a moving post-grasp reference)
+        if ctrl.phase == POST_GRASP and (exc is None or self._measured_times(1)[0] >= exc.t_end):
             if self._post_ref_arrays is None or self._post_ref_arrays[0] is not ctrl._post_ref:
                 r = ctrl._post_ref
                 self._post_ref_arrays = (r, tuple(np.ascontiguousarray(np.asarray(x, float)[None]) for x in

@@ -191,6 +191,8 @@ class ClientIdentificationSpec(_Strict):
     rate_hz: Annotated[float, Field(gt=0, le=1000)] = Field(100.0, description="samples handed to the estimator per second")
     settle_time_s: NonNegative = Field(0.3, description="samples of the first seconds after the grasp are not used (the interface's transient)")
     tare_time_s: NonNegative = Field(1.0, description="unloaded F/T readings before the grasp that measure the sensor's bias (0: none)")
+    excitation_deg: NonNegative = Field(0.06, description="after the settle time, turn the client about its CoM by this much (0: no excitation)")
+    excitation_time_s: NonNegative = Field(4.0, description="... for this long (multi-sine, 0.35 to 0.65 Hz)")
     estimate_period_s: Positive = Field(0.1, description="time between two confidence checks")
     blend_time_s: Positive = Field(1.0, description="nominal -> estimate model blend")
     set_sigma: Positive = Field(4.0, description="the shrunk set: the estimate +- this many standard deviations")

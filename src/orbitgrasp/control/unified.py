@@ -35,7 +35,7 @@ from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_fro
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
 from ..model.uncertainty import ClientUncertainty
 from ..ports import Command, Measurement
-from ..sensing.identification import (ClientIdentifier, IdentificationConfig, InertialEstimate, MeanRegressor,
+from ..sensing.identification import (ClientIdentifier, Excitation, IdentificationConfig, InertialEstimate, MeanRegressor,
                                       params_from_body)
 from ..reference import ApproachTrajectory, ClientMotionPredictor, FrameMotion, JointTrajectory, quintic_blend
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
@@ -235,6 +235,7 @@ class UnifiedController:
         self._ee_traj: ApproachTrajectory | None = None
         self._q_traj: JointTrajectory | None = None
         self._post_ref: TaskReference | None = None
+        self._excitation: Excitation | None = None  # identification: the post-grasp reference's excitation
         self._dyn_sc: ServicerDynamics | None = None
         self._client_dyn: ClientDynamics | None = None
         self._ee_T_client: pin.SE3 | None = None
@@ -339,6 +340,10 @@ class UnifiedController:
             b0 = self.client_desc.body
             self._id_used = dict(m=b0.mass, c=np.asarray(b0.com, float), I=np.asarray(b0.inertia, float),
                                  w=(self.config.client_uncertainty or ClientUncertainty()).width)
+            if idc.excitation > 0 and idc.excitation_time > 0:  # turn the client about its nominal CoM (the inertia)
+                center = (world_T_ee * self._ee_T_client).act(np.asarray(b0.com, float))
+                self._excitation = Excitation(self._post_ref, center, m.t + idc.settle_time, idc.excitation_time,
+                                              idc.excitation)
 
     # ----------------------------------------------------------------------------------------
     # Identification after the grasp and the switch of the post-grasp model (issue 16)
@@ -486,7 +491,7 @@ class UnifiedController:
         acceleration of torque-free motion with the nominal inertia.
         """
         if self.phase == POST_GRASP:
-            return self._post_ref
+            return self._post_ref if self._excitation is None else self._excitation(t)
         if self._user_reference is not None:
             return self._user_reference(t)
         f = self._ee_traj(t)
@@ -812,6 +817,7 @@ def _identification(scenario) -> IdentificationConfig | None:
 
     return IdentificationConfig(
         period=1.0 / idn.rate_hz, settle_time=idn.settle_time_s, tare_time=idn.tare_time_s,
+        excitation=math.radians(idn.excitation_deg), excitation_time=idn.excitation_time_s,
         estimate_period=idn.estimate_period_s,
         blend_time=idn.blend_time_s, set_sigma=idn.set_sigma,
         rule=ConfidenceRule(idn.mass_rel_std, idn.com_std_m, idn.inertia_rel_std),

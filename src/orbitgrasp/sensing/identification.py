@@ -508,6 +508,8 @@ class IdentificationConfig:
             0.01 s = 100 Hz).
         settle_time: s after the grasp whose samples are not used (the grasp interface's own
             transient: the client still moves relative to the wrist, :class:`MeanRegressor`).
+        excitation: rad, the amplitude of :class:`Excitation` (0: none); ``excitation_time``: s,
+            its length, from ``settle_time`` after the grasp on.
         tare_time: s of unloaded F/T readings before the grasp that measure the sensor's bias
             (the bias's prior: their mean, 1-sigma ``noise / sqrt(readings)``); 0: no tare
             (the bias's prior is zero with 5 N, 2 Nm).
@@ -524,12 +526,61 @@ class IdentificationConfig:
     period: float = 0.01
     settle_time: float = 0.3
     tare_time: float = 1.0
+    excitation: float = 0.0
+    excitation_time: float = 4.0
     estimate_period: float = 0.1
     blend_time: float = 1.0
     set_sigma: float = 4.0
     rule: ConfidenceRule = ConfidenceRule()
     force_noise_N: float = 0.0
     torque_noise_Nm: float = 0.0
+
+
+class Excitation:
+    """A small rotation of the held client about its (nominal) CoM after the grasp, for the
+    inertia about the CoM: the post-grasp end-effector reference (eq. 15's ``R_e, p_e, v_e,
+    a_e``, world axes) turned by ``theta(t)`` (end-effector axes, rad),
+
+        theta_i(t) = A sin^2(pi tau / T) sin(2 pi f_i tau + phi_i),   tau = t - t_0 in [0, T],
+
+    ``f = (0.35, 0.5, 0.65) Hz``, ``phi = (0, 2, 4) rad``, about the world point ``center`` (the
+    client's CoM as grasped), so the client's CoM stays put: the wrist wrench is mostly the torque
+    ``I_c dw/dt`` about the CoM, the direct measurement of the inertia that a de-tumbling about one
+    axis does not give (docs/theory.md). ``A = 1 mrad`` turns a 70 kg m^2 client with up to
+    ``0.03 rad/s^2`` (2 N m) and, with the CoM 0.2 m off the center, pushes it with 1.5 N: well
+    inside the interaction limits. Outside ``[t_0, t_0 + T]`` the reference is ``base``."""
+
+    FREQ = np.array([0.35, 0.5, 0.65])
+    PHASE = np.array([0.0, 2.0, 4.0])
+
+    def __init__(self, base, center: np.ndarray, t0: float, duration: float, amplitude: float):
+        self.base, self.c, self.t0, self.T, self.A = base, np.asarray(center, float), float(t0), float(duration), float(amplitude)
+        self.t_end = self.t0 + self.T
+        self._r0 = np.asarray(base.p_e, float) - self.c
+
+    def theta(self, t: float) -> np.ndarray:
+        tau = min(max(t - self.t0, 0.0), self.T)
+        return self.A * math.sin(math.pi * tau / self.T) ** 2 * np.sin(2 * np.pi * self.FREQ * tau + self.PHASE)
+
+    def _pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        R0 = np.asarray(self.base.R_e, float)
+        R = R0 @ pin.exp3(self.theta(t))
+        return R, self.c + R @ R0.T @ self._r0
+
+    def __call__(self, t: float):
+        """The reference at ``t`` (the base one outside the excitation)."""
+        if not (self.t0 < t < self.t_end):
+            return self.base
+        import dataclasses
+
+        h = 1e-3  # central differences of the smooth pose: O(h^2) ~ 1e-8 relative
+        (Rm, pm), (R, p), (Rp, pp) = self._pose(t - h), self._pose(t), self._pose(t + h)
+        (Rmm, _), (Rpp, _) = self._pose(t - 2 * h), self._pose(t + 2 * h)
+        w = pin.log3(Rp @ Rm.T) / (2 * h)  # world axes
+        dw = (pin.log3(Rpp @ R.T) - pin.log3(R @ Rmm.T)) / (4 * h * h)
+        v = (pp - pm) / (2 * h)
+        a = (pp - 2 * p + pm) / (h * h)
+        return dataclasses.replace(self.base, R_e=R, p_e=p, v_e=np.concatenate([v, w]), a_e=np.concatenate([a, dw]))
 
 
 class MeanRegressor:

@@ -24,7 +24,7 @@ Estimator (:class:`ClientIdentifier`):
    ``W = diag(1/sigma^2)``) to the information matrix ``A`` and vector ``g``. This is RLS without
    forgetting (the client is rigid and does not change), exact, and keeps the covariance
    ``P = s^2 A^-1`` at no extra cost. The prior is Gaussian: the scenario's declared set
-   (``[client.uncertainty]``: each bound read as a uniform distribution, :func:`set_prior_covariance`)
+   (``[client.uncertainty]``: each bound read as a uniform distribution, :func:`set_prior`)
    around the nominal client as grasped, or without one a weak prior (100 % relative standard
    deviation); the bias's is the sensor's tare before the grasp. It makes ``A`` invertible from
    the first sample, so a direction the motion does not excite keeps the prior's variance (and
@@ -79,7 +79,7 @@ import pinocchio as pin
 
 from ..errors import ControllerInputError
 from ..model.description import ClientDescription, RigidBody
-from ..spatial import skew
+from ..spatial import exp_so3, skew
 
 NP = 10  # inertial parameters
 MARGIN = 1e-6  # smallest eigenvalue of a projected pseudo-inertia, relative to its largest
@@ -165,14 +165,17 @@ def log_cholesky_from_params(pi: np.ndarray) -> np.ndarray:
     return np.concatenate([np.log(np.diag(L)), [L[i, j] for i, j in _TRIL]])
 
 
-def set_prior_covariance(nominal: RigidBody, T: pin.SE3 | None, uncertainty) -> np.ndarray:
-    """Covariance (10 x 10) of ``pi`` (sensor frame) for the declared uncertainty set
-    (:class:`~orbitgrasp.model.uncertainty.ClientUncertainty` around ``nominal`` placed at ``T``):
-    each bound ``w`` read as a uniform distribution on ``[-w, w]`` (1-sigma ``w / sqrt 3``) of
-    the mass, the principal moments, the CoM (client axes) and the axes' angles, independently,
-    plus the three products of inertia about the nominal principal axes with the sigma the axes'
-    angles give them (at least 0.5 % of the mean moment), mapped to ``pi`` to first order. The
-    floors (0.1 % of the mass and of each moment, 1 mm) keep it invertible for zero bounds."""
+def set_prior(nominal: RigidBody, T: pin.SE3 | None, uncertainty, samples: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance (10, 10 x 10) of ``pi`` (sensor frame) over the declared uncertainty
+    set (:class:`~orbitgrasp.model.uncertainty.ClientUncertainty` around ``nominal`` placed at
+    ``T``): each bound ``w`` read as a uniform distribution on ``[-w, w]`` of the mass, the
+    principal moments, the CoM (client axes) and the axes' angles, independently, plus the three
+    products of inertia about the nominal principal axes, uniform with the spread the axes' angles
+    give them (1 sigma at least 0.5 % of the mean moment). The moments are taken from ``samples``
+    draws (a fixed stream) of the set: ``pi`` is not linear in the set's coordinates (the parallel
+    axis term ``m c c^T`` of a CoM offset across the handle is of second order: a first-order map
+    of the set would call it impossible). Floors (0.1 % of the mass and of each moment, 1 mm)
+    keep the covariance invertible for zero bounds."""
     from ..model.uncertainty import _principal_axes_near_body_axes
 
     u = uncertainty
@@ -182,29 +185,25 @@ def set_prior_covariance(nominal: RigidBody, T: pin.SE3 | None, uncertainty) -> 
     else:
         ev, U = _principal_axes_near_body_axes(I0)
     r3 = math.sqrt(3.0)
-    s_m = max(u.mass / r3, 1e-3 * nominal.mass)
-    s_I = np.maximum(np.asarray(u.principal_moi, float) / r3, 1e-3 * ev)
-    s_c = np.maximum(np.asarray(u.com, float) / r3, 1e-3)
-    s_phi = np.asarray(u.axes, float) / r3
-    spread = (ev.max() + np.max(u.principal_moi)) - (ev.min() - np.max(u.principal_moi))
-    s_p = np.maximum(s_phi * spread, 0.005 * ev.mean())
-    sig = np.concatenate([[s_m], s_I, s_c, s_p])  # z = (mass, moments, CoM, products)
-
-    def f(z):
-        P = np.diag(ev + z[1:4])
-        P[0, 1] = P[1, 0] = z[7]
-        P[0, 2] = P[2, 0] = z[8]
-        P[1, 2] = P[2, 1] = z[9]
-        body = RigidBody(nominal.mass + z[0], np.asarray(nominal.com, float) + z[4:7], U @ P @ U.T)
-        return params_from_body(body, T)
-
-    G = np.zeros((NP, 10))
-    for k in range(10):
-        d = np.zeros(10)
-        d[k] = 1e-4 * sig[k]
-        G[:, k] = (f(d) - f(-d)) / (2 * d[k])
-    C = (G * sig**2) @ G.T
-    return 0.5 * (C + C.T)
+    w_m = max(u.mass, r3 * 1e-3 * nominal.mass)
+    w_I = np.maximum(np.asarray(u.principal_moi, float), r3 * 1e-3 * ev)
+    w_c = np.maximum(np.asarray(u.com, float), r3 * 1e-3)
+    w_phi = np.asarray(u.axes, float)
+    spread = (ev.max() + np.max(w_I)) - (ev.min() - np.max(w_I))
+    w_p = np.maximum(w_phi / r3 * spread, 0.005 * ev.mean()) * r3
+    rng = np.random.default_rng(16)
+    P = np.empty((samples, NP))
+    for k in range(samples):
+        x = rng.uniform(-1.0, 1.0, 13)
+        R = U @ exp_so3(x[7:10] * w_phi) if np.any(w_phi) else U
+        D = np.diag(ev + x[1:4] * w_I)
+        D[0, 1] = D[1, 0] = x[10] * w_p[0]
+        D[0, 2] = D[2, 0] = x[11] * w_p[1]
+        D[1, 2] = D[2, 1] = x[12] * w_p[2]
+        body = RigidBody(nominal.mass + x[0] * w_m, np.asarray(nominal.com, float) + x[4:7] * w_c, R @ D @ R.T)
+        P[k] = params_from_body(body, T)
+    C = np.cov(P, rowvar=False)
+    return P.mean(0), 0.5 * (C + C.T)
 
 
 # --------------------------------------------------------------------------------------------
@@ -347,8 +346,8 @@ class ClientIdentifier:
         self.samples = 0
         # prior (mean x0, information A0)
         if prior is not None and prior_set is not None:
-            pi0 = params_from_body(prior, prior_T)
-            A0_pi = np.linalg.inv(set_prior_covariance(prior, prior_T, prior_set))
+            pi0, C0 = set_prior(prior, prior_T, prior_set)
+            A0_pi = np.linalg.inv(C0)
         elif prior is not None:
             pi0 = params_from_body(prior, prior_T)
             m0, c0, _ = body_from_params(pi0)

@@ -126,3 +126,21 @@ def test_a_zero_width_nominal_dimension_is_handled(monkeypatch):
         assert len(ctrl._set_bodies) == 8 * K0
         out.append(ctrl.step(m).generalized())
     assert np.linalg.norm(out[0] - out[1]) <= 1e-9 * np.linalg.norm(out[1])
+
+
+def test_five_seconds_after_the_grasp_the_estimate_meets_the_issue_bounds():
+    """Issue 16: hard/uncertain_client (the plant's client 20 % heavier, moments +-20 %, CoM 0.2 m
+    off the handle axis; F/T noise 0.2 N, 0.1 Nm per 1 kHz reading) flown to 5 s after the grasp
+    in the compiled loop: the model switched to the estimate, mass within 2 %, CoM within 1 cm,
+    inertia within 5 %, and the force and torque ratios <= 1.03."""
+    from orbitgrasp.mission import run_mission
+
+    sc = load_scenario(SCENARIO)
+    r = run_mission(sc, duration=27.0)  # (the grasp closes at 22.0 s)
+    m = r.metrics
+    assert m["captured"] and m["mission_loop"] == "compiled"
+    assert 21.5 < m["capture_time_s"] < 22.1
+    assert m["client_id_time_s"] is not None and 0.3 < m["client_id_time_s"] < 3.0
+    assert m["client_id_mass_error_rel"] < 0.02 and m["client_id_com_error_m"] < 0.01, m
+    assert m["client_id_inertia_error_rel"] < 0.05, m
+    assert m["post_grasp_max_force_ratio"] <= 1.03 and m["post_grasp_max_torque_ratio"] <= 1.03

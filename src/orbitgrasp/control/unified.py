@@ -356,8 +356,8 @@ class UnifiedController:
         ``blend_time`` in the client's parameters and in the set's center and widths
         (:meth:`_use_client`), one update per sample, so no update moves the commanded torques by
         more than a small part of an instant switch (tests). The estimate keeps improving; a
-        later one that differs from the one in use by more than its standard deviation (or
-        shrinks a bound by a third) starts a new blend from where the model is."""
+        later one that differs from the one in use by more than two standard deviations (or
+        shrinks a bound to less than half) starts a new blend from where the model is."""
         if self.phase != POST_GRASP or self._ident is None:
             return
         try:
@@ -393,14 +393,15 @@ class UnifiedController:
             self._blend_step(m.t)
 
     def _differs(self, target: dict, est: InertialEstimate) -> bool:
-        """A new estimate worth a new blend: mass or CoM moved by more than one standard
-        deviation from the client in use, or a bound of the set shrinks by more than a third."""
+        """A new estimate worth a new blend (each costs a second of model and set updates): mass
+        or CoM moved by more than two standard deviations from the client in use, or a bound of
+        the set shrinks to less than half."""
         u = self._id_used
         dm = abs(target["m"][1] - u["m"]) / max(est.mass_rel_std * est.mass, 1e-12)
         dc = np.linalg.norm(target["c"][1] - u["c"]) / max(est.com_std_m, 1e-12)
         w0, w1 = u["w"], target["w"][1]
-        shrink = np.any((w0 > 0) & (w1 < (2.0 / 3.0) * w0))
-        return bool(dm > 1.0 or dc > 1.0 or shrink)
+        shrink = np.any((w0 > 0) & (w1 < 0.5 * w0))
+        return bool(dm > 2.0 or dc > 2.0 or shrink)
 
     def _blend_targets(self, est: InertialEstimate, t0: float) -> dict:
         """From the client in use (at first the nominal one) to the estimate, in the nominal

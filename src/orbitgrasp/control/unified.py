@@ -428,7 +428,15 @@ class UnifiedController:
         w1 = np.where(w0 > 0, np.minimum(w0, w_est), w_est)
         w1[7:10] = w0[7:10]
         u = self._id_used
-        return dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0)
+        out = dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0, sets=None)
+        if self._set_bodies is not None:  # the set's cover at both ends (the blend interpolates them, below)
+            try:
+                B1 = ClientUncertainty(w1[0], w1[1:4], w1[4:7], w1[7:10]).cover(RigidBody(est.mass, c1, 0.5 * (I1 + I1.T)))
+            except DescriptionError:
+                B1 = None
+            if B1 is not None and len(B1) == len(self._set_bodies):
+                out["sets"] = (list(self._set_bodies), B1)
+        return out
 
     def _blend_step(self, t: float) -> None:
         b = self._blend
@@ -446,14 +454,21 @@ class UnifiedController:
         """The post-grasp model and the force QP's set at blend parameter ``s`` (0: the client in
         use, 1: the estimate): mass, CoM and inertia about the CoM interpolated linearly (a convex
         combination of rigid bodies is one: the pseudo-inertia is linear in them), the set's
-        center there and its widths interpolated too."""
+        clients interpolated between the covers at both ends when they correspond (the same
+        number of clients), else the cover of the interpolated center and widths."""
         mass = (1 - s) * b["m"][0] + s * b["m"][1]
         com = (1 - s) * b["c"][0] + s * b["c"][1]
         inertia = (1 - s) * b["I"][0] + s * b["I"][1]
         body = RigidBody(float(mass), com, 0.5 * (inertia + inertia.T))
         c = self.client_desc
         desc = ClientDescription(body, c.grasp_rotation, c.grasp_translation, c.half_extents)
-        if self._set_bodies is not None:
+        if self._set_bodies is not None and b.get("sets") is not None:
+            # the covers at both ends, client by client (a convex combination of rigid bodies is
+            # one; the cover of the interpolated widths, rebuilt, costs ~40 ms for 432 clients)
+            B0, B1 = b["sets"]
+            self.set_client_set([RigidBody((1 - s) * x.mass + s * y.mass, (1 - s) * x.com + s * y.com,
+                                           (1 - s) * x.inertia + s * y.inertia) for x, y in zip(B0, B1)])
+        elif self._set_bodies is not None:  # (the covers differ in size: the cover of the interpolated widths)
             w = (1 - s) * b["w"][0] + s * b["w"][1]
             try:
                 bodies = ClientUncertainty(w[0], w[1:4], w[4:7], w[7:10]).cover(body)

@@ -340,8 +340,10 @@ class UnifiedController:
             b0 = self.client_desc.body
             self._id_used = dict(m=b0.mass, c=np.asarray(b0.com, float), I=np.asarray(b0.inertia, float),
                                  w=(self.config.client_uncertainty or ClientUncertainty()).width)
-            if idc.excitation > 0 and idc.excitation_time > 0:  # turn the client about its nominal CoM (the inertia)
-                center = (world_T_ee * self._ee_T_client).act(np.asarray(b0.com, float))
+            if idc.excitation > 0 and idc.excitation_time > 0:  # turn the client (its inertia; Excitation)
+                com = (world_T_ee * self._ee_T_client).act(np.asarray(b0.com, float))
+                p_e = np.asarray(world_T_ee.translation, float)
+                center = p_e + Excitation.CENTER * (com - p_e)
                 self._excitation = Excitation(self._post_ref, center, m.t + idc.settle_time, idc.excitation_time,
                                               idc.excitation)
 

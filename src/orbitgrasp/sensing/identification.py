@@ -542,15 +542,18 @@ class Excitation:
 
         theta_i(t) = A sin^2(pi tau / T) sin(2 pi f_i tau + phi_i),   tau = t - t_0 in [0, T],
 
-    ``f = (0.35, 0.5, 0.65) Hz``, ``phi = (0, 2, 4) rad``, about the world point ``center`` (the
-    client's CoM as grasped), so the client's CoM stays put: the wrist wrench is mostly the torque
-    ``I_c dw/dt`` about the CoM, the direct measurement of the inertia that a de-tumbling about one
-    axis does not give (docs/theory.md). ``A = 1 mrad`` turns a 70 kg m^2 client with up to
-    ``0.03 rad/s^2`` (2 N m) and, with the CoM 0.2 m off the center, pushes it with 1.5 N: well
-    inside the interaction limits. Outside ``[t_0, t_0 + T]`` the reference is ``base``."""
+    ``f = (0.35, 0.5, 0.65) Hz``, ``phi = (0, 2, 4) rad``, about the world point ``center``. The
+    controller puts it :attr:`CENTER` = 60 % of the way from the wrist to the nominal CoM: near
+    the CoM, the wrist torque is mostly ``I_c dw/dt`` about it, the direct measurement of the
+    inertia that a de-tumbling about one axis does not give (docs/theory.md), and the CoM still
+    moves (``0.4 x`` the lever), which the mass needs: turning about the CoM itself leaves mass
+    and first moment nearly collinear in the data. ``A = 1 mrad`` turns a 70 kg m^2 client with up
+    to 0.013 rad/s^2 (about 1 N m) and pushes a 350 kg client 1 m from the wrist with about 2 N:
+    well inside the interaction limits. Outside ``[t_0, t_0 + T]`` the reference is ``base``."""
 
     FREQ = np.array([0.35, 0.5, 0.65])
     PHASE = np.array([0.0, 2.0, 4.0])
+    CENTER = 0.6
 
     def __init__(self, base, center: np.ndarray, t0: float, duration: float, amplitude: float):
         self.base, self.c, self.t0, self.T, self.A = base, np.asarray(center, float), float(t0), float(duration), float(amplitude)

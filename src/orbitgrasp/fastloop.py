@@ -250,7 +250,8 @@ class CompiledLoop:
         """The reference arrays of the next ``count`` steps (post-grasp: the set-point's, one row)
         and the last step's :class:`TaskReference`; ``times``: the steps' plant times, if known."""
         ctrl = self.ctrl
-        if ctrl.phase == POST_GRASP:
+        exc = ctrl._excitation if ctrl.phase == POST_GRASP else None  # (identification: a moving post-grasp reference)
+        if ctrl.phase == POST_GRASP and (exc is None or self._measured_times(1)[0] >= exc.t_end):
             if self._post_ref_arrays is None or self._post_ref_arrays[0] is not ctrl._post_ref:
                 r = ctrl._post_ref
                 self._post_ref_arrays = (r, tuple(np.ascontiguousarray(np.asarray(x, float)[None]) for x in
@@ -294,6 +295,12 @@ class CompiledLoop:
         if x < plant.min_clearance:
             plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
             plant.min_clearance_time = t_start + after * self._h * plant.substeps
+
+    def wrench_sum(self) -> tuple[np.ndarray, int]:
+        """The sum of the true grasp wrenches of the post-grasp steps this loop ran since the last
+        call, and their number (the identification's mean F/T reading: sensing/identification.py)."""
+        total, count = self._loop.take_wrench()
+        return np.asarray(total, float), int(count)
 
     def plant_step(self) -> int:
         """The plant step of a step that :meth:`run` stopped before it (``BEFORE_PLANT``), with the

@@ -35,7 +35,7 @@ from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_fro
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
 from ..model.uncertainty import ClientUncertainty
 from ..ports import Command, Measurement
-from ..sensing.identification import (ClientIdentifier, FilteredRegressor, IdentificationConfig, InertialEstimate,
+from ..sensing.identification import (ClientIdentifier, Excitation, IdentificationConfig, InertialEstimate, MeanRegressor,
                                       params_from_body)
 from ..reference import (ApproachTrajectory, ClientMotionPredictor, CompiledApproach, FrameMotion, JointTrajectory,
                          quintic_blend)
@@ -237,6 +237,7 @@ class UnifiedController:
         self._q_traj: JointTrajectory | None = None
         self._ref_core: CompiledApproach | None = None  # both, evaluated by the compiled core
         self._post_ref: TaskReference | None = None
+        self._excitation: Excitation | None = None  # identification: the post-grasp reference's excitation
         self._dyn_sc: ServicerDynamics | None = None
         self._client_dyn: ClientDynamics | None = None
         self._ee_T_client: pin.SE3 | None = None
@@ -246,8 +247,10 @@ class UnifiedController:
         self.faults = 0
         self._last_good: Measurement | None = None
         # identification (identify()): the estimator, the blend's state, what was used
-        self._ident: FilteredRegressor | None = None
+        self._ident: MeanRegressor | None = None
         self._blend: dict | None = None
+        self._id_used: dict | None = None  # the client the post-grasp model uses (m, c, I, set widths), client frame
+        self.ft_tare: np.ndarray | None = None  # the F/T sensor's tare before the grasp (the bias's prior mean)
         self.client_estimate: InertialEstimate | None = None  # the estimate the controller switched to
         self.client_id_time: float | None = None  # s after the grasp when the switch began (None: never)
         self.last_client_estimate: InertialEstimate | None = None
@@ -328,22 +331,39 @@ class UnifiedController:
         self.t_grasp = m.t
         log.info("grasp closed at t = %.3f s: post-grasp phase", m.t)
         idc = self.config.identification
-        if idc is not None:  # the estimator, with the nominal client as grasped as its prior
+        if idc is not None:  # the estimator: the declared set (or a weak prior) around the nominal client as grasped
+            readings = int(round(idc.tare_time / self.config.control_period))
+            sf, st = max(idc.force_noise_N, 1e-3), max(idc.torque_noise_Nm, 1e-3)
+            bias_std = (sf / math.sqrt(readings), st / math.sqrt(readings)) if readings > 0 else (5.0, 2.0)
             est = ClientIdentifier(idc.force_noise_N, idc.torque_noise_Nm, prior=self.client_desc.body,
-                                   prior_T=self._ee_T_client, rule=idc.rule)
-            self._ident = FilteredRegressor(est, idc.period, idc.filter_time)
-            self._t_estimate = m.t + idc.estimate_period
+                                   prior_T=self._ee_T_client, rule=idc.rule, prior_set=self.config.client_uncertainty,
+                                   bias_std=bias_std, bias_mean=self.ft_tare if readings > 0 else None)
+            self._ident = MeanRegressor(est, m.t, idc.settle_time)
+            self._t_estimate = m.t + idc.settle_time + idc.estimate_period
             self._id_data = self.model.model.createData()
+            b0 = self.client_desc.body
+            self._id_used = dict(m=b0.mass, c=np.asarray(b0.com, float), I=np.asarray(b0.inertia, float),
+                                 w=(self.config.client_uncertainty or ClientUncertainty()).width)
+            if idc.excitation > 0 and idc.excitation_time > 0:  # turn the client (its inertia; Excitation)
+                com = (world_T_ee * self._ee_T_client).act(np.asarray(b0.com, float))
+                p_e = np.asarray(world_T_ee.translation, float)
+                center = p_e + Excitation.CENTER * (com - p_e)
+                self._excitation = Excitation(self._post_ref, center, m.t + idc.settle_time, idc.excitation_time,
+                                              idc.excitation)
 
     # ----------------------------------------------------------------------------------------
     # Identification after the grasp and the switch of the post-grasp model (issue 16)
-    def identify(self, m: Measurement) -> None:
+    def identify(self, m: Measurement, readings: int = 1) -> None:
         """Hand one sample to the client estimator (call every ``identification.period`` after
-        the grasp, with what the sensors give); when the estimate is confident, start moving the
-        post-grasp model (M_sc, C_sc of eq. 6, the client of eqs. 4, 5, 19) and the robust force
-        QP's set to it: a quintic blend over ``blend_time`` in the client's parameters and in the
-        set's center and widths (:meth:`_use_client`), one update per sample, so no update moves
-        the commanded torques by more than a small part of an instant switch (tests)."""
+        the grasp with what the sensors give; ``m.wrist_wrench`` the mean of the F/T sensor's
+        ``readings`` readings since the last call, :class:`MeanRegressor`); when the estimate's
+        mass and CoM are confident, start moving the post-grasp model (M_sc, C_sc of eq. 6, the
+        client of eqs. 4, 5, 19) and the robust force QP's set to it: a quintic blend over
+        ``blend_time`` in the client's parameters and in the set's center and widths
+        (:meth:`_use_client`), one update per sample, so no update moves the commanded torques by
+        more than a small part of an instant switch (tests). The estimate keeps improving; a
+        later one that differs from the one in use by more than two standard deviations (or
+        shrinks a bound to less than half) starts a new blend from where the model is."""
         if self.phase != POST_GRASP or self._ident is None:
             return
         try:
@@ -354,26 +374,47 @@ class UnifiedController:
         pin.forwardKinematics(model, data, q, v)
         pin.updateFramePlacements(model, data)
         twist = pin.getFrameVelocity(model, data, self.model.ee_frame, pin.LOCAL).vector  # sensor axes
-        self._ident.add(twist, m.wrist_wrench)
+        self._ident.add(m.t, twist, m.wrist_wrench, readings)
         idc = self.config.identification
         if self._blend is not None:
             self._blend_step(m.t)
             return
-        if self.client_estimate is None and m.t + 1e-9 >= self._t_estimate:
+        if m.t + 1e-9 >= self._t_estimate:
             self._t_estimate = m.t + idc.estimate_period
             est = self._ident.identifier.estimate()
             self.last_client_estimate = est
-            if est.confident:
-                self.client_estimate = est
+            if not est.mass_com_ok:
+                return
+            target = self._blend_targets(est, m.t)
+            if self.client_estimate is None:
                 self.client_id_time = m.t - self.t_grasp
-                log.info("client identified %.2f s after the grasp (%d samples): mass %.2f kg; the post-grasp model "
-                         "moves to the estimate over %.2f s", self.client_id_time, est.samples, est.mass, idc.blend_time)
-                self._blend = self._blend_targets(est, m.t)
-                self._blend_step(m.t)
+                log.info("client identified %.2f s after the grasp (%d samples): mass %.2f kg (std %.2g %%), CoM std "
+                         "%.1f mm, inertia std %.1f %%; the post-grasp model moves to the estimate over %.2f s",
+                         self.client_id_time, est.samples, est.mass, 100 * est.mass_rel_std, 1e3 * est.com_std_m,
+                         100 * est.inertia_rel_std, idc.blend_time)
+            elif not self._differs(target, est):
+                return
+            self.client_estimate = est
+            self._blend = target
+            self._blend_step(m.t)
+
+    def _differs(self, target: dict, est: InertialEstimate) -> bool:
+        """A new estimate worth a new blend (each costs a second of model and set updates): mass
+        or CoM moved by more than two standard deviations from the client in use, or a bound of
+        the set shrinks to less than half."""
+        u = self._id_used
+        dm = abs(target["m"][1] - u["m"]) / max(est.mass_rel_std * est.mass, 1e-12)
+        dc = np.linalg.norm(target["c"][1] - u["c"]) / max(est.com_std_m, 1e-12)
+        w0, w1 = u["w"], target["w"][1]
+        shrink = np.any((w0 > 0) & (w1 < 0.5 * w0))
+        return bool(dm > 2.0 or dc > 2.0 or shrink)
 
     def _blend_targets(self, est: InertialEstimate, t0: float) -> dict:
-        """The nominal and the estimated client in the nominal client's frame (the controller's
-        ``ee_T_client`` of the grasp) and the widths of both sets (10, ClientUncertainty.width)."""
+        """From the client in use (at first the nominal one) to the estimate, in the nominal
+        client's frame (the controller's ``ee_T_client`` of the grasp), and the set's widths
+        (10, ClientUncertainty.width): the estimate's ``set_sigma`` standard deviations per
+        dimension (mass; each moment about the nominal principal axes; each CoM axis), never wider
+        than a nonzero declared bound; the axes' bounds stay the declared ones."""
         T = self._ee_T_client
         R, p = np.array(T.rotation), np.array(T.translation)
         b0 = self.client_desc.body
@@ -381,10 +422,27 @@ class UnifiedController:
         I1 = R.T @ est.inertia @ R
         k = self.config.identification.set_sigma
         u0 = self.config.client_uncertainty or ClientUncertainty()
-        w1 = np.concatenate([[k * est.mass_rel_std * est.mass], np.full(3, k * est.inertia_rel_std * np.linalg.norm(I1)),
-                             np.full(3, k * est.com_std_m), np.zeros(3)])
-        return dict(t0=t0, m=(b0.mass, est.mass), c=(np.asarray(b0.com, float), c1), I=(b0.inertia, I1),
-                    w=(u0.width, w1), s=0.0)
+        I0 = np.asarray(b0.inertia, float)
+        if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
+            U = np.eye(3)
+        else:
+            from ..model.uncertainty import _principal_axes_near_body_axes
+
+            U = _principal_axes_near_body_axes(I0)[1]
+        w_est = np.concatenate([[k * est.mass_rel_std * est.mass], k * est.moment_std(R @ U), k * est.com_std(R), np.zeros(3)])
+        w0 = u0.width
+        w1 = np.where(w0 > 0, np.minimum(w0, w_est), w_est)
+        w1[7:10] = w0[7:10]
+        u = self._id_used
+        out = dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0, sets=None)
+        if self._set_bodies is not None:  # the set's cover at both ends (the blend interpolates them, below)
+            try:
+                B1 = ClientUncertainty(w1[0], w1[1:4], w1[4:7], w1[7:10]).cover(RigidBody(est.mass, c1, 0.5 * (I1 + I1.T)))
+            except DescriptionError:
+                B1 = None
+            if B1 is not None and len(B1) == len(self._set_bodies):
+                out["sets"] = (list(self._set_bodies), B1)
+        return out
 
     def _blend_step(self, t: float) -> None:
         b = self._blend
@@ -395,20 +453,28 @@ class UnifiedController:
         b["s"] = s
         if s >= 1.0:
             self._blend = None
+            self._id_used = dict(m=b["m"][1], c=b["c"][1], I=b["I"][1], w=b["w"][1])
             log.info("post-grasp model: the identified client from t = %.3f s", t)
 
     def _use_client(self, b: dict, s: float) -> None:
-        """The post-grasp model and the force QP's set at blend parameter ``s`` (0: nominal, 1:
-        the estimate): mass, CoM and inertia about the CoM interpolated linearly (a convex
+        """The post-grasp model and the force QP's set at blend parameter ``s`` (0: the client in
+        use, 1: the estimate): mass, CoM and inertia about the CoM interpolated linearly (a convex
         combination of rigid bodies is one: the pseudo-inertia is linear in them), the set's
-        center there and its widths interpolated too."""
+        clients interpolated between the covers at both ends when they correspond (the same
+        number of clients), else the cover of the interpolated center and widths."""
         mass = (1 - s) * b["m"][0] + s * b["m"][1]
         com = (1 - s) * b["c"][0] + s * b["c"][1]
         inertia = (1 - s) * b["I"][0] + s * b["I"][1]
         body = RigidBody(float(mass), com, 0.5 * (inertia + inertia.T))
         c = self.client_desc
         desc = ClientDescription(body, c.grasp_rotation, c.grasp_translation, c.half_extents)
-        if self._set_bodies is not None:
+        if self._set_bodies is not None and b.get("sets") is not None:
+            # the covers at both ends, client by client (a convex combination of rigid bodies is
+            # one; the cover of the interpolated widths, rebuilt, costs ~40 ms for 432 clients)
+            B0, B1 = b["sets"]
+            self.set_client_set([RigidBody((1 - s) * x.mass + s * y.mass, (1 - s) * x.com + s * y.com,
+                                           (1 - s) * x.inertia + s * y.inertia) for x, y in zip(B0, B1)])
+        elif self._set_bodies is not None:  # (the covers differ in size: the cover of the interpolated widths)
             w = (1 - s) * b["w"][0] + s * b["w"][1]
             try:
                 bodies = ClientUncertainty(w[0], w[1:4], w[4:7], w[7:10]).cover(body)
@@ -447,7 +513,7 @@ class UnifiedController:
         acceleration of torque-free motion with the nominal inertia.
         """
         if self.phase == POST_GRASP:
-            return self._post_ref
+            return self._post_ref if self._excitation is None else self._excitation(t)
         if self._user_reference is not None:
             return self._user_reference(t)
         if self._ref_core is not None:
@@ -775,7 +841,9 @@ def _identification(scenario) -> IdentificationConfig | None:
     from ..sensing.identification import ConfidenceRule
 
     return IdentificationConfig(
-        period=1.0 / idn.rate_hz, filter_time=idn.filter_time_s, estimate_period=idn.estimate_period_s,
+        period=1.0 / idn.rate_hz, settle_time=idn.settle_time_s, tare_time=idn.tare_time_s,
+        excitation=math.radians(idn.excitation_deg), excitation_time=idn.excitation_time_s,
+        estimate_period=idn.estimate_period_s,
         blend_time=idn.blend_time_s, set_sigma=idn.set_sigma,
         rule=ConfidenceRule(idn.mass_rel_std, idn.com_std_m, idn.inertia_rel_std),
         force_noise_N=spec.sensors.force_noise_N, torque_noise_Nm=spec.sensors.torque_noise_Nm,

@@ -32,6 +32,17 @@ from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
 from .description import ClientDescription, RigidBody, ServicerDescription, merge_bodies
 
 
+# The grasp weld's impedance (MuJoCo solimp d_min = d_max): MuJoCo regularizes a soft
+# constraint by R = (1 - d)/d diag_approx(A), a *diagonal* estimate of the weld's inverse inertia
+# A = J M^-1 J^T. The weld's A is ill-conditioned (SIM at the grasp: eigenvalues 6e-3 to 8.5, the
+# heavy stack's directions the smallest), so with d = 0.99 R exceeded A in two directions: a step
+# of the rigid-grasp wrench reached the interface at 21 % and 27 % in the first step and the rest
+# through the weld's error spring (the solref's slow pole), late and then overshooting: the
+# grasp transient of issue 16 (docs/theory.md, "The grasp transient"). 0.9999 is MuJoCo's
+# largest impedance: every direction then passes at least 96 % at once.
+WELD_IMPEDANCE = 0.9999
+
+
 def _f(x) -> str:
     return " ".join(f"{float(v):.17g}" for v in np.ravel(x))
 
@@ -192,5 +203,5 @@ def build_mjcf(
                           ctrlrange=f"0 {float(f_max):.17g}", ctrllimited="true")
     eq = ET.SubElement(root, "equality")
     ET.SubElement(eq, "weld", name="grasp", body1=f"link{servicer.n}", body2="client", active="false",
-                  solref=f"{weld_time_constant:.6g} {weld_damping_ratio:.6g}", solimp="0.99 0.999 0.001 0.5 2")
+                  solref=f"{weld_time_constant:.6g} {weld_damping_ratio:.6g}", solimp=f"{WELD_IMPEDANCE} {WELD_IMPEDANCE} 0.001 0.5 2")
     return ET.tostring(root, encoding="unicode")

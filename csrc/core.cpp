@@ -167,7 +167,9 @@ bool Core::force_active(const Vec6& x, const Vec6& F_c_max) const {
 }
 
 void Core::set_maps() {
-  // dynamics.constraint_wrench_maps: F_c = -(L + M_o^-1)^-1 (L F'_e + a_s + M_o^-1 h)
+  // dynamics.constraint_wrench_maps: F_c = -(L + M_o^-1)^-1 (L F'_e + a_s + M_o^-1 h), evaluated
+  // as F_c = -(M_o L + I)^-1 (M_o L F'_e + M_o a_s + h) (the same equation multiplied by M_o):
+  // one 6 x 6 LU per client instead of M_o's LU, its inverse and a second LU.
   const Mat6& L = Lee_inv_;
   Vec6 a_s = ts_.J * Mslu_.solve(Gamma_other_ - ts_.C * v_) + ts_.dJ * v_;
   const Vector3d w = ts_.J.bottomRows<3>() * v_;
@@ -175,7 +177,7 @@ void Core::set_maps() {
   const Vector3d pc = ts_.R * ee_p_client_;
   const Index K = set_m_.size();
   Eigen::Matrix<double, 6, 7> rhs;
-  rhs.leftCols<6>() = L;
+  Eigen::PartialPivLU<Mat6> lu;
   for (Index k = 0; k < K; ++k) {
     const double m = set_m_(k);
     const Vector3d r = pc + Rc * set_c_[k];
@@ -186,10 +188,11 @@ void Core::set_maps() {
     const Vector3d ac = w.cross(w.cross(r));
     Vec6 h;
     h << m * ac, w.cross(Iw * w) + m * r.cross(ac);
-    const Eigen::PartialPivLU<Mat6> Molu(Mo);
-    rhs.col(6) = a_s + Molu.solve(h);
-    const Mat6 Kmat = L + Molu.inverse();
-    const Eigen::Matrix<double, 6, 7> sol = Kmat.partialPivLu().solve(rhs);
+    rhs.leftCols<6>().noalias() = Mo * L;
+    rhs.col(6).noalias() = Mo * a_s;
+    rhs.col(6) += h;
+    lu.compute(rhs.leftCols<6>() + Mat6::Identity());
+    const Eigen::Matrix<double, 6, 7> sol = lu.solve(rhs);
     S_set.middleRows<6>(6 * k) = -sol.leftCols<6>();
     f_set.segment<6>(6 * k) = -sol.col(6);
   }

@@ -23,6 +23,21 @@ void bind_loop(py::module_& m) {
              return py::make_tuple(VectorXd(qp.x()), ok, qp.iterations());
            },
            "min 1/2 x'Hx + g'x, l <= C x <= u, warm-started from x_prev (updated on success): (x, ok, iterations)");
+  py::class_<WorkingSetQP>(m, "WorkingSetQP")
+      .def(py::init<int, int>(), py::arg("nx"), py::arg("nc"))
+      .def("solve",
+           [](WorkingSetQP& qp, const QPMat& H, const VectorXd& g, const QPMat& C, const VectorXd& l, const VectorXd& u,
+              py::array_t<double, py::array::c_style> x_prev) {
+             if (H.rows() != qp.nx() || H.cols() != qp.nx() || g.size() != qp.nx() || C.rows() != qp.nc() ||
+                 C.cols() != qp.nx() || l.size() != qp.nc() || u.size() != qp.nc() || x_prev.size() != qp.nx())
+               throw std::invalid_argument("WorkingSetQP.solve: sizes do not match (nx, nc)");
+             bool ok = qp.solve(H, g, C, l, u, x_prev.mutable_data());
+             return py::make_tuple(VectorXd(qp.x()), ok, qp.iterations());
+           },
+           "DaqpQP.solve by constraint generation (many rows, few variables; csrc/qp.hpp): (x, ok, iterations)")
+      .def_property_readonly("rounds", &WorkingSetQP::rounds)
+      .def_property_readonly("working_rows", &WorkingSetQP::working_rows)
+      .def_property_readonly("fallbacks", &WorkingSetQP::fallbacks);
   py::class_<Loop>(m, "Loop")
       .def(py::init<Core&, const py::dict&, const py::dict&>(), py::keep_alive<1, 2>())
       .def("run", &Loop::run)
@@ -44,6 +59,7 @@ void bind_loop(py::module_& m) {
       .def_readonly("ref_a", &Loop::ref_a_)
       .def_readonly("ref_blended", &Loop::ref_blended_);
   m.attr("LOOP_HAS_WINDOW") = true;
+  m.attr("HAS_WORKING_SET_QP") = true;
 #else
   m.attr("HAS_LOOP") = false;
 #endif

@@ -405,6 +405,7 @@ class Loop {
   Core& core_;
   int n_, r_, N_;
   DaqpQP fqp_, tqp_;
+  WorkingSetQP wsqp_{6, 1};  // robust-set (force model 3): the force QP by constraint generation
   std::vector<py::object> keep_;
   double *qpos_, *qvel_, *qfrc_applied_, *qfrc_constraint_, *xmat_, *xpos_, *site_xmat_, *site_xpos_;
   double *x_prev_f_, *x_prev_t_;
@@ -678,13 +679,15 @@ class Loop {
       int fs = 0, ff = 0, tf = 0;
       if (post && force_qp_on_) {  // steps 5-7, eqs. (19)-(22): ForceLimitQP.solve_problem
         c.force_problem(F_c_max_, force_model_);
-        if (c.fC.rows() != fqp_.nc()) fqp_ = DaqpQP(6, static_cast<int>(c.fC.rows()));  // robust-set: a new set
+        const bool ws = force_model_ == 3;  // robust-set: ForceLimitQP's WorkingSetQP, as in Python
+        if (ws && c.fC.rows() != wsqp_.nc()) wsqp_ = WorkingSetQP(6, static_cast<int>(c.fC.rows()));
+        if (!ws && c.fC.rows() != fqp_.nc()) fqp_ = DaqpQP(6, static_cast<int>(c.fC.rows()));
         ++fs;
-        if (!fqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_)) {
+        if (!(ws ? wsqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_) : fqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_))) {
           ++ff;
           force_ok_ = false;
         } else {
-          F_e_ = fqp_.x();
+          F_e_ = ws ? wsqp_.x() : fqp_.x();
           force_active_ = c.force_active(F_e_, F_c_max_);  // (every client's rows with robust-set)
         }
       }

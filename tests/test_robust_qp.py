@@ -96,6 +96,44 @@ def test_robust_qp_meets_the_limit_at_every_vertex_and_inside_the_set(setup):
     assert worst_inside <= 1.0 + 1e-7, worst_inside
 
 
+def test_working_set_qp_gives_the_full_qps_optimum(setup):
+    """The robust force QP by constraint generation (csrc/qp.hpp WorkingSetQP, which both paths
+    use) returns the optimum daqp finds on all 6K + 1 rows, meets every row, and needs only a few
+    of them: cold (x_prev = 0), warm from the previous state's solution and from a wrong start."""
+    from orbitgrasp.control import qp as qpmod
+
+    core = qpmod._working_set_core()
+    if core is None:
+        pytest.skip("orbitgrasp._core without WorkingSetQP")
+    sc, m, ds = setup
+    F_max = np.array(sc.spec.qp.F_c_max)
+    U = load_scenario("sim", {"client": {"uncertainty": SET20}}).spec.client.uncertainty.resolve(sc.client)
+    cover = U.cover(sc.client.body)
+    ws = ForceLimitQP(F_max, "robust-set")
+    full = ForceLimitQP(F_max, "robust-set")
+    assert isinstance(ws.qp_for_rows(6 * len(cover) + 1)._ws, core.WorkingSetQP)
+    full._qps[6 * len(cover) + 1] = qpmod.DenseQP(6, 6 * len(cover) + 1)  # daqp on every row
+    rng = np.random.default_rng(11)
+    active = solved = 0
+    for i, (ts, G, v, T, F_e, sw) in enumerate(states(setup, 12, seed=4)):
+        S, f = constraint_wrench_maps(ts, G, v, T, cover)
+        dense = ws.qp_for_rows(6 * len(cover) + 1)
+        if i % 3 == 1:  # a wrong warm start
+            dense.warm_start[:] = rng.normal(0, 3, 6) * F_max
+        a = ws.solve(F_e, S, f, ts.ee_rotation, ts.Je @ v, sw)
+        b = full.solve(F_e, S, f, ts.ee_rotation, ts.Je @ v, sw)
+        assert a.ok == b.ok
+        if not b.ok:  # (infeasible: both fall back to the nominal F'_e)
+            continue
+        solved += 1
+        assert a.active == b.active
+        assert np.allclose(a.x, b.x, rtol=1e-9, atol=1e-9 * np.abs(b.x).max()), (a.x, b.x)
+        assert ratio(ts, S, f, a.x, F_max).max() <= (1 - ForceLimitQP.SET_MARGIN) * (1 + 1e-6)
+        assert dense._ws.working_rows < 200 and dense._ws.fallbacks == 0
+        active += a.active
+    assert solved >= 10 and active >= 8  # the limit binds: the comparison is not vacuous
+
+
 def test_zero_width_set_equals_the_nominal_qp(setup):
     sc, m, ds = setup
     F_max = np.array(sc.spec.qp.F_c_max)
@@ -204,10 +242,15 @@ def test_compiled_set_maps_equal_the_closed_form(setup):
 
 
 # A short mission: 5 s approach (capture at 6.9 s), 0.5 s after the grasp (the force QP binds
-# in the first ~0.2 s; the ratios then fall below 0.3).
+# in the first ~0.2 s; the ratios then fall below 0.3). The latch closes at 0.1 mm/s relative
+# speed at most: the weld is rigid (mjcf.WELD_IMPEDANCE), so the relative speed at capture is a
+# plastic impact in the weld's first milliseconds, before any control step can act (about
+# +0.04 of the force limit per 0.1 mm/s here: corner 2 gives 0.886, 0.924 and 1.042 at
+# 0.10, 0.19 and 0.49 mm/s); the bundled SIM captures at 4e-8 m/s.
 SHORT = {
     "approach": {"duration_s": 5.0},
-    "capture": {"orientation_tolerance_deg": 1.0, "angular_velocity_tolerance_deg_s": 0.5},
+    "capture": {"orientation_tolerance_deg": 1.0, "angular_velocity_tolerance_deg_s": 0.5,
+                "velocity_tolerance_m_s": 0.0001},
     "simulation": {"duration_s": 7.4},
     "client": {"uncertainty": {"mass_rel": 0.2, "com_rel": 0.2}},
     "qp": {"force_model": "robust-set"},

@@ -74,10 +74,18 @@ class DenseQP:
     (proximal ALM). See ``benchmarks/`` for the measurement behind the default.
     """
 
-    def __init__(self, nx: int, nc: int, backend: str = "daqp"):
+    def __init__(self, nx: int, nc: int, backend: str = "daqp", working_set: bool = False):
         self.nx, self.nc, self.backend = nx, nc, backend
         self._x_prev = np.zeros(nx)
         self._sense = np.zeros(nc, dtype=np.int32)
+        # many rows, few variables (the robust force QP): daqp by constraint generation, the
+        # compiled core's WorkingSetQP (csrc/qp.hpp; the compiled mission loop solves with the same
+        # one); without the core, daqp on every row (the same optimum)
+        self._ws = None
+        if working_set and backend == "daqp":
+            core = _working_set_core()
+            if core is not None:
+                self._ws = core.WorkingSetQP(nx, nc)
         if backend == "proxsuite":
             self._qp = proxsuite.proxqp.dense.QP(nx, 0, nc)
             self._qp.settings.eps_abs = 1e-9
@@ -90,7 +98,10 @@ class DenseQP:
             raise ValueError(f"unknown QP backend {backend!r}")
 
     def solve(self, H, g, C, l, u) -> tuple[np.ndarray, bool, int]:
-        if self.backend == "daqp":
+        if self._ws is not None:
+            x, ok, it = self._ws.solve(H, g, C, l, u, self._x_prev)
+            ok = bool(ok) and math.isfinite(x.sum())
+        elif self.backend == "daqp":
             try:  # daqp takes C-ordered, writable float64 buffers (it does not write them)
                 x, _f, flag, info = _daqp.solve(H, g, C, u, l, self._sense, primal_start=self._x_prev)
             except ValueError:  # another layout: copy into one daqp takes
@@ -124,6 +135,15 @@ class DenseQP:
     def warm_start(self) -> np.ndarray:
         """The warm-start buffer (the last successful solution), shared with the compiled loop."""
         return self._x_prev
+
+
+def _working_set_core():
+    """orbitgrasp._core if it has the constraint-generation QP (WorkingSetQP), else None."""
+    try:
+        from .. import _core
+    except ImportError:  # pragma: no cover - the numpy-only install
+        return None
+    return _core if getattr(_core, "HAS_WORKING_SET_QP", False) else None
 
 
 FORCE_MODELS = ("full", "first-order", "robust", "robust-set")
@@ -210,8 +230,8 @@ class ForceLimitQP:
         if nc == self._qp.nc:
             return self._qp
         qp = self._qps.get(nc)
-        if qp is None:
-            qp = self._qps[nc] = DenseQP(6, nc, self._qp.backend)
+        if qp is None:  # robust-set: 6 rows per client, by constraint generation
+            qp = self._qps[nc] = DenseQP(6, nc, self._qp.backend, working_set=self.model == "robust-set")
         return qp
 
 

@@ -2,6 +2,7 @@
 "Robust force limit").
 
     python benchmarks/robust_cover.py [--states 30] [--samples 1000] [--seed 1]
+    python benchmarks/robust_cover.py --cost [--calls 100]
 
 For random post-grasp-like SIM states (grasp posture perturbed by 0.1 rad, random velocities of
 0.03 and other generalized forces of 5, the client's CoM frame turned at random, a nominal F'_e
@@ -11,6 +12,13 @@ then ``F_c`` is evaluated for ``--samples`` uniform interior clients of the set 
 vertices only (2 CoM levels) and of the shipped 3-point CoM grid, without the QP's margin
 (``SET_MARGIN = 0``) and with it. A value above 1 is a client inside the set for which the
 enforced limit does not hold.
+
+``--cost``: the CPU time per call of one post-grasp step's robust-set pieces on the compiled core
+(the +-20 % mass/moments/CoM set, 432 clients, 2593 rows): the nominal law (``Core.nominal``),
+the clients' maps and the QP's rows (``Core.force_problem``) and the QP (``ForceLimitQP.solve_problem``,
+with Python's call; the compiled mission loop calls the same WorkingSetQP without it), the
+median of 5 repetitions of ``--calls`` calls each (CPU time of this process: on a shared
+machine the wall time is longer).
 """
 
 from __future__ import annotations
@@ -54,12 +62,61 @@ def worst_inside(sc, ds, U, levels, margin, states, samples, seed):
     return len(cover), worst
 
 
+def step_cost(calls: int) -> dict[str, float]:
+    """CPU ms per call of the robust-set pieces of a post-grasp step (see the module docstring)."""
+    import time
+
+    from orbitgrasp.control import compiled
+    from orbitgrasp.control.unified import UnifiedController
+    from orbitgrasp.model.dynamics import ClientDynamics
+    from orbitgrasp.model.pinocchio_model import attach_client, grasped_client_model
+
+    sc = load_scenario("sim", {"client": {"uncertainty": {"mass_rel": 0.2, "principal_moi_rel": 0.2, "com_rel": 0.2}},
+                               "qp": {"force_model": "robust-set"}})
+    ctrl = UnifiedController.from_scenario(sc, core="compiled")
+    core, qp = ctrl._core, ctrl.force_qp
+    m = build_servicer_model(sc.servicer)
+    T = pin.SE3(pin.rpy.rpyToMatrix(0.1, -0.2, 0.3), np.array([0, 0, 1.0]))
+    sdyn, cdyn = ServicerDynamics(attach_client(m, sc.client, T)), ClientDynamics(grasped_client_model(sc.client, T))
+    compiled.set_post_grasp(core, sdyn.servicer.model, sdyn.servicer.ee_frame, cdyn.client.model, cdyn.client.grasp_frame, T)
+    q = m.configuration(np.zeros(3), np.array([0, 0, 0, 1.0]), sc.q_grasp + 0.05)
+    v = np.random.default_rng(2).normal(0, 0.03, m.nv)
+    z6, zn = np.zeros(6), np.zeros(m.n)
+    F_max = np.array(sc.spec.qp.F_c_max)
+    pieces = {
+        "nominal law": lambda: core.nominal(q, v, True, np.eye(3), np.zeros(3), z6, z6, zn, zn, zn),
+        "maps and rows": lambda: core.force_problem(F_max, 3),
+        "QP": lambda: qp.solve_problem(core.F_e_nom.copy(), core.fH, core.fg, core.fC, core.fl, core.fu, core.Bf),
+    }
+    for f in pieces.values():  # (the QP's warm start: the solution at this state)
+        f()
+    out = {}
+    for name, f in pieces.items():
+        reps = []
+        for _ in range(5):
+            t0 = time.process_time()
+            for _ in range(calls):
+                f()
+            reps.append(1e3 * (time.process_time() - t0) / calls)
+        out[name] = float(np.median(reps))
+    out["rows"] = int(core.fC.shape[0])
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--states", type=int, default=30)
     ap.add_argument("--samples", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--cost", action="store_true", help="CPU time per call of a robust-set post-grasp step's pieces")
+    ap.add_argument("--calls", type=int, default=100)
     a = ap.parse_args()
+    if a.cost:
+        c = step_cost(a.calls)
+        print(f"robust-set post-grasp step, {c.pop('rows')} rows, CPU ms per call (median of 5 x {a.calls}):")
+        for k, v in c.items():
+            print(f"  {k:14s} {v:.3f}")
+        return
     sc = load_scenario("sim")
     ds = ServicerDynamics(build_servicer_model(sc.servicer))
     nom = sc.client.body

@@ -265,7 +265,15 @@ def test_double_diagonalization_damping_against_commuting_matrices():
         # the generalized eigenvalues come sorted: k / lambda = 0, 1/12, 8
         z = np.broadcast_to(zeta, 3)
         expected = R @ np.diag(2 * z[[0, 1, 2]] * np.sqrt(k * lam)) @ R.T
-        np.testing.assert_allclose(D, expected, atol=1e-12)
+        # the zero stiffness's generalized eigenvalue comes out at rounding level (~1e-16, the
+        # LAPACK build decides its size and sign), and its square root at ~1e-8: that is the
+        # tolerance of the zero-stiffness mode; the two others hold to 1e-12
+        u0 = R[:, 0]
+        assert abs(u0 @ D @ u0) <= 1e-7 * z[0]
+        P = np.eye(3) - np.outer(u0, u0)
+        np.testing.assert_allclose(P @ D @ P, P @ expected @ P, atol=1e-7)
+        for i in (1, 2):
+            np.testing.assert_allclose(R[:, i] @ D @ R[:, i], 2 * z[i] * np.sqrt(k[i] * lam[i]), rtol=1e-12)
         assert np.all(np.isfinite(D))
 
 

@@ -731,5 +731,7 @@ class IdentificationFeed:
         if est is not None and self.true_params is not None:
             out.update(estimate_errors(est, self.true_params))
         out["client_id_time_s"] = ctrl.client_id_time
-        out["client_id_samples"] = None if est is None else int(est.samples)
+        ident = getattr(ctrl, "_ident", None)  # the rows the estimator took by the end (the last estimate may be older)
+        out["client_id_samples"] = (int(ident.identifier.samples) if ident is not None
+                                    else None if est is None else int(est.samples))
         return out

@@ -25,7 +25,10 @@ Sensor noise and delay: the loop applies the sensor model of :mod:`orbitgrasp.se
 the same rows of standard normals (the model's block, drawn in Python from its seeded
 Generator) and updates the model's delay buffer in place, so the two loops consume one random
 stream, step for step, whichever of them takes a step. ``tests/test_fastloop.py`` checks that
-both loops fly the same mission, with and without noise.
+both loops fly the same mission, with and without noise. With ``[sensors.flight]``
+(:class:`~orbitgrasp.sensing.feed.FlightSensorModel`) the loop also takes the gyro's instants and
+reads the client filter's prediction in the capture window's hand-over (``Loop.set_flight``, handed
+over per block by the feed); ``tests/test_estimation.py`` checks both loops through the window.
 """
 
 from __future__ import annotations

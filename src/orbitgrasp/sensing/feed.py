@@ -27,11 +27,18 @@ there with the plant's truth. Between two such instants the errors of the base e
 held (zero-order hold of the *error*: over a gyro period of 10 ms the held error differs from the
 filter's own propagation by the gyro noise times 10 ms, about 2e-6 rad), and written into the
 sensing model's rows of "normals" with a unit sigma, so the compiled loop (csrc/loop.hpp) applies
-them step by step exactly as the Python loop does (one stream, whichever loop takes a step). The
-client estimate is read by the controller only in the steps the Python loop takes (the first
-step, the capture window and the hand-over, the grasp): the compiled loop's plain approach steps
-follow the approach trajectory planned at the first step and its post-grasp steps the servicer's
-own state (mission.py, fastloop.py).
+them step by step exactly as the Python loop does (one stream, whichever loop takes a step).
+Within a compiled block the gyro's instants are the compiled loop's (:meth:`loop_block`,
+:meth:`loop_done`): it adds the gyro's errors, drawn ahead by
+:class:`~orbitgrasp.sensing.models.GyroProcess`, to the true base rate, moves the attitude
+filter's mean with the function the Python path calls too (:func:`attitude_mean_at_gyro`) and
+holds the new errors; its blocks end only before the star tracker's and the pose sensor's
+instants, where Python fuses what arrived (the loop's gyro samples included). The client
+estimate is read by the controller in the approach's hand-over (the capture window: the compiled
+loop gets the filter's prediction for each step of a block, :meth:`loop_block`) and in the steps
+the Python loop takes (the first step, the grasp): the plain approach steps follow the approach
+trajectory planned at the first step and the post-grasp steps the servicer's own state
+(mission.py, fastloop.py).
 
 **Before the mission** the servicer has been tracking the client for ``tracking_s``: the filter
 starts at ``-tracking_s`` from the truth plus a draw from its initial covariance (a wrong initial

@@ -28,6 +28,8 @@ void bind_loop(py::module_& m) {
       .def("run", &Loop::run)
       .def("take", &Loop::take)
       .def("plant_step", &Loop::plant_step_only)
+      .def("period_start", &Loop::period_start)
+      .def("period_end", &Loop::period_end)
       .def("set_window", &Loop::set_window)
       .def("record_timing", &Loop::record_timing, py::arg("capacity"))
       .def("timing", &Loop::timing)
@@ -44,6 +46,7 @@ void bind_loop(py::module_& m) {
       .def_readonly("ref_a", &Loop::ref_a_)
       .def_readonly("ref_blended", &Loop::ref_blended_);
   m.attr("LOOP_HAS_WINDOW") = true;
+  m.attr("LOOP_HAS_PERIODS") = true;  // period_start, period_end: a plant stepped elsewhere
 #else
   m.attr("HAS_LOOP") = false;
 #endif

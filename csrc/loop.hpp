@@ -329,6 +329,19 @@ class Loop {
     return monitor() ? LOOP_EVENT : LOOP_DONE;
   }
 
+  // A plant stepped outside this loop (the Basilisk engine, plants/basilisk_mission.py): after a
+  // step stopped with LOOP_BEFORE_PLANT, period_start() is plant_step()'s part before the step
+  // (the first half of the impulses, at the state the period starts in); once the caller has put
+  // the state at the period's end into MjData (and mj_forward), period_end() is its part after the
+  // step (the second half, the monitor): LOOP_DONE or LOOP_EVENT. The monitor's results wait for
+  // take(), as after run().
+  void period_start() { impulse(false); }
+  int period_end() {
+    impulse(true);
+    ++since_take_;
+    return monitor() ? LOOP_EVENT : LOOP_DONE;
+  }
+
   // Peaks since the last call (position, orientation, joint, thruster torque, force ratio,
   // torque ratio), counters (steps, force solves, force failures, torque solves), then the
   // monitor's: impulses (thruster force, thruster torque, angular about the system CoM: world

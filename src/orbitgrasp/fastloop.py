@@ -175,6 +175,9 @@ class CompiledLoop:
         self._window = None  # (t_check, deadline, tolerance): capture_window
         self._window_set = False
         self.steps = 0  # control steps taken here
+        # a plant stepped elsewhere (period_end, held_step): the periods ended since the last
+        # take of the loop's bookkeeping, and the plant time of that take
+        self._periods, self._period_t0 = 0, 0.0
 
     def capture_window(self, t_check: float, deadline: float, tol) -> None:
         """Run the approach's capture window here too (see the module docstring): capture checks
@@ -279,6 +282,42 @@ class CompiledLoop:
             plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
             plant.min_clearance_time = t_start + after * self._h * plant.substeps
 
+    # -- a plant stepped elsewhere: the Basilisk engine (plants/basilisk_mission.py) keeps the
+    # mirror's MjData at Basilisk's state and steps the controller here at every tick ----------
+    def held_step(self, settle: bool, rec) -> tuple[int, Command | None]:
+        """One plain step (:meth:`plain_steps`) stopped before its plant step, for a plant another
+        simulator steps: its command is :attr:`applied`, the plant's period starts with it (the
+        impulses' first half, at this state) and ends with :meth:`period_end`. Returns
+        ``(status, command)``. With ``settle``, the bookkeeping of :meth:`run` (of the steps and
+        periods since the last one), ``ctrl.info`` and the command, for a log row; without, the
+        peaks and counters wait in the loop for the next :meth:`run` or :meth:`settle` (command
+        None). Status ``PYTHON``: declined, nothing applied, settled (the Python step takes it)."""
+        t_start = self._period_t0 if self._periods else self.plant.data.time
+        post, window, last_ref, done, status = self._run_loop(1, True)
+        if status == BEFORE_PLANT:
+            self._loop.period_start()
+            if not settle:
+                return status, None
+        return status, self._finish(rec, post, window, last_ref, done, status, t_start)
+
+    @property
+    def applied(self) -> np.ndarray:
+        """The last step's clipped generalized command ``[f_b; tau_b; tau_joints; tau_wheels]``
+        (base axes for the thrusters)."""
+        return self._loop.applied
+
+    def period_end(self) -> int:
+        """The end of that period, once the plant's MjData holds its new state (after
+        ``mj_forward``): the impulses' second half and the monitor, ``DONE`` or ``EVENT`` (an
+        overlap: :meth:`settle`, then the plant's own monitor records it)."""
+        self._periods += 1
+        return self._loop.period_end()
+
+    def settle(self, rec) -> None:
+        """Fold what waits in the loop (:meth:`held_step` steps, :meth:`period_end` periods) into
+        ``rec``, the controller, its QPs and the plant, as :meth:`run` does at its end."""
+        self._finish(rec, False, False, None, 0, DONE, self._period_t0)
+
     def plant_step(self) -> int:
         """The plant step of a step that :meth:`run` stopped before it (``BEFORE_PLANT``), with the
         same bookkeeping as :meth:`MujocoPlant.step`: ``DONE``, ``DIVERGED`` or ``EVENT``."""
@@ -291,12 +330,9 @@ class CompiledLoop:
             plant._monitor(self._h * plant.substeps, limits=False)  # (the loop counted the limits)
         return status
 
-    def run(self, count: int, before_plant: bool, rec) -> tuple[int, int, Command | None]:
-        """Run ``count`` plain steps (see :meth:`plain_steps`); with ``before_plant`` the last one
-        stops before its plant step and its command is returned (``ctrl.info`` is set), for its
-        log row. Peaks go to ``rec``, counters to the controller and its QPs. Returns
-        ``(steps done, status, command)``."""
-        ctrl, plant, loop = self.ctrl, self.plant, self._loop
+    def _run_loop(self, count: int, before_plant: bool) -> tuple[bool, bool, object, int, int]:
+        """``Loop.run`` for the next ``count`` steps: ``(post, window, last reference, done, status)``."""
+        ctrl, plant = self.ctrl, self.plant
         post = ctrl.phase == POST_GRASP
         window = self._window is not None and not post
         refs, last_ref = self._references(count)
@@ -307,21 +343,45 @@ class CompiledLoop:
             normals = sn.block
         else:
             normals = self._no_normals
-        t_start = plant.data.time
-        lever0 = plant.lever() if plant.thrusters is not None and plant.thrust.any() else None  # (none: no thrust)
-        done, status = loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit, plant.torque_limit,
-                                before_plant, times, normals, window)
-        taken = loop.take()
+        done, status = self._loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit,
+                                      plant.torque_limit, before_plant, times, normals, window)
+        return post, window, last_ref, done, status
+
+    def _take(self, rec, t_start: float, plant_steps: int, lever0=None) -> int:
+        """The loop's bookkeeping since its last take: peaks to ``rec``, QP counters, the monitor
+        (:meth:`_monitored`, with the periods a plant stepped elsewhere ended); the steps it counted."""
+        taken = self._loop.take()
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)
         steps, f_solves, f_failures, t_solves = taken[6:10]
-        self._monitored(taken, t_start, done - (status == BEFORE_PLANT), lever0)
+        self._monitored(taken, t_start, plant_steps, lever0)
+        ctrl = self.ctrl
         ctrl.force_qp.solves += f_solves
         ctrl.force_qp.failures += f_failures
         ctrl.torque_qp.solves += t_solves
         ctrl.torque_qp.failures += taken[22]
+        self._periods, self._period_t0 = 0, self.plant.data.time
+        return steps
+
+    def run(self, count: int, before_plant: bool, rec) -> tuple[int, int, Command | None]:
+        """Run ``count`` plain steps (see :meth:`plain_steps`); with ``before_plant`` the last one
+        stops before its plant step and its command is returned (``ctrl.info`` is set), for its
+        log row. Peaks go to ``rec``, counters to the controller and its QPs. Returns
+        ``(steps done, status, command)``."""
+        ctrl, plant, loop = self.ctrl, self.plant, self._loop
+        t_start = plant.data.time if not self._periods else self._period_t0
+        lever0 = plant.lever() if plant.thrusters is not None and plant.thrust.any() else None  # (none: no thrust)
+        post, window, last_ref, done, status = self._run_loop(count, before_plant)
+        return done, status, self._finish(rec, post, window, last_ref, done, status, t_start, lever0)
+
+    def _finish(self, rec, post, window, last_ref, done, status, t_start, lever0=None) -> Command | None:
+        """:meth:`run`'s bookkeeping after ``Loop.run`` (:meth:`_take`, the plant's command, the
+        controller's counters and, for a step stopped before its plant step, ``ctrl.info``): the
+        command of that step, or None."""
+        ctrl, plant, loop = self.ctrl, self.plant, self._loop
+        steps = self._take(rec, t_start, done - (status == BEFORE_PLANT) + self._periods, lever0)
         cmd = None
-        if done:
+        if steps:  # (done, and the held steps: held_step)
             plant.applied = Command.from_generalized(loop.applied, ctrl.n)
             plant.saturated = bool(loop.saturated)
             if plant.thrusters is not None:  # the base: what the open valves push (plants/mujoco.py)
@@ -343,4 +403,4 @@ class CompiledLoop:
         else:
             ctrl.steps += steps
         self.steps += steps
-        return done, status, cmd
+        return cmd

@@ -64,6 +64,53 @@ def capture_tolerance(scenario: Scenario) -> CaptureTolerance:
     )
 
 
+class CaptureWindow:
+    """The approach's capture window, one implementation for both engines (:func:`run_mission`
+    and the Basilisk driver, :mod:`orbitgrasp.plants.basilisk_mission`): from the approach time
+    on, the capture check before each control step (:meth:`MujocoPlant.capture_check`, the
+    scenario's ``[capture]`` tolerances); the latch closes at the first step within them; past
+    ``approach_time + window_s`` without a capture the mission ends ("no capture"). The compiled
+    loop runs the same check in C++ (:meth:`arm`) and hands the step back to Python when a
+    capture is due or the deadline is past.
+    """
+
+    def __init__(self, scenario: Scenario):
+        self.tol = capture_tolerance(scenario)
+        self.t_check = scenario.approach_time - 1e-12  # capture checks from the approach time on
+        self.deadline = scenario.approach_time + scenario.spec.capture.window_s
+        self.capture = None  # (t, CaptureCheck) at the capture
+        self.missed = False  # the deadline passed without a capture
+
+    def arm(self, fast) -> None:
+        """Let the compiled loop (:class:`~orbitgrasp.fastloop.CompiledLoop`) check the window too."""
+        fast.capture_window(self.t_check, self.deadline, self.tol)
+
+    def check(self, plant, t: float, before_close=None) -> bool:
+        """The window at a control step at time ``t`` (before the controller's step): True if the
+        latch closed now (``before_close()`` called just before it closes: snapshots); past the
+        deadline :attr:`missed` is set and a warning logged."""
+        if plant.grasped or t < self.t_check:
+            return False
+        chk = plant.capture_check()
+        if chk.within(self.tol):
+            if before_close is not None:
+                before_close()
+            plant.close_grasp()
+            self.capture = (t, chk)
+            return True
+        if t > self.deadline:
+            self.missed = True
+            log.warning("no capture: the end effector did not reach the grasp frame within tolerance by t = %.1f s", t)
+        return False
+
+    def metrics(self) -> dict:
+        """The capture's arguments of :func:`~orbitgrasp.analysis.metrics.compute_metrics`."""
+        c = self.capture
+        return dict(captured=c is not None, capture_time=None if c is None else c[0],
+                    capture_position_error=None if c is None else c[1].position_error,
+                    capture_relative_speed=None if c is None else c[1].relative_speed)
+
+
 class Recorder:
     """Time series in columns that grow in chunks (no up-front allocation for long missions);
     rows every ``every`` control steps.
@@ -163,17 +210,14 @@ def run_mission(
     sim = scenario.spec.simulation
     ctrl = controller or UnifiedController.from_scenario(scenario)
     plant = plant or build_plant(scenario)
-    tol = capture_tolerance(scenario)
+    window = CaptureWindow(scenario)
     dt = sim.control_period_s
     t_end = duration if duration is not None else sim.duration_s
     steps = int(round(t_end / dt))
     every = sim.log_every
     rec = Recorder(steps // every + 2, every)
     F_max = ctrl.config.F_c_max
-    t_a = scenario.approach_time
-    deadline = t_a + scenario.spec.capture.window_s
     outcome = "running"
-    capture = None
     snapshots = {}
     sensors = build_sensors(scenario, ctrl)
     flight = sensors if isinstance(sensors, FlightSensorModel) else None
@@ -202,10 +246,9 @@ def run_mission(
     limit_reported: set[str] = set()
     pose_every = max(1, int(round(pose_period / dt)))
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
-    t_check = t_a - 1e-12  # capture checks from the approach time on
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
     if fast is not None and flight is None:  # (with [sensors.flight] the window reads the client
-        fast.capture_window(t_check, deadline, tol)  # estimate, which only the Python steps get: sensing/feed.py)
+        window.arm(fast)  # estimate, which only the Python steps get: sensing/feed.py)
     ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
     pulsed = _pulsed_thrusters(scenario, plant)
 
@@ -263,6 +306,12 @@ def run_mission(
             j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
+    def before_close():  # the latch closes at this step (CaptureWindow.check): the grasp's snapshots
+        if record_poses:
+            snapshots["grasp"] = plant.body_poses()
+        if flight is not None:
+            flight.mark_capture(meas)
+
     wall0 = time.perf_counter()
     next_progress = 0.0
     k, declined = 0, -1
@@ -284,7 +333,7 @@ def run_mission(
                 e = k + flight.steps_to_next_event(plant.time)
                 if e < k + want:
                     want, stop = e - k, False
-            count = fast.plain_steps(want, t_check)
+            count = fast.plain_steps(want, window.t_check)
             if count:
                 done, status, cmd = fast.run(count, stop and count == want, rec)
                 k += done
@@ -318,26 +367,17 @@ def run_mission(
                 continue
         meas = plant.measure()
         t = meas.t
-        if not plant.grasped and t >= t_check:
-            chk = plant.capture_check()
-            if chk.within(tol):
-                if record_poses:
-                    snapshots["grasp"] = plant.body_poses()
-                if flight is not None:
-                    flight.mark_capture(meas)
-                plant.close_grasp()
-                capture = (t, chk)
-                if pulsed is not None and scenario.spec.servicer.thrusters.post_grasp_deadband_fraction is not None:
-                    pulsed.set_deadband(scenario.spec.servicer.thrusters.post_grasp_deadband_fraction)
-                meas = plant.measure()
-                if ident is not None:
-                    ident.grasped(meas)
-                if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
-                    fail_thruster()
-                    thruster_failed = True
-            elif t > deadline:
-                outcome = "no capture"
-                log.warning("no capture: the end effector did not reach the grasp frame within tolerance by t = %.1f s", t)
+        if window.check(plant, t, before_close):
+            if pulsed is not None and scenario.spec.servicer.thrusters.post_grasp_deadband_fraction is not None:
+                pulsed.set_deadband(scenario.spec.servicer.thrusters.post_grasp_deadband_fraction)
+            meas = plant.measure()
+            if ident is not None:
+                ident.grasped(meas)
+            if faults.thruster_torque_axis_failed >= 0 and not thruster_failed:
+                fail_thruster()
+                thruster_failed = True
+        elif window.missed:
+            outcome = "no capture"
         if k == 0 and record_poses:
             snapshots["start"] = plant.body_poses()
         if outcome == "no capture" or k == steps:
@@ -356,6 +396,7 @@ def run_mission(
             progress(t, t_end)
             next_progress = t + 1.0
         k += 1
+    capture = window.capture
     if outcome == "running":
         outcome = "captured" if capture is not None else "ended before capture"
     if record_poses:
@@ -366,10 +407,7 @@ def run_mission(
     metrics = compute_metrics(
         table,
         F_c_max=F_max,
-        captured=capture is not None,
-        capture_time=None if capture is None else capture[0],
-        capture_position_error=None if capture is None else capture[1].position_error,
-        capture_relative_speed=None if capture is None else capture[1].relative_speed,
+        **window.metrics(),
         wall_time=wall,
     )
     metrics["outcome"] = outcome

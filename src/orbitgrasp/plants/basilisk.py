@@ -238,6 +238,7 @@ class BasiliskPlant:
             self._circular = (*orbit.state_vectors(0.0), orbit.mean_motion)
         self._gg_msgs, self._gg_payloads, self._gg_bodies = [], [], []
         self.gg_torques = np.zeros((0, 3))  # last gravity-gradient torques (N m, world axes), per body
+        self.gg_peak = 0.0  # N m: the largest of them on any body so far
         if orbit is not None:
             from Basilisk.utilities import simIncludeGravBody
 
@@ -358,9 +359,12 @@ class BasiliskPlant:
     def time(self) -> float:
         return self._t_ns / NS
 
-    def sync(self, t_ns: int) -> None:
+    def sync(self, t_ns: int, monitor: bool = True) -> None:
         """Read Basilisk's state (and the constraint forces) of time ``t_ns`` (ns) into the mirror.
-        :meth:`step` calls it; flight software calls it at the start of its ``UpdateState``."""
+        :meth:`step` calls it; flight software calls it at the start of its ``UpdateState``.
+        With ``monitor`` (and a step since the last call) the mirror ends the period: the
+        impulses' second half and its monitor (else the compiled loop does:
+        :meth:`orbitgrasp.fastloop.CompiledLoop.period_end`)."""
         st = self._state_reader()
         d = self.mirror.data
         qpos, qvel = st.qpos, st.qvel  # (column vectors: lists of 1-lists)
@@ -384,7 +388,7 @@ class BasiliskPlant:
         mujoco.mj_forward(self.mirror.model, d)
         if self.grasped:
             d.qfrc_constraint[:] = np.fromiter(self._reactions_reader().constraintForces, float, self._nv)
-        if stepped:  # the end of a control period: the impulses' second half, the monitor
+        if stepped and monitor:  # the end of a control period: the impulses' second half, the monitor
             mirror = self.mirror
             mirror._accumulate_impulse(self.control_period, True)
             mirror._monitor(self.control_period)
@@ -404,6 +408,7 @@ class BasiliskPlant:
         I_world = (Ri * m.body_inertia[b][:, None, :]) @ Ri.transpose(0, 2, 1)  # principal inertia in world axes
         tau = gravity_gradient_torque(self.orbit.mu, r_ref + d.xipos[b], I_world)  # world axes, (k, 3)
         self.gg_torques[:] = tau
+        self.gg_peak = max(self.gg_peak, float(np.sqrt((tau * tau).sum(axis=1)).max()))
         tau_body = np.einsum("kji,kj->ki", d.xmat[b].reshape(-1, 3, 3), tau)  # the origin sites' axes
         for writer, payload, tb in zip(self._gg_writers, self._gg_payloads, tau_body.tolist()):
             payload.torque_S = tb
@@ -428,11 +433,20 @@ class BasiliskPlant:
         self._write(self.mirror.applied)
         self.mirror._accumulate_impulse(self.control_period, False)  # its first half (start of the period)
 
-    def apply_held(self) -> None:
-        """Write the mirror's :attr:`applied` command (already clipped there, e.g. by the compiled
-        mission loop's apply on the mirror's data) to the actuators, as :meth:`apply` does."""
-        self._write(self.mirror.applied)
-        self.mirror._accumulate_impulse(self.control_period, False)
+    def write_generalized(self, u: np.ndarray) -> None:
+        """Write a clipped generalized command ``[f_b; tau_b; joints; wheels]`` (base axes; the
+        compiled loop's, which clipped it on the mirror's data and keeps its impulses) to the
+        actuators, held until the next write."""
+        t, mid = self._t_ns, 0
+        u = u.tolist()
+        self._force_payload.force_S = u[0:3]
+        self._torque_payload.torque_S = u[3:6]
+        self._force_writer(self._force_payload, mid, t)
+        self._torque_writer(self._torque_payload, mid, t)
+        set_input = self._set_input
+        for writer, payload, x in zip(self._joint_writers, self._joint_payloads, u[6:]):
+            set_input(payload, x)
+            writer(payload, mid, t)
 
     def apply_zero(self) -> None:
         """Thrusters, joints and wheels off."""
@@ -441,15 +455,7 @@ class BasiliskPlant:
         self._write(self.mirror.applied)
 
     def _write(self, a) -> None:
-        t, mid = self._t_ns, 0
-        self._force_payload.force_S = a.base_force.tolist()
-        self._torque_payload.torque_S = a.base_torque.tolist()
-        self._force_writer(self._force_payload, mid, t)
-        self._torque_writer(self._torque_payload, mid, t)
-        set_input = self._set_input
-        for writer, payload, u in zip(self._joint_writers, self._joint_payloads, a.joint_torques.tolist() + a.wheel_torques.tolist()):
-            set_input(payload, u)
-            writer(payload, mid, t)
+        self.write_generalized(np.concatenate([a.base_force, a.base_torque, a.joint_torques, a.wheel_torques]))
 
     @property
     def applied(self):

@@ -31,15 +31,14 @@ from __future__ import annotations
 import logging
 import time
 
-import numpy as np
 
 from ..analysis.metrics import compute_metrics
 from ..control.unified import UnifiedController
 from ..errors import PlantDivergedError, ScenarioError
-from ..mission import MissionResult, Recorder, _record, _record_poses, capture_tolerance, control_step, controller_counts, plant_metrics
+from ..mission import CaptureWindow, MissionResult, Recorder, _record, _record_poses, control_step, controller_counts, plant_metrics
 from ..scenario import Scenario
 from ..sensing.noise import SensorModel
-from ..fastloop import BEFORE_PLANT
+from ..fastloop import BEFORE_PLANT, EVENT
 from .basilisk import NS, BasiliskPlant
 
 log = logging.getLogger(__name__)
@@ -77,7 +76,7 @@ def _sysmodel_base():
 
 
 class _MissionStep:
-    """One control step of the mission at a Basilisk tick (the body of run_mission's Python loop)."""
+    """One control step of the mission at a Basilisk tick (the body of run_mission's loop)."""
 
     def __init__(self, scenario, ctrl, plant, steps, record_poses, pose_every):
         self.scenario, self.ctrl, self.plant, self.steps = scenario, ctrl, plant, steps
@@ -87,24 +86,27 @@ class _MissionStep:
         self.pose_every = pose_every
         self.poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
         self.snapshots = {}
-        self.tol = capture_tolerance(scenario)
+        self.window = CaptureWindow(scenario)  # (mission.py: the MuJoCo mission's, one implementation)
         self.F_max = ctrl.config.F_c_max
-        self.t_check = scenario.approach_time - 1e-12
-        self.deadline = scenario.approach_time + scenario.spec.capture.window_s
         if scenario.spec.sensors.flight is not None or scenario.spec.actuators != type(scenario.spec.actuators)():
             raise ScenarioError(scenario.source, "sensors.flight / actuators",
                                 "the Basilisk plant does not fly the flight-like sensing or non-ideal actuators yet (MuJoCo does)")
         self.sensors = SensorModel(scenario.spec.sensors)
         self.k = 0
-        self.capture = None
         self.outcome = "running"
         self.done = False
         self.error: BaseException | None = None
-        self.gg_peak = 0.0  # N m
         self.fast = _compiled_step(ctrl, plant, self.sensors, self.F_max)
+        if self.fast is not None:
+            self.window.arm(self.fast)  # the window's checks of plain steps in C++, as on MuJoCo
+        self.held = False  # the period that ends at the next tick is the compiled loop's (held_step)
         self.stop_on_collision = scenario.spec.contact.on_collision == "stop"
         self.collision = None
         self._limits_reported: set[str] = set()
+
+    @property
+    def capture(self):
+        return self.window.capture
 
     def __call__(self, t_ns: int) -> None:
         if self.done:
@@ -117,61 +119,73 @@ class _MissionStep:
         except BaseException as exc:  # raised again outside Basilisk's scheduler
             self.error, self.done = exc, True
 
+    def _settle(self) -> None:
+        """The compiled loop's bookkeeping of the held steps into the log, controller and plant."""
+        if self.held:
+            self.fast.settle(self.rec)
+            self.held = False
+
     def _step(self, t_ns: int) -> None:
-        plant, ctrl, rec = self.plant, self.ctrl, self.rec
-        plant.sync(t_ns)
-        if self.k > 0 and not self._events():
-            rec_cmd = plant.applied
-            _record(rec, plant, ctrl, plant.measure(), rec_cmd)  # the row of the state the contact was found in
+        plant, ctrl, rec, fast = self.plant, self.ctrl, self.rec, self.fast
+        held = self.held
+        plant.sync(t_ns, monitor=not held)  # (the period of a held step ends in the compiled loop)
+        if held and fast.period_end() == EVENT:  # an overlap: the mirror's monitor records it
+            self._settle()
+            plant.mirror._monitor(plant.control_period, limits=False)
+        k = self.k
+        if k > 0 and not self._events():
+            self._settle()
+            _record(rec, plant, ctrl, plant.measure(), plant.applied)  # the row of the state the contact was found in
             self.done = True
             return
-        meas = plant.measure()
-        t = meas.t
-        if not plant.grasped and t >= self.t_check:
-            chk = plant.capture_check()
-            if chk.within(self.tol):
-                if self.poses is not None:
-                    self.snapshots["grasp"] = plant.body_poses()
-                plant.close_grasp()
-                self.capture = (t, chk)
-                meas = plant.measure()
-            elif t > self.deadline:
-                self.outcome = "no capture"
-                log.warning("no capture: the end effector did not reach the grasp frame within tolerance by t = %.1f s", t)
-        if self.k == 0 and self.poses is not None:
-            self.snapshots["start"] = plant.body_poses()
-        if self.outcome == "no capture" or self.k == self.steps:
-            self.done = True
-            return
-        cmd = None
-        fast = self.fast
-        if fast is not None and fast.plain_steps(1, self.t_check):
+        logged = k % self.every == 0 or (self.poses is not None and k % self.pose_every == 0)
+        if fast is not None and k < self.steps and fast.plain_steps(1, self.window.t_check):
             # a plain step (fastloop.CompiledLoop.plain_steps) in C++ on the mirror's data: the
-            # measurement, the controller with its QPs, the clipping; stopped before the plant
-            # step (Basilisk's), the clipped command written to Basilisk's actuators
-            _done, status, cmd = fast.run(1, True, rec)
+            # measurement, the capture window, the controller with its QPs, the clipping;
+            # stopped before the plant step (Basilisk's), its command to Basilisk's actuators.
+            # Its bookkeeping (peaks, counters, impulses, monitor) waits in the loop until a
+            # logged step (held_step(settle=True)) or a Python step
+            status, cmd = fast.held_step(logged, rec)
             if status == BEFORE_PLANT:
-                plant.apply_held()
-            else:  # declined (fastloop.PYTHON): the Python path takes the step
-                cmd = None
-        if cmd is None:
-            cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
-        if self.k % self.every == 0:
-            _record(rec, plant, ctrl, meas, cmd)
-        if self.poses is not None and self.k % self.pose_every == 0:
-            _record_poses(self.poses, plant, t)
-        if len(plant.gg_torques):
-            self.gg_peak = max(self.gg_peak, float(np.sqrt((plant.gg_torques**2).sum(axis=1)).max()))
+                plant.write_generalized(fast.applied)
+                self.held = True
+                if logged:
+                    self._log(k, plant.measure(), cmd)
+                self.k += 1
+                return
+            self.held = False  # declined (fastloop.PYTHON, settled): the Python step takes it
+        self._settle()
+        meas = plant.measure()
+        if self.window.check(plant, meas.t, self._grasp_snapshot):
+            meas = plant.measure()
+        elif self.window.missed:
+            self.outcome = "no capture"
+        if k == 0 and self.poses is not None:
+            self.snapshots["start"] = plant.body_poses()
+        if self.outcome == "no capture" or k == self.steps:
+            self.done = True
+            return
+        cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
+        self._log(k, meas, cmd)
         self.k += 1
 
+    def _grasp_snapshot(self) -> None:
+        if self.poses is not None:
+            self.snapshots["grasp"] = self.plant.body_poses()
+
+    def _log(self, k: int, meas, cmd) -> None:
+        """The log row and the replay frame of step ``k``, if it has them."""
+        if k % self.every == 0:
+            _record(self.rec, self.plant, self.ctrl, meas, cmd)
+        if self.poses is not None and k % self.pose_every == 0:
+            _record_poses(self.poses, self.plant, meas.t)
 
     def _events(self) -> bool:
         """After a plant step (the MuJoCo mission loop's events): new joint-limit hits logged; an
         unplanned contact logged, and False if it ends the mission (``on_collision = "stop"``)."""
         plant = self.plant
-        hits = plant.limit_hits
-        if len(hits) > len(self._limits_reported):
-            for name, h in hits.items():
+        if plant.limit_hit_count() > len(self._limits_reported):
+            for name, h in plant.limit_hits.items():
                 if name not in self._limits_reported:
                     self._limits_reported.add(name)
                     log.warning("joint %s reached its %s limit at t = %.3f s", name, h["side"], h["first_t_s"])
@@ -274,6 +288,7 @@ def run_basilisk_mission(
         if t_chunk >= t_stop and not mission.done:  # (the last tick is at t_stop: done is set there)
             break
     wall = time.perf_counter() - wall0
+    mission._settle()  # (a mission that ran to its end: the last held step's bookkeeping)
     outcome, capture = mission.outcome, mission.capture
     if outcome == "running":
         outcome = "captured" if capture is not None else "ended before capture"
@@ -282,19 +297,13 @@ def run_basilisk_mission(
         mission.snapshots["end"] = plant.body_poses()
         _record_poses(poses, plant, plant.time)
     table = mission.rec.table()
-    metrics = compute_metrics(
-        table, F_c_max=mission.F_max, captured=capture is not None,
-        capture_time=None if capture is None else capture[0],
-        capture_position_error=None if capture is None else capture[1].position_error,
-        capture_relative_speed=None if capture is None else capture[1].relative_speed,
-        wall_time=wall,
-    )
+    metrics = compute_metrics(table, F_c_max=mission.F_max, **mission.window.metrics(), wall_time=wall)
     metrics["outcome"] = outcome
     metrics.update(plant_metrics(plant, mission.collision, scenario.spec.contact.clearance_margin_m))
     metrics["engine"] = "basilisk"
     metrics["controller_core"] = ctrl.core  # as run_mission: "compiled" or "reference"
     if orbit is not None:
-        metrics["orbit_max_gravity_gradient_torque_Nm"] = mission.gg_peak
+        metrics["orbit_max_gravity_gradient_torque_Nm"] = plant.gg_peak
     metrics["mission_loop"] = "basilisk flight software"
     metrics.update(controller_counts(ctrl, mission.fast))
     return MissionResult(

@@ -171,12 +171,15 @@ def test_flight_software_sees_the_state_of_its_tick(sim):
     assert not np.allclose(seen[0][1].client_quaternion, seen[-1][1].client_quaternion)
 
 
-def test_engine_parity_on_the_approach(sim):
+@pytest.mark.parametrize("integrator", ["RK4", "RK2"])
+def test_engine_parity_on_the_approach(sim, integrator):
     """2 s of SIM's approach, same initial state: the end-effector and joint error histories of the
-    two engines agree (to 1 % of their peaks; the issue asks for a factor 2)."""
+    two engines agree (to 1 % of their peaks; the issue asks for a factor 2), with either of
+    Basilisk's integrators ([simulation] basilisk_integrator)."""
     from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
 
-    rb = run_basilisk_mission(sim, duration=2.0)
+    sc = load_scenario("sim", {"simulation": {"basilisk_integrator": integrator}})
+    rb = run_basilisk_mission(sc, duration=2.0)
     rm = run_mission(sim, duration=2.0, loop="python")
     assert set(rb.log) == set(rm.log)
     np.testing.assert_allclose(rb.log["t"], rm.log["t"], atol=1e-9)
@@ -255,6 +258,77 @@ def test_capture_at_the_same_instant_on_both_engines():
     for key in ("post_grasp_max_force_ratio", "post_grasp_max_torque_ratio"):
         assert rm.metrics[key] > 0.1  # a load worth comparing
         assert rb.metrics[key] == pytest.approx(rm.metrics[key], rel=0.05), key
+
+
+def test_a_missed_capture_ends_at_the_same_instant_on_both_engines():
+    """The capture window is one implementation (mission.CaptureWindow, checked in C++ by the
+    compiled loop on either engine): with a tolerance no step can meet, both engines end the
+    mission "no capture" at the same step past the deadline, with the same log."""
+    from orbitgrasp import mission
+    from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
+
+    sc = load_scenario("sim", {"approach": {"duration_s": 2.0}, "capture": {"position_tolerance_m": 1e-12, "window_s": 0.05}})
+    calls = []
+    check = mission.CaptureWindow.check
+
+    def spy(self, plant, t, before_close=None):
+        calls.append(type(plant).__name__)
+        return check(self, plant, t, before_close)
+
+    mission.CaptureWindow.check = spy
+    try:
+        rb = run_basilisk_mission(sc, duration=3.0)
+        rm = run_mission(sc, duration=3.0, loop="auto")
+    finally:
+        mission.CaptureWindow.check = check
+    assert rb.outcome == rm.outcome == "no capture"
+    assert {"BasiliskPlant", "MujocoPlant"} <= set(calls)
+    # the C++ window handed back only the step past the deadline (and the first step of the mission)
+    assert calls.count("BasiliskPlant") == calls.count("MujocoPlant") == 2
+    np.testing.assert_allclose(rb.log["t"], rm.log["t"], atol=1e-9)
+    assert 2.04 < rb.log["t"][-1] <= 2.06  # (rows every 10 ms; the deadline at 2.05 s)
+
+
+def test_the_message_traffic_in_place_is_swigs(sim):
+    """The per-tick message traffic through the payloads' memory (plants/basilisk.py _InPlace)
+    is active on this Basilisk and carries what SWIG's wrappers carry: the commands the actuators
+    read, the state, the constraint forces."""
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    bp = build_basilisk_plant(sim)
+    _initial(bp, sim)
+    ip = bp._in_place
+    assert ip.commands is not None and ip.state is not None
+    u = np.linspace(-1.0, 2.0, 6 + bp.n + bp.r)
+    bp.write_generalized(u)
+    back = np.concatenate([bp._force_msg.read().force_S, bp._torque_msg.read().torque_S,
+                           [m.read().input for m in bp._joint_msgs]])
+    np.testing.assert_array_equal(back, u)
+    bp.apply_zero()
+    for _ in range(3):
+        bp.step()
+    assert bp._state_checked and bp._in_place.state is not None  # (the first tick compared it with SWIG's)
+    d = bp.mirror.data
+    q, v = d.qpos.copy(), d.qvel.copy()
+    bp._read_state_swig(d)
+    np.testing.assert_array_equal(d.qpos, q)
+    np.testing.assert_array_equal(d.qvel, v)
+    # the constraint forces: grasped at a perfect capture, pushed, the client block through both paths
+    probe = build_plant(sim)
+    R_E = probe.data.site_xmat[probe.ee_site].reshape(3, 3).copy()
+    R_C = R_E @ sim.client.grasp_rotation.T
+    p_C = probe.data.site_xpos[probe.ee_site] - R_C @ sim.client.grasp_translation
+    bp = build_basilisk_plant(sim)
+    _initial(bp, sim, R_C, p_C, np.zeros(6))
+    bp.close_grasp()
+    for _ in range(5):
+        bp.apply(Command(np.array([20.0, 0.0, 0.0]), np.zeros(3), np.zeros(bp.n), np.zeros(bp.r)))
+        bp.step()
+    assert bp._in_place.reactions not in (None, False)
+    cd = bp.mirror.client_dof
+    swig = np.fromiter(bp._reactions_reader().constraintForces, float, bp._nv)[cd : cd + 6]
+    assert np.abs(swig).max() > 1e-3  # (a wrench that is not zero)
+    np.testing.assert_array_equal(bp.mirror.data.qfrc_constraint[cd : cd + 6], swig)
 
 
 def test_unsupported_settings_are_clear_errors(sim):

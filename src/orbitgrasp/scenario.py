@@ -324,6 +324,9 @@ class SimulationSpec(_Strict):
     # the simulation engine: MuJoCo (orbitgrasp.plants.mujoco) or Basilisk's embedded MuJoCo
     # (orbitgrasp.plants.basilisk, the optional extra "basilisk"; needed for [orbit])
     engine: Literal["mujoco", "basilisk"] = "mujoco"
+    # Basilisk's integrator (one step per control period; the MuJoCo `integrator` above does not
+    # apply there): RK2 has 2 forward evaluations per step, RK4 4 (README: Basilisk and orbit)
+    basilisk_integrator: Literal["RK4", "RK2"] = "RK4"
 
 
 class SensorSpec(_Strict):

@@ -1,12 +1,14 @@
 """The plant in Basilisk: servicer and client as one Basilisk ``MJScene`` (Basilisk's embedded
-MuJoCo), integrated by Basilisk (RK4 at the control period), driven through Basilisk messages.
+MuJoCo), integrated by Basilisk (RK4 or RK2, one step per control period), driven through Basilisk
+messages.
 
 It implements :class:`orbitgrasp.plants.interface.Plant` with the physics of
 :class:`orbitgrasp.plants.mujoco.MujocoPlant` and the same scene description:
 
 * **Scene.** The MJCF text is the MuJoCo plant's (:func:`orbitgrasp.model.mjcf.build_mjcf`, the
   same arguments), with one change, the grasp weld (see below). Basilisk integrates the state
-  itself (``svIntegratorRK4`` with the control period as its step) and calls MuJoCo's forward
+  itself (``svIntegratorRK4``, or ``svIntegratorRK2`` with ``integrator="RK2"``: the scenario's
+  ``[simulation] basilisk_integrator``; the control period as its step) and calls MuJoCo's forward
   dynamics, so the MJCF ``<option integrator>``/``timestep`` are not used. Zero gravity, no
   contacts, as in the MuJoCo plant.
 * **Actuation.** The thruster wrench ``[f_b; tau_b]`` (base axes, about B's origin) is a
@@ -69,6 +71,8 @@ Requires the optional extra ``basilisk`` (PyPI ``bsk`` 2.12); without it, constr
 
 from __future__ import annotations
 
+import ctypes
+import logging
 import math
 import xml.etree.ElementTree as ET
 from itertools import chain
@@ -80,6 +84,8 @@ from ..errors import BasiliskUnavailableError, PlantDivergedError
 from ..model.description import ClientDescription, ServicerDescription
 from .mujoco import CaptureCheck, MujocoPlant
 from ..spatial import quat_xyzw_from_rotation, quat_xyzw_to_wxyz
+
+log = logging.getLogger(__name__)
 
 NS = 1_000_000_000  # Basilisk's clock counts nanoseconds
 DYNAMICS_PROCESS_PRIORITY = 200  # higher runs first at a tick: the dynamics, then ...
@@ -149,6 +155,43 @@ def without_tool_handle_contact(xml: str) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def _doubles(address: int, k: int) -> np.ndarray:
+    """The ``k`` doubles at ``address`` (a Basilisk message payload) as a numpy array: a view,
+    written and read in place."""
+    return np.ctypeslib.as_array((ctypes.c_double * k).from_address(address))
+
+
+_PTR, _LONG = ctypes.c_void_p, ctypes.c_int64
+
+
+def _vector_at(address: int) -> tuple[int, int]:
+    """``(data address, size)`` of the C++ ``std::vector<double>`` at ``address`` (GCC's layout:
+    begin, end, end of storage)."""
+    begin, end = _PTR.from_address(address).value or 0, _PTR.from_address(address + 8).value or 0
+    return begin, (end - begin) // 8 if end >= begin and begin % 8 == 0 and end % 8 == 0 else -1
+
+
+def _column_at(address: int) -> tuple[int, int]:
+    """``(data address, size)`` of the dynamic Eigen column (``VectorXd``) at ``address``."""
+    return _PTR.from_address(address).value or 0, _LONG.from_address(address + 8).value
+
+
+class _InPlace:
+    """Basilisk's per-tick message traffic through the payloads' memory
+    (``Message.getPayloadAddress``) instead of SWIG's per-call wrappers: the command payloads
+    written in place (a subscriber reads its author's payload), the state (two Eigen columns)
+    and the constraint forces (one ``std::vector`` of the reactions payload) copied with
+    ``memmove``. Each part is checked against the SWIG path before it is used (sizes first, then
+    the values: :meth:`BasiliskPlant._check_in_place`); a part that does not check out keeps the
+    SWIG path (logged)."""
+
+    def __init__(self):
+        self.commands = None  # [force (3), torque (3), one (1) per joint and wheel]: views
+        self.gravity_gradient = None  # one view (3) per body
+        self.state = None  # the state payload's address
+        self.reactions = None  # (the reactions payload's address, the constraint forces' offset)
+
+
 def mrp_from_rotation(R: np.ndarray) -> np.ndarray:
     """Modified Rodrigues parameters ``sigma = e tan(theta / 4)`` of the body-to-world rotation
     ``R`` (Basilisk's attitude ``sigma_BN``), the short one (``|sigma| <= 1``)."""
@@ -160,7 +203,10 @@ class BasiliskPlant:
     """Basilisk simulation of servicer and client (see the module docstring).
 
     The arguments are those of :class:`~orbitgrasp.plants.mujoco.MujocoPlant` (``substeps`` and the
-    MuJoCo integrator do not apply: Basilisk's RK4 takes one step per control period).
+    MuJoCo integrator do not apply: Basilisk's integrator takes one step per control period),
+    and ``integrator``: Basilisk's, ``"RK4"`` or ``"RK2"`` (second-order Runge-Kutta: 2 forward evaluations per
+    step instead of 4; on SIM the two fly the mission within the engine-parity tolerances of the
+    MuJoCo plant: README, Basilisk and orbit).
     """
 
     def __init__(
@@ -175,6 +221,7 @@ class BasiliskPlant:
         grasp_envelope: float = 0.15,
         orbit=None,
         gravity_gradient: bool = True,
+        integrator: str = "RK4",
     ):
         messaging, reactions, integrators, bsk_mujoco, base_class = _basilisk()
         self._messaging = messaging
@@ -196,7 +243,10 @@ class BasiliskPlant:
         dyn = self.sim.CreateNewProcess("dynamics", DYNAMICS_PROCESS_PRIORITY)
         dyn.addTask(self.sim.CreateNewTask("dynamics", self._dt_ns))
         self.scene = bsk_mujoco.MJScene(self.xml)
-        self._integrator = integrators.svIntegratorRK4(self.scene)  # (kept: the scene does not own it)
+        if integrator not in ("RK4", "RK2"):
+            raise ValueError(f"Basilisk's integrator must be 'RK4' or 'RK2', not {integrator!r}")
+        self.integrator = integrator
+        self._integrator = getattr(integrators, f"svIntegrator{integrator}")(self.scene)  # (kept: the scene does not own it)
         self.scene.setIntegrator(self._integrator)
         self.scene.extraEoMCall = True  # output messages (state, forces) of the step's final state
         self.sim.AddModelToTask("dynamics", self.scene, 200)
@@ -230,12 +280,14 @@ class BasiliskPlant:
         self._reactions_reader = messaging.MJJointReactionsMsgReader()
         self._reactions_reader.subscribeTo(self.reactions.reactionForcesOutMsg)
         self._weld = self.scene.getEquality("grasp")
+        self._in_place = _InPlace()  # (checked at reset and at the first grasped sync)
         # orbit: point-mass gravity on every body, the gravity-gradient torque per body
         self.orbit = orbit
         self._ref_cache = (None, None)  # (t, (r_ref, v_ref))
         self._circular = None
         if orbit is not None and orbit.eccentricity == 0.0:
             self._circular = (*orbit.state_vectors(0.0), orbit.mean_motion)
+        self._mu = None if orbit is None else float(orbit.mu)
         self._gg_msgs, self._gg_payloads, self._gg_bodies = [], [], []
         self.gg_torques = np.zeros((0, 3))  # last gravity-gradient torques (N m, world axes), per body
         self.gg_peak = 0.0  # N m: the largest of them on any body so far
@@ -263,6 +315,7 @@ class BasiliskPlant:
         self._gg_every = max(1, int(round(GRAVITY_GRADIENT_PERIOD / self.control_period)))
         self._fsw_task = None
         self._initialized = False
+        self._state_checked = False
         self._t_ns = 0
         self.grasped = False
         self._nq, self._nv = self.mirror.model.nq, self.mirror.model.nv
@@ -336,6 +389,95 @@ class BasiliskPlant:
         self.mirror.reset(base_rotation, base_position, q_arm, client_rotation, client_position, client_twist_local)
         self.apply_zero()
         self._write_gravity_gradient(0)
+        self._check_in_place()
+
+    def _check_in_place(self) -> None:
+        """Enable the in-place message traffic (:class:`_InPlace`) where it reads and writes what
+        SWIG does: commands and gravity-gradient torques (after :meth:`reset`'s SWIG writes: the
+        messages' headers say written), the state (its sizes, then at the first tick its values)."""
+        ip = self._in_place
+        views = [_doubles(self._force_msg.getPayloadAddress(), 3), _doubles(self._torque_msg.getPayloadAddress(), 3)]
+        views += [_doubles(m.getPayloadAddress(), 1) for m in self._joint_msgs]
+        probe = np.arange(1.0, 7.0 + self.n + self.r)
+        self.write_generalized(probe)  # (through SWIG: ip.commands is None)
+        seen = np.concatenate([v for v in views])
+        back = np.concatenate([self._force_msg.read().force_S, self._torque_msg.read().torque_S,
+                               [m.read().input for m in self._joint_msgs]])
+        if np.array_equal(seen, probe) and np.array_equal(back, probe):
+            ip.commands = views
+        else:
+            log.info("Basilisk: the command messages keep SWIG's writes (their payloads are not where expected)")
+        self.apply_zero()
+        if self._gg_msgs:
+            gv = [_doubles(m.getPayloadAddress(), 3) for m in self._gg_msgs]
+            if all(np.array_equal(v, m.read().torque_S) for v, m in zip(gv, self._gg_msgs)):
+                ip.gravity_gradient = gv
+        a = self.scene.stateOutMsg.getPayloadAddress()
+        if self.scene.stateOutMsg.getPayloadSize() >= 32:  # Eigen columns qpos, qvel first (checked at the first sync)
+            ip.state = a
+
+    def _read_state(self, d) -> None:
+        """Basilisk's state message into the mirror's ``qpos``, ``qvel`` (in place if checked)."""
+        a = self._in_place.state
+        if a is not None:
+            (pq, rq), (pv, rv) = _column_at(a), _column_at(a + 16)
+            if (rq, rv) == (self._nq, self._nv) and pq and pv and not self._state_checked:
+                ctypes.memmove(d.qpos.ctypes.data, pq, 8 * self._nq)
+                ctypes.memmove(d.qvel.ctypes.data, pv, 8 * self._nv)
+                self._read_state_swig(d, check=True)
+                return
+            if (rq, rv) == (self._nq, self._nv) and pq and pv:
+                ctypes.memmove(self._qpos_address, pq, 8 * self._nq)
+                ctypes.memmove(self._qvel_address, pv, 8 * self._nv)
+                return
+            if self._t_ns > 0 or rq:  # (before the first step the message is empty)
+                log.info("Basilisk: the state message is read through SWIG (its payload does not start with two columns of the model's sizes)")
+                self._in_place.state = None
+        self._read_state_swig(d)
+
+    def _read_state_swig(self, d, check: bool = False) -> None:
+        st = self._state_reader()
+        qpos, qvel = st.qpos, st.qvel  # (column vectors: lists of 1-lists)
+        if len(qpos) != self._nq or len(qvel) != self._nv:
+            raise RuntimeError(f"Basilisk's scene has nq = {len(qpos)}, nv = {len(qvel)}; the MuJoCo mirror "
+                               f"{self._nq}, {self._nv}: not the same model")
+        q = np.fromiter(chain.from_iterable(qpos), float, self._nq)
+        v = np.fromiter(chain.from_iterable(qvel), float, self._nv)
+        if check:  # the in-place copy just made
+            if np.array_equal(d.qpos, q) and np.array_equal(d.qvel, v):
+                self._state_checked = True
+                self._qpos_address, self._qvel_address = d.qpos.ctypes.data, d.qvel.ctypes.data
+            else:
+                log.info("Basilisk: the state message is read through SWIG (its in-place copy differs)")
+                self._in_place.state = None
+        d.qpos[:] = q
+        d.qvel[:] = v
+
+    def _read_constraint_forces(self, d) -> None:
+        """The client free joint's block of Basilisk's joint-space constraint forces into the
+        mirror's ``qfrc_constraint`` (what :meth:`MujocoPlant.interface_wrench` reads; the rest of
+        it is the mirror's own); in place once a vector of the reactions payload checked out."""
+        cd, ip = self.mirror.client_dof, self._in_place
+        if ip.reactions is not None:
+            begin, size = _vector_at(ip.reactions[0] + ip.reactions[1])
+            if size == self._nv and begin:
+                ctypes.memmove(self._qfrc_constraint_address + 8 * cd, begin + 8 * cd, 48)
+                return
+            ip.reactions = False
+        forces = np.fromiter(self._reactions_reader().constraintForces, float, self._nv)
+        if ip.reactions is None:  # the first time: which vector of the payload is it?
+            a = self.reactions.reactionForcesOutMsg.getPayloadAddress()
+            k = self.reactions.reactionForcesOutMsg.getPayloadSize() // 24
+            found = [o for o in range(0, 24 * k, 24)
+                     if _vector_at(a + o)[1] == self._nv and _vector_at(a + o)[0]
+                     and np.array_equal(_doubles(_vector_at(a + o)[0], self._nv), forces)]
+            if len(found) == 1 and np.abs(forces).max() > 0:
+                ip.reactions = (a, found[0])
+                self._qfrc_constraint_address = d.qfrc_constraint.ctypes.data
+            else:
+                log.info("Basilisk: the constraint forces are read through SWIG (no single vector of the payload matches)")
+                ip.reactions = False
+        d.qfrc_constraint[cd : cd + 6] = forces[cd : cd + 6]
 
     def reference_orbit(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Origin of W in the simulation frame: ``(r_ref(t), v_ref(t))`` (m, m/s) on the reference
@@ -365,14 +507,8 @@ class BasiliskPlant:
         With ``monitor`` (and a step since the last call) the mirror ends the period: the
         impulses' second half and its monitor (else the compiled loop does:
         :meth:`orbitgrasp.fastloop.CompiledLoop.period_end`)."""
-        st = self._state_reader()
         d = self.mirror.data
-        qpos, qvel = st.qpos, st.qvel  # (column vectors: lists of 1-lists)
-        if len(qpos) != self._nq or len(qvel) != self._nv:
-            raise RuntimeError(f"Basilisk's scene has nq = {len(qpos)}, nv = {len(qvel)}; the MuJoCo mirror "
-                               f"{self._nq}, {self._nv}: not the same model")
-        d.qpos[:] = np.fromiter(chain.from_iterable(qpos), float, self._nq)
-        d.qvel[:] = np.fromiter(chain.from_iterable(qvel), float, self._nv)
+        self._read_state(d)
         d.time = t_ns / NS
         if self.orbit is not None:  # into the free-falling frame W
             r, v = self.reference_orbit(d.time)
@@ -387,7 +523,7 @@ class BasiliskPlant:
             raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {d.time:.6f} s")
         mujoco.mj_forward(self.mirror.model, d)
         if self.grasped:
-            d.qfrc_constraint[:] = np.fromiter(self._reactions_reader().constraintForces, float, self._nv)
+            self._read_constraint_forces(d)
         if stepped and monitor:  # the end of a control period: the impulses' second half, the monitor
             mirror = self.mirror
             mirror._accumulate_impulse(self.control_period, True)
@@ -406,16 +542,20 @@ class BasiliskPlant:
         b = self._gg_body_index
         Ri = d.ximat[b].reshape(-1, 3, 3)
         I_world = (Ri * m.body_inertia[b][:, None, :]) @ Ri.transpose(0, 2, 1)  # principal inertia in world axes
-        tau = gravity_gradient_torque(self.orbit.mu, r_ref + d.xipos[b], I_world)  # world axes, (k, 3)
+        tau = gravity_gradient_torque(self._mu, r_ref + d.xipos[b], I_world)  # world axes, (k, 3)
         self.gg_torques[:] = tau
         self.gg_peak = max(self.gg_peak, float(np.sqrt((tau * tau).sum(axis=1)).max()))
         tau_body = np.einsum("kji,kj->ki", d.xmat[b].reshape(-1, 3, 3), tau)  # the origin sites' axes
+        if self._in_place.gravity_gradient is not None:
+            for view, tb in zip(self._in_place.gravity_gradient, tau_body):
+                view[:] = tb
+            return
         for writer, payload, tb in zip(self._gg_writers, self._gg_payloads, tau_body.tolist()):
             payload.torque_S = tb
             writer(payload, 0, t_ns)
 
     def step(self) -> None:
-        """Advance one control period (Basilisk's RK4, one step), then read the new state."""
+        """Advance one control period (one step of Basilisk's integrator), then read the new state."""
         self._require_reset()
         t_next = self._t_ns + self._dt_ns
         self.sim.ConfigureStopTime(t_next)
@@ -437,6 +577,13 @@ class BasiliskPlant:
         """Write a clipped generalized command ``[f_b; tau_b; joints; wheels]`` (base axes; the
         compiled loop's, which clipped it on the mirror's data and keeps its impulses) to the
         actuators, held until the next write."""
+        views = self._in_place.commands
+        if views is not None:
+            views[0][:] = u[0:3]
+            views[1][:] = u[3:6]
+            for view, x in zip(views[2:], u[6:].tolist()):
+                view[0] = x
+            return
         t, mid = self._t_ns, 0
         u = u.tolist()
         self._force_payload.force_S = u[0:3]

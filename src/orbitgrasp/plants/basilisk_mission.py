@@ -3,7 +3,7 @@
 :func:`run_basilisk_mission` builds a :class:`~orbitgrasp.plants.basilisk.BasiliskPlant` and a
 Python ``SysModel`` (:class:`ControllerModule`) that runs at the control rate in a
 flight-software process of lower priority than the dynamics process: at every tick ``t_k``
-Basilisk first integrates the scene from ``t_{k-1}`` to ``t_k`` (RK4) with the command written
+Basilisk first integrates the scene from ``t_{k-1}`` to ``t_k`` (its integrator) with the command written
 at ``t_{k-1}``, then the module reads the state of ``t_k`` (state message, joint constraint
 forces), checks the capture, steps the controller and writes the new command to the actuator
 messages (zero-order hold until ``t_{k+1}``). This is the step of the MuJoCo mission loop
@@ -54,12 +54,12 @@ def build_basilisk_plant(scenario: Scenario, client=None, orbit=None) -> Basilis
     sim = scenario.spec.simulation
     if sim.physics_substeps != 1:
         raise ScenarioError(scenario.source, "simulation.physics_substeps",
-                            "1 on the Basilisk engine (Basilisk's RK4 takes one step per control period)")
+                            "1 on the Basilisk engine (Basilisk's integrator takes one step per control period)")
     return BasiliskPlant(
         scenario.servicer, client or scenario.plant_client, control_period=sim.control_period_s,
         thruster_force_limit=scenario.thruster_force_limit, thruster_torque_limit=scenario.thruster_torque_limit,
         weld_time_constant=sim.weld_time_constant_s, weld_damping_ratio=sim.weld_damping_ratio,
-        grasp_envelope=scenario.spec.contact.grasp_envelope_m, orbit=orbit,
+        grasp_envelope=scenario.spec.contact.grasp_envelope_m, orbit=orbit, integrator=sim.basilisk_integrator,
     )
 
 

@@ -1,6 +1,6 @@
 """The Basilisk engine against the MuJoCo plant on SIM (issue 19): parity and realtime factors.
 
-    python benchmarks/basilisk.py --json basilisk.json [--duration S] [--segment S] [--orbit]
+    python benchmarks/basilisk.py --json basilisk.json [--duration S] [--segment S] [--orbit] [--integrator RK2]
 
 Keys of the JSON file:
   realtime_factor         {mujoco_python, mujoco_compiled, basilisk}: lists, one per repetition,
@@ -15,6 +15,9 @@ Keys of the JSON file:
   orbit_effect            {at_time_s, client_drift_over_approach_m, base_drift_over_approach_m,
                           max_gravity_gradient_torque_Nm}: positions in W at the end of the approach
                           (or of the run), orbit minus no orbit (with --orbit)
+  cpu_realtime_factor     as realtime_factor, simulated s per CPU s of this process (what a busy
+                          shared machine changes less)
+  integrator              Basilisk's ([simulation] basilisk_integrator, --integrator)
   machine                 cpu count, load average at the start, versions
 """
 
@@ -26,6 +29,7 @@ import os
 import platform
 import statistics
 import sys
+import time
 
 import numpy as np
 
@@ -37,6 +41,7 @@ def main(argv=None) -> int:
     ap.add_argument("--segment", type=float, default=10.0, help="length of the back-to-back timing runs, s")
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--orbit", action="store_true", help="also fly SIM in a 500 km orbit on Basilisk")
+    ap.add_argument("--integrator", default="RK4", choices=("RK4", "RK2"), help="Basilisk's integrator")
     args = ap.parse_args(argv)
 
     from orbitgrasp import load_scenario
@@ -44,17 +49,26 @@ def main(argv=None) -> int:
     from orbitgrasp.orbit import OrbitSpec
     from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
 
-    sc = load_scenario("sim")
+    sc = load_scenario("sim", {"simulation": {"basilisk_integrator": args.integrator}})
     out: dict = {"machine": {"cpus": os.cpu_count(), "load_average": os.getloadavg(), "platform": platform.platform(),
-                             "python": sys.version.split()[0]}}
+                             "python": sys.version.split()[0]}, "integrator": args.integrator}
     rtf: dict[str, list[float]] = {"mujoco_python": [], "mujoco_compiled": [], "basilisk": []}
+    cpu: dict[str, list[float]] = {k: [] for k in rtf}
+
+    def timed(key, fly):
+        c = time.process_time()
+        res = fly()
+        rtf[key].append(res.metrics["realtime_factor"])
+        cpu[key].append(args.segment / (time.process_time() - c))
+
     for _ in range(args.repeat):
-        rtf["mujoco_python"].append(run_mission(sc, duration=args.segment, loop="python").metrics["realtime_factor"])
-        rtf["mujoco_compiled"].append(run_mission(sc, duration=args.segment, loop="auto").metrics["realtime_factor"])
-        rtf["basilisk"].append(run_basilisk_mission(sc, duration=args.segment).metrics["realtime_factor"])
+        timed("mujoco_python", lambda: run_mission(sc, duration=args.segment, loop="python"))
+        timed("mujoco_compiled", lambda: run_mission(sc, duration=args.segment, loop="auto"))
+        timed("basilisk", lambda: run_basilisk_mission(sc, duration=args.segment))
     out["realtime_factor"] = rtf
+    out["cpu_realtime_factor"] = cpu
     out["basilisk_to_python_loop"] = statistics.median(b / p for b, p in zip(rtf["basilisk"], rtf["mujoco_python"]))
-    print("realtime factors over", args.segment, "s:", rtf, flush=True)
+    print("realtime factors over", args.segment, "s:", rtf, "per CPU s:", cpu, flush=True)
 
     rm = run_mission(sc, duration=args.duration, loop="auto")
     rb = run_basilisk_mission(sc, duration=args.duration)

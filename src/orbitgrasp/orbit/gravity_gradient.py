@@ -36,9 +36,13 @@ def gravity_gradient_torque(mu: float, r: np.ndarray, inertia: np.ndarray, rotat
     r = np.asarray(r, dtype=float)
     if rotation is not None:
         r = np.einsum("...ji,...j->...i", np.asarray(rotation, dtype=float), r)  # R^T r
-    R = np.sqrt(np.einsum("...i,...i->...", r, r))
-    if not np.all(np.isfinite(R)) or np.any(R <= 0.0):
+    R = np.sqrt((r * r).sum(axis=-1))
+    if not (np.isfinite(R).all() and (R > 0.0).all()):
         raise ValueError(f"the distance to the central body must be positive and finite, not {R}")
     u = r / R[..., None]
-    Iu = np.einsum("...ij,...j->...i", np.asarray(inertia, dtype=float), u)
-    return (3.0 * mu / R**3)[..., None] * np.cross(u, Iu)
+    Iu = (np.asarray(inertia, dtype=float) @ u[..., None])[..., 0]
+    # u x Iu, by components (numpy's cross costs more than the rest on the Basilisk plant's 13 bodies)
+    ux, uy, uz = u[..., 0], u[..., 1], u[..., 2]
+    vx, vy, vz = Iu[..., 0], Iu[..., 1], Iu[..., 2]
+    cross = np.stack([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx], axis=-1)
+    return (3.0 * mu / R**3)[..., None] * cross

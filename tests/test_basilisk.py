@@ -331,6 +331,35 @@ def test_the_message_traffic_in_place_is_swigs(sim):
     np.testing.assert_array_equal(bp.mirror.data.qfrc_constraint[cd : cd + 6], swig)
 
 
+def test_the_swig_fallback_of_the_in_place_traffic_flies_the_same(sim):
+    """Where a part of the in-place traffic does not check out the plant keeps SWIG's path: with
+    every part switched to it, 0.1 s pushed through a perfect-capture grasp gives the same wrist
+    wrenches, bit for bit."""
+    from orbitgrasp.plants.basilisk_mission import build_basilisk_plant
+
+    probe = build_plant(sim)
+    R_C = probe.data.site_xmat[probe.ee_site].reshape(3, 3) @ sim.client.grasp_rotation.T
+    p_C = probe.data.site_xpos[probe.ee_site] - R_C @ sim.client.grasp_translation
+    wrenches = []
+    for swig in (False, True):
+        bp = build_basilisk_plant(sim)
+        _initial(bp, sim, R_C, p_C, np.zeros(6))
+        if swig:
+            bp._in_place.commands = bp._in_place.state = bp._in_place.gravity_gradient = None
+            bp._in_place.reactions = False
+        bp.close_grasp()
+        w = []
+        for _ in range(100):
+            m = bp.measure()
+            w.append(m.wrist_wrench)
+            bp.apply(Command(np.array([20.0, 0.0, 0.0]), np.zeros(3), -50.0 * (m.joint_positions - sim.q0_arm), np.zeros(bp.r)))
+            bp.step()
+        assert bool(bp._in_place.reactions) is not swig
+        wrenches.append(np.array(w))
+    assert np.abs(wrenches[1]).max() > 0.01
+    np.testing.assert_array_equal(wrenches[0], wrenches[1])
+
+
 def test_unsupported_settings_are_clear_errors(sim):
     from orbitgrasp.errors import ScenarioError
     from orbitgrasp.plants.basilisk_mission import run_basilisk_mission

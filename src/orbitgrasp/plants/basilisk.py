@@ -458,20 +458,20 @@ class BasiliskPlant:
         mirror's ``qfrc_constraint`` (what :meth:`MujocoPlant.interface_wrench` reads; the rest of
         it is the mirror's own); in place once a vector of the reactions payload checked out."""
         cd, ip = self.mirror.client_dof, self._in_place
-        if ip.reactions is not None:
+        if ip.reactions:  # (None: not yet found, False: SWIG's path)
             begin, size = _vector_at(ip.reactions[0] + ip.reactions[1])
             if size == self._nv and begin:
                 ctypes.memmove(self._qfrc_constraint_address + 8 * cd, begin + 8 * cd, 48)
                 return
             ip.reactions = False
         forces = np.fromiter(self._reactions_reader().constraintForces, float, self._nv)
-        if ip.reactions is None:  # the first time: which vector of the payload is it?
+        if ip.reactions is None and np.abs(forces).max() > 0:  # which vector of the payload is it?
             a = self.reactions.reactionForcesOutMsg.getPayloadAddress()
             k = self.reactions.reactionForcesOutMsg.getPayloadSize() // 24
             found = [o for o in range(0, 24 * k, 24)
                      if _vector_at(a + o)[1] == self._nv and _vector_at(a + o)[0]
                      and np.array_equal(_doubles(_vector_at(a + o)[0], self._nv), forces)]
-            if len(found) == 1 and np.abs(forces).max() > 0:
+            if len(found) == 1:
                 ip.reactions = (a, found[0])
                 self._qfrc_constraint_address = d.qfrc_constraint.ctypes.data
             else:

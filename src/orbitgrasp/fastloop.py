@@ -335,9 +335,9 @@ class CompiledLoop:
         ctrl, plant = self.ctrl, self.plant
         post = ctrl.phase == POST_GRASP
         window = self._window is not None and not post
-        refs, last_ref = self._references(count)
         sn = self.sensors
         times = np.fromiter(self._step_times(count), float, count) if sn is not None or window else self._none
+        refs, last_ref = self._references(count)
         if sn is not None:
             sn.reserve(count)
             normals = sn.block

@@ -8,17 +8,22 @@ at ``t_{k-1}``, then the module reads the state of ``t_k`` (state message, joint
 forces), checks the capture, steps the controller and writes the new command to the actuator
 messages (zero-order hold until ``t_{k+1}``). This is the step of the MuJoCo mission loop
 (:func:`orbitgrasp.mission.run_mission`, its Python path) in Basilisk's scheduler, with the same
-sensors, capture test, logged columns (:func:`orbitgrasp.mission._record`) and metrics
+sensors, capture window (:class:`orbitgrasp.mission.CaptureWindow`, the same object type and
+code), logged columns (:func:`orbitgrasp.mission._record`) and metrics
 (:func:`orbitgrasp.analysis.metrics.compute_metrics`), so the result is a
 :class:`~orbitgrasp.mission.MissionResult` like the MuJoCo mission's.
 
 The controller's plain steps (those of :meth:`orbitgrasp.fastloop.CompiledLoop.plain_steps`:
-after the first step of a phase, outside the capture window) run in C++: the compiled mission
-loop on the plant's MuJoCo mirror (measurement from the mirror's data, the controller with its
-QPs, the clipping), stopped before its plant step; the clipped command goes to Basilisk's
-actuators. The other steps, and every step where the compiled loop does not apply, take the
-Python step (:func:`orbitgrasp.mission.control_step`); both fly the same mission
-(``tests/test_basilisk.py``).
+after the first step of a phase; the capture window's checks and hand-over included) run in
+C++: the compiled mission loop on the plant's MuJoCo mirror (measurement from the mirror's data,
+the controller with its QPs, the clipping), stopped before its plant step
+(:meth:`~orbitgrasp.fastloop.CompiledLoop.held_step`); the clipped command goes to Basilisk's
+actuators, and the period's impulses and monitor (clearance, joint limits) are the loop's too
+(:meth:`~orbitgrasp.fastloop.CompiledLoop.period_end` at the next tick). Their bookkeeping (log
+peaks, counters, impulses, clearance) waits in the loop until the next log row or Python step,
+as the MuJoCo mission's blocks of plain steps do. The other steps, and every step where the
+compiled loop does not apply, take the Python step (:func:`orbitgrasp.mission.control_step`);
+both fly the same mission (``tests/test_basilisk.py``).
 
 ``orbitgrasp run ... --engine basilisk`` (or ``[simulation] engine = "basilisk"``) flies this
 through :func:`orbitgrasp.mission.run_mission`; campaigns with ``engine = "basilisk"`` build one

@@ -210,7 +210,11 @@ def _compiled_step(ctrl, plant, sensors, F_max):
     from ..errors import LoopUnavailableError
     from ..fastloop import CompiledLoop, unavailable_reason
 
+    from ..control import compiled
+
     why = unavailable_reason(ctrl, plant.mirror, sensors)
+    if why is None and not getattr(compiled._core, "LOOP_HAS_PERIODS", False):  # (period_start, period_end)
+        why = "orbitgrasp._core's loop is older than the Basilisk driver (rebuild: python setup.py build_ext --inplace)"
     if why is None:
         try:
             return CompiledLoop(ctrl, plant.mirror, F_max, sensors)

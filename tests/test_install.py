@@ -53,7 +53,11 @@ def test_wheel_installs_and_runs_its_core_without_a_compiler(tmp_path):
         purelib = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                  check=True, capture_output=True, text=True).stdout.strip()
         deps = sorted({str(Path(p)) for p in __import__("site").getsitepackages()})
-        (Path(purelib) / "orbitgrasp_test_deps.pth").write_text("\n".join(deps) + "\n")
+        # and the lines of their own .pth files but this tree's editable install (e.g. the pin
+        # wheel's `import cmeel_pth`, which puts Pinocchio's prefix on the path)
+        hooks = [line for d in deps for f in sorted(Path(d).glob("*.pth")) if "orbitgrasp" not in f.name
+                 for line in f.read_text().splitlines() if line.strip() and not line.startswith("#")]
+        (Path(purelib) / "orbitgrasp_test_deps.pth").write_text("\n".join(deps + hooks) + "\n")
     subprocess.run([str(py), "-m", "pip", "install", "--no-deps", "--no-index", "-q", str(wheels[0])], check=True)
     # no compiler anywhere on the PATH: only the venv's scripts
     bindir = tmp_path / "bin"

@@ -201,6 +201,9 @@ def test_cli_summary_of_a_flight_run_shows_the_estimate_and_the_paper_column_it_
     text = summary_table(m, "sim-flight", run_meta(load_scenario("sim_flight"), m))
     assert "client estimate error at capture, position" in text and "4.60e-04" in text and "8.10e-04" in text
     assert "its max over the approach, attitude" in text
-    # the verdict's Table III lines against that column too (2.2e-4 m > SIM's 1.9e-5 m: a failure)
-    assert "FAIL  approach EE position error <= Table III" in text and "has no 'sim-flight' column" not in text
+    # the verdict: the paper's SIM column is ideal sensing, so no Table III claim for a flight run
+    # extending SIM (2.2e-4 m is not a failure against SIM's 1.9e-5 m); hil_hardware against HIL
+    assert "FAIL  approach EE position error <= Table III" not in text and "has no 'sim-flight' column" in text
+    hil = summary_table(m, "hil_hardware", run_meta(load_scenario("hil_hardware"), m))
+    assert "approach EE position error <= Table III" in hil and "has no 'hil_hardware' column" not in hil
     assert "client estimate" not in summary_table({"outcome": "captured", "captured": True}, "sim", {})

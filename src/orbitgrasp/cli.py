@@ -140,7 +140,10 @@ def summary_table(metrics: dict, scenario_name: str, meta: dict | None = None, l
     for h in m.get("joint_limit_hits") or []:
         lines.append(f"JOINT LIMIT: {h['joint']} at its {h['side']} limit from t = {_fmt(h['first_t_s'])} s")
     force_qp, torque_qp = qp_switches(meta)
-    checks = paper_verdict(m, column, tau_b_max=tau, force_qp=force_qp, torque_qp=torque_qp)
+    # the verdict against the column only where the paper flew real sensors (HIL, on hardware):
+    # its SIM column assumes ideal sensing, so a flight-sensing SIM run has no Table III claims
+    judged = column if column == "hil" else scenario_name
+    checks = paper_verdict(m, judged, tau_b_max=tau, force_qp=force_qp, torque_qp=torque_qp)
     lines.append(f"verdict against the paper's claims: {overall(checks)}")
     lines += ["  " + ln for ln in verdict_lines(checks)]
     return "\n".join(lines)

@@ -316,8 +316,8 @@ def test_sim_pulsed_meets_the_goals(shipped):
     "with the rigid grasp weld (model/mjcf.py WELD_IMPEDANCE) the capture transient leaves 1.2 N s in the "
     "stack; coasting after the hold-off (t = 30.4 s) the base drifts at 3 mm/s around the held client and "
     "the joints stay at 0.11-0.23 deg/s with no valve open, then 11 N bursts at t = 86.3 and 105.4 s: not "
-    "settled (docs/assumptions.md Sec. 15, 'With the rigid weld'); no deadband level of 0.03-0.2 fixes "
-    "both sim_pulsed and hard/pulsed_noise"))
+    "settled (docs/assumptions.md Sec. 15, 'With the rigid weld'); of the post-grasp arming levels 0.03-0.2 "
+    "only 0.11 passes both scenarios (130 and 200 s, not 300 s), its neighbours 0.1 and 0.12 fail: no cure"))
 def test_sim_pulsed_joints_settle_within_one_and_a_half_times_the_ideal(shipped):
     """(With the post-grasp hold-off, docs/assumptions.md Sec. 15: no pulse after it, so the joints
     stay below 0.1 deg/s if the transient leaves little momentum; with the rigid weld it does not.)"""

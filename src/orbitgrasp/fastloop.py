@@ -266,7 +266,7 @@ class CompiledLoop:
         n = ctrl.n
         out = (np.empty((count, 3, 3)), np.empty((count, 3)), np.empty((count, 6)), np.empty((count, 6)),
                np.empty((count, n)), np.empty((count, n)), np.empty((count, n)))
-        if ctrl._ref_core is not None:  # the block's references in one call (csrc/reference.hpp)
+        if ctrl._ref_core is not None and ctrl.phase != POST_GRASP:  # the approach's references in one call (csrc/reference.hpp; post-grasp: the excitation's, below)
             ctrl._ref_core.fill(self._measured_times(count, times), *out)
             return out, TaskReference(*(x[-1].copy() for x in out))
         ref = None

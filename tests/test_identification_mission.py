@@ -144,3 +144,39 @@ def test_five_seconds_after_the_grasp_the_estimate_meets_the_issue_bounds():
     assert m["client_id_mass_error_rel"] < 0.02 and m["client_id_com_error_m"] < 0.01, m
     assert m["client_id_inertia_error_rel"] < 0.05, m
     assert m["post_grasp_max_force_ratio"] <= 1.03 and m["post_grasp_max_torque_ratio"] <= 1.03
+
+
+def test_the_compiled_loop_follows_the_excitation_after_the_grasp(monkeypatch):
+    """Every post-grasp reference the compiled loop hands its core during the excitation is the
+    controller's (``UnifiedController.reference``: the excited set-point), not the approach
+    trajectory's compiled one (a merge regression: the inertia's excitation never reached the
+    plant and hard/uncertain_client's inertia stayed 18.6 % off)."""
+    from orbitgrasp import fastloop
+    from orbitgrasp.control.unified import POST_GRASP
+    from orbitgrasp.mission import run_mission
+
+    sc = load_scenario(SCENARIO)
+    ctrl = UnifiedController.from_scenario(sc)
+    seen = []
+    orig = fastloop.CompiledLoop._references
+
+    def spy(self, count, times=None):
+        out, ref = orig(self, count, times)
+        if self.ctrl.phase == POST_GRASP and self.ctrl._excitation is not None:
+            seen.append((self._measured_times(count, times) if len(out[0]) == count else None, out))
+        return out, ref
+
+    monkeypatch.setattr(fastloop.CompiledLoop, "_references", spy)
+    r = run_mission(sc, controller=ctrl, duration=23.0, loop="compiled")
+    assert r.metrics["captured"] and ctrl._excitation is not None
+    exc, checked, moved = ctrl._excitation, 0, 0.0
+    for ts, out in seen:
+        if ts is None:
+            continue
+        for i, t in enumerate(ts):
+            want = ctrl.reference(t)
+            for got, w in zip(out, (want.R_e, want.p_e, want.v_e, want.a_e)):
+                assert np.allclose(got[i], w, rtol=0, atol=1e-9), (t, got[i], w)
+            checked += 1
+            moved = max(moved, float(np.abs(exc.theta(t)).max()))
+    assert checked > 100 and moved > 0.1 * exc.A, (checked, moved)

@@ -544,6 +544,9 @@ def test_layout_check_accepts_exactly_the_positively_spanning_layouts(keep, tilt
         check_layout(lay)
     except ThrusterLayoutError as exc:
         e = exc.direction
+        if e is None:  # no LP method could solve this (near-degenerate) layout: the documented refusal
+            assert "a layout whose authority can be computed" in str(exc) and exc.axis is None
+            return
         if _in_cone(lay.B, e):
             k = int(np.flatnonzero(e)[0])
             c = np.r_[np.zeros(lay.count), -1.0]

@@ -50,6 +50,7 @@ SUMMARY_ROWS = [
     ("thruster_pulses", "thruster pulses, all thrusters", "-"),
     ("thruster_pulses_per_s", "pulses per s, busiest thruster", "1/s"),
     ("thruster_pulses_per_s_at_rest", "  the same, the stack at rest", "1/s"),
+    ("thruster_hold_off_time_s", "thruster hold-off from (mission time)", "s"),
     ("propellant_kg", "propellant (hydrazine)", "kg"),
     ("total_impulse_Ns", "total thruster impulse", "Ns"),
     ("thruster_torque_period_max_Nm", "max thruster torque, valve-period mean", "Nm"),
@@ -59,7 +60,7 @@ SUMMARY_ROWS = [
 ]
 _OPTIONAL_ROWS = {"post_grasp_stack_settling_time_s", "min_clearance_m", "joint_limit_hits",
                   "post_grasp_peak_body_angular_momentum_Nms", "thruster_pulses", "thruster_pulses_per_s",
-                  "thruster_pulses_per_s_at_rest", "propellant_kg", "total_impulse_Ns", "thruster_torque_period_max_Nm",
+                  "thruster_pulses_per_s_at_rest", "thruster_hold_off_time_s", "propellant_kg", "total_impulse_Ns", "thruster_torque_period_max_Nm",
                   "thrust_force_error_rms_N", "thrust_torque_error_rms_Nm", "client_estimate_position_error_m",
                   "client_estimate_attitude_error_deg", "client_estimate_position_error_max_m",
                   "client_estimate_attitude_error_max_deg"}  # shown when the run has them

@@ -304,7 +304,7 @@ def run_mission(
         j = (k // every + 1) * every
         if pulsed is not None:
             j = min(j, pulsed.next_change(k))
-        if ident is not None and plant.grasped:
+        if ident is not None and (plant.grasped or ident.pre_grasp):  # (before the grasp: FreeMotionCoM's twists)
             j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
 
@@ -355,7 +355,7 @@ def run_mission(
                         valves(k - 1)
                     meas_logged = plant.measure()
                     log_rows(k - 1, meas_logged, cmd)
-                    if ident is not None and plant.grasped:  # (the block ends on the identification grid too)
+                    if ident is not None and (plant.grasped or ident.pre_grasp):  # (the block ends on the identification grid too)
                         ident.at_step(k - 1, meas_logged, fast.wrench_sum(), measured=False)
                     if fast.plant_step() == fastloop.DIVERGED:
                         plant_diverged(PlantDivergedError(f"the plant state is not finite at t = {plant.time:.6f} s"))
@@ -387,7 +387,7 @@ def run_mission(
         cmd = control_step(ctrl, plant, sensors, meas, rec, F_max)
         if pulsed is not None and pulsed.is_period_start(k):
             valve_period(k, cmd)
-        if ident is not None and meas.grasped:
+        if ident is not None and (meas.grasped or ident.pre_grasp):
             ident.at_step(k, meas, None if fast is None else fast.wrench_sum())
         log_rows(k, meas, cmd)
         if not step_plant():

@@ -208,6 +208,7 @@ class ClientIdentificationSpec(_Strict):
     mass_rel_std: Positive = Field(0.01, description="the model switches when std(m)/m is below this ...")
     com_std_m: Positive = Field(0.005, description="... and the CoM's std below this")
     inertia_rel_std: Positive = Field(0.025, description="the inertia is confident when its relative std is below this")
+    pre_grasp_com: bool = Field(True, description="before the grasp, bound the client's CoM from its measured free motion (white-noise client sensors)")
 
 
 class ClientSpec(_Strict):

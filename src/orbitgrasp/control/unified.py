@@ -35,8 +35,8 @@ from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_fro
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
 from ..model.uncertainty import ClientUncertainty
 from ..ports import Command, Measurement
-from ..sensing.identification import (ClientIdentifier, Excitation, IdentificationConfig, InertialEstimate, MeanRegressor,
-                                      params_from_body)
+from ..sensing.identification import (ClientIdentifier, Excitation, FreeMotionCoM, IdentificationConfig, InertialEstimate,
+                                      MeanRegressor, params_from_body)
 from ..reference import (ApproachTrajectory, ClientMotionPredictor, CompiledApproach, FrameMotion, JointTrajectory,
                          quintic_blend)
 from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_quat_xyzw
@@ -254,6 +254,8 @@ class UnifiedController:
         self.client_estimate: InertialEstimate | None = None  # the estimate the controller switched to
         self.client_id_time: float | None = None  # s after the grasp when the switch began (None: never)
         self.last_client_estimate: InertialEstimate | None = None
+        self._com_pre = self._pre_grasp_com_estimator()  # the CoM from the client's free motion (or None)
+        self._com_pre_bound: tuple[np.ndarray, np.ndarray] | None = None  # its interval at the grasp (center, half)
         if self._set_nominal is not None and self._set_bodies is not self._set_nominal:
             self.set_client_set(self._set_nominal)  # (a new mission starts from the nominal set)
             self._set_nominal = self._set_bodies
@@ -350,6 +352,55 @@ class UnifiedController:
                 center = p_e + Excitation.CENTER * (com - p_e)
                 self._excitation = Excitation(self._post_ref, center, m.t + idc.settle_time, idc.excitation_time,
                                               idc.excitation)
+            self._use_pre_grasp_com()
+
+    # ----------------------------------------------------------------------------------------
+    # Before the grasp: the client's CoM from its free motion (issue 16; FreeMotionCoM)
+    def _pre_grasp_com_estimator(self) -> FreeMotionCoM | None:
+        idc, u = self.config.identification, self.config.client_uncertainty
+        if idc is None or not idc.pre_grasp_com or u is None or not np.any(u.com > 0):
+            return None
+        d_max = float(np.linalg.norm(np.asarray(self.client_desc.body.com, float)) + np.linalg.norm(u.com))
+        return FreeMotionCoM(idc.client_velocity_noise, idc.client_rate_noise, idc.client_attitude_noise, d_max)
+
+    def observe_client(self, t: float, R: np.ndarray, v_body: np.ndarray, w_body: np.ndarray) -> None:
+        """Before the grasp: one measured client twist (attitude ``R``, the body origin's velocity
+        and the rates, body axes) for the CoM estimate of :class:`FreeMotionCoM` (the mission's
+        :class:`IdentificationFeed` calls it every ``identification.period``)."""
+        if self._com_pre is not None and self.phase == APPROACH:
+            self._com_pre.add(t, R, v_body, w_body)
+
+    def _use_pre_grasp_com(self) -> None:
+        """At the grasp: the declared CoM bounds intersected with the free-motion estimate +-
+        ``set_sigma`` standard deviations (:meth:`FreeMotionCoM.interval`) become the robust
+        set's CoM bounds, and the post-grasp model's CoM the interval's center (mass and inertia
+        stay the nominal ones until the F/T estimate is used)."""
+        est, u0 = self._com_pre, self.config.client_uncertainty
+        if est is None or est.samples < 4:
+            return
+        b0 = self.client_desc.body
+        k = self.config.identification.set_sigma
+        center, half, ok = est.interval(k, np.asarray(b0.com, float), u0.com)
+        d, P = est.estimate()
+        if not ok:
+            log.warning("client CoM from its free motion (%s m, std %s m) is outside the declared bounds: not used",
+                        np.round(d, 4), np.round(np.sqrt(np.diag(P)), 4))
+            return
+        body = RigidBody(b0.mass, center, np.asarray(b0.inertia, float))
+        u = ClientUncertainty(u0.mass, u0.principal_moi, half, u0.axes)
+        if self._set_bodies is not None:
+            try:
+                bodies = u.cover(body)
+            except DescriptionError as exc:
+                log.warning("client CoM from its free motion: set not usable (%s): not used", exc)
+                return
+            self.set_client_set(bodies)
+        c = self.client_desc
+        self._set_post_grasp_model(ClientDescription(body, c.grasp_rotation, c.grasp_translation, c.half_extents))
+        self._com_pre_bound = (center.copy(), half.copy())
+        self._id_used = dict(m=b0.mass, c=center.copy(), I=np.asarray(b0.inertia, float), w=u.width, cs=center.copy())
+        log.info("client CoM from its free motion before the grasp (%d twists): %s m, set bounds +-%s m (declared +-%s)",
+                 est.samples, np.round(center, 4), np.round(half, 4), np.round(u0.com, 4))
 
     # ----------------------------------------------------------------------------------------
     # Identification after the grasp and the switch of the post-grasp model (issue 16)
@@ -433,11 +484,24 @@ class UnifiedController:
         w0 = u0.width
         w1 = np.where(w0 > 0, np.minimum(w0, w_est), w_est)
         w1[7:10] = w0[7:10]
+        cs1 = c1.copy()  # the set's CoM center (the model's, unless the free-motion bound below cuts it)
+        if self._com_pre_bound is not None:  # two independent bounds on the CoM: their intersection
+            cp, hp = self._com_pre_bound
+            lo, hi = np.maximum(c1 - w1[4:7], cp - hp), np.minimum(c1 + w1[4:7], cp + hp)
+            if np.all(lo <= hi):
+                cs1, w1[4:7] = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            else:  # (they contradict each other: the hull of both, within the declared bounds)
+                c_nom = np.asarray(b0.com, float)
+                lo = np.maximum(np.minimum(c1 - w1[4:7], cp - hp), c_nom - w0[4:7])
+                hi = np.minimum(np.maximum(c1 + w1[4:7], cp + hp), c_nom + w0[4:7])
+                cs1, w1[4:7] = 0.5 * (lo + hi), 0.5 * (hi - lo)
+                log.warning("client CoM: the F/T estimate and the free-motion bound disagree; the set takes both")
         u = self._id_used
-        out = dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0, sets=None)
+        out = dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0, sets=None,
+                   cs=(u.get("cs", u["c"]), cs1))
         if self._set_bodies is not None:  # the set's cover at both ends (the blend interpolates them, below)
             try:
-                B1 = ClientUncertainty(w1[0], w1[1:4], w1[4:7], w1[7:10]).cover(RigidBody(est.mass, c1, 0.5 * (I1 + I1.T)))
+                B1 = ClientUncertainty(w1[0], w1[1:4], w1[4:7], w1[7:10]).cover(RigidBody(est.mass, cs1, 0.5 * (I1 + I1.T)))
             except DescriptionError:
                 B1 = None
             if B1 is not None and len(B1) == len(self._set_bodies):
@@ -453,7 +517,7 @@ class UnifiedController:
         b["s"] = s
         if s >= 1.0:
             self._blend = None
-            self._id_used = dict(m=b["m"][1], c=b["c"][1], I=b["I"][1], w=b["w"][1])
+            self._id_used = dict(m=b["m"][1], c=b["c"][1], I=b["I"][1], w=b["w"][1], cs=b["cs"][1])
             log.info("post-grasp model: the identified client from t = %.3f s", t)
 
     def _use_client(self, b: dict, s: float) -> None:
@@ -476,8 +540,9 @@ class UnifiedController:
                                            (1 - s) * x.inertia + s * y.inertia) for x, y in zip(B0, B1)])
         elif self._set_bodies is not None:  # (the covers differ in size: the cover of the interpolated widths)
             w = (1 - s) * b["w"][0] + s * b["w"][1]
+            cs = (1 - s) * b["cs"][0] + s * b["cs"][1]  # (the set's CoM center: the model's, or cut by the free-motion bound)
             try:
-                bodies = ClientUncertainty(w[0], w[1:4], w[4:7], w[7:10]).cover(body)
+                bodies = ClientUncertainty(w[0], w[1:4], w[4:7], w[7:10]).cover(RigidBody(body.mass, cs, body.inertia))
             except DescriptionError as exc:
                 log.warning("identified client set not usable (%s): the set stays", exc)
                 bodies = None
@@ -847,6 +912,12 @@ def _identification(scenario) -> IdentificationConfig | None:
         blend_time=idn.blend_time_s, set_sigma=idn.set_sigma,
         rule=ConfidenceRule(idn.mass_rel_std, idn.com_std_m, idn.inertia_rel_std),
         force_noise_N=spec.sensors.force_noise_N, torque_noise_Nm=spec.sensors.torque_noise_Nm,
+        # (flight-like sensing: the client's twist comes from a filter, not white noise: no free-motion CoM)
+        pre_grasp_com=idn.pre_grasp_com and spec.sensors.flight is None,
+        client_velocity_noise=spec.sensors.client_velocity_noise_m_s,
+        client_rate_noise=math.radians(spec.sensors.client_rate_noise_deg_s),
+        client_attitude_noise=math.radians(spec.sensors.client_attitude_noise_deg),
+        client_rate_scale=spec.sensors.client_rate_scale,
     )
 
 

@@ -84,6 +84,7 @@ from ..spatial import exp_so3, skew
 NP = 10  # inertial parameters
 MARGIN = 1e-6  # smallest eigenvalue of a projected pseudo-inertia, relative to its largest
 MIN_SIGMA = 1e-3  # N or Nm: floor of the declared F/T noise (a noise-free scenario still weighs samples)
+MIN_VELOCITY_SIGMA = 1e-4  # m/s: floor of the client velocity noise of FreeMotionCoM (a noise-free scenario)
 
 # (row, col) of the strictly lower off-diagonal entries of the 4x4 log-Cholesky factor
 _TRIL = [(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (3, 2)]
@@ -520,6 +521,13 @@ class IdentificationConfig:
         rule: the :class:`ConfidenceRule` that decides the switch.
         force_noise_N, torque_noise_Nm: the F/T sensor's noise per reading (the scenario's
             ``[sensors]``, one reading per control step).
+        pre_grasp_com: before the grasp, estimate the client's CoM from its measured free
+            motion (:class:`FreeMotionCoM`, one twist per ``period``) and, at the grasp, start the
+            post-grasp model and the robust set from it (the set's CoM bounds: the declared ones
+            intersected with the estimate +- ``set_sigma`` standard deviations).
+        client_velocity_noise, client_rate_noise, client_attitude_noise, client_rate_scale: the
+            client sensors' white noise per reading (m/s, rad/s, rad) and rate scale of
+            ``[sensors]`` (the twists handed to :class:`FreeMotionCoM` are the plant's with them).
     """
 
     period: float = 0.01
@@ -533,6 +541,11 @@ class IdentificationConfig:
     rule: ConfidenceRule = ConfidenceRule()
     force_noise_N: float = 0.0
     torque_noise_Nm: float = 0.0
+    pre_grasp_com: bool = True
+    client_velocity_noise: float = 0.0
+    client_rate_noise: float = 0.0
+    client_attitude_noise: float = 0.0
+    client_rate_scale: float = 1.0
 
 
 class Excitation:
@@ -628,6 +641,128 @@ class MeanRegressor:
         self.identifier.update_rows(Y, w, weight=readings)
 
 
+class FreeMotionCoM:
+    """The client's CoM in its body frame from its measured free motion *before* the grasp.
+
+    A camera (or the scenario's client sensors) measures the client's body frame: the pose of
+    its geometry, where the handle is, not of its CoM. Before the grasp the client is a free
+    rigid body, so its CoM moves with a constant velocity (in orbit, relative motion adds a
+    nearly constant acceleration over the approach), while the body frame's origin ``o``,
+    ``d`` from the CoM in body axes (``c = o + R d``), circles around it:
+
+        v_o(t) = v_c + a_c (t - t_0) - R(t) [w(t)]x d                                   (FM)
+
+    (``v_o``: the origin's velocity, world axes; ``R``: the client's attitude; ``w``: its body
+    rates), linear in ``z = [d; v_c; a_c]``. Each measured twist adds three rows to weighted
+    least squares in information form, without a prior: the estimate is the data's alone, so it
+    is independent of the declared set it is intersected with (:meth:`interval`) and of the
+    post-grasp F/T estimate.
+
+    * **Noise in the regressor.** The rates in ``[w]x`` are measured too (errors in variables):
+      their noise ``n`` adds ``E[[n]x^T [n]x] = 2 sigma_w^2 I`` per row to the information about
+      ``d``, information that is not in the data, and would make a direction the motion does
+      not excite (along a steady spin axis) look identified with a small, false sigma, and pull
+      its estimate to zero. :meth:`estimate` subtracts that expectation (corrected least squares,
+      consistent) from the information about ``d`` with the nuisance ``v_c, a_c`` eliminated, and
+      calls a direction observed only if what is left exceeds 6 times the subtraction's own
+      spread (``sqrt(N) 2 sigma_w^2``). Along an unobserved direction ``u`` the estimate is 0
+      and the truth within ``+-d_max`` (the largest offset of the declared set), so ``P`` gets
+      ``d_max^2 u u^T``: an axis along it keeps the declared bound (:meth:`interval`), an axis
+      with a small part ``u_j`` of it a ``|u_j| d_max`` more.
+    * **Noise of a row**: the twist's declared white noise (floored at
+      :data:`MIN_VELOCITY_SIGMA`, so a noise-free scenario still states a finite precision) plus
+      what the rate and attitude noise make of the largest ``|d|`` of the set;
+      ``s^2 = max(1, RSS/dof)`` inflates the covariance when the residuals are larger (model
+      error, an unplanned contact).
+    * Not handled: a scale error of the rates (``[sensors] client_rate_scale``) is the same data as
+      a scaled ``d`` (no residual shows it), so the controller does not use the estimate then.
+    """
+
+    UNOBSERVED = 1e12  # m^2: the variance of a direction the motion does not excite (no d_max given)
+
+    def __init__(self, velocity_noise: float = 0.0, rate_noise: float = 0.0, attitude_noise: float = 0.0,
+                 d_max: float = 0.0):
+        sv = max(float(velocity_noise), MIN_VELOCITY_SIGMA)
+        self.sigma2 = sv * sv + (float(d_max) * float(rate_noise)) ** 2  # attitude: see add()
+        self.rate2 = float(rate_noise) ** 2
+        self.attitude_noise = float(attitude_noise)
+        self.d_max = float(d_max)
+        self.A = np.zeros((9, 9))
+        self.g = np.zeros(9)
+        self.yWy = 0.0
+        self.noise_info = 0.0  # sum over rows of 2 sigma_r^2 / s_row^2: the regressor noise's share of A_dd
+        self.noise_info2 = 0.0  # (its squares: the share's spread)
+        self.samples = 0
+        self.t0: float | None = None
+
+    def add(self, t: float, R: np.ndarray, v_body: np.ndarray, w_body: np.ndarray) -> None:
+        """One measured twist: attitude ``R`` (body to world), the origin's velocity ``v_body``
+        and the rates ``w_body``, both in body axes (``Measurement.client_twist``)."""
+        R = np.asarray(R, float)
+        w = np.asarray(w_body, float)
+        y = R @ np.asarray(v_body, float)
+        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(w)) and math.isfinite(t)):
+            return
+        if self.t0 is None:
+            self.t0 = float(t)
+        Phi = np.hstack([-R @ skew(w), np.eye(3), (float(t) - self.t0) * np.eye(3)])
+        # the attitude noise turns R [w]x d by about |w| |d| sigma_theta, and [w]x by |w| sigma_theta
+        wa2 = (float(np.linalg.norm(w)) * self.attitude_noise) ** 2
+        s2 = self.sigma2 + wa2 * self.d_max**2
+        self.A += Phi.T @ Phi / s2
+        self.g += Phi.T @ y / s2
+        self.yWy += float(y @ y) / s2
+        ni = 2.0 * (self.rate2 + wa2) / s2
+        self.noise_info += ni
+        self.noise_info2 += ni * ni
+        self.samples += 1
+
+    def estimate(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(d, cov_d)``: the CoM offset from the body origin (body axes, m) and its covariance
+        (3 x 3; ``d_max^2`` along a direction the motion does not excite, :attr:`UNOBSERVED`
+        without a ``d_max``)."""
+        unobserved = np.eye(3) * self.UNOBSERVED
+        if self.samples < 4:
+            return np.zeros(3), unobserved
+        A, g = self.A, self.g
+        Axx = A[3:, 3:] + 1e-12 * np.trace(A[3:, 3:]) / 6 * np.eye(6)
+        K = np.linalg.solve(Axx, A[3:, :3])
+        Ad = A[:3, :3] - A[:3, 3:] @ K  # the information about d, v_c and a_c eliminated
+        gd = g[:3] - K.T @ g[3:]
+        Ad = 0.5 * (Ad + Ad.T) - self.noise_info * np.eye(3)  # corrected for the rates' noise
+        lam, V = np.linalg.eigh(Ad)
+        floor = 6.0 * math.sqrt(self.noise_info2) + 1e-9 * max(float(lam[-1]), 0.0)
+        obs = lam > floor
+        if not np.any(obs):
+            return np.zeros(3), unobserved
+        Vo, lo = V[:, obs], lam[obs]
+        d = Vo @ ((Vo.T @ gd) / lo)
+        # residuals with the nuisance fitted at this d
+        x = np.linalg.solve(Axx, g[3:] - A[3:, :3] @ d)
+        z = np.concatenate([d, x])
+        dof = 3 * self.samples - 3 - 6
+        rss = self.yWy - 2.0 * g @ z + z @ A @ z
+        s2 = max(1.0, rss / dof) if dof > 0 else 1.0
+        P = s2 * (Vo / lo) @ Vo.T
+        if not np.all(obs):  # d's part along an unobserved direction u is 0 here, in truth within +-d_max
+            Vu = V[:, ~obs]
+            P += (self.d_max**2 if self.d_max > 0 else self.UNOBSERVED) * (Vu @ Vu.T)
+        return d, 0.5 * (P + P.T)
+
+    def interval(self, k: float, center: np.ndarray, half: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Per body axis, the declared bound ``center +- half`` intersected with the estimate
+        ``+- k`` standard deviations: ``(new center, new half-width, ok)``; ``ok`` False (and the
+        declared bound returned) if the two do not overlap on some axis: the data contradict the
+        declaration (not used)."""
+        d, P = self.estimate()
+        c0, h0 = np.asarray(center, float), np.asarray(half, float)
+        sd = np.sqrt(np.maximum(np.diag(P), 0.0))
+        lo, hi = np.maximum(c0 - h0, d - k * sd), np.minimum(c0 + h0, d + k * sd)
+        if np.any(lo > hi):
+            return c0.copy(), h0.copy(), False
+        return 0.5 * (lo + hi), 0.5 * (hi - lo), True
+
+
 IDENTIFICATION_METRICS = ("client_id_mass_error_rel", "client_id_com_error_m", "client_id_inertia_error_rel", "client_id_time_s")
 
 
@@ -665,7 +800,8 @@ class IdentificationFeed:
         self.sigma = np.array([idc.force_noise_N] * 3 + [idc.torque_noise_Nm] * 3, float)
         self.rng = np.random.default_rng(seed + 16)
         self.true_params: np.ndarray | None = None
-        self._last = self._added = -1
+        self._last = self._added = self._last_pre = -1
+        self.rng_pre = np.random.default_rng(seed + 17)  # (the client twists' noise before the grasp)
         self._sum = np.zeros(6)
         self._count = 0
 
@@ -702,6 +838,7 @@ class IdentificationFeed:
         ``meas``'s (False: the compiled loop ran it, it is in ``compiled``). The mean (noisy) is
         handed over when a sample is due."""
         if not meas.grasped:
+            self._before_grasp(k, meas)
             return
         if compiled is not None:
             self._sum += np.asarray(compiled[0], float)
@@ -720,6 +857,29 @@ class IdentificationFeed:
         self._sum[:] = 0.0
         self._count = 0
         self.ctrl.identify(dataclasses.replace(meas, wrist_wrench=w), readings=n)
+
+    @property
+    def pre_grasp(self) -> bool:
+        """The controller takes the client's twists before the grasp (:class:`FreeMotionCoM`)."""
+        return getattr(self.ctrl, "_com_pre", None) is not None
+
+    def _before_grasp(self, k: int, meas) -> None:
+        """Every ``period`` before the grasp: the client's measured twist and attitude (the
+        plant's, with the client sensors' declared noise, an own random stream) for the
+        controller's :class:`FreeMotionCoM`."""
+        if not self.pre_grasp or k % self.every or k == self._last_pre:
+            return
+        from ..spatial import rotation_from_quat_xyzw
+
+        self._last_pre = k
+        idc = self.ctrl.config.identification
+        R = rotation_from_quat_xyzw(meas.client_quaternion)
+        if idc.client_attitude_noise > 0:
+            R = R @ exp_so3(self.rng_pre.normal(0.0, idc.client_attitude_noise, 3))
+        tw = np.asarray(meas.client_twist, float)
+        v = tw[:3] + self.rng_pre.normal(0.0, 1.0, 3) * idc.client_velocity_noise
+        w = idc.client_rate_scale * tw[3:] + self.rng_pre.normal(0.0, 1.0, 3) * idc.client_rate_noise
+        self.ctrl.observe_client(meas.t, R, v, w)
 
     def metrics(self) -> dict:
         """``client_id_*``: errors of the estimator's last estimate (the model uses it, or one

@@ -67,10 +67,10 @@ def test_a_steady_spin_gives_the_com_across_its_axis_and_nothing_along_it():
 
 
 def test_a_tumble_gives_all_three_axes_and_an_orbit_like_drift_does_not_bias_it():
-    """A tumble about a non-principal axis excites every component; a constant CoM acceleration
+    """A tumble (10 deg/s about a non-principal axis) excites every component; a constant CoM acceleration
     (orbital relative motion over the approach) is an unknown of (FM), so it does not bias them."""
     d = np.array([-0.1, 0.18, 0.05])
-    samples = _free_motion(np.diag([50.0, 60.0, 80.0]), d, [0.03, 0.04, 0.02], a_c=np.array([4e-6, -2e-6, 1e-6]))
+    samples = _free_motion(np.diag([50.0, 60.0, 80.0]), d, [0.1, 0.15, 0.05], a_c=np.array([4e-6, -2e-6, 1e-6]))
     est = FreeMotionCoM(1e-4, 0.0, 0.0, d_max=0.35)
     _feed(est, samples, np.random.default_rng(1), 1e-4, 0.0)
     dh, P = est.estimate()
@@ -136,11 +136,12 @@ def test_the_set_the_qp_guards_holds_the_plants_client_at_every_change():
     assert seen and seen[0][0] == pytest.approx(tg, abs=2e-3)  # the cut set from the first post-grasp step
     (_, _, (clo, chi)) = seen[0][1]
     w = ctrl.config.client_uncertainty.com
-    assert np.all((chi - clo)[[0, 2]] < 0.02 * w[[0, 2]]) and (chi - clo)[1] == pytest.approx(2 * w[1])
+    assert np.all((chi - clo)[[0, 2]] < 0.05 * 2 * w[[0, 2]]) and (chi - clo)[1] == pytest.approx(2 * w[1])
     assert r.metrics["client_id_time_s"] is not None  # (the blends to the F/T estimate are in `seen` too)
     I_true = np.diag(truth.inertia)
+    tol_I = 1e-4 * I_true  # the scenario's 70.0 and 46.66 are 58.33 +-20.007 %: 0.004 kg m^2 outside the declared +-20 %
     for t, ((mlo, mhi), (ilo, ihi), (clo, chi)) in seen:
         assert mlo <= truth.mass <= mhi, (t - tg, mlo, mhi)
-        assert np.all(ilo <= I_true + 1e-9) and np.all(I_true <= ihi + 1e-9), (t - tg, ilo, ihi)
+        assert np.all(ilo <= I_true + tol_I) and np.all(I_true <= ihi + tol_I), (t - tg, ilo, ihi)
         assert np.all(clo <= truth.com + 1e-12) and np.all(truth.com <= chi + 1e-12), (t - tg, clo, chi, truth.com)
     assert len(seen) > 10

@@ -66,7 +66,9 @@ readings with the F/T noise of ``[sensors]``), :class:`MeanRegressor` turns them
 the period-mean Newton-Euler equations (no measured acceleration) after the grasp interface's
 transient, and ``UnifiedController.identify`` switches the post-grasp model and the robust
 force QP's set to the estimate by a blend once its mass and CoM are confident (docs/theory.md,
-"In the mission").
+"In the mission"). Before the grasp the feed hands the controller the client's measured twists
+every period, and :class:`FreeMotionCoM` bounds the client's CoM from its free motion: the robust
+set the QP guards from the first post-grasp step, when the interaction force peaks, is cut to it.
 """
 
 from __future__ import annotations

@@ -254,8 +254,11 @@ def run_mission(
     ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
     pulsed = _pulsed_thrusters(scenario, plant)
 
+    def stack():  # the momentum dump's estimate (actuation/dump.py): what the controller measured, its stack model
+        return ctrl.stack_momentum(_seen_measurement(sensors, plant))
+
     def valve_period(k, cmd):  # on/off thrusters: the period that starts at step k (actuation/pulsed.py)
-        plant.set_thrust(pulsed.new_period(k, plant.time, cmd.base_force, cmd.base_torque), pulsed.saturated)
+        plant.set_thrust(pulsed.new_period(k, plant.time, cmd.base_force, cmd.base_torque, stack), pulsed.saturated)
         rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
 
     def valves(k):  # the valve pattern of step k within its period (a valve may have closed)
@@ -371,7 +374,7 @@ def run_mission(
         t = meas.t
         if window.check(plant, t, before_close):
             if pulsed is not None:
-                _pulsed_after_grasp(pulsed, scenario.spec.servicer.thrusters, k)
+                _pulsed_after_grasp(pulsed, scenario.spec.servicer.thrusters, k, ctrl)
             meas = plant.measure()
             if ident is not None:
                 ident.grasped(meas)
@@ -432,12 +435,24 @@ def run_mission(
     )
 
 
-def _pulsed_after_grasp(pulsed, spec, k: int) -> None:
+def _pulsed_after_grasp(pulsed, spec, k: int, ctrl) -> None:
     """The on/off thrusters' post-grasp settings (``[servicer.thrusters]``) from step ``k``, the grasp."""
     if spec.post_grasp_deadband_fraction is not None:
         pulsed.set_deadband(spec.post_grasp_deadband_fraction)
     if spec.post_grasp_hold_off_s is not None:
         pulsed.set_hold_off(k, spec.post_grasp_hold_off_s, spec.post_grasp_hold_off_fraction)
+    if spec.post_grasp_momentum_dump:  # (within eq. 25's thruster-torque box)
+        pulsed.set_dump(ctrl.torque_qp.tau_b_max)
+
+
+def _seen_measurement(sensors, plant):
+    """What the controller measured at the last control step: the oldest row of the sensor
+    model's delay buffer (sensing/noise.py), or the plant's measurement without noise and delay.
+    Flight sensing (estimators) has no such row: the plant's measurement (documented fallback,
+    docs/assumptions.md Sec. 15)."""
+    if type(sensors) is SensorModel and sensors.active and int(sensors.state[0]) > 0:
+        return sensors.decode(sensors.delay[0])
+    return plant.measure()
 
 
 def _pulsed_thrusters(scenario: Scenario, plant):

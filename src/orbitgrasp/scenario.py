@@ -128,6 +128,9 @@ class ThrusterSpec(_Strict):
                           "becomes post_grasp_hold_off_fraction for the rest of the mission (default: never)")
     post_grasp_hold_off_fraction: Annotated[float, Field(ge=0.0, lt=1.0)] | None = Field(
         None, description="pulsed: the arming level of the hold-off, a fraction of f_max (with post_grasp_hold_off_s)")
+    post_grasp_momentum_dump: bool = Field(
+        False, description="pulsed, with the hold-off: when it begins, remove the stack's estimated linear momentum "
+                           "with planned pulses first (orbitgrasp.actuation.dump)")
 
     @model_validator(mode="after")
     def _layout_for_pulsed(self):
@@ -140,6 +143,8 @@ class ThrusterSpec(_Strict):
             raise ValueError("layout, the deadband fractions and the hold-off are for model = 'pulsed' (model is 'ideal')")
         if (self.post_grasp_hold_off_s is None) != (self.post_grasp_hold_off_fraction is None):
             raise ValueError("post_grasp_hold_off_s and post_grasp_hold_off_fraction go together")
+        if self.post_grasp_momentum_dump and self.post_grasp_hold_off_s is None:
+            raise ValueError("post_grasp_momentum_dump begins with the hold-off: it needs post_grasp_hold_off_s")
         return self
 
 

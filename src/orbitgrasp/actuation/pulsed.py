@@ -41,6 +41,7 @@ METRIC_KEYS = (
     "thruster_pulses", "thruster_pulses_per_s", "thruster_pulses_per_s_at_rest", "propellant_kg", "total_impulse_Ns", "thruster_duty_cycle_mean", "thruster_duty_cycle_max",
     "thrust_force_error_rms_N", "thrust_force_error_max_N", "thrust_torque_error_rms_Nm", "thrust_torque_error_max_Nm",
     "thruster_torque_period_max_Nm", "thrust_saturated_periods", "valve_periods", "thruster_hold_off_time_s",
+    "thruster_dump_rounds", "thruster_dump_impulse_Ns", "thruster_dump_residual_Ns", "thruster_dump_end_s",
 )
 
 
@@ -75,6 +76,7 @@ class PulsedThrusters:
         self._zero = np.zeros(layout.count)
         self._hold = None  # the pending hold-off (set_hold_off): (quiet since step, quiet steps, arming fraction)
         self.hold_off_time = None  # s: when the hold-off began
+        self.dump = None  # the momentum dump that begins with the hold-off (set_dump; actuation/dump.py)
         self.periods: list[tuple] = []  # (t, commanded wrench (6,), realized mean wrench (6,), exact, on-times (N,))
 
     def set_deadband(self, fraction: float) -> None:
@@ -91,19 +93,45 @@ class PulsedThrusters:
         mission, from the period that starts then (:attr:`hold_off_time`)."""
         self._hold = (int(k), int(round(float(quiet_s) / self.dt)), float(fraction))
 
+    def set_dump(self, torque_limit, **kwargs) -> None:
+        """Begin the hold-off with a momentum dump (:class:`~orbitgrasp.actuation.dump.MomentumDump`,
+        ``torque_limit``: the thrusters' torque box of eq. (25), N m): while it is active,
+        :meth:`new_period` needs ``stack`` and flies the dump's plans instead of the command."""
+        from .dump import MomentumDump
+
+        self.dump = MomentumDump(self.layout, self.dt, torque_limit, **kwargs)
+
+    @property
+    def needs_stack(self) -> bool:
+        """The dump is measuring or firing: :meth:`new_period` reads its ``stack`` estimate."""
+        return self.dump is not None and self.dump.active
+
     # ------------------------------------------------------------------------------------------
     def is_period_start(self, k: int) -> bool:
         return k % self.P == 0
 
-    def new_period(self, k: int, t: float, force, torque) -> np.ndarray:
+    def new_period(self, k: int, t: float, force, torque, stack=None) -> np.ndarray:
         """Start the period at step ``k`` (time ``t``) for the commanded base force and torque;
-        the thrusts of step ``k``."""
+        the thrusts of step ``k``. ``stack``: the dump's estimate of the stack (a callable,
+        :class:`~orbitgrasp.actuation.dump.MomentumDump`), read only while :attr:`needs_stack`.
+        In a period the dump fires, its plan is flown and recorded as the period's command."""
         if self._hold is not None and k >= self._hold[0] + self._hold[1]:  # quiet long enough: the hold-off
             self.set_deadband(self._hold[2])
             self._hold = None
             self.hold_off_time = t
-        a = self.allocator.allocate(force, torque)
-        tau = self.modulator.step(a.forces)
+            if self.dump is not None:
+                self.dump.start(t)
+        plan = self.dump.period(t, stack) if self.needs_stack else None
+        if plan is not None:
+            tau = plan
+            a = None
+            realized = self.layout.B @ (self.layout.max_force * tau) / self.modulator.T
+            force, torque = realized[:3], realized[3:]  # (the plan's wrench, rounded: what was commanded)
+        else:
+            a = self.allocator.allocate(force, torque)
+            tau = self.modulator.step(a.forces)
+            if self.needs_stack and tau.any():
+                self.dump.restart_measurement()
         self.k0 = k
         self.on_steps = np.rint(tau / self.dt).astype(np.int64)
         if self._hold is not None and self.on_steps.any():  # (the quiet time counts from the end of this pulse)
@@ -111,7 +139,7 @@ class PulsedThrusters:
         ends = self.on_steps[self.on_steps > 0]
         self.next_close = k + int(ends.min()) if ends.size else k + self.P  # the first valve to close
         realized = self.layout.B @ (self.layout.max_force * tau) / self.modulator.T
-        self.periods.append((t, np.concatenate([force, torque]), realized, a.exact, tau))
+        self.periods.append((t, np.concatenate([force, torque]), realized, True if a is None else a.exact, tau))
         return self.thrust_at(k)
 
     def thrust_at(self, k: int) -> np.ndarray:
@@ -155,6 +183,8 @@ class PulsedThrusters:
         out = dict.fromkeys(METRIC_KEYS)
         out["valve_periods"] = n
         out["thruster_hold_off_time_s"] = self.hold_off_time
+        if self.dump is not None:
+            out.update(self.dump.metrics())
         t = np.array([p[0] for p in self.periods])
         duration = t_end - t[0] if n else 0.0
         if n == 0 or duration <= 0:

@@ -182,6 +182,7 @@ class UnifiedController:
         if config.force_model == "robust-set":
             self._set_bodies = (config.client_uncertainty or ClientUncertainty()).cover(client.body)
         self._set_nominal = self._set_bodies
+        self._com_data: dict = {}  # (stack_momentum's pinocchio data of the model it last read)
         self.torque_qp = TorqueRedistributionQP(
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
@@ -554,6 +555,22 @@ class UnifiedController:
         a = cross3(dw, r) + cross3(w, cross3(w, r))
         return FrameMotion(Rc @ c.grasp_rotation, np.asarray(m.client_position, float) + r,
                            np.concatenate([v, w]), np.concatenate([a, dw]))
+
+    def stack_momentum(self, m: Measurement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The phase model's linear momentum from a measurement (not part of the control law: the
+        on/off thrusters' momentum dump reads it, actuation/dump.py): ``(p, R_WB, c)`` with ``p``
+        the total linear momentum (N s, world axes; post-grasp: servicer and client as grasped,
+        eq. 6's model), ``R_WB`` the base attitude and ``c`` the model's centre of mass from the
+        base origin (m, base axes)."""
+        q, v = self._checked_state(m)
+        model = (self._dyn_sc if self.phase == POST_GRASP else self._dyn_s).servicer.model
+        data = self._com_data.get(id(model))
+        if data is None:
+            self._com_data = {id(model): (data := model.createData())}
+        pin.centerOfMass(model, data, q, v)
+        R = rotation_from_quat_xyzw(m.base_quaternion)
+        c = R.T @ (np.asarray(data.com[0]) - np.asarray(m.base_position, float))
+        return data.mass[0] * np.asarray(data.vcom[0]), R, c
 
     def client_state_from_servicer(self, q: np.ndarray, v: np.ndarray, t_s) -> tuple[np.ndarray, np.ndarray]:
         """Post-grasp: client ``(q_c, v_c)`` from the servicer state, ``v_c = J_c^-1 J_e v_s`` (eq. 4)."""

@@ -36,8 +36,8 @@ alternates two states until the momentum is gone:
    thruster), not by half a minimum impulse bit.
 
 The next measurement then sees what the rounding and the model left, and fires again if that is
-above the tolerance. The defaults: ``n_avg`` = 1 s of valve periods, ``tolerance`` = 5 on-time
-quanta of the largest thruster (``5 f_max dt``; 0.11 N s on ``sim_pulsed``), 4 rounds,
+above the tolerance. The defaults: ``n_avg`` = 1 s of valve periods, ``tolerance`` = 2 on-time
+quanta of the largest thruster (``2 f_max dt``; 0.044 N s on ``sim_pulsed``), 4 rounds,
 ``torque_share`` = 0.5.
 """
 
@@ -54,7 +54,7 @@ from .thrusters import ThrusterLayout
 AVERAGE_S = 1.0
 ROUNDS = 4
 TORQUE_SHARE = 0.5
-TOLERANCE_QUANTA = 5
+TOLERANCE_QUANTA = 2
 
 
 def plan_on_times(layout: ThrusterLayout, impulse: np.ndarray, control_period: float) -> np.ndarray | None:

@@ -44,7 +44,7 @@ def test_the_hold_off_settings_go_together_and_only_with_pulsed_thrusters():
     assert (t.post_grasp_hold_off_s, t.post_grasp_hold_off_fraction) == (5.0, 0.5)
     with pytest.raises(ScenarioError, match="go together"):
         load_scenario("sim_pulsed", {"servicer": {"thrusters": {"post_grasp_hold_off_s": None}}})
-    with pytest.raises(ScenarioError, match="hold-off are for model = 'pulsed'"):
+    with pytest.raises(ScenarioError, match="hold-off and the dump are for model = 'pulsed'"):
         load_scenario("sim", {"servicer": {"thrusters": {"post_grasp_hold_off_s": 5.0, "post_grasp_hold_off_fraction": 0.5}}})
     with pytest.raises(ScenarioError, match="post_grasp_hold_off_s"):
         load_scenario("sim_pulsed", {"servicer": {"thrusters": {"post_grasp_hold_off_s": 0.0}}})
@@ -312,17 +312,16 @@ def test_sim_pulsed_meets_the_goals(shipped):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "with the rigid grasp weld (model/mjcf.py WELD_IMPEDANCE) the capture transient leaves 1.2 N s in the "
-    "stack; coasting after the hold-off (t = 30.4 s) the base drifts at 3 mm/s around the held client and "
-    "the joints stay at 0.11-0.23 deg/s with no valve open, then 11 N bursts at t = 86.3 and 105.4 s: not "
-    "settled (docs/assumptions.md Sec. 15, 'With the rigid weld'); of the post-grasp arming levels 0.03-0.2 "
-    "only 0.11 passes both scenarios (130 and 200 s, not 300 s), its neighbours 0.1 and 0.12 fail: no cure"))
 def test_sim_pulsed_joints_settle_within_one_and_a_half_times_the_ideal(shipped):
-    """(With the post-grasp hold-off, docs/assumptions.md Sec. 15: no pulse after it, so the joints
-    stay below 0.1 deg/s if the transient leaves little momentum; with the rigid weld it does not.)"""
+    """With the momentum dump at the start of the post-grasp hold-off (docs/assumptions.md
+    Sec. 15): the dump fired, left less than its tolerance, and no valve opened after it; so the
+    coasting base carries no momentum around the held client and the joints stay settled (without
+    the dump the transient's ~1 N s kept them above 0.1 deg/s to the end)."""
     m = shipped["sim_pulsed"].metrics
     assert m["thruster_hold_off_time_s"] is not None and m["thruster_pulses_per_s_at_rest"] == 0.0
+    assert m["thruster_dump_rounds"] >= 1 and m["thruster_dump_residual_Ns"] <= 2 * 22.0 * 0.001
+    end = m["thruster_dump_end_s"]
+    assert end is not None and end < m["capture_time_s"] + 1.5 * 8.6  # (over before the joints must be settled)
     ideal = 8.6  # s: SIM with ideal thrusters (the README's table)
     assert m["post_grasp_settling_time_s"] is not None and m["post_grasp_settling_time_s"] <= 1.5 * ideal
 
@@ -332,6 +331,7 @@ def test_pulsed_with_sensor_noise_is_captured_and_quiet_at_rest(shipped):
     m = shipped["hard/pulsed_noise"].metrics
     assert m["captured"] and m["post_grasp_stack_settled"]
     assert m["thruster_pulses_per_s_at_rest"] is not None and m["thruster_pulses_per_s_at_rest"] <= 2.0
+    assert m["thruster_dump_rounds"] >= 1 and m["post_grasp_settled"]  # (the dump on noisy measurements)
 
 
 def test_the_pulsed_variant_takes_sim_pulsed_settings():

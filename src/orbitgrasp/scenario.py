@@ -139,8 +139,9 @@ class ThrusterSpec(_Strict):
         if self.model == "ideal" and (self.layout is not None or self.deadband_fraction is not None
                                       or self.post_grasp_deadband_fraction is not None
                                       or self.post_grasp_hold_off_s is not None
-                                      or self.post_grasp_hold_off_fraction is not None):
-            raise ValueError("layout, the deadband fractions and the hold-off are for model = 'pulsed' (model is 'ideal')")
+                                      or self.post_grasp_hold_off_fraction is not None
+                                      or self.post_grasp_momentum_dump):
+            raise ValueError("layout, the deadband fractions, the hold-off and the dump are for model = 'pulsed' (model is 'ideal')")
         if (self.post_grasp_hold_off_s is None) != (self.post_grasp_hold_off_fraction is None):
             raise ValueError("post_grasp_hold_off_s and post_grasp_hold_off_fraction go together")
         if self.post_grasp_momentum_dump and self.post_grasp_hold_off_s is None:

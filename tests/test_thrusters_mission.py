@@ -41,7 +41,7 @@ def test_ideal_is_the_default_and_pulsed_needs_a_layout():
 def test_the_hold_off_settings_go_together_and_only_with_pulsed_thrusters():
     s = load_scenario("sim_pulsed")
     t = s.spec.servicer.thrusters
-    assert (t.post_grasp_hold_off_s, t.post_grasp_hold_off_fraction) == (5.0, 0.5)
+    assert (t.post_grasp_hold_off_s, t.post_grasp_hold_off_fraction) == (2.0, 0.5)
     with pytest.raises(ScenarioError, match="go together"):
         load_scenario("sim_pulsed", {"servicer": {"thrusters": {"post_grasp_hold_off_s": None}}})
     with pytest.raises(ScenarioError, match="hold-off and the dump are for model = 'pulsed'"):

@@ -327,6 +327,22 @@ def test_sim_pulsed_joints_settle_within_one_and_a_half_times_the_ideal(shipped)
 
 
 @pytest.mark.slow
+def test_both_loops_fly_the_same_momentum_dump(shipped):
+    """The dump reads the measurement at valve-period starts in both mission loops: the Python
+    loop's first 26 s (through the dump, t = 23.85 to 25.9 s) are the compiled loop's."""
+    a = run_mission(load_scenario("sim_pulsed"), duration=26.0, loop="python")
+    b = shipped["sim_pulsed"]
+    assert a.metrics["mission_loop"] == "python" and a.metrics["thruster_dump_rounds"] >= 1
+    assert a.metrics["thruster_dump_end_s"] == b.metrics["thruster_dump_end_s"]
+    assert a.metrics["thruster_dump_residual_Ns"] == pytest.approx(b.metrics["thruster_dump_residual_Ns"], rel=1e-6)
+    rows = len(a.log["t"])
+    assert np.array_equal(a.log["t"], b.log["t"][:rows])
+    assert np.array_equal(a.log["thrust"], b.log["thrust"][:rows])
+    for key in ("base_twist", "dq", "q"):
+        assert np.allclose(a.log[key], b.log[key][:rows], rtol=0, atol=1e-9), key
+
+
+@pytest.mark.slow
 def test_pulsed_with_sensor_noise_is_captured_and_quiet_at_rest(shipped):
     m = shipped["hard/pulsed_noise"].metrics
     assert m["captured"] and m["post_grasp_stack_settled"]

@@ -55,12 +55,15 @@ SUMMARY_ROWS = [
     ("thruster_torque_period_max_Nm", "max thruster torque, valve-period mean", "Nm"),
     ("thrust_force_error_rms_N", "commanded - realized force, RMS over periods", "N"),
     ("thrust_torque_error_rms_Nm", "commanded - realized torque, RMS over periods", "Nm"),
+    ("thruster_dump_impulse_Ns", "momentum dump: stack momentum it fired against", "Ns"),
+    ("thruster_dump_residual_Ns", "  stack momentum left after it (estimate)", "Ns"),
     ("realtime_factor", "simulated s per wall s", "-"),
 ]
 _OPTIONAL_ROWS = {"post_grasp_stack_settling_time_s", "min_clearance_m", "joint_limit_hits",
                   "post_grasp_peak_body_angular_momentum_Nms", "thruster_pulses", "thruster_pulses_per_s",
                   "thruster_pulses_per_s_at_rest", "propellant_kg", "total_impulse_Ns", "thruster_torque_period_max_Nm",
-                  "thrust_force_error_rms_N", "thrust_torque_error_rms_Nm", "client_estimate_position_error_m",
+                  "thrust_force_error_rms_N", "thrust_torque_error_rms_Nm", "thruster_dump_impulse_Ns",
+                  "thruster_dump_residual_Ns", "client_estimate_position_error_m",
                   "client_estimate_attitude_error_deg", "client_estimate_position_error_max_m",
                   "client_estimate_attitude_error_max_deg"}  # shown when the run has them
 

@@ -15,7 +15,9 @@ servicer base"). This package is the foundation of that extension::
   wrench map ``B`` and the refusal of layouts that cannot produce some direction;
 * :mod:`.attainable` -- the attainable wrench set (LPs): authority per axis, torque boxes;
 * :mod:`.allocation` -- wrench -> thrusts (daqp QPs: the wrench first, then propellant);
-* :mod:`.modulation` -- thrusts -> valve on-times (Schmitt deadband, remainder tracking).
+* :mod:`.modulation` -- thrusts -> valve on-times (Schmitt deadband, remainder tracking);
+* :mod:`.pulsed` -- the mission's valve periods and pulse metrics; :mod:`.dump` -- the
+  post-grasp momentum dump (planned on-times against the stack's estimated linear momentum).
 """
 
 from __future__ import annotations

@@ -20,6 +20,12 @@ commanded-vs-realized error is ``w_j`` minus that (force in N, torque in N m), k
 So the valve pattern changes only at period starts and at the steps where a valve closes; the
 compiled mission loop runs the steps in between without Python (:meth:`next_change`).
 
+After the grasp (``[servicer.thrusters]`` ``post_grasp_*``): the deadband's post-grasp level,
+the hold-off (:meth:`PulsedThrusters.set_hold_off`: once no valve has opened for a quiet time,
+the arming level rises for the rest of the mission) and, beginning with it, the momentum dump
+(:meth:`PulsedThrusters.set_dump`, :mod:`orbitgrasp.actuation.dump`): in the periods it fires,
+its planned on-times are flown instead of the command.
+
 Propellant: thruster ``i`` burns ``f_max,i / (Isp_i g0)`` kg/s while open, so a period costs
 ``sum_i f_max,i tau_j,i / (Isp_i g0)``. The plant's base mass stays constant (a 360 kg base
 burns tens of grams per mission: 1e-4 of its mass).

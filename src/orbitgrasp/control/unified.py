@@ -182,7 +182,7 @@ class UnifiedController:
         if config.force_model == "robust-set":
             self._set_bodies = (config.client_uncertainty or ClientUncertainty()).cover(client.body)
         self._set_nominal = self._set_bodies
-        self._com_data: dict = {}  # (stack_momentum's pinocchio data of the model it last read)
+        self._com_data = None  # (model, pinocchio data) of stack_momentum's last call
         self.torque_qp = TorqueRedistributionQP(
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
@@ -564,9 +564,9 @@ class UnifiedController:
         base origin (m, base axes)."""
         q, v = self._checked_state(m)
         model = (self._dyn_sc if self.phase == POST_GRASP else self._dyn_s).servicer.model
-        data = self._com_data.get(id(model))
-        if data is None:
-            self._com_data = {id(model): (data := model.createData())}
+        if self._com_data is None or self._com_data[0] is not model:
+            self._com_data = (model, model.createData())
+        data = self._com_data[1]
         pin.centerOfMass(model, data, q, v)
         R = rotation_from_quat_xyzw(m.base_quaternion)
         c = R.T @ (np.asarray(data.com[0]) - np.asarray(m.base_position, float))

@@ -129,10 +129,7 @@ class PulsedThrusters:
                 self.dump.start(t)
         plan = self.dump.period(t, stack) if self.needs_stack else None
         if plan is not None:
-            tau = plan
-            a = None
-            realized = self.layout.B @ (self.layout.max_force * tau) / self.modulator.T
-            force, torque = realized[:3], realized[3:]  # (the plan's wrench, rounded: what was commanded)
+            tau, a = plan, None
         else:
             a = self.allocator.allocate(force, torque)
             tau = self.modulator.step(a.forces)
@@ -145,7 +142,10 @@ class PulsedThrusters:
         ends = self.on_steps[self.on_steps > 0]
         self.next_close = k + int(ends.min()) if ends.size else k + self.P  # the first valve to close
         realized = self.layout.B @ (self.layout.max_force * tau) / self.modulator.T
-        self.periods.append((t, np.concatenate([force, torque]), realized, True if a is None else a.exact, tau))
+        if a is None:  # a dump period: its plan (rounded) is what the thrusters were commanded
+            self.periods.append((t, realized.copy(), realized, True, tau))
+        else:
+            self.periods.append((t, np.concatenate([force, torque]), realized, a.exact, tau))
         return self.thrust_at(k)
 
     def thrust_at(self, k: int) -> np.ndarray:

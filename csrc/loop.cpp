@@ -46,6 +46,8 @@ void bind_loop(py::module_& m) {
       .def("plant_step", &Loop::plant_step_only)
       .def("period_start", &Loop::period_start)
       .def("period_end", &Loop::period_end)
+      .def("set_basilisk", &Loop::set_basilisk)
+      .def("basilisk_tick", &Loop::basilisk_tick)
       .def("set_window", &Loop::set_window)
       .def("set_flight", &Loop::set_flight)
       .def("flight_taken", &Loop::flight_taken)
@@ -68,6 +70,7 @@ void bind_loop(py::module_& m) {
   m.attr("HAS_FLIGHT") = true;  // Loop.set_flight: the gyro's instants and the client estimate (sensing/feed.py)
   m.attr("HAS_WORKING_SET_QP") = true;
   m.attr("LOOP_HAS_PERIODS") = true;  // period_start, period_end: a plant stepped elsewhere
+  m.attr("LOOP_HAS_BASILISK_TICK") = true;  // set_basilisk, basilisk_tick: the Basilisk engine's tick in one call
 #else
   m.attr("HAS_LOOP") = false;
 #endif

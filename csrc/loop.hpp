@@ -351,6 +351,79 @@ class Loop {
     return monitor() ? LOOP_EVENT : LOOP_DONE;
   }
 
+  // The Basilisk engine's plain tick in one call (plants/basilisk_mission.py, the tick after a
+  // held step): what BasiliskPlant.sync, period_end, run(1, before_plant) and period_start do
+  // between them, then the command written to Basilisk's actuator payloads. set_basilisk: the
+  // payload addresses (checked in Python against SWIG's path, plants/basilisk.py _InPlace): the
+  // state message (its two Eigen columns qpos, qvel: data pointer and size each), the reactions'
+  // constraint-force std::vector (begin, end), one address per double of the command
+  // [f_b (3); tau_b (3); one per joint and wheel]; the circular reference orbit (r0, v0 at t = 0,
+  // mean motion n; n = 0: no orbit) whose r_ref(t), v_ref(t) are taken off the base's and the
+  // client's free joints (BasiliskPlant.reference_orbit, the same floats).
+  void set_basilisk(std::uintptr_t state, std::uintptr_t forces, const std::vector<std::uintptr_t>& commands,
+                    const Vector3d& r0, const Vector3d& v0, double n) {
+    if (commands.size() != static_cast<size_t>(N_) || state == 0)
+      throw std::invalid_argument("loop.set_basilisk: a state payload and one command address per generalized force");
+    bsk_state_ = state;
+    bsk_forces_ = forces;
+    bsk_cmd_.clear();
+    for (auto a : commands) bsk_cmd_.push_back(reinterpret_cast<double*>(a));
+    bsk_r0_ = r0;
+    bsk_v0_ = v0;
+    bsk_n_ = n;
+  }
+  // Basilisk's state of time t into MjData (mj_forward), with `grasped` the client's block of
+  // the constraint forces, the period's end; then the step (run's arguments, count 1, stopped
+  // before its plant step), its period's start and its command into the payloads. Returns -1
+  // (the payloads are not the sizes set: nothing done), LOOP_DIVERGED (the state is not finite:
+  // nothing else done), LOOP_EVENT (period_end found an overlap: no step taken), LOOP_PYTHON
+  // (the step declined: nothing applied) or LOOP_BEFORE_PLANT (the command written).
+  int basilisk_tick(double t, bool grasped, bool post, const DArray& R_e, const DArray& p_e, const DArray& v_e,
+                    const DArray& a_e, const DArray& q_n, const DArray& dq_n, const DArray& ddq_n,
+                    const Eigen::Vector3d& tau_b_max, const Eigen::Vector3d& force_limit,
+                    const Eigen::Vector3d& torque_limit, const DArray& times, const DArray& normals, bool window) {
+    if (bsk_cmd_.empty()) throw std::invalid_argument("loop.basilisk_tick: set_basilisk first");
+    const char* st = reinterpret_cast<const char*>(bsk_state_);
+    const double* pq = *reinterpret_cast<const double* const*>(st);
+    const double* pv = *reinterpret_cast<const double* const*>(st + 16);
+    if (!pq || !pv || *reinterpret_cast<const std::int64_t*>(st + 8) != nq_ ||
+        *reinterpret_cast<const std::int64_t*>(st + 24) != nv_)
+      return -1;
+    const double* fc = nullptr;
+    if (grasped) {
+      const char* fv = reinterpret_cast<const char*>(bsk_forces_);
+      if (!fv) return -1;
+      fc = *reinterpret_cast<const double* const*>(fv);
+      const double* end = *reinterpret_cast<const double* const*>(fv + 8);
+      if (!fc || end - fc != nv_) return -1;
+    }
+    std::copy(pq, pq + nq_, qpos_);
+    std::copy(pv, pv + nv_, qvel_);
+    if (bsk_n_ > 0) {  // into the free-falling frame W (BasiliskPlant.sync)
+      const double c = std::cos(bsk_n_ * t), s = std::sin(bsk_n_ * t);
+      for (int i = 0; i < 3; ++i) {
+        const double r = bsk_r0_(i) * c + bsk_v0_(i) * (s / bsk_n_);
+        const double v = bsk_v0_(i) * c - bsk_r0_(i) * (bsk_n_ * s);
+        qpos_[i] -= r;
+        qpos_[client_qpos_ + i] -= r;
+        qvel_[i] -= v;
+        qvel_[client_dof_ + i] -= v;
+      }
+    }
+    if (!finite(qpos_, nq_) || !finite(qvel_, nv_)) return LOOP_DIVERGED;
+    mj_forward_(mj_model_, mj_data_);
+    if (grasped) std::copy(fc + client_dof_, fc + client_dof_ + 6, qfrc_constraint_ + client_dof_);
+    if (period_end() == LOOP_EVENT) return LOOP_EVENT;
+    py::tuple out = run(1, post, R_e, p_e, v_e, a_e, q_n, dq_n, ddq_n, tau_b_max, force_limit, torque_limit, true,
+                        times, normals, window);
+    const int status = out[1].cast<int>();
+    if (status == LOOP_BEFORE_PLANT) {
+      period_start();
+      for (int i = 0; i < N_; ++i) *bsk_cmd_[i] = applied_(i);
+    }
+    return status;
+  }
+
   // Peaks since the last call (position, orientation, joint, thruster torque, force ratio,
   // torque ratio), counters (steps, force solves, force failures, torque solves), then the
   // monitor's: impulses (thruster force, thruster torque, angular about the system CoM: world
@@ -557,6 +630,11 @@ class Loop {
   double* delay_ = nullptr;
   std::int64_t* sensor_state_ = nullptr;
   int delay_rows_ = 0, K_ = 0, L_ = 0;
+  // the Basilisk engine's payloads (set_basilisk)
+  std::uintptr_t bsk_state_ = 0, bsk_forces_ = 0;
+  std::vector<double*> bsk_cmd_;
+  Vector3d bsk_r0_ = Vector3d::Zero(), bsk_v0_ = Vector3d::Zero();
+  double bsk_n_ = 0.0;
   double rate_scale_ = 1.0;
   std::vector<double> saved_delay_;
   std::int64_t saved_state_[2] = {0, 0};

@@ -42,6 +42,7 @@ static std::vector<JointSpec> joint_specs(const py::list& joints) {
 static void bind_reference(py::module_& m) {
   using Arr = py::array_t<double, py::array::c_style>;
   m.attr("HAS_REFERENCE") = true;
+  m.attr("REFERENCE_HAS_CW") = true;  // ApproachReference: the CoM's Clohessy-Wiltshire motion (com_n)
   py::class_<ApproachReference>(m, "ApproachReference")
       .def(py::init([](const py::dict& s) {
              ApproachReferenceData d;
@@ -69,6 +70,12 @@ static void bind_reference(py::module_& m) {
              d.dq = vec("dq");
              d.joint_t0 = num("joint_t0");
              d.joint_t_a = num("joint_t_a");
+             if (s.contains("com_n")) {  // in orbit: CWRelativeMotion
+               d.com_n = num("com_n");
+               d.com_t0 = num("com_t0");
+               d.com_R0 = vec("com_R0");
+               d.com_x0 = vec("com_x0");
+             }
              return new ApproachReference(std::move(d));
            }),
            py::arg("spec"))

@@ -1,7 +1,8 @@
 // The approach references of orbitgrasp/reference.py (Sec. IV) evaluated in C++: the client's
 // predicted free motion (the DOP853 dense output of Euler's equations, whose segments scipy
 // integrated in Python and handed over here as polynomial coefficients, and the uniform motion of
-// its CoM), the grasp frame on it, the approach trajectory T_d(t) = T_g(tau(t)) T_off(s(t)) (time
+// its CoM, or in orbit its Clohessy-Wiltshire motion: orbit/relative_motion.py
+// CWRelativeMotion.state), the grasp frame on it, the approach trajectory T_d(t) = T_g(tau(t)) T_off(s(t)) (time
 // warp p(u) and quintic blend s(u)) and the joint quintic. The Python classes are the readable
 // reference: every expression below is theirs, with the same operations in the same order
 // (ClientMotionPredictor._attitude, _grasp_state, ApproachTrajectory.__call__, JointTrajectory);
@@ -29,6 +30,10 @@ struct ApproachReferenceData {
   double angle0 = 0;
   std::vector<double> q0, dq;  // joints (JointTrajectory): q0 and q_goal - q0
   double joint_t0 = 0, joint_t_a = 1;
+  // in orbit (CWRelativeMotion): mean motion (0: uniform CoM motion), its t0, R_WH(t0) (9,
+  // row-major) and the Hill state [rho; rho'] at t0 (6)
+  double com_n = 0, com_t0 = 0;
+  std::vector<double> com_R0, com_x0;
 };
 
 class ApproachReference {
@@ -48,6 +53,10 @@ class ApproachReference {
     need(d_.axis_outer, 9, "axis_outer");
     for (const auto* v : {&d_.p_cg, &d_.p0, &d_.v0, &d_.p_off0, &d_.phi0, &d_.axis}) need(*v, 3, "a 3-vector");
     need(d_.dq, d_.q0.size(), "dq");
+    if (d_.com_n != 0) {
+      need(d_.com_R0, 9, "com_R0");
+      need(d_.com_x0, 6, "com_x0");
+    }
     t_a2_ = std::pow(d_.t_a, 2.0);
     joint_t_a2_ = std::pow(d_.joint_t_a, 2.0);
   }
@@ -148,7 +157,7 @@ class ApproachReference {
     }
   }
 
-  // ClientMotionPredictor._grasp_state (uniform CoM motion)
+  // ClientMotionPredictor._grasp_state (uniform CoM motion, or CW in orbit)
   void grasp_state(double t, double* Rg, double* p, double* v, double* w, double* a, double* dw) {
     double Rc[9];
     attitude(t, Rc, w, dw);
@@ -159,12 +168,47 @@ class ApproachReference {
     cross(w, wr, wwr);
     const double dt = t - d_.t0;
     mm(Rc, d_.R_cg.data(), Rg);
+    if (d_.com_n != 0) {  // in orbit
+      double pc[3], vc[3], ac[3];
+      cw_state(t, pc, vc, ac);
+      for (int i = 0; i < 3; ++i) {
+        p[i] = pc[i] + r[i];
+        v[i] = vc[i] + wr[i];
+        a[i] = ac[i] + dwr[i] + wwr[i];
+      }
+      return;
+    }
     for (int i = 0; i < 3; ++i) {
       const double pc = d_.p0[i] + d_.v0[i] * dt;
       p[i] = pc + r[i];
       v[i] = d_.v0[i] + wr[i];
       a[i] = 0.0 + dwr[i] + wwr[i];
     }
+  }
+
+  // CWRelativeMotion.state: the CoM's position, velocity, acceleration in W at time t
+  void cw_state(double t, double* p, double* v, double* a) const {
+    const double n = d_.com_n, tau = t - d_.com_t0;
+    const double* x0v = d_.com_x0.data();
+    const double x0 = x0v[0], y0 = x0v[1], z0 = x0v[2], xd0 = x0v[3], yd0 = x0v[4], zd0 = x0v[5];
+    const double c = std::cos(n * tau), s = std::sin(n * tau);
+    const double nt = n * tau;
+    const double x = (4 - 3 * c) * x0 + s / n * xd0 + 2 * (1 - c) / n * yd0;
+    const double y = 6 * (s - nt) * x0 + y0 - 2 * (1 - c) / n * xd0 + (4 * s - 3 * nt) / n * yd0;
+    const double z = c * z0 + s / n * zd0;
+    const double xd = 3 * n * s * x0 + c * xd0 + 2 * s * yd0;
+    const double yd = -6 * n * (1 - c) * x0 - 2 * s * xd0 + (4 * c - 3) * yd0;
+    const double zd = -n * s * z0 + c * zd0;
+    const double xdd = 3 * n * n * x + 2 * n * yd, ydd = -2 * n * xd, zdd = -n * n * z;
+    const double hp[3] = {x, y, z};
+    const double hv[3] = {xd - n * y, yd + n * x, zd};
+    const double ha[3] = {xdd - 2 * n * yd - n * n * x, ydd + 2 * n * xd - n * n * y, zdd};
+    const double Rz[9] = {c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0};
+    double R[9];
+    mm(d_.com_R0.data(), Rz, R);
+    mv(R, hp, p);
+    mv(R, hv, v);
+    mv(R, ha, a);
   }
 
   // ClientMotionPredictor._attitude: R (row-major), angular velocity and acceleration (world)

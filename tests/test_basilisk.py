@@ -209,6 +209,31 @@ def test_the_compiled_controller_step_flies_the_python_steps_mission(sim, monkey
         np.testing.assert_allclose(a.log[col], b.log[col], rtol=1e-6, atol=1e-9 * (1 + np.abs(b.log[col]).max()), err_msg=col)
 
 
+def test_the_tick_in_one_call_flies_the_held_steps_mission(monkeypatch):
+    """The tick after a held step as one call into the compiled loop (``Loop.basilisk_tick``:
+    sync, the period's end, the plain step, its command into the payloads) flies the mission of
+    the held steps through Python (sync, ``period_end``, ``held_step``, ``write_generalized``),
+    float for float, in orbit (the free-falling frame in C++ too); and it does take the ticks."""
+    from orbitgrasp.fastloop import CompiledLoop
+    from orbitgrasp.plants import basilisk_mission as bm
+
+    leo = load_scenario("sim_leo")
+    calls = []
+    tick = CompiledLoop.basilisk_tick
+    monkeypatch.setattr(CompiledLoop, "basilisk_tick", lambda self, *a: calls.append(tick(self, *a)) or calls[-1])
+    a = bm.run_basilisk_mission(leo, duration=0.6)
+    assert len(calls) > 400 and set(calls) == {3}  # (BEFORE_PLANT: every tick without a row or a torque update)
+    taken = len(calls)
+    monkeypatch.setattr(bm._MissionStep, "_configure_tick", lambda self: setattr(self, "_tick", False))
+    b = bm.run_basilisk_mission(leo, duration=0.6)
+    assert len(calls) == taken  # (the second run: none)
+    assert a.metrics["compiled_loop_steps"] == b.metrics["compiled_loop_steps"] == 599
+    for col in a.log:
+        np.testing.assert_array_equal(a.log[col], b.log[col], err_msg=col)
+    for key in ("approach_max_ee_position_error_m", "orbit_max_gravity_gradient_torque_Nm", "min_clearance_m"):
+        assert a.metrics[key] == b.metrics[key], key
+
+
 def test_weld_holds_and_its_wrench_matches_mujoco(sim):
     """The client placed with its grasp frame on the end effector, at rest; the grasp closed; the
     base pushed by its thrusters for 0.3 s with the arm holding its joints. The weld keeps G on

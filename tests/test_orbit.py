@@ -186,3 +186,39 @@ def test_the_client_predictor_follows_the_relative_motion_it_is_given():
     np.testing.assert_allclose(orbiting.client(t).p, p, atol=1e-12)
     np.testing.assert_allclose(orbiting.client(t).a[:3], acc, atol=1e-15)
     assert np.linalg.norm(b.p - a.p) > 1e-4
+
+
+def test_the_compiled_reference_follows_the_cw_motion_of_the_float_code():
+    """In orbit the compiled approach reference (csrc/reference.hpp, CWRelativeMotion's closed form
+    in C++) gives the float classes' grasp frame and approach reference to 1e-12 over the approach
+    and after it; a relative motion of another kind stays in Python (None)."""
+    import functools
+
+    from orbitgrasp.control import compiled
+    from orbitgrasp.orbit import CWRelativeMotion
+    from orbitgrasp.reference import ApproachTrajectory, ClientMotionPredictor, CompiledApproach, JointTrajectory
+
+    core = compiled._core
+    if core is None or not getattr(core, "REFERENCE_HAS_CW", False):
+        pytest.skip("orbitgrasp._core without the CW reference (rebuild: python setup.py build_ext --inplace)")
+    orbit = OrbitSpec(altitude_m=500e3, inclination_deg=51.6)
+    pred = ClientMotionPredictor(np.diag([58.0, 60.0, 62.0]), np.eye(3), np.array([0.0, 0.0, -1.0]), 0.3,
+                                 np.array([0.5, -1.0, 2.0]), np.array([0.0, 0.0, 0.0, 1.0]),
+                                 np.array([0.01, 0.0, 0.0, 0.0, 0.05, 0.0]), 40.0,
+                                 relative_motion=functools.partial(CWRelativeMotion, orbit))
+    tr = ApproachTrajectory(pred, np.eye(3), np.array([0.4, 0.2, 1.0]), 20.0)
+    jt = JointTrajectory(np.zeros(7), np.ones(7), 20.0, 0.3)
+    ca = CompiledApproach.build(core, tr, jt)
+    assert ca is not None
+    worst = 0.0
+    for t in np.linspace(0.3, 35.0, 97):
+        f, c, g = tr(t), ca(t)[0], ca.grasp(t)
+        e = pred.grasp(t)
+        for a, b in ((f.R, c.R), (f.p, c.p), (f.v, c.v), (f.a, c.a), (e.R, g.R), (e.p, g.p), (e.v, g.v), (e.a, g.a)):
+            worst = max(worst, float(np.abs(a - b).max()))
+    assert worst <= 1e-12
+    # (the test can fail: without the CW motion the reference is off by the tidal drift)
+    straight = ClientMotionPredictor(np.diag([58.0, 60.0, 62.0]), np.eye(3), np.array([0.0, 0.0, -1.0]), 0.3,
+                                     np.array([0.5, -1.0, 2.0]), np.array([0.0, 0.0, 0.0, 1.0]),
+                                     np.array([0.01, 0.0, 0.0, 0.0, 0.05, 0.0]), 40.0)
+    assert np.abs(straight.grasp(20.0).p - ca.grasp(20.0).p).max() > 1e-5

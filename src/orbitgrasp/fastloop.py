@@ -344,6 +344,53 @@ class CompiledLoop:
         ``rec``, the controller, its QPs and the plant, as :meth:`run` does at its end."""
         self._finish(rec, False, False, None, 0, DONE, self._period_t0)
 
+    def set_basilisk(self, state: int, forces: int, commands: list[int], r0, v0, n: float) -> None:
+        """The Basilisk payloads for :meth:`basilisk_tick` (``Loop.set_basilisk``, csrc/loop.hpp):
+        the state message's and the constraint forces' addresses (0: not yet known), one address
+        per double of the command, the circular reference orbit (``n = 0``: none)."""
+        self._loop.set_basilisk(int(state), int(forces), [int(a) for a in commands],
+                                np.asarray(r0, float), np.asarray(v0, float), float(n))
+        self._tick_time = np.zeros(1)
+        n = self.ctrl.n
+        self._tick_refs = (np.empty((1, 3, 3)), np.empty((1, 3)), np.empty((1, 6)), np.empty((1, 6)),
+                           np.empty((1, n)), np.empty((1, n)), np.empty((1, n)))
+
+    def basilisk_tick(self, t: float, grasped: bool, rec) -> int:
+        """The tick after a held step in one call into the loop (``Loop.basilisk_tick``): the
+        Basilisk state of time ``t`` into the plant's MjData, the period's end (:meth:`period_end`),
+        the next plain step stopped before its plant step (:meth:`held_step` without settling) and
+        its command into Basilisk's payloads. Returns ``BEFORE_PLANT`` (done), ``EVENT`` (synced, an
+        overlap at the period's end: no step taken), ``PYTHON`` (synced, the step declined and
+        settled: the Python step takes it), ``DIVERGED`` (the state is not finite) or -1 (the
+        payloads are not as set: nothing done)."""
+        ctrl, plant = self.ctrl, self.plant
+        plant.data.time = t
+        post = ctrl.phase == POST_GRASP
+        window = self._window is not None and not post
+        sn = self.sensors
+        times = self._none
+        if sn is not None or window:
+            times = self._tick_time
+            times[0] = t
+        if not post and ctrl._ref_core is not None and (sn is None or sn.spec.delay_steps == 0):
+            refs = self._tick_refs  # (the approach: _references' compiled rows, without its last TaskReference)
+            self._tick_time[0] = t
+            ctrl._ref_core.fill(self._tick_time, *refs)
+        else:
+            refs, _ = self._references(1, times if times.size == 1 else None)
+        if sn is not None:
+            sn.reserve(1)
+            normals = sn.block
+        else:
+            normals = self._no_normals
+        status = self._loop.basilisk_tick(t, grasped, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit,
+                                          plant.torque_limit, times, normals, window)
+        if status in (EVENT, PYTHON, BEFORE_PLANT):
+            self._periods += 1
+        if status == PYTHON:  # (as held_step: nothing applied, settled)
+            self._finish(rec, post, window, None, 0, status, self._period_t0)
+        return status
+
     def plant_step(self) -> int:
         """The plant step of a step that :meth:`run` stopped before it (``BEFORE_PLANT``), with the
         same bookkeeping as :meth:`MujocoPlant.step`: ``DONE``, ``DIVERGED`` or ``EVENT``."""

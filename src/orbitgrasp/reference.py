@@ -371,8 +371,9 @@ class CompiledApproach:
     numpy/float classes above stay the readable reference (``core = "reference"``).
 
     Build it with :meth:`build`, which returns None when the core cannot evaluate these
-    references (no core, a core without ``ApproachReference``, or a predictor with an orbital
-    ``relative_motion``: that CoM motion stays in Python).
+    references (no core, a core without ``ApproachReference``, or a predictor whose orbital
+    ``relative_motion`` is not :class:`~orbitgrasp.orbit.relative_motion.CWRelativeMotion`: that
+    CoM motion stays in Python).
     """
 
     def __init__(self, core_module, traj: ApproachTrajectory, joints: JointTrajectory):
@@ -386,6 +387,10 @@ class CompiledApproach:
             axis_outer=traj._axis_outer, angle0=traj._angle0, q0=joints.q0.tolist(), dq=joints.dq.tolist(),
             joint_t0=joints.t0, joint_t_a=joints.t_a,
         )
+        com = pred._com
+        if com is not None:  # in orbit: the Clohessy-Wiltshire CoM motion (CWRelativeMotion.state)
+            spec.update(com_n=com.n, com_t0=com.t0, com_R0=np.asarray(com.R0, float).ravel().tolist(),
+                        com_x0=np.asarray(com.x0, float).tolist())
         if traj.t0 != pred.t0:
             raise ValueError("the approach trajectory and its predictor start at different times")
         self.t0, self.t_a, self.n = traj.t0, traj.t_a, joints.q0.shape[0]
@@ -396,8 +401,12 @@ class CompiledApproach:
         """The compiled evaluation of these references, or None where it does not apply."""
         if core_module is None or not getattr(core_module, "HAS_REFERENCE", False):
             return None
-        if traj.predictor._com is not None:  # (the orbital CoM motion is evaluated in Python only)
-            return None
+        com = traj.predictor._com
+        if com is not None:  # in orbit: the core knows the Clohessy-Wiltshire motion only
+            from .orbit.relative_motion import CWRelativeMotion
+
+            if type(com) is not CWRelativeMotion or not getattr(core_module, "REFERENCE_HAS_CW", False):
+                return None
         return cls(core_module, traj, joints)
 
     def __call__(self, t: float) -> tuple[FrameMotion, np.ndarray, np.ndarray, np.ndarray]:

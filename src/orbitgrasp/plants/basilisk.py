@@ -192,6 +192,13 @@ class _InPlace:
         self.reactions = None  # (the reactions payload's address, the constraint forces' offset)
 
 
+def _rotation_from_quat_wxyz(q) -> np.ndarray:
+    """The rotation matrix of MuJoCo's unit quaternion ``[w, x, y, z]``."""
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, np.asarray(q, float))
+    return R.reshape(3, 3)
+
+
 def mrp_from_rotation(R: np.ndarray) -> np.ndarray:
     """Modified Rodrigues parameters ``sigma = e tan(theta / 4)`` of the body-to-world rotation
     ``R`` (Basilisk's attitude ``sigma_BN``), the short one (``|sigma| <= 1``)."""
@@ -310,7 +317,11 @@ class BasiliskPlant:
                     self._gg_bodies.append(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name))
                 self.gg_torques = np.zeros((len(self._gg_bodies), 3))
                 self._gg_writers = [m.addAuthor() for m in self._gg_msgs]
-                self._gg_body_index = np.array(self._gg_bodies, dtype=int)
+                self._gg_body_index = b = np.array(self._gg_bodies, dtype=int)
+                # per body: the principal inertia (diagonal, kg m^2) and the rotation from its
+                # principal axes to its frame's (MuJoCo's body_iquat), both constant
+                self._gg_inertia = np.einsum("ki,ij->kij", m.body_inertia[b], np.eye(3))
+                self._gg_iframe = np.array([_rotation_from_quat_wxyz(q) for q in m.body_iquat[b]])
         # the gravity-gradient torques are recomputed every GRAVITY_GRADIENT_PERIOD (held between)
         self._gg_every = max(1, int(round(GRAVITY_GRADIENT_PERIOD / self.control_period)))
         self._fsw_task = None
@@ -537,15 +548,16 @@ class BasiliskPlant:
             return
         from ..orbit.gravity_gradient import gravity_gradient_torque
 
-        m, d = self.mirror.model, self.mirror.data
+        d = self.mirror.data
         r_ref, _ = self.reference_orbit(t_ns / NS)
         b = self._gg_body_index
-        Ri = d.ximat[b].reshape(-1, 3, 3)
-        I_world = (Ri * m.body_inertia[b][:, None, :]) @ Ri.transpose(0, 2, 1)  # principal inertia in world axes
-        tau = gravity_gradient_torque(self._mu, r_ref + d.xipos[b], I_world)  # world axes, (k, 3)
-        self.gg_torques[:] = tau
-        self.gg_peak = max(self.gg_peak, float(np.sqrt((tau * tau).sum(axis=1)).max()))
-        tau_body = np.einsum("kji,kj->ki", d.xmat[b].reshape(-1, 3, 3), tau)  # the origin sites' axes
+        Ri = d.ximat[b].reshape(-1, 3, 3)  # principal axes -> world
+        r = d.xipos[b]
+        r += r_ref
+        tau_p = gravity_gradient_torque(self._mu, r, self._gg_inertia, Ri)  # principal axes, (k, 3)
+        self.gg_torques[:] = (Ri @ tau_p[..., None])[..., 0]  # world axes
+        self.gg_peak = max(self.gg_peak, float(np.sqrt((tau_p * tau_p).sum(axis=1)).max()))
+        tau_body = (self._gg_iframe @ tau_p[..., None])[..., 0]  # the origin sites' (the body frames') axes
         if self._in_place.gravity_gradient is not None:
             for view, tb in zip(self._in_place.gravity_gradient, tau_body):
                 view[:] = tb

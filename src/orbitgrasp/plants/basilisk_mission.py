@@ -21,9 +21,16 @@ the controller with its QPs, the clipping), stopped before its plant step
 actuators, and the period's impulses and monitor (clearance, joint limits) are the loop's too
 (:meth:`~orbitgrasp.fastloop.CompiledLoop.period_end` at the next tick). Their bookkeeping (log
 peaks, counters, impulses, clearance) waits in the loop until the next log row or Python step,
-as the MuJoCo mission's blocks of plain steps do. The other steps, and every step where the
-compiled loop does not apply, take the Python step (:func:`orbitgrasp.mission.control_step`);
-both fly the same mission (``tests/test_basilisk.py``).
+as the MuJoCo mission's blocks of plain steps do. A tick after such a step that has no log row,
+replay frame, identification sample or gravity-gradient update is one call into the loop
+(:meth:`~orbitgrasp.fastloop.CompiledLoop.basilisk_tick`: the state from Basilisk's payload
+into the mirror, the period's end, the plain step, its command into the actuator payloads: the
+same operations as the Python round of :meth:`BasiliskPlant.sync`, ``period_end``,
+``held_step`` and ``write_generalized``, float for float). The other steps, and every step where
+the compiled loop does not apply, take the Python step (:func:`orbitgrasp.mission.control_step`);
+both fly the same mission (``tests/test_basilisk.py``). With ``[client.identification]`` the
+estimator is fed as in the MuJoCo mission: the wrist wrench from Basilisk's constraint forces,
+summed over the compiled steps by the loop (:meth:`~orbitgrasp.fastloop.CompiledLoop.wrench_sum`).
 
 ``orbitgrasp run ... --engine basilisk`` (or ``[simulation] engine = "basilisk"``) flies this
 through :func:`orbitgrasp.mission.run_mission`; campaigns with ``engine = "basilisk"`` build one
@@ -33,17 +40,20 @@ clear :class:`~orbitgrasp.errors.ScenarioError`).
 
 from __future__ import annotations
 
+import gc
 import logging
 import time
 
+import numpy as np
 
 from ..analysis.metrics import compute_metrics
 from ..control.unified import UnifiedController
 from ..errors import PlantDivergedError, ScenarioError
 from ..mission import CaptureWindow, MissionResult, Recorder, _record, _record_poses, control_step, controller_counts, plant_metrics
 from ..scenario import Scenario
+from ..sensing.identification import IDENTIFICATION_METRICS, IdentificationFeed
 from ..sensing.noise import SensorModel
-from ..fastloop import BEFORE_PLANT, EVENT
+from ..fastloop import BEFORE_PLANT, DIVERGED, EVENT
 from .basilisk import NS, BasiliskPlant
 
 log = logging.getLogger(__name__)
@@ -72,6 +82,13 @@ def reset_to_initial_state(plant, scenario: Scenario) -> None:
     """``plant.reset`` with the scenario's initial state."""
     plant.reset(scenario.base_rotation0, scenario.base_position0, scenario.q0_arm,
                 scenario.client_rotation0, scenario.client_position0, scenario.client_twist0)
+
+
+def compiled_core():
+    """The compiled core module (orbitgrasp._core) or None."""
+    from ..control import compiled
+
+    return compiled._core
 
 
 def _sysmodel_base():
@@ -105,7 +122,14 @@ class _MissionStep:
         if self.fast is not None:
             self.window.arm(self.fast)  # the window's checks of plain steps in C++, as on MuJoCo
         self.held = False  # the period that ends at the next tick is the compiled loop's (held_step)
+        # the tick after a held step in one call into the loop (fastloop.CompiledLoop.basilisk_tick):
+        # None until the payloads are checked (_configure_tick), then True or False (the Python path)
+        self._tick = None if self.fast is not None and getattr(compiled_core(), "LOOP_HAS_BASILISK_TICK", False) else False
+        self._tick_forces = False  # (the constraint forces' payload set: grasped ticks too)
         self.stop_on_collision = scenario.spec.contact.on_collision == "stop"
+        # [client.identification]: the estimator fed as in the MuJoCo mission (the wrist wrench
+        # from the constraint forces, the compiled steps' through CompiledLoop.wrench_sum)
+        self.ident = IdentificationFeed.for_mission(ctrl, plant, sim.control_period_s, scenario.spec.sensors.seed)
         self.collision = None
         self._limits_reported: set[str] = set()
 
@@ -131,12 +155,64 @@ class _MissionStep:
             self.held = False
 
     def _step(self, t_ns: int) -> None:
-        plant, ctrl, rec, fast = self.plant, self.ctrl, self.rec, self.fast
+        plant, fast = self.plant, self.fast
+        if self.held and self._tick and self._tick_applies(t_ns):
+            # the tick in one C++ call: sync, the held period's end, the next plain step, its command
+            status = fast.basilisk_tick(t_ns / NS, plant.grasped, self.rec)
+            if status == BEFORE_PLANT:
+                plant._t_ns = int(t_ns)
+                self.k += 1
+                return
+            if status >= 0:
+                plant._t_ns = int(t_ns)
+                if status == DIVERGED:
+                    raise PlantDivergedError(f"the Basilisk plant state is not finite at t = {t_ns / NS:.6f} s")
+                if status == EVENT:  # an overlap: the mirror's monitor records it
+                    self._settle()
+                    plant.mirror._monitor(plant.control_period, limits=False)
+                else:  # PYTHON: the step declined (settled): the Python step takes it
+                    self.held = False
+                self._after_sync(compiled=status == EVENT)
+                return
+            self._tick = False  # (-1: the payloads are not what was checked: nothing done)
+            log.info("Basilisk: the flight software's tick goes through Python (the payloads changed)")
         held = self.held
         plant.sync(t_ns, monitor=not held)  # (the period of a held step ends in the compiled loop)
         if held and fast.period_end() == EVENT:  # an overlap: the mirror's monitor records it
             self._settle()
             plant.mirror._monitor(plant.control_period, limits=False)
+        if self._tick is None or (self._tick and plant.grasped and not self._tick_forces):
+            self._configure_tick()
+        self._after_sync(compiled=True)
+
+    def _tick_applies(self, t_ns: int) -> bool:
+        """Whether the tick after a held step may be the one C++ call: no log row or replay frame,
+        no gravity-gradient update (both Python's) and, once grasped, the constraint forces known."""
+        k, plant = self.k, self.plant
+        return (k % self.every != 0 and (self.poses is None or k % self.pose_every != 0) and k < self.steps
+                and not (plant._gg_msgs and (t_ns // plant._dt_ns) % plant._gg_every == 0)
+                and (self._tick_forces or not plant.grasped) and not self._ident_due(k))
+
+    def _configure_tick(self) -> None:
+        """Hand the payloads that checked out against SWIG (plants/basilisk.py ``_InPlace``) to the
+        loop for :meth:`CompiledLoop.basilisk_tick`; the Python path where one did not."""
+        plant = self.plant
+        ip = plant._in_place
+        if ip.state is None or ip.commands is None or (plant.orbit is not None and plant._circular is None):
+            self._tick = False
+            return
+        if not plant._state_checked:
+            return  # (the first tick compares the state with SWIG's)
+        r0, v0, n = plant._circular if plant.orbit is not None else (np.zeros(3), np.zeros(3), 0.0)
+        forces = ip.reactions[0] + ip.reactions[1] if ip.reactions else 0
+        self.fast.set_basilisk(ip.state, forces, [v.ctypes.data + 8 * i for v in ip.commands for i in range(v.size)],
+                               r0, v0, n)
+        self._tick, self._tick_forces = True, bool(forces)
+
+    def _after_sync(self, compiled: bool) -> None:
+        """The tick after the plant's state is read (the events, then the compiled or the Python
+        step); ``compiled``: the compiled step may take it."""
+        plant, ctrl, rec, fast = self.plant, self.ctrl, self.rec, self.fast
         k = self.k
         if k > 0 and not self._events():
             self._settle()
@@ -144,7 +220,7 @@ class _MissionStep:
             self.done = True
             return
         logged = k % self.every == 0 or (self.poses is not None and k % self.pose_every == 0)
-        if fast is not None and k < self.steps and fast.plain_steps(1, self.window.t_check):
+        if compiled and fast is not None and k < self.steps and fast.plain_steps(1, self.window.t_check):
             # a plain step (fastloop.CompiledLoop.plain_steps) in C++ on the mirror's data: the
             # measurement, the capture window, the controller with its QPs, the clipping;
             # stopped before the plant step (Basilisk's), its command to Basilisk's actuators.
@@ -156,6 +232,8 @@ class _MissionStep:
                 self.held = True
                 if logged:
                     self._log(k, plant.measure(), cmd)
+                if self._ident_due(k):  # (its wrench is in the loop's sum: measured=False)
+                    self.ident.at_step(k, plant.measure(), fast.wrench_sum(), measured=False)
                 self.k += 1
                 return
             self.held = False  # declined (fastloop.PYTHON, settled): the Python step takes it
@@ -163,6 +241,8 @@ class _MissionStep:
         meas = plant.measure()
         if self.window.check(plant, meas.t, self._grasp_snapshot):
             meas = plant.measure()
+            if self.ident is not None:
+                self.ident.grasped(meas)
         elif self.window.missed:
             self.outcome = "no capture"
         if k == 0 and self.poses is not None:
@@ -171,8 +251,14 @@ class _MissionStep:
             self.done = True
             return
         cmd = control_step(ctrl, plant, self.sensors, meas, rec, self.F_max)
+        if self.ident is not None and meas.grasped:
+            self.ident.at_step(k, meas, None if fast is None else fast.wrench_sum())
         self._log(k, meas, cmd)
         self.k += 1
+
+    def _ident_due(self, k: int) -> bool:
+        """An identification sample is due at step ``k`` (``[client.identification]``, grasped)."""
+        return self.ident is not None and self.plant.grasped and k % self.ident.every == 0
 
     def _grasp_snapshot(self) -> None:
         if self.poses is not None:
@@ -287,15 +373,25 @@ def run_basilisk_mission(
     wall0 = time.perf_counter()
     t_stop = steps * dt
     t_chunk = 0.0
-    while not mission.done:
-        t_chunk = min(t_chunk + 1.0, t_stop)
-        plant.run_until(t_chunk)
-        if mission.error is not None:
-            raise mission.error
-        if progress is not None:
-            progress(plant.time, t_end)
-        if t_chunk >= t_stop and not mission.done:  # (the last tick is at t_stop: done is set there)
-            break
+    # the objects that exist now (modules, models, the scene's wrappers) out of the garbage
+    # collector's full passes for the run: the ticks' short-lived objects trigger them often
+    # and each pass would walk every object of bsk, scipy, pinocchio (a few % of the run)
+    frozen = gc.get_freeze_count() == 0  # (not inside a caller's freeze)
+    if frozen:
+        gc.freeze()
+    try:
+        while not mission.done:
+            t_chunk = min(t_chunk + 1.0, t_stop)
+            plant.run_until(t_chunk)
+            if mission.error is not None:
+                raise mission.error
+            if progress is not None:
+                progress(plant.time, t_end)
+            if t_chunk >= t_stop and not mission.done:  # (the last tick is at t_stop: done is set there)
+                break
+    finally:
+        if frozen:
+            gc.unfreeze()
     wall = time.perf_counter() - wall0
     mission._settle()  # (a mission that ran to its end: the last held step's bookkeeping)
     outcome, capture = mission.outcome, mission.capture
@@ -315,6 +411,7 @@ def run_basilisk_mission(
         metrics["orbit_max_gravity_gradient_torque_Nm"] = plant.gg_peak
     metrics["mission_loop"] = "basilisk flight software"
     metrics.update(controller_counts(ctrl, mission.fast))
+    metrics.update(mission.ident.metrics() if mission.ident is not None else dict.fromkeys(IDENTIFICATION_METRICS))
     return MissionResult(
         scenario, table, metrics, capture is not None, outcome, wall, mission.snapshots,
         poses={k: v for k, v in poses.table().items() if not k.startswith("peak_")} if poses is not None else {},

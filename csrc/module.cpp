@@ -4,6 +4,7 @@
 // compiled mission loop, loop.hpp, with their bindings).
 
 #include "core.hpp"
+#include "orbit.hpp"
 #include "reference.hpp"
 
 #include <pybind11/eigen.h>
@@ -164,4 +165,5 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("ee_position", [](const Core& c) { return c.ts_.p; });
   bind_loop(m);
   bind_reference(m);
+  bind_orbit(m);  // orbit.hpp: the gravity-gradient torques of the Basilisk plant's bodies
 }

@@ -222,3 +222,33 @@ def test_the_compiled_reference_follows_the_cw_motion_of_the_float_code():
                                      np.array([0.5, -1.0, 2.0]), np.array([0.0, 0.0, 0.0, 1.0]),
                                      np.array([0.01, 0.0, 0.0, 0.0, 0.05, 0.0]), 40.0)
     assert np.abs(straight.grasp(20.0).p - ca.grasp(20.0).p).max() > 1e-5
+
+
+def test_the_compiled_gravity_gradient_batch_is_the_formula():
+    """csrc/orbit.hpp (the Basilisk plant's torques in one call) gives gravity_gradient_torque's
+    torques of each body (principal inertia, its rotation) in world and body-frame axes, writes the
+    latter to the given addresses, and refuses a body at the central body's centre."""
+    from orbitgrasp.control import compiled
+
+    batch = getattr(compiled._core, "gravity_gradient_batch", None)
+    if batch is None:
+        pytest.skip("orbitgrasp._core without gravity_gradient_batch (rebuild: python setup.py build_ext --inplace)")
+    rng = np.random.default_rng(5)
+    nb, bodies = 6, np.array([1, 2, 4, 5])
+    mu, r_ref = 3.986004418e14, np.array([4.1e6, -3.2e6, 4.4e6])
+    xipos = rng.normal(size=(nb, 3))
+    ximat = Rotation.random(nb, random_state=7).as_matrix().reshape(nb, 9)
+    principal = rng.uniform(1.0, 300.0, size=(len(bodies), 3))
+    iframe = Rotation.random(len(bodies), random_state=8).as_matrix()
+    world, site = np.zeros((len(bodies), 3)), np.zeros((len(bodies), 3))
+    out = [np.zeros(3) for _ in bodies]
+    peak = batch(mu, r_ref, xipos, ximat, bodies, principal, iframe, world, site, [o.ctypes.data for o in out])
+    for k, b in enumerate(bodies):
+        Ri = ximat[b].reshape(3, 3)
+        tau_p = gravity_gradient_torque(mu, r_ref + xipos[b], np.diag(principal[k]), Ri)
+        np.testing.assert_allclose(world[k], Ri @ tau_p, rtol=1e-12, atol=1e-12 * np.abs(tau_p).max())
+        np.testing.assert_allclose(site[k], iframe[k] @ tau_p, rtol=1e-12, atol=1e-12 * np.abs(tau_p).max())
+        np.testing.assert_array_equal(out[k], site[k])
+    assert peak == pytest.approx(np.linalg.norm(world, axis=1).max(), rel=1e-12)
+    with pytest.raises(ValueError, match="positive and finite"):
+        batch(mu, -xipos[1], xipos, ximat, bodies[:1], principal[:1], iframe[:1], world[:1], site[:1], [])

@@ -192,6 +192,13 @@ class _InPlace:
         self.reactions = None  # (the reactions payload's address, the constraint forces' offset)
 
 
+def _gravity_gradient_batch():
+    """The compiled core's ``gravity_gradient_batch`` (csrc/orbit.hpp), or None (numpy then)."""
+    from ..control import compiled
+
+    return getattr(compiled._core, "gravity_gradient_batch", None)
+
+
 def _rotation_from_quat_wxyz(q) -> np.ndarray:
     """The rotation matrix of MuJoCo's unit quaternion ``[w, x, y, z]``."""
     R = np.zeros(9)
@@ -322,6 +329,9 @@ class BasiliskPlant:
                 # principal axes to its frame's (MuJoCo's body_iquat), both constant
                 self._gg_inertia = np.einsum("ki,ij->kij", m.body_inertia[b], np.eye(3))
                 self._gg_iframe = np.array([_rotation_from_quat_wxyz(q) for q in m.body_iquat[b]])
+                self._gg_principal = np.ascontiguousarray(m.body_inertia[b], dtype=float)
+                self._gg_site = np.zeros((len(b), 3))
+                self._gg_addresses = None  # (the in-place payloads' addresses, once checked)
         # the gravity-gradient torques are recomputed every GRAVITY_GRADIENT_PERIOD (held between)
         self._gg_every = max(1, int(round(GRAVITY_GRADIENT_PERIOD / self.control_period)))
         self._fsw_task = None
@@ -551,6 +561,21 @@ class BasiliskPlant:
         d = self.mirror.data
         r_ref, _ = self.reference_orbit(t_ns / NS)
         b = self._gg_body_index
+        batch = _gravity_gradient_batch()
+        if batch is not None:  # the same formula in one compiled call (csrc/orbit.hpp)
+            views = self._in_place.gravity_gradient
+            if views is not None and self._gg_addresses is None:
+                self._gg_addresses = [v.ctypes.data for v in views]
+            peak = batch(self._mu, r_ref, d.xipos, d.ximat, b, self._gg_principal, self._gg_iframe, self.gg_torques,
+                         self._gg_site, self._gg_addresses if views is not None else [])
+            self.gg_peak = max(self.gg_peak, peak)
+            if views is not None:
+                return
+            tau_body = self._gg_site
+            for writer, payload, tb in zip(self._gg_writers, self._gg_payloads, tau_body.tolist()):
+                payload.torque_S = tb
+                writer(payload, 0, t_ns)
+            return
         Ri = d.ximat[b].reshape(-1, 3, 3)  # principal axes -> world
         r = d.xipos[b]
         r += r_ref

@@ -373,11 +373,12 @@ class CompiledLoop:
             times = self._tick_time
             times[0] = t
         if not post and ctrl._ref_core is not None and (sn is None or sn.spec.delay_steps == 0):
-            refs = self._tick_refs  # (the approach: _references' compiled rows, without its last TaskReference)
+            refs = self._tick_refs  # (the approach: _references' compiled rows; its TaskReference if settled)
             self._tick_time[0] = t
             ctrl._ref_core.fill(self._tick_time, *refs)
+            self._tick_ref = None
         else:
-            refs, _ = self._references(1, times if times.size == 1 else None)
+            refs, self._tick_ref = self._references(1, times if times.size == 1 else None)
         if sn is not None:
             sn.reserve(1)
             normals = sn.block
@@ -390,6 +391,17 @@ class CompiledLoop:
         if status == PYTHON:  # (as held_step: nothing applied, settled)
             self._finish(rec, post, window, None, 0, status, self._period_t0)
         return status
+
+    def basilisk_settle(self, rec) -> Command:
+        """After :meth:`basilisk_tick` returned ``BEFORE_PLANT``, what :meth:`held_step` with
+        ``settle`` does after its step: the bookkeeping into ``rec``, the controller and the
+        plant, ``ctrl.info``; returns the step's command (for its log row)."""
+        post = self.ctrl.phase == POST_GRASP
+        window = self._window is not None and not post
+        last_ref = self._tick_ref
+        if last_ref is None:  # (the compiled approach rows, as _references makes it)
+            last_ref = TaskReference(*(x[-1].copy() for x in self._tick_refs))
+        return self._finish(rec, post, window, last_ref, 1, BEFORE_PLANT, self._period_t0)
 
     def plant_step(self) -> int:
         """The plant step of a step that :meth:`run` stopped before it (``BEFORE_PLANT``), with the

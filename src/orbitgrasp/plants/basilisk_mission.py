@@ -21,12 +21,13 @@ the controller with its QPs, the clipping), stopped before its plant step
 actuators, and the period's impulses and monitor (clearance, joint limits) are the loop's too
 (:meth:`~orbitgrasp.fastloop.CompiledLoop.period_end` at the next tick). Their bookkeeping (log
 peaks, counters, impulses, clearance) waits in the loop until the next log row or Python step,
-as the MuJoCo mission's blocks of plain steps do. A tick after such a step that has no log row,
-replay frame, identification sample or gravity-gradient update is one call into the loop
-(:meth:`~orbitgrasp.fastloop.CompiledLoop.basilisk_tick`: the state from Basilisk's payload
-into the mirror, the period's end, the plain step, its command into the actuator payloads: the
-same operations as the Python round of :meth:`BasiliskPlant.sync`, ``period_end``,
-``held_step`` and ``write_generalized``, float for float). The other steps, and every step where
+as the MuJoCo mission's blocks of plain steps do. The tick after such a step is one call into
+the loop (:meth:`~orbitgrasp.fastloop.CompiledLoop.basilisk_tick`: the state from Basilisk's
+payload into the mirror, the period's end, the plain step, its command into the actuator
+payloads: the same operations as the Python round of :meth:`BasiliskPlant.sync`,
+``period_end``, ``held_step`` and ``write_generalized``, float for float); the log row, the
+replay frame, the gravity-gradient update and the identification sample of that tick follow in
+Python. The other steps, and every step where
 the compiled loop does not apply, take the Python step (:func:`orbitgrasp.mission.control_step`);
 both fly the same mission (``tests/test_basilisk.py``). With ``[client.identification]`` the
 estimator is fed as in the MuJoCo mission: the wrist wrench from Basilisk's constraint forces,
@@ -161,7 +162,7 @@ class _MissionStep:
             status = fast.basilisk_tick(t_ns / NS, plant.grasped, self.rec)
             if status == BEFORE_PLANT:
                 plant._t_ns = int(t_ns)
-                self.k += 1
+                self._after_tick(t_ns)
                 return
             if status >= 0:
                 plant._t_ns = int(t_ns)
@@ -186,12 +187,28 @@ class _MissionStep:
         self._after_sync(compiled=True)
 
     def _tick_applies(self, t_ns: int) -> bool:
-        """Whether the tick after a held step may be the one C++ call: no log row or replay frame,
-        no gravity-gradient update (both Python's) and, once grasped, the constraint forces known."""
-        k, plant = self.k, self.plant
-        return (k % self.every != 0 and (self.poses is None or k % self.pose_every != 0) and k < self.steps
-                and not (plant._gg_msgs and (t_ns // plant._dt_ns) % plant._gg_every == 0)
-                and (self._tick_forces or not plant.grasped) and not self._ident_due(k))
+        """Whether the tick after a held step may be the one C++ call: a step to take and, once
+        grasped, the constraint forces known."""
+        return self.k < self.steps and (self._tick_forces or not self.plant.grasped)
+
+    def _after_tick(self, t_ns: int) -> None:
+        """After the one-call tick (its step held): what the Python round does besides, in
+        Python: the log row and replay frame (the held step settled for them, as
+        ``held_step(settle=True)``), the gravity-gradient update (from the same state: the step
+        does not move the mirror) and the identification sample."""
+        k, plant, fast = self.k, self.plant, self.fast
+        if k % self.every == 0 or (self.poses is not None and k % self.pose_every == 0):
+            cmd = fast.basilisk_settle(self.rec)
+            if not self._events():  # (an unplanned contact shows as EVENT, before the step: not here)
+                _record(self.rec, plant, self.ctrl, plant.measure(), plant.applied)
+                self.done = True
+                return
+            self._log(k, plant.measure(), cmd)
+        if plant._gg_msgs and (t_ns // plant._dt_ns) % plant._gg_every == 0:
+            plant._write_gravity_gradient(t_ns)
+        if self._ident_due(k):  # (its wrench is in the loop's sum: measured=False)
+            self.ident.at_step(k, plant.measure(), fast.wrench_sum(), measured=False)
+        self.k += 1
 
     def _configure_tick(self) -> None:
         """Hand the payloads that checked out against SWIG (plants/basilisk.py ``_InPlace``) to the

@@ -285,6 +285,24 @@ def test_capture_at_the_same_instant_on_both_engines():
         assert rb.metrics[key] == pytest.approx(rm.metrics[key], rel=0.05), key
 
 
+def test_the_identification_is_fed_on_basilisk_as_on_mujoco():
+    """[client.identification] on Basilisk: the estimator takes the wrist wrench from Basilisk's
+    constraint forces (the compiled steps' through the loop's sum) at the MuJoCo mission's
+    instants: as many samples, the model's switch, an estimate near the plant's client."""
+    from orbitgrasp.plants.basilisk_mission import run_basilisk_mission
+
+    sc = load_scenario("hard/uncertain_client", {"approach": {"duration_s": 6.0}})
+    T = sc.approach_time + 4.0
+    rb = run_basilisk_mission(sc, duration=T)
+    rm = run_mission(sc, duration=T, loop="auto")
+    assert rb.captured and rm.captured
+    assert rb.metrics["capture_time_s"] == pytest.approx(rm.metrics["capture_time_s"], abs=1.5e-3)
+    assert rm.metrics["client_id_samples"] > 100
+    assert rb.metrics["client_id_samples"] == rm.metrics["client_id_samples"]
+    assert rb.metrics["client_id_time_s"] is not None and rm.metrics["client_id_time_s"] is not None
+    assert rb.metrics["client_id_mass_error_rel"] < 0.05 and rb.metrics["client_id_com_error_m"] < 0.02
+
+
 def test_a_missed_capture_ends_at_the_same_instant_on_both_engines():
     """The capture window is one implementation (mission.CaptureWindow, checked in C++ by the
     compiled loop on either engine): with a tolerance no step can meet, both engines end the

@@ -212,7 +212,8 @@ class _MissionStep:
 
     def _configure_tick(self) -> None:
         """Hand the payloads that checked out against SWIG (plants/basilisk.py ``_InPlace``) to the
-        loop for :meth:`CompiledLoop.basilisk_tick`; the Python path where one did not."""
+        loop for :meth:`CompiledLoop.basilisk_tick`; the Python path where one did not, and on an
+        eccentric reference orbit (the loop knows the circular one's closed form only)."""
         plant = self.plant
         ip = plant._in_place
         if ip.state is None or ip.commands is None or (plant.orbit is not None and plant._circular is None):

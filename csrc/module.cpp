@@ -4,6 +4,7 @@
 // compiled mission loop, loop.hpp, with their bindings).
 
 #include "core.hpp"
+#include "orbit.hpp"
 #include "reference.hpp"
 
 #include <pybind11/eigen.h>
@@ -42,6 +43,7 @@ static std::vector<JointSpec> joint_specs(const py::list& joints) {
 static void bind_reference(py::module_& m) {
   using Arr = py::array_t<double, py::array::c_style>;
   m.attr("HAS_REFERENCE") = true;
+  m.attr("REFERENCE_HAS_CW") = true;  // ApproachReference: the CoM's Clohessy-Wiltshire motion (com_n)
   py::class_<ApproachReference>(m, "ApproachReference")
       .def(py::init([](const py::dict& s) {
              ApproachReferenceData d;
@@ -69,6 +71,12 @@ static void bind_reference(py::module_& m) {
              d.dq = vec("dq");
              d.joint_t0 = num("joint_t0");
              d.joint_t_a = num("joint_t_a");
+             if (s.contains("com_n")) {  // in orbit: CWRelativeMotion
+               d.com_n = num("com_n");
+               d.com_t0 = num("com_t0");
+               d.com_R0 = vec("com_R0");
+               d.com_x0 = vec("com_x0");
+             }
              return new ApproachReference(std::move(d));
            }),
            py::arg("spec"))
@@ -157,4 +165,5 @@ PYBIND11_MODULE(_core, m) {
       .def_property_readonly("ee_position", [](const Core& c) { return c.ts_.p; });
   bind_loop(m);
   bind_reference(m);
+  bind_orbit(m);  // orbit.hpp: the gravity-gradient torques of the Basilisk plant's bodies
 }

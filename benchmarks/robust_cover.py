@@ -16,8 +16,9 @@ enforced limit does not hold.
 ``--cost``: the CPU time per call of one post-grasp step's robust-set pieces on the compiled core
 (the +-20 % mass/moments/CoM set, 432 clients, 2593 rows): the nominal law (``Core.nominal``),
 the clients' maps and the QP's rows (``Core.force_problem``) and the QP (``ForceLimitQP.solve_problem``,
-with Python's call; the compiled mission loop calls the same WorkingSetQP without it), the
-median of 5 repetitions of ``--calls`` calls each (CPU time of this process: on a shared
+with Python's call) on the stacked rows, and the same QP on rows computed client by client with
+the maps (``_core.robust_set_solve``, csrc/robust_set.hpp: what the compiled mission loop and the
+compiled step run since session 7; with Python's call), the median of 5 repetitions of ``--calls`` calls each (CPU time of this process: on a shared
 machine the wall time is longer).
 """
 
@@ -88,6 +89,11 @@ def step_cost(calls: int) -> dict[str, float]:
         "maps and rows": lambda: core.force_problem(F_max, 3),
         "QP": lambda: qp.solve_problem(core.F_e_nom.copy(), core.fH, core.fg, core.fC, core.fl, core.fu, core.Bf),
     }
+    from orbitgrasp import _core
+
+    if hasattr(_core, "robust_set_solve"):  # the rows client by client (what both compiled paths run)
+        ws, warm = _core.WorkingSetQP(6, 6 * core.set_size() + 1), np.zeros(6)
+        pieces["QP by client"] = lambda: _core.robust_set_solve(core, ws, F_max, warm)
     for f in pieces.values():  # (the QP's warm start: the solution at this state)
         f()
     out = {}

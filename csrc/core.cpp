@@ -19,6 +19,7 @@ void Core::set_client(const std::vector<JointSpec>& joints, int fp, const Matrix
   tc_.build(joints, fp, fR, fpos);
   if (tc_.nv() != 6) throw std::invalid_argument("the client model must be one free body (nv = 6)");
   ee_R_client_ = eeR_c;
+  set_dirty_ = true;
   ee_p_client_ = eep_c;
 }
 
@@ -154,6 +155,7 @@ void Core::set_client_set(const VectorXd& masses, const MatrixXd& coms, const Ma
     set_I_[k] = inertias.middleRows<3>(3 * k);
   }
   set_margin_ = margin;
+  set_dirty_ = true;
   S_set.setZero(6 * K, 6);
   f_set.setZero(6 * K);
 }
@@ -166,35 +168,212 @@ bool Core::force_active(const Vec6& x, const Vec6& F_c_max) const {
   return false;
 }
 
-void Core::set_maps() {
-  // dynamics.constraint_wrench_maps: F_c = -(L + M_o^-1)^-1 (L F'_e + a_s + M_o^-1 h), evaluated
-  // as F_c = -(M_o L + I)^-1 (M_o L F'_e + M_o a_s + h) (the same equation multiplied by M_o):
-  // one 6 x 6 LU per client instead of M_o's LU, its inverse and a second LU.
-  const Mat6& L = Lee_inv_;
-  Vec6 a_s = ts_.J * Mslu_.solve(Gamma_other_ - ts_.C * v_) + ts_.dJ * v_;
-  const Vector3d w = ts_.J.bottomRows<3>() * v_;
-  const Matrix3d Rc = ts_.R * ee_R_client_;
-  const Vector3d pc = ts_.R * ee_p_client_;
+// The robust set's maps of eq. (19), grouped (docs/theory.md, "Robust force limit", cost). In
+// end-effector axes (B = diag(R^T, R^T)), about the end-effector origin, client k (mass m, lever
+// r to its CoM, inertia I about its CoM) has the spatial inertia M = X^T D X with
+// X = [I, -[r]x; 0, I], D = diag(m I, I), and velocity-product wrench h = X^T h^, h^ =
+// (m w x (w x r), w x (I w)). With Lambda = L^-1 (L = J_e M_s^-1 J_e^T) and u = B F'_e +
+// Lambda B a_s, dynamics.constraint_wrench_maps' F_c = -(L + M^-1)^-1 (L F'_e + a_s + M^-1 h)
+// is B F_c = -(M a + h) with (M + Lambda) a = u - h, i.e.
+//   B F_c = -X^T (D b + h^),   (X^-T Lambda X^-1 + D) b = X^-T u - h^   (b = X a).
+// X^-T Lambda X^-1 = [[A, B_c], [B_c^T, C]] has A = Lambda_11 for every client, B_c and C per
+// CoM; the 6 x 6 system is solved by its Schur complement: G = (A + m I)^-1 and K = G B_c per
+// (CoM, mass), S = C - B_c^T K + I per client (3 x 3), b_2 = S^-1 (z_2 - K^T z_1),
+// b_1 = G z_1 - K b_2.
+void Core::set_groups() {
   const Index K = set_m_.size();
-  Eigen::Matrix<double, 6, 7> rhs;
-  Eigen::PartialPivLU<Mat6> lu;
+  set_grp_.assign(K, 0);
+  set_sub_.assign(K, 0);
+  sub_grp_.clear();
+  sub_m_.clear();
+  grp_r_.clear();
+  set_Ie_.assign(K, Matrix3d::Zero());
+  std::vector<Vector3d> coms;
   for (Index k = 0; k < K; ++k) {
-    const double m = set_m_(k);
-    const Vector3d r = pc + Rc * set_c_[k];
-    const Matrix3d Iw = Rc * set_I_[k] * Rc.transpose();
-    const Matrix3d Sr = skew(r);
-    Mat6 Mo;
-    Mo << m * Matrix3d::Identity(), -m * Sr, m * Sr, Iw - m * Sr * Sr;
-    const Vector3d ac = w.cross(w.cross(r));
-    Vec6 h;
-    h << m * ac, w.cross(Iw * w) + m * r.cross(ac);
-    rhs.leftCols<6>().noalias() = Mo * L;
-    rhs.col(6).noalias() = Mo * a_s;
-    rhs.col(6) += h;
-    lu.compute(rhs.leftCols<6>() + Mat6::Identity());
-    const Eigen::Matrix<double, 6, 7> sol = lu.solve(rhs);
-    S_set.middleRows<6>(6 * k) = -sol.leftCols<6>();
-    f_set.segment<6>(6 * k) = -sol.col(6);
+    int g = -1;
+    for (int j = 0; j < static_cast<int>(coms.size()); ++j)
+      if (coms[j] == set_c_[k]) g = j;
+    if (g < 0) {
+      g = static_cast<int>(coms.size());
+      coms.push_back(set_c_[k]);
+      grp_r_.push_back(ee_p_client_ + ee_R_client_ * set_c_[k]);
+    }
+    int sg = -1;
+    for (int j = 0; j < static_cast<int>(sub_m_.size()); ++j)
+      if (sub_grp_[j] == g && sub_m_[j] == set_m_(k)) sg = j;
+    if (sg < 0) {
+      sg = static_cast<int>(sub_m_.size());
+      sub_grp_.push_back(g);
+      sub_m_.push_back(set_m_(k));
+    }
+    set_grp_[k] = g;
+    set_sub_[k] = sg;
+    set_Ie_[k] = ee_R_client_ * set_I_[k] * ee_R_client_.transpose();
+  }
+  const size_t ng = grp_r_.size(), ns = sub_m_.size();
+  grp_ac_.assign(ng, Vector3d::Zero());
+  grp_B_.assign(ng, Matrix3d::Zero());
+  grp_C_.assign(ng, Matrix3d::Zero());
+  sub_G_.assign(ns, Matrix3d::Zero());
+  sub_K_.assign(ns, Matrix3d::Zero());
+  set_Si_.assign(K, Matrix3d::Zero());
+  set_q_.assign(K, Vector3d::Zero());
+  set_dirty_ = false;
+}
+
+void Core::set_step() {
+  if (set_dirty_) set_groups();
+  const Index K = set_m_.size();
+  const Matrix3d R = ts_.R;
+  const Matrix3d Rt = R.transpose();
+  set_R_ = R;
+  Mat6 Le;  // B L B^T
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 2; ++j) Le.block<3, 3>(3 * i, 3 * j) = Rt * Lee_inv_.block<3, 3>(3 * i, 3 * j) * R;
+  Le = 0.5 * (Le + Le.transpose());
+  set_Lam_ = Le.llt().solve(Mat6::Identity());
+  const Vec6 a_s = ts_.J * Mslu_.solve(Gamma_other_ - ts_.C * v_) + ts_.dJ * v_;
+  Vec6 ae;
+  ae << Rt * a_s.head<3>(), Rt * a_s.tail<3>();
+  set_u0_ = set_Lam_ * ae;
+  const Vector3d w = Rt * (ts_.J.bottomRows<3>() * v_);
+  const Matrix3d L11 = set_Lam_.topLeftCorner<3, 3>(), L12 = set_Lam_.topRightCorner<3, 3>(),
+                 L21 = set_Lam_.bottomLeftCorner<3, 3>(), L22 = set_Lam_.bottomRightCorner<3, 3>();
+  for (size_t g = 0; g < grp_r_.size(); ++g) {
+    const Matrix3d S = skew(grp_r_[g]);
+    const Matrix3d Bc = L11 * S + L12;
+    grp_B_[g] = Bc;
+    grp_C_[g] = L22 + L21 * S - S * Bc;
+    grp_ac_[g] = w.cross(w.cross(grp_r_[g]));
+  }
+  for (size_t j = 0; j < sub_m_.size(); ++j) {
+    Matrix3d A = L11;
+    A.diagonal().array() += sub_m_[j];
+    sub_G_[j] = A.inverse();
+    sub_K_[j] = sub_G_[j] * grp_B_[sub_grp_[j]];
+  }
+  for (Index k = 0; k < K; ++k) {
+    const int g = set_grp_[k], j = set_sub_[k];
+    Matrix3d Sc = grp_C_[g] - grp_B_[g].transpose() * sub_K_[j] + set_Ie_[k];
+    set_Si_[k] = (0.5 * (Sc + Sc.transpose())).inverse();
+    set_q_[k] = w.cross(set_Ie_[k] * w);
+  }
+}
+
+// client k's B F_c (bias: with u0 and h^) given u's parts per CoM group: u1, u2g = u_2 - r x u_1;
+// per (CoM, mass) group: G z_1, K^T z_1
+void Core::set_client_eval(Index k, const Vector3d& u1, const Vector3d& u2g, const Vector3d& Gz1, const Vector3d& KTz1,
+                           bool bias, double* out) const {
+  (void)u1;
+  const int g = set_grp_[k], j = set_sub_[k];
+  const double m = set_m_(k);
+  Vector3d t = u2g - KTz1;
+  if (bias) t -= set_q_[k];
+  const Vector3d b2 = set_Si_[k] * t;
+  const Vector3d b1 = Gz1 - sub_K_[j] * b2;
+  Vector3d g1 = m * b1, g2 = set_Ie_[k] * b2;
+  if (bias) {
+    g1 += m * grp_ac_[g];
+    g2 += set_q_[k];
+  }
+  const Vector3d top = -g1, bot = -(grp_r_[g].cross(g1) + g2);
+  for (int i = 0; i < 3; ++i) {
+    out[i] = top(i);
+    out[3 + i] = bot(i);
+  }
+}
+
+void Core::set_values(const double* x, double* out) const {
+  const Index K = set_m_.size();
+  const Eigen::Map<const Vec6> X(x);
+  Vec6 u;
+  u << set_R_.transpose() * X.head<3>(), set_R_.transpose() * X.tail<3>();
+  u += set_u0_;
+  const Vector3d u1 = u.head<3>(), u2 = u.tail<3>();
+  const size_t ng = grp_r_.size(), ns = sub_m_.size();
+  std::vector<Vector3d> u2g(ng), Gz1(ns), KTz1(ns);
+  for (size_t g = 0; g < ng; ++g) u2g[g] = u2 - grp_r_[g].cross(u1);
+  for (size_t j = 0; j < ns; ++j) {
+    const Vector3d z1 = u1 - sub_m_[j] * grp_ac_[sub_grp_[j]];
+    Gz1[j] = sub_G_[j] * z1;
+    KTz1[j] = sub_K_[j].transpose() * z1;
+  }
+  for (Index k = 0; k < K; ++k) {
+    const int g = set_grp_[k], j = set_sub_[k];
+    set_client_eval(k, u1, u2g[g], Gz1[j], KTz1[j], true, out + 6 * k);
+  }
+}
+
+void Core::set_rows(Index k, double* BS, double* Bf6) const {
+  // B f_k: the value at F'_e = 0; B S_k = S^e B with S^e's columns the linear part at unit u
+  const int g = set_grp_[k], j = set_sub_[k];
+  const double m = sub_m_[j];
+  {
+    const Vector3d u1 = set_u0_.head<3>(), u2 = set_u0_.tail<3>();
+    const Vector3d z1 = u1 - m * grp_ac_[g];
+    set_client_eval(k, u1, u2 - grp_r_[g].cross(u1), sub_G_[j] * z1, sub_K_[j].transpose() * z1, true, Bf6);
+  }
+  Mat6 Se;
+  for (int c = 0; c < 6; ++c) {
+    Vec6 e = Vec6::Zero();
+    e(c) = 1.0;
+    const Vector3d u1 = e.head<3>(), u2 = e.tail<3>();
+    set_client_eval(k, u1, u2 - grp_r_[g].cross(u1), sub_G_[j] * u1, sub_K_[j].transpose() * u1, false, Se.col(c).data());
+  }
+  Eigen::Map<Eigen::Matrix<double, 6, 6, Eigen::RowMajor>> C(BS);
+  const Matrix3d Rt = set_R_.transpose();
+  for (int i = 0; i < 2; ++i)
+    for (int jj = 0; jj < 2; ++jj) C.block<3, 3>(3 * i, 3 * jj) = Se.block<3, 3>(3 * i, 3 * jj) * Rt;
+}
+
+void Core::set_row(Index k, int r, double* c, double* Bf6) const {
+  // row r of S^e = -X^T D P^-1 X^-T (P = X^-T Lambda X^-1 + D symmetric) is -(X^-1 P^-1 D X e_r)^T
+  const int g = set_grp_[k], j = set_sub_[k];
+  const double m = set_m_(k);
+  const Vector3d& rg = grp_r_[g];
+  if (Bf6) {
+    const Vector3d u1 = set_u0_.head<3>(), u2 = set_u0_.tail<3>();
+    const Vector3d z1 = u1 - m * grp_ac_[g];
+    set_client_eval(k, u1, u2 - rg.cross(u1), sub_G_[j] * z1, sub_K_[j].transpose() * z1, true, Bf6);
+  }
+  Vector3d a1 = Vector3d::Zero(), a2 = Vector3d::Zero();  // X e_r = (e_1 - r x e_2, e_2)
+  if (r < 3) a1(r) = 1.0;
+  else {
+    a2(r - 3) = 1.0;
+    a1 = -rg.cross(a2);
+  }
+  const Vector3d z1 = m * a1, z2 = set_Ie_[k] * a2;  // D X e_r
+  const Vector3d y2 = set_Si_[k] * (z2 - sub_K_[j].transpose() * z1);
+  const Vector3d y1 = sub_G_[j] * z1 - sub_K_[j] * y2;
+  const Vector3d c1 = -set_R_ * (y1 + rg.cross(y2)), c2 = -set_R_ * y2;  // (X^-1 y = (y_1 + r x y_2, y_2)), then B
+  for (int i = 0; i < 3; ++i) {
+    c[i] = c1(i);
+    c[3 + i] = c2(i);
+  }
+}
+
+void Core::set_prepare(const Vec6& F_c_max) {
+  if (set_m_.size() == 0) throw std::logic_error("robust-set: no client set (set_client_set)");
+  set_step();
+  lim_scale_ = set_m_.size() > 1 ? 1.0 - set_margin_ : 1.0;
+  fH = F_c_max.array().square().inverse().matrix().asDiagonal();
+  fg = -(fH * F_e_nom);
+}
+
+void Core::set_maps() {
+  // eq. (19) for every client, world axes (dynamics.constraint_wrench_maps), from the grouped
+  // form above: S_k = B^T (B S_k), f_k = B^T (B f_k)
+  set_step();
+  const Index K = set_m_.size();
+  const Matrix3d& R = set_R_;
+  Eigen::Matrix<double, 6, 6, Eigen::RowMajor> BS;
+  Vec6 Bfk;
+  for (Index k = 0; k < K; ++k) {
+    set_rows(k, BS.data(), Bfk.data());
+    S_set.block<3, 6>(6 * k, 0) = R * BS.topRows<3>();
+    S_set.block<3, 6>(6 * k + 3, 0) = R * BS.bottomRows<3>();
+    f_set.segment<3>(6 * k) = R * Bfk.head<3>();
+    f_set.segment<3>(6 * k + 3) = R * Bfk.tail<3>();
   }
 }
 

@@ -119,6 +119,18 @@ class Core {
   // closed form): S_set (6K x 6, S_k stacked), f_set (6K), world axes about the end effector.
   void set_maps();
 
+  // robust-set without the stacked maps (docs/theory.md, "Robust force limit", cost): the same
+  // closed form grouped by the clients' CoM and mass, in end-effector axes. set_prepare: the
+  // step's shared data (after nominal(), post-grasp) and the QP's H, g and eq. (22) row (as
+  // force_problem(F_c_max, 3)); set_values: B F_c,k at x (6K, every client; x = F'_e, world
+  // axes); set_rows: client k's rows B S_k (6 x 6, row-major) and B f_k (6).
+  void set_prepare(const Vec6& F_c_max);
+  void set_values(const double* x, double* out) const;
+  void set_rows(Index k, double* BS, double* Bf6) const;
+  // one row of client k: c (6) the row r of B S_k, and B f_k (6) unless Bf6 is null
+  void set_row(Index k, int r, double* c, double* Bf6) const;
+  double set_limit_scale() const { return lim_scale_; }
+
   // Torque-QP data (eqs. 23-25) given the end-effector wrench F_e* of step 7 and the thruster
   // torque limits (they may change at run time: a failed thruster).
   void torque_problem(const Vec6& F_e, const Eigen::Vector3d& tau_b_max);
@@ -174,6 +186,24 @@ class Core {
   std::vector<Matrix3d> set_I_;
   double set_margin_ = 0.0;
   double lim_scale_ = 1.0;  // of the last force_problem's rows
+  // set_prepare's data: per client (end-effector axes): lever r (ee origin to the CoM), inertia
+  // about the CoM, its CoM group and (CoM, mass) group; per CoM group the blocks of
+  // X^-T Lambda_ee X^-1; per (CoM, mass) group G = (Lambda_11 + m I)^-1 and K = G B_c; per
+  // client the inverse Schur complement
+  bool set_dirty_ = true;
+  std::vector<int> set_grp_, set_sub_;   // client -> CoM group, client -> (CoM, mass) group
+  std::vector<int> sub_grp_;             // (CoM, mass) group -> CoM group
+  std::vector<double> sub_m_;
+  std::vector<Vector3d> grp_r_, grp_ac_;
+  std::vector<Matrix3d> set_Ie_, grp_B_, grp_C_, sub_G_, sub_K_, set_Si_;
+  std::vector<Vector3d> set_q_;
+  Matrix3d set_R_ = Matrix3d::Identity();
+  Vec6 set_u0_ = Vec6::Zero();
+  Mat6 set_Lam_ = Mat6::Zero();
+  void set_groups();
+  void set_step();
+  void set_client_eval(Index k, const Vector3d& u1, const Vector3d& u2g, const Vector3d& Gz1, const Vector3d& KTz1,
+                       bool bias, double* out) const;
 
   void check_nv(const std::vector<JointSpec>& joints, int fp, const Matrix3d& fR, const Vector3d& fpos, Terms& t);
 

@@ -4,6 +4,7 @@
 #include "core.hpp"
 #include "loop.hpp"
 #include "qp.hpp"
+#include "robust_set.hpp"
 
 namespace orbitgrasp {
 
@@ -38,6 +39,18 @@ void bind_loop(py::module_& m) {
       .def_property_readonly("rounds", &WorkingSetQP::rounds)
       .def_property_readonly("working_rows", &WorkingSetQP::working_rows)
       .def_property_readonly("fallbacks", &WorkingSetQP::fallbacks);
+  m.def(
+      "robust_set_solve",
+      [](Core& c, WorkingSetQP& qp, const Vec6& F_c_max, py::array_t<double, py::array::c_style> x_prev) {
+        if (x_prev.size() != 6) throw std::invalid_argument("robust_set_solve: x_prev has 6 values");
+        Vec6 x = Vec6::Zero();
+        bool active = false;
+        const bool ok = robust_set_solve(c, qp, F_c_max, x_prev.mutable_data(), &x, &active);
+        return py::make_tuple(x, ok, qp.iterations(), active);
+      },
+      py::arg("core"), py::arg("qp"), py::arg("F_c_max"), py::arg("x_prev"),
+      "the robust-set force QP on the core's clients (csrc/robust_set.hpp), warm-started from x_prev (updated on "
+      "success): (x, ok, iterations, active)");
   py::class_<Loop>(m, "Loop")
       .def(py::init<Core&, const py::dict&, const py::dict&>(), py::keep_alive<1, 2>())
       .def("run", &Loop::run)

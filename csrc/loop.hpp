@@ -42,6 +42,7 @@
 
 #include "core.hpp"
 #include "qp.hpp"
+#include "robust_set.hpp"
 
 #include <pybind11/eigen.h>
 #include <pybind11/numpy.h>
@@ -827,17 +828,23 @@ class Loop {
       force_active_ = false;
       int fs = 0, ff = 0, tf = 0;
       if (post && force_qp_on_) {  // steps 5-7, eqs. (19)-(22): ForceLimitQP.solve_problem
-        c.force_problem(F_c_max_, force_model_);
-        const bool ws = force_model_ == 3;  // robust-set: ForceLimitQP's WorkingSetQP, as in Python
-        if (ws && c.fC.rows() != wsqp_.nc()) wsqp_ = WorkingSetQP(6, static_cast<int>(c.fC.rows()));
-        if (!ws && c.fC.rows() != fqp_.nc()) fqp_ = DaqpQP(6, static_cast<int>(c.fC.rows()));
+        const bool ws = force_model_ == 3;  // robust-set: ForceLimitQP.solve_on_core, as in Python
+        if (ws) {  // (rows client by client: robust_set.hpp)
+          if (6 * c.set_size() + 1 != wsqp_.nc()) wsqp_ = WorkingSetQP(6, 6 * c.set_size() + 1);
+        } else {
+          c.force_problem(F_c_max_, force_model_);
+          if (c.fC.rows() != fqp_.nc()) fqp_ = DaqpQP(6, static_cast<int>(c.fC.rows()));
+        }
         ++fs;
-        if (!(ws ? wsqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_) : fqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_))) {
+        Vec6 xs;
+        bool act = false;
+        if (!(ws ? robust_set_solve(c, wsqp_, F_c_max_, x_prev_f_, &xs, &act) : fqp_.solve(c.fH, c.fg, c.fC, c.fl, c.fu, x_prev_f_))) {
           ++ff;
           force_ok_ = false;
         } else {
-          F_e_ = ws ? wsqp_.x() : fqp_.x();
-          force_active_ = c.force_active(F_e_, F_c_max_);  // (every client's rows with robust-set)
+          if (ws) F_e_ = xs;
+          else F_e_ = fqp_.x();
+          force_active_ = ws ? act : c.force_active(F_e_, F_c_max_);
         }
       }
       VectorXd F_r = c.Fp.tail(r);

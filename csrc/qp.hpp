@@ -92,7 +92,8 @@ class DaqpQP {
 // working set and daqp solves again, warm-started, until no row is violated by more than TOL
 // (relative to its bound's width; daqp's own primal tolerance is 1e-6 absolute). The result is
 // the optimum of the full problem (its KKT conditions hold with the other rows inactive). The
-// working set comes from (data, x_prev) alone, so every path that calls this gets the same x.
+// working set comes from (data, x_prev) alone, so every path that calls this gets the same x
+// (solve_rows with from_previous: also from the previous call; the robust-set rows, robust_set.hpp).
 // If a round is infeasible, so is the full problem (false, as DaqpQP); if a round fails otherwise
 // or ROUNDS pass, the full problem is solved (DaqpQP).
 class WorkingSetQP {
@@ -105,22 +106,62 @@ class WorkingSetQP {
   int nx() const { return nx_; }
   int nc() const { return nc_; }
 
+  // The rows as a dense matrix: value s = C x, bounds l <= s <= u.
+  struct DenseRows {
+    const QPMat& C;
+    const Eigen::VectorXd &l, &u;
+    void values(const double* x, Eigen::VectorXd& s) { s.noalias() = C * Eigen::Map<const Eigen::VectorXd>(x, C.cols()); }
+    double lo(int i) const { return l(i); }
+    double hi(int i) const { return u(i); }
+    void row(int i, double* c, double* li, double* ui) {
+      Eigen::Map<Eigen::RowVectorXd>(c, C.cols()) = C.row(i);
+      *li = l(i);
+      *ui = u(i);
+    }
+    bool full(const QPMat** Cf, const Eigen::VectorXd** lf, const Eigen::VectorXd** uf) {
+      *Cf = &C;
+      *lf = &l;
+      *uf = &u;
+      return true;
+    }
+  };
+
   bool solve(const QPMat& H, const Eigen::VectorXd& g, const QPMat& C, const Eigen::VectorXd& l,
              const Eigen::VectorXd& u, double* x_prev) {
-    const Eigen::Map<const Eigen::VectorXd> x0(x_prev, nx_);
-    Eigen::VectorXd s = C * x0;
+    DenseRows rows{C, l, u};
+    return solve_rows(H, g, rows, x_prev);
+  }
+
+  // The same algorithm on rows given by Rows (DenseRows above; the robust-set force QP's rows
+  // computed client by client, robust_set.hpp): values(x, s) sets every row's value s_i at x,
+  // lo(i) <= s_i <= hi(i) its bounds (as of the last values()), row(i, c, l, u) the row as
+  // l <= c x <= u for the QP, full(C, l, u) the whole problem for the fallback.
+  //
+  // from_previous: the first working set from the rows' values at the previous call's solution
+  // (kept from its last check) instead of at x_prev: one pass over all rows fewer per call when
+  // the rows change little between calls (the robust-set rows from one control step to the
+  // next); the result is the same optimum (the all-rows check at the solution decides).
+  template <class Rows>
+  bool solve_rows(const QPMat& H, const Eigen::VectorXd& g, Rows& R, double* x_prev, bool from_previous = false) {
+    Eigen::VectorXd& s = s_;
+    const bool prev = from_previous && have_prev_ && s.size() == nc_;
+    have_prev_ = false;
+    if (!prev) {
+      s.resize(nc_);
+      R.values(x_prev, s);
+    }
     std::fill(in_.begin(), in_.end(), 0);
     rows_.clear();
     // the first working set: rows near a bound at x_prev (the FIRST nearest), unbounded-side rows
     std::vector<std::pair<double, int>> near;
     for (int i = 0; i < nc_; ++i) {
-      const double wdt = u(i) - l(i);
+      const double lo = R.lo(i), hi = R.hi(i), wdt = hi - lo;
       if (!(wdt < 1e19)) {  // a one-sided row (eq. 22): always in
         in_[i] = 1;
         rows_.push_back(i);
         continue;
       }
-      const double margin = std::min(u(i) - s(i), s(i) - l(i)) / (0.5 * wdt);
+      const double margin = std::min(hi - s(i), s(i) - lo) / (0.5 * wdt);
       if (margin < NEAR) near.emplace_back(margin, i);
     }
     if (static_cast<int>(near.size()) > FIRST) {
@@ -134,16 +175,14 @@ class WorkingSetQP {
     iterations_ = 0;
     rounds_ = 0;
     std::vector<double> xs(x_prev, x_prev + nx_);
+    int built = 0;  // rows_[0 .. built) are in Cw_, lw_, uw_
     for (; rounds_ < ROUNDS; ++rounds_) {
       const int m = static_cast<int>(rows_.size());
-      Cw_.resize(m, nx_);
-      lw_.resize(m);
-      uw_.resize(m);
-      for (int j = 0; j < m; ++j) {
-        Cw_.row(j) = C.row(rows_[j]);
-        lw_(j) = l(rows_[j]);
-        uw_(j) = u(rows_[j]);
-      }
+      Cw_.conservativeResize(m, nx_);
+      lw_.conservativeResize(m);
+      uw_.conservativeResize(m);
+      for (int j = built; j < m; ++j) R.row(rows_[j], Cw_.row(j).data(), &lw_(j), &uw_(j));
+      built = m;
       lam_.resize(std::max(m, 1));
       sense_.assign(std::max(m, 1), 0);
       int it = 0;
@@ -152,16 +191,18 @@ class WorkingSetQP {
       iterations_ += it;
       if (flag == -1) return false;  // infeasible: so is the full problem (it has these rows and more)
       if (flag != 1 || !x_.allFinite()) break;
-      s.noalias() = C * x_;
+      R.values(x_.data(), s);
       std::vector<std::pair<double, int>> viol;
       for (int i = 0; i < nc_; ++i) {
         if (in_[i]) continue;
-        const double scale = TOL * std::max(1.0, 0.5 * (u(i) - l(i)));
-        const double v = std::max(s(i) - u(i), l(i) - s(i));
-        if (v > scale) viol.emplace_back(-v / std::max(1e-300, 0.5 * (u(i) - l(i))), i);
+        const double lo = R.lo(i), hi = R.hi(i);
+        const double scale = TOL * std::max(1.0, 0.5 * (hi - lo));
+        const double v = std::max(s(i) - hi, lo - s(i));
+        if (v > scale) viol.emplace_back(-v / std::max(1e-300, 0.5 * (hi - lo)), i);
       }
       if (viol.empty()) {
         std::copy(x_.data(), x_.data() + nx_, x_prev);
+        have_prev_ = true;
         return true;
       }
       const int add = std::min<int>(ADD, static_cast<int>(viol.size()));
@@ -174,11 +215,18 @@ class WorkingSetQP {
     }
     // (not converged, or a round failed): the full problem
     ++fallbacks_;
-    const bool ok = full_.solve(H, g, C, l, u, x_prev);
+    const QPMat* Cf = nullptr;
+    const Eigen::VectorXd *lf = nullptr, *uf = nullptr;
+    bool ok = R.full(&Cf, &lf, &uf) && full_.solve(H, g, *Cf, *lf, *uf, x_prev);
     x_ = full_.x();
     iterations_ += full_.iterations();
+    if (ok) R.values(x_.data(), s);  // (the values at the solution, for the caller)
+    have_prev_ = ok;
     return ok;
   }
+
+  // every row's value at the last solution (after solve_rows returned true)
+  const Eigen::VectorXd& values() const { return s_; }
 
   const Eigen::VectorXd& x() const { return x_; }
   int iterations() const { return iterations_; }
@@ -193,11 +241,12 @@ class WorkingSetQP {
   std::vector<int> rows_;
   std::vector<int> sense_;
   QPMat Cw_;
-  Eigen::VectorXd lw_, uw_;
+  Eigen::VectorXd lw_, uw_, s_;
   DAQPSettings settings_;
   DaqpQP full_;
   int iterations_ = 0, rounds_ = 0;
   long fallbacks_ = 0;
+  bool have_prev_ = false;  // s_ holds every row's value at the last solution
 };
 
 }  // namespace orbitgrasp

@@ -241,6 +241,63 @@ def test_compiled_set_maps_equal_the_closed_form(setup):
     assert np.allclose(core.f_set.reshape(K, 6), f, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(f).max()))
 
 
+def test_compiled_rows_by_client_give_the_stacked_optimum_and_meet_the_limit_inside_the_set(setup):
+    """The compiled robust-set QP on rows computed client by client (_core.robust_set_solve:
+    Core::set_values for the all-rows check, Core::set_rows for the working set; what the
+    compiled mission loop and the compiled step run) returns the optimum of the stacked problem
+    (Core::force_problem, daqp on all 6K + 1 rows), its active flag, and at its solution the
+    exact F_c (numpy constraint_wrench_maps) of every vertex and of 300 uniform interior clients
+    per state is within the limit; the limit binds on most states (not vacuous)."""
+    from orbitgrasp.control import compiled
+    from orbitgrasp.control import qp as qpmod
+    from orbitgrasp.model.pinocchio_model import attach_client
+
+    mod = qpmod._working_set_core()
+    if mod is None or not hasattr(mod, "robust_set_solve"):
+        pytest.skip("orbitgrasp._core without robust_set_solve")
+    _sc, m, ds = setup
+    sc = load_scenario("sim", {"client": {"uncertainty": SET20}, "qp": {"force_model": "robust-set"}})
+    ctrl = UnifiedController.from_scenario(sc, core="compiled")
+    core, bodies = ctrl._core, ctrl._set_bodies
+    U = sc.spec.client.uncertainty.resolve(sc.client)
+    verts = U.vertices(sc.client.body)
+    K = len(bodies)
+    F_max = np.array(sc.spec.qp.F_c_max)
+    lim = (1 - ForceLimitQP.SET_MARGIN) * F_max
+    ws, full = mod.WorkingSetQP(6, 6 * K + 1), qpmod.DenseQP(6, 6 * K + 1)
+    warm = np.zeros(6)
+    rng = np.random.default_rng(13)
+    active = 0
+    for i, (_ts, _G, v, T, _F, _sw) in enumerate(states(setup, 8, seed=9)):
+        sdyn = ServicerDynamics(attach_client(m, sc.client, T))
+        cdyn = ClientDynamics(grasped_client_model(sc.client, T))
+        compiled.set_post_grasp(core, sdyn.servicer.model, sdyn.servicer.ee_frame, cdyn.client.model, cdyn.client.grasp_frame, T)
+        q = m.configuration(np.zeros(3), np.array([0, 0, 0, 1.0]), sc.q_grasp + rng.normal(0, 0.1, m.n))
+        p_d = rng.normal(0, 0.02 * (1 + i), 3)  # a set-point off the end effector: F'_e from small to far over the limit
+        core.nominal(q, v, True, np.eye(3), np.asarray(core.ee_position) + p_d, np.zeros(6), np.zeros(6),
+                     np.zeros(m.n), np.zeros(m.n), np.zeros(m.n))
+        if i % 3 == 2:
+            warm[:] = rng.normal(0, 3, 6) * F_max  # a wrong warm start
+        x, ok, _it, act = mod.robust_set_solve(core, ws, F_max, warm)
+        core.force_problem(F_max, 3)
+        y, ok_full, _ = full.solve(core.fH, core.fg, core.fC, core.fl, core.fu)
+        assert ok == ok_full
+        if not ok:
+            continue
+        Fc = core.fC[: 6 * K] @ x + core.Bf
+        assert act == bool(np.any(np.abs(Fc) >= np.tile(lim, K) * (1 - 1e-6)))
+        assert np.allclose(x, y, rtol=1e-9, atol=1e-9 * np.abs(y).max()), (x, y)
+        assert np.all(np.abs(Fc) <= np.tile(lim, K) * (1 + 1e-9) + 1e-12)
+        assert ws.fallbacks == 0
+        active += act
+        ts = ds.evaluate(q, v)
+        G_other = core.Gamma_mu + core.Gamma_T2 + core.JN[6 + m.n:].T @ core.Fp[6 + m.n:]
+        for group in (verts, U.sample(sc.client.body, rng, 300)):
+            S, f = constraint_wrench_maps(ts, G_other, v, T, group)
+            assert ratio(ts, S, f, x, F_max).max() <= 1.0 + 1e-7
+    assert active >= 5  # the limit binds: the test is not vacuous
+
+
 # A short mission: 5 s approach (capture at 6.9 s), 0.5 s after the grasp (the force QP binds
 # in the first ~0.2 s; the ratios then fall below 0.3). The latch closes at 0.1 mm/s relative
 # speed at most: the weld is rigid (mjcf.WELD_IMPEDANCE), so the relative speed at capture is a

@@ -225,6 +225,26 @@ class ForceLimitQP:
         active = bool(np.any(np.abs(Fc) >= np.tile(lim, nf // 6) * (1 - 1e-6)))
         return QPResult(x, True, active, it)
 
+    def solve_on_core(self, core, model_code: int) -> QPResult:
+        """Steps 5-7 on the compiled core (``UnifiedController._step_compiled``) after its
+        ``nominal()``: robust-set by the core's constraint generation on rows computed client by
+        client (``_core.robust_set_solve``, csrc/robust_set.hpp: the optimum of the stacked
+        problem without stacking it; the compiled mission loop calls the same function), else
+        the core's stacked rows (``force_problem``) through :meth:`solve_problem`."""
+        F_e = core.F_e_nom.copy()
+        if self.model == "robust-set":
+            qp = self.qp_for_rows(6 * core.set_size() + 1)
+            solve = getattr(_working_set_core(), "robust_set_solve", None)
+            if qp._ws is not None and solve is not None:
+                self.solves += 1
+                x, ok, it, active = solve(core, qp._ws, self.F_c_max, qp.warm_start)
+                if not ok or not math.isfinite(float(np.sum(x))):
+                    self.failures += 1
+                    return QPResult(F_e, False, False, it)
+                return QPResult(np.array(x, dtype=float), True, bool(active), it)
+        core.force_problem(self.F_c_max, model_code)
+        return self.solve_problem(F_e, core.fH, core.fg, core.fC, core.fl, core.fu, core.Bf)
+
     def qp_for_rows(self, nc: int) -> DenseQP:
         """The solver (and warm start) of the problem with ``nc`` rows; made on first use."""
         if nc == self._qp.nc:

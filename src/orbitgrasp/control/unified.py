@@ -729,8 +729,7 @@ class UnifiedController:
         core.nominal(q, v, post, ref.R_e, ref.p_e, ref.v_e, ref.a_e, ref.q_n, ref.dq_n, ref.ddq_n)
         F_e, f_ok, f_active = core.F_e_nom, True, False
         if post and cfg.force_qp:  # steps 5-7, eqs. (19) to (22)
-            core.force_problem(self.force_qp.F_c_max, _FORCE_MODELS[self.force_qp.model])
-            res = self.force_qp.solve_problem(core.F_e_nom.copy(), core.fH, core.fg, core.fC, core.fl, core.fu, core.Bf)
+            res = self.force_qp.solve_on_core(core, _FORCE_MODELS[self.force_qp.model])
             F_e, f_ok, f_active = res.x, res.ok, res.active
         F_r, t_ok, t_active = core.Fp[6 + n :].copy(), True, False
         tq = self.torque_qp

@@ -85,11 +85,13 @@ class ClientUncertainty:
                 axes_values.append([-w[j], w[j]])
         dm = (moment_vertices(np.asarray(moments, float), w[1:4]) if moments is not None
               else np.array(list(itertools.product(*[[-x, x] if x > 0 else [0.0] for x in w[1:4]]))))
-        out = []
-        for combo in itertools.product(*axes_values):
-            for d in dm:
-                out.append(np.concatenate([[combo[0]], d, combo[1:]]))
-        return np.array(out, dtype=float)
+        combos = np.array(list(itertools.product(*axes_values)), dtype=float)  # (mass, CoM, axes)
+        n = len(dm)
+        out = np.empty((len(combos) * n, 10))  # for each combination, every moment vertex
+        out[:, 0] = np.repeat(combos[:, 0], n)
+        out[:, 1:4] = np.tile(np.asarray(dm, dtype=float).reshape(n, 3), (len(combos), 1))
+        out[:, 4:] = np.repeat(combos[:, 1:], n, axis=0)
+        return out
 
     def vertices(self, nominal: RigidBody, com_levels: int = 2) -> list[RigidBody]:
         """The bodies at the cover's points (:meth:`offsets`; with ``com_levels = 2`` the box's

@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.stats
 
 from ..errors import EstimatorError
 
@@ -50,6 +49,8 @@ class UpdateResult:
 def gate_threshold(dof: int, probability: float) -> float:
     """``chi2.ppf(probability, dof)``: the NIS below which a consistent filter's innovation lies
     with that probability."""
+    import scipy.stats  # (here: scipy.stats costs ~0.4 s of every `import orbitgrasp`)
+
     return float(scipy.stats.chi2.ppf(probability, dof))
 
 

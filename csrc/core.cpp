@@ -84,6 +84,7 @@ void Core::nominal(const VectorXd& q, const VectorXd& v, bool post, const Matrix
   // Lambda' a_T + mu' v_T with Lambda' = Lambda P, mu' = mu_bar P + Lambda dP/dt (eq. 14)
   Fp = Lambda * (P_times(a_T) + dP_times(v_T, t)) + mu_blocks * P_times(v_T);
   Fp.head<6>() += stiff_e + K_De.cwiseProduct(dv_e);
+  integral.add(post, dx_e, Fp.head<6>());  // eq. (15)'s integral term, if any (integral.hpp)
   Fp.segment(6, n) += K_Pn.cwiseProduct(q_err) + K_Dn * dq_err;
   F_e_nom = Fp.head<6>();
 

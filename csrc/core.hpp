@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "integral.hpp"
 #include "terms.hpp"
 
 using Eigen::Index;
@@ -151,6 +152,7 @@ class Core {
   VectorXd fg, fl, fu, tg, tl, tu;
   VectorXd qc, vc;
   MatrixXd mu_blocks;  // mu_bar of eq. (12)
+  TaskIntegral integral;  // T1's integral term (integral.hpp; set_integral, reset_integral)
 
  private:
   bool post_ = false, has_post_ = false;

@@ -130,6 +130,14 @@ PYBIND11_MODULE(_core, m) {
       })
       .def("set_gains", &Core::set_gains)
       .def("set_torque_qp", &Core::set_torque_qp)
+      .def("set_integral", [](Core& c, const Vec6& K_a, const Vec6& K_p, double dt) {  // integral.hpp
+        c.integral.K_I[0] = K_a;
+        c.integral.K_I[1] = K_p;
+        c.integral.dt = dt;
+        c.integral.reset();
+      })
+      .def("reset_integral", [](Core& c) { c.integral.reset(); })
+      .def_property_readonly("integral_xi", [](const Core& c) { return Vec6(c.integral.xi); })
       .def("nominal", &Core::nominal)
       .def("force_problem", &Core::force_problem)
       .def("set_client_set", &Core::set_client_set, py::arg("masses"), py::arg("coms"), py::arg("inertias"), py::arg("margin"))

@@ -145,6 +145,24 @@ def test_same_gamma_six_joints_three_wheels_variants(hil, force_model, variant):
     _check(rows)
 
 
+def test_same_gamma_with_task_integral(sim):
+    """T1's integral term (law.TaskIntegral, csrc/integral.hpp) in both phases: the same Gamma,
+    and the term is really there (Gamma differs from the run without it by far more than TOL)."""
+    base = config_from_scenario(sim, F_c_max=np.full(6, 50.0))
+    K_a, K_p = np.array([400.0, 300.0, 200.0, 60.0, 50.0, 40.0]), np.array([20.0, 20.0, 20.0, 5.0, 5.0, 5.0])
+    cfg = dataclasses.replace(base, approach=dataclasses.replace(base.approach, K_Ie=K_a),
+                              post_grasp=dataclasses.replace(base.post_grasp, K_Ie=K_p))
+    rng = np.random.default_rng(5)
+    ctrl = UnifiedController(sim.servicer, sim.client, cfg)
+    q0, v0, c0 = _initial(sim, ctrl.model, rng, 0.02)
+    off = pin.SE3(pin.exp3(np.array([0.01, -0.02, 0.01])), np.array([0.004, -0.003, 0.002]))
+    rows = _lockstep(sim.servicer, sim.client, cfg, q0, v0, c0, 120, 120, grasp_offset=off)
+    _check(rows)
+    # the same first steps without the term: the integral has grown to a visible share of Gamma
+    plain = _lockstep(sim.servicer, sim.client, base, q0, v0, c0, 120, 1, grasp_offset=off)
+    assert _rel(rows[119][2].F_e_nominal, plain[119][2].F_e_nominal) > 1e-6
+
+
 def test_core_terms_equal_pinocchio_python(sim_models):
     """The joint-by-joint copy of the model (control/compiled.model_spec) has the same M and
     end-effector pose as the Python model, on random states."""

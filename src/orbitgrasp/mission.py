@@ -481,7 +481,8 @@ def build_sensors(scenario: Scenario, ctrl: UnifiedController) -> SensorModel:
     if spec.flight is None:
         return SensorModel(spec)
     return FlightSensorModel(spec, ctrl.n, ctrl.r, ctrl.client_desc.body.inertia, scenario.plant_client.body.inertia,
-                             scenario.spec.simulation.control_period_s, scenario.source)
+                             scenario.spec.simulation.control_period_s, scenario.source,
+                             client_com=ctrl.client_desc.body.com, true_client_com=scenario.plant_client.body.com)
 
 
 def controller_counts(ctrl: UnifiedController, fast) -> dict:

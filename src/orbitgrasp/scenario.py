@@ -297,6 +297,8 @@ class PhaseGains(_Strict):
     K_Pn: list[float]
     K_Dn: list[float] | DDDamping
     base_damping: Vec6 = [0.0] * 6
+    # T1's integral gain (control/law.py TaskIntegral; not in the paper): N/(m s), N m/s; zeros: none
+    K_Ie: Vec6 = [0.0] * 6
 
 
 class GainsSpec(_Strict):
@@ -424,6 +426,7 @@ class Gains:
     dd_ratio: float
     dd_scale: np.ndarray  # per-joint scale of the DD damping (ones if not scaled)
     base_damping: np.ndarray
+    K_Ie: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(6))  # T1's integral gain
 
     def scaled(self, factor: float) -> "Gains":
         """Every stiffness and damping times ``factor`` (the paper's gain sensitivity, Fig. 7).
@@ -439,6 +442,7 @@ class Gains:
             self.dd_ratio,
             self.dd_scale * math.sqrt(factor),
             self.base_damping * factor,
+            self.K_Ie * factor,
         )
 
 
@@ -513,6 +517,8 @@ def _gains(g: PhaseGains, n: int, source: str, where: str) -> Gains:
         _fail(source, f"{where}.K_Pn", "non-negative entries")
     if np.any(np.array(g.base_damping) < 0):
         _fail(source, f"{where}.base_damping", "non-negative entries")
+    if np.any(np.array(g.K_Ie) < 0):
+        _fail(source, f"{where}.K_Ie", "non-negative entries")
     if isinstance(g.K_Dn, DDDamping):
         scale = np.ones(n) if g.K_Dn.scale is None else np.array(g.K_Dn.scale, dtype=float)
         if scale.shape != (n,) or np.any(scale <= 0):
@@ -531,6 +537,7 @@ def _gains(g: PhaseGains, n: int, source: str, where: str) -> Gains:
         float(ratio),
         scale,
         np.array(g.base_damping, dtype=float),
+        np.array(g.K_Ie, dtype=float),
     )
 
 

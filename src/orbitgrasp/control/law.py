@@ -7,6 +7,9 @@ eq. (15)::
 
 (``D`` = desired minus actual; in code ``TaskErrors.dx_e, dv_e, q_err, dq_err``.)
 
+An optional integral term of T1 (issue 18; not in the paper) adds ``K_Ie xi`` to ``F'_e``, with
+``xi_k = xi_(k-1) + dt Dx_e,k``: :class:`TaskIntegral` (the compiled core: csrc/integral.hpp).
+
 Eq. (16), ``Gamma = J_N^T (F' + (mu - mu_bar) v_N)``, is assembled term by term in
 :meth:`orbitgrasp.control.unified.UnifiedController.step`, where the QPs replace ``F'_e`` and
 ``F'_r``.
@@ -105,3 +108,41 @@ def nominal_wrench(
     fb = np.concatenate([err.E @ (K_Pe @ err.dx_e) + K_De @ err.dv_e, K_Pn @ err.q_err + K_Dn @ err.dq_err, zr])
     return Lambda_task @ a_T + mu_task @ v_T + fb
 
+
+
+class TaskIntegral:
+    """The integral term of T1 added to eq. (15): ``F'_e += K_Ie xi``, ``xi_k = xi_(k-1) + dt dx_e,k``
+    (backward Euler on the pose error ``dx_e = [p_d - p; d_eps]``; issue 18, not in the paper).
+
+    What it is for: a joint friction torque (``[actuators.joint_friction]``) against the soft
+    approach stiffness of Table II leaves a steady pose error of ``tau_f / K`` (millimetres); the
+    integral removes it. ``K_I[0]``, ``K_I[1]``: the approach's and the post-grasp phase's
+    diagonal gains (N/(m s), N m/s per unit of ``d_eps``); a phase whose gains are all zero has no
+    term and no arithmetic (so a scenario without it is unchanged to the last digit). ``xi``
+    restarts from zero when the phase changes (the grasp) and on :meth:`reset`. The compiled core
+    evaluates the same equation (csrc/integral.hpp, ``Core.set_integral``); both are compared in
+    ``tests/test_compiled.py``.
+    """
+
+    def __init__(self, K_approach, K_post, dt: float):
+        self.K_I = (np.zeros(6) if K_approach is None else np.asarray(K_approach, float),
+                    np.zeros(6) if K_post is None else np.asarray(K_post, float))
+        self.dt = float(dt)
+        self.reset()
+
+    def on(self, post: bool) -> bool:
+        return bool(np.any(self.K_I[int(post)] != 0.0))
+
+    def reset(self) -> None:
+        self.xi = np.zeros(6)
+        self.phase = -1
+
+    def add(self, post: bool, dx_e: np.ndarray, F_e: np.ndarray) -> None:
+        """One control step: integrate ``dx_e`` and add ``K_Ie xi`` to ``F_e`` (T1's rows of F', in place)."""
+        if not self.on(post):
+            return
+        if self.phase != int(post):
+            self.xi = np.zeros(6)
+            self.phase = int(post)
+        self.xi = self.xi + self.dt * np.asarray(dx_e, float)
+        F_e += self.K_I[int(post)] * self.xi

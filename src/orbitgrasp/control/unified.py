@@ -43,7 +43,7 @@ from ..spatial import cross3, exp_so3, log_so3, rotation_angle, rotation_from_qu
 from . import compiled
 from .coordinates import projected_coordinates
 from .decoupling import projected_dynamics
-from .law import TaskReference, double_diagonalization_damping, nominal_wrench, task_errors
+from .law import TaskIntegral, TaskReference, double_diagonalization_damping, nominal_wrench, task_errors
 from .qp import ForceLimitQP, TorqueRedistributionQP
 from .variants import free_floating_torques, manipulability
 
@@ -63,6 +63,8 @@ class PhaseGains:
     ``dd_scale`` as ``D = S^1/2 D_DD S^1/2`` (the paper's "DD scaled by diag(...)").
     ``base_damping``: the optional damping of the base twist in the nullspace of the
     end-effector task (paper, HIL post-grasp), ``N s/m`` and ``N m s/rad``.
+    ``K_Ie``: the optional integral gain of T1 (:class:`~orbitgrasp.control.law.TaskIntegral`;
+    ``N/(m s)`` and ``N m/s``; ``None`` or zeros: none, as in the paper).
     """
 
     K_Pe: np.ndarray
@@ -72,6 +74,7 @@ class PhaseGains:
     dd_ratio: float = 0.7
     dd_scale: np.ndarray | None = None
     base_damping: np.ndarray | None = None
+    K_Ie: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -185,6 +188,7 @@ class UnifiedController:
         self.torque_qp = TorqueRedistributionQP(
             self.n, self.r, config.tau_b_max, config.wheel_torque_max, config.qp_backend
         )
+        self._integral = TaskIntegral(config.approach.K_Ie, config.post_grasp.K_Ie, config.control_period)
         self._core = self._make_core(config.core)
         if self._core is not None:
             self._configure_core()
@@ -233,6 +237,9 @@ class UnifiedController:
         """Forget the phase and the references (a new mission)."""
         self.phase = APPROACH
         self.t_grasp: float | None = None
+        self._integral.reset()
+        if self._core is not None and self._integral_on():
+            self._core.reset_integral()
         self._ee_traj: ApproachTrajectory | None = None
         self._q_traj: JointTrajectory | None = None
         self._ref_core: CompiledApproach | None = None  # both, evaluated by the compiled core
@@ -637,6 +644,7 @@ class UnifiedController:
             K_Dn = _diag(gains.K_Dn)
         K_Pe = _diag(gains.K_Pe)
         Fp = nominal_wrench(pd.Lambda_task, pd.mu_task, ref, err, K_Pe, _diag(gains.K_De), K_Pn, K_Dn, r)
+        self._integral.add(post, err.dx_e, Fp[:6])  # T1's integral term, if any (law.TaskIntegral)
         F_e_nom = Fp[:6].copy()
         Gamma_mu = pc.JN.T @ pd.F_mu
         if cfg.variant == "parallel-posture" and post:  # joint PD in parallel with T1, not projected
@@ -713,6 +721,8 @@ class UnifiedController:
                 np.zeros(6) if g.base_damping is None else np.asarray(g.base_damping, float),
                 cfg.variant == "parallel-posture",
             )
+        if self._integral_on():  # T1's integral term (csrc/integral.hpp; an older core without it raises here)
+            core.set_integral(*self._integral.K_I, float(cfg.control_period))
         tq, wmax, r = self.torque_qp, cfg.wheel_speed_max, self.r
         if r == 0:  # no wheels (locked): T3 and the torque QP are empty
             return
@@ -721,6 +731,9 @@ class UnifiedController:
                            [int(j) for j in tq.wheel_rows], wmax is not None,
                            np.zeros(r) if wmax is None else np.asarray(wmax, float),
                            float(cfg.wheel_speed_horizon), tq.TIKHONOV)
+
+    def _integral_on(self) -> bool:
+        return self._integral.on(False) or self._integral.on(True)
 
     def _step_compiled(self, q, v, m: Measurement, post: bool, ref: TaskReference) -> Command:
         """Steps 1-9 on the compiled core (same equations as the reference path of :meth:`_step`;
@@ -857,7 +870,7 @@ def config_from_scenario(scenario, **overrides) -> ControllerConfig:
     def phase(g) -> PhaseGains:
         return PhaseGains(
             K_Pe=g.K_Pe, K_De=g.K_De, K_Pn=g.K_Pn, K_Dn=g.K_Dn, dd_ratio=g.dd_ratio,
-            dd_scale=g.dd_scale, base_damping=g.base_damping,
+            dd_scale=g.dd_scale, base_damping=g.base_damping, K_Ie=g.K_Ie,
         )
 
     wt = np.array([w.torque_limit for w in scenario.servicer.wheels])

@@ -1,12 +1,20 @@
 """Client state estimator: an error-state (multiplicative) EKF on the client's pose and twist.
 
 **State** (frames of docs/conventions.md): the client attitude ``R = R_WC`` (on SO(3)), its
-angular velocity ``w`` in client axes (rad/s), the CoM position ``p`` in W (m) and the CoM
-velocity ``v`` in W (m/s; the client twist of ``Measurement`` is ``[R^T v; w]``).
+angular velocity ``w`` in client axes (rad/s), the CoM position ``p`` in W (m), the CoM
+velocity ``v`` in W (m/s), and ``c``, the CoM's offset from the *tracked frame* (the frame the
+pose sensor sees: the client body frame, ``Measurement.client_position``) in client axes (m).
+The tracked frame is at ``p_o = p - R c`` and moves with ``v_o = v - R (w x c)``; the filter's
+inputs (initial guess) and outputs (:class:`ClientEstimate`) are the tracked frame's, as
+``Measurement`` has them (twist ``[R^T v_o; w]``). Why: a client whose CoM is not where its
+frame says (the uncertainty campaign's CoM offsets) makes the tracked frame swing on a circle
+of radius ``|c|``, which a filter that takes it for the CoM (``dv/dt = 0``) rejects.
+``c`` is constant; its prior is the nominal offset with ``com_offset_sigma_m`` per axis (0, the
+default: the CoM taken as known, ``c`` fixed at its guess and the filter the 12-state one).
 
-**Error state** (12): ``dx = [dp; dtheta; dv; dw]`` with ``p = p^ + dp``, ``R = R^ exp(dtheta)``
-(a right, i.e. client-axes, perturbation), ``v = v^ + dv``, ``w = w^ + dw``; the covariance ``P``
-is that of ``dx``.
+**Error state** (15): ``dx = [dp; dtheta; dv; dw; dc]`` with ``p = p^ + dp``, ``R = R^ exp(dtheta)``
+(a right, i.e. client-axes, perturbation), ``v = v^ + dv``, ``w = w^ + dw``, ``c = c^ + dc``; the
+covariance ``P`` is that of ``dx``.
 
 **Prediction**: torque-free rigid body with the nominal inertia ``I`` (client axes, about the CoM):
 
@@ -30,15 +38,19 @@ and the transition matrix ``Phi`` of one step is integrated by the same RK4 stag
 velocity) pair, ``q [[h^3/3, h^2/2], [h^2/2, h]]`` (exact for the pair ``(p, v)``; for
 ``(theta, w)`` it neglects the rotation of the error within one step, ``|w| h << 1``).
 
-**Update** with a pose measurement ``(p_m, R_m)`` in W, noise covariance ``Sigma`` of
-``[n_p (W); n_theta (client axes, right perturbation)]``: residual
-``r = [p_m - p^; log(R^T R_m)]``; with ``X = R^T R_m``, ``log(exp(dtheta) X) ~ log X + Jlog3(X) X^T dtheta``
-and ``log(X exp(n)) ~ log X + Jlog3(X) n``, so ``H = [[I, 0, 0, 0], [0, Jlog3(X) X^T, 0, 0]]`` and the
-residual's noise covariance is ``G Sigma G^T``, ``G = diag(I, Jlog3(X))``. The gated update is
+**Update** with a pose measurement ``(p_m, R_m)`` of the tracked frame in W, noise covariance
+``Sigma`` of ``[n_p (W); n_theta (client axes, right perturbation)]``: residual
+``r = [p_m - (p^ - R^ c^); log(R^T R_m)]``; with ``X = R^T R_m``,
+``log(exp(dtheta) X) ~ log X + Jlog3(X) X^T dtheta`` and ``log(X exp(n)) ~ log X + Jlog3(X) n``, and
+``R c ~ R^ c^ - R^ S(c^) dtheta + R^ dc``, so
+``H = [[I, R^ S(c^), 0, 0, -R^], [0, Jlog3(X) X^T, 0, 0, 0]]`` and the residual's noise covariance
+is ``G Sigma G^T``, ``G = diag(I, Jlog3(X))``. The gated update is
 :func:`~orbitgrasp.sensing.kalman.kalman_update` (chi-square gate on the NIS, 6 degrees of
 freedom). The correction is injected (``R^ <- R^ exp(dtheta)``, the rest added) and the
 covariance reset to the new error, ``dtheta+ = J_r(dtheta) (dtheta - dtheta^)``, i.e.
-``P <- J P J^T`` with ``J = diag(I, Jexp3(dtheta), I, I)``.
+``P <- J P J^T`` with ``J = diag(I, Jexp3(dtheta), I, I, I)``. The estimate's covariance
+(tracked frame, 12x12) is ``T P T^T`` with ``dp_o = dp + R S(c) dtheta - R dc``,
+``dv_o = dv + R S(w x c) dtheta + R S(c) dw - R S(w) dc``.
 
 **Delays**: measurements are fused at their time of validity and the history is re-run
 (:mod:`~orbitgrasp.sensing.delayed`); :meth:`ClientFilter.estimate` propagates the posterior to
@@ -76,8 +88,9 @@ from .kalman import UpdateResult, check_covariance, check_rotation, check_vector
 
 log = logging.getLogger(__name__)
 
-P_, TH, V_, W_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12)  # blocks of the error state
+P_, TH, V_, W_, C_ = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15)  # blocks of the error state
 _I3, _I6 = np.eye(3), np.eye(6)
+NX = 15  # error-state size
 
 
 class ClientFilterSettings(BaseModel):
@@ -95,9 +108,13 @@ class ClientFilterSettings(BaseModel):
     initial_attitude_sigma_deg: Annotated[float, Field(gt=0)] = 5.0
     initial_velocity_sigma_m_s: Annotated[float, Field(gt=0)] = 0.01
     initial_rate_sigma_deg_s: Annotated[float, Field(gt=0)] = 1.0
+    # the CoM's offset from the tracked frame (client axes): 1 sigma per axis of its prior about
+    # the nominal offset (0: known, not estimated)
+    com_offset_sigma_m: Annotated[float, Field(ge=0, le=10)] = 0.0
 
     def initial_covariance(self) -> np.ndarray:
-        """Diagonal 12x12 covariance of ``[dp; dtheta; dv; dw]`` from the initial sigmas."""
+        """Diagonal 12x12 covariance of ``[dp; dtheta; dv; dw]`` from the initial sigmas (the
+        initial guess's; the CoM offset's prior, ``com_offset_sigma_m``, is added by the filter)."""
         return np.diag([self.initial_position_sigma_m**2] * 3 + [math.radians(self.initial_attitude_sigma_deg) ** 2] * 3
                        + [self.initial_velocity_sigma_m_s**2] * 3 + [math.radians(self.initial_rate_sigma_deg_s) ** 2] * 3)
 
@@ -147,6 +164,7 @@ class ClientEstimate:
     velocity: np.ndarray
     angular_velocity: np.ndarray
     covariance: np.ndarray
+    com_offset: np.ndarray | None = None  # the CoM's offset estimate from the tracked frame (client axes)
 
     @property
     def quaternion(self) -> np.ndarray:
@@ -173,6 +191,7 @@ class _State:
     v: np.ndarray
     P: np.ndarray
     rejections: int  # consecutive
+    c: np.ndarray  # the CoM's offset from the tracked frame, client axes
 
 
 class ClientFilter(DelayedFusionFilter):
@@ -180,12 +199,14 @@ class ClientFilter(DelayedFusionFilter):
 
     ``inertia``: the nominal 3x3 inertia about the CoM, client axes (kg m^2). The initial guess
     at ``t0`` (s): ``position`` (W, m), ``quaternion`` ``(x, y, z, w)`` of ``R_WC``, ``twist``
-    ``[v; w]`` in client axes (as ``Measurement.client_twist``); ``covariance`` (12x12, the error
-    state's) defaults to ``settings.initial_covariance()``.
+    ``[v; w]`` in client axes (as ``Measurement.client_twist``), all of the tracked frame;
+    ``covariance`` (12x12, of ``[dp; dtheta; dv; dw]``) defaults to
+    ``settings.initial_covariance()``; ``com_offset``: the guess of the CoM's offset from the
+    tracked frame (client axes, m; default 0), of sigma ``settings.com_offset_sigma_m``.
     """
 
     def __init__(self, inertia, t0: float, position, quaternion, twist, covariance=None,
-                 settings: ClientFilterSettings = ClientFilterSettings()):
+                 settings: ClientFilterSettings = ClientFilterSettings(), com_offset=None):
         super().__init__(t0, settings.history_s)
         I = check_covariance(inertia, 3, "client inertia")  # symmetric positive definite
         self.settings = settings
@@ -193,8 +214,14 @@ class ClientFilter(DelayedFusionFilter):
         self._neg_I_inv = -self.I_inv
         R = rotation_from_quat_xyzw(check_vector(quaternion, 4, "initial client quaternion"))
         tw = check_vector(twist, 6, "initial client twist")
-        P0 = settings.initial_covariance() if covariance is None else check_covariance(covariance, 12, "initial client covariance")
-        self.x = _State(R, tw[3:].copy(), check_vector(position, 3, "initial client position").copy(), R @ tw[:3], P0, 0)
+        P12 = settings.initial_covariance() if covariance is None else check_covariance(covariance, 12, "initial client covariance")
+        P0 = np.zeros((NX, NX))
+        P0[:12, :12] = P12
+        P0[C_, C_] = settings.com_offset_sigma_m**2 * _I3
+        c = np.zeros(3) if com_offset is None else check_vector(com_offset, 3, "client CoM offset").copy()
+        p_o, w = check_vector(position, 3, "initial client position"), tw[3:].copy()
+        # the CoM from the tracked frame: p = p_o + R c, v = v_o + R (w x c)
+        self.x = _State(R, w, p_o + R @ c, R @ (tw[:3] + cross3(w, c)), P0, 0, c)
         self.gate = gate_threshold(6, settings.gate_probability)
         self.q_alpha = settings.angular_acceleration_noise_rad_s2_rt_hz**2
         self.q_a = settings.linear_acceleration_noise_m_s2_rt_hz**2
@@ -216,15 +243,26 @@ class ClientFilter(DelayedFusionFilter):
         ``covariance=False`` only the state is predicted (what a controller needs every step;
         about ten times cheaper) and the returned covariance is the posterior's, at ``self.t``."""
         x = self.x if t is None or t == self.t else self._extrapolated(t, covariance)
-        return ClientEstimate(self.t if t is None else float(t), x.p.copy(), x.R.copy(), x.v.copy(), x.w.copy(), x.P.copy())
+        R, c, w = x.R, x.c, x.w
+        wc = cross3(w, c)
+        T = np.zeros((12, NX))  # [dp_o; dtheta; dv_o; dw] from dx (module docstring)
+        T[0:12, 0:12] = np.eye(12)
+        if c.any() or x.P[C_, C_].any():
+            T[P_, TH], T[P_, C_] = R @ skew(c), -R
+            T[V_, TH], T[V_, W_], T[V_, C_] = R @ skew(wc), R @ skew(c), -R @ skew(w)
+            P = T @ x.P @ T.T
+        else:  # (the CoM at the tracked frame and known: the 12-state filter's blocks as they are)
+            P = x.P[:12, :12].copy()
+        return ClientEstimate(self.t if t is None else float(t), x.p - R @ c, R.copy(), x.v - R @ wc, w.copy(),
+                              0.5 * (P + P.T), c.copy())
 
     # -- DelayedFusionFilter -----------------------------------------------------------------
     def _snapshot(self):
         x = self.x
-        return _State(x.R, x.w, x.p, x.v, x.P, x.rejections)  # arrays are replaced, never written in place
+        return _State(x.R, x.w, x.p, x.v, x.P, x.rejections, x.c)  # arrays are replaced, never written in place
 
     def _restore(self, state):
-        self.x = _State(state.R, state.w, state.p, state.v, state.P, state.rejections)
+        self.x = _State(state.R, state.w, state.p, state.v, state.P, state.rejections, state.c)
 
     def _propagate(self, t: float, covariance: bool = True) -> None:
         T = t - self.t
@@ -234,22 +272,25 @@ class ClientFilter(DelayedFusionFilter):
         R, w, P = x.R, x.w, x.P
         if covariance:
             Q = self._process_noise(h)
-            Phi = np.eye(12)
+            Phi = np.eye(NX)
             Phi[P_, V_] = h * _I3
         for _ in range(n):
             R, w, Phi_rot = self._rkmk4(R, w, h, covariance)
             if covariance:
                 Phi[3:6, 3:6], Phi[3:6, 9:12], Phi[9:12, 9:12] = Phi_rot[0:3, 0:3], Phi_rot[0:3, 3:6], Phi_rot[3:6, 3:6]
                 P = Phi @ P @ Phi.T + Q
-        self.x = _State(R, w, x.p + x.v * T, x.v, 0.5 * (P + P.T) if covariance else P, x.rejections)
+        self.x = _State(R, w, x.p + x.v * T, x.v, 0.5 * (P + P.T) if covariance else P, x.rejections, x.c)
 
     def _apply(self, m: PoseMeasurement) -> UpdateResult:
         x = self.x
         X = x.R.T @ m.rotation
         Jl = pin.Jlog3(X)
-        r = np.concatenate([m.position - x.p, pin.log3(X)])
-        H = np.zeros((6, 12))
+        Rc = x.R @ x.c
+        r = np.concatenate([m.position - (x.p - Rc), pin.log3(X)])
+        H = np.zeros((6, NX))
         H[0:3, P_] = np.eye(3)
+        H[0:3, TH] = x.R @ skew(x.c)
+        H[0:3, C_] = -x.R
         H[3:6, TH] = Jl @ X.T
         G = np.eye(6)
         G[3:6, 3:6] = Jl
@@ -262,9 +303,9 @@ class ClientFilter(DelayedFusionFilter):
             return self._reinitialize(m, nis)
         self.accepted += 1
         dth = dx[TH]
-        J = np.eye(12)
+        J = np.eye(NX)
         J[TH, TH] = pin.Jexp3(dth)
-        self.x = _State(x.R @ pin.exp3(dth), x.w + dx[W_], x.p + dx[P_], x.v + dx[V_], J @ P @ J.T, 0)
+        self.x = _State(x.R @ pin.exp3(dth), x.w + dx[W_], x.p + dx[P_], x.v + dx[V_], J @ P @ J.T, 0, x.c + dx[C_])
         return UpdateResult(m.t, "accepted", nis, self.gate)
 
     # -- pieces ------------------------------------------------------------------------------
@@ -277,7 +318,7 @@ class ClientFilter(DelayedFusionFilter):
         self.reinitialized += 1
         log.warning("client filter: %d pose measurements in a row outside the gate (last NIS %.3g > %.3g) at t = %.3f s; "
                     "pose reset from the measurement", x.rejections, nis, self.gate, m.t)
-        self.x = _State(m.rotation.copy(), x.w, m.position.copy(), x.v, P, 0)
+        self.x = _State(m.rotation.copy(), x.w, m.position + m.rotation @ x.c, x.v, P, 0, x.c)
         return UpdateResult(m.t, "reinitialized", nis, self.gate)
 
     def _euler(self, w: np.ndarray) -> np.ndarray:
@@ -314,7 +355,7 @@ class ClientFilter(DelayedFusionFilter):
         return R @ pin.exp3(theta), w_new, Phi
 
     def _process_noise(self, h: float) -> np.ndarray:
-        Q = np.zeros((12, 12))
+        Q = np.zeros((NX, NX))
         for q, a, b in ((self.q_a, P_, V_), (self.q_alpha, TH, W_)):
             Q[a, a] = q * h**3 / 3.0 * np.eye(3)
             Q[a, b] = Q[b, a] = q * h**2 / 2.0 * np.eye(3)

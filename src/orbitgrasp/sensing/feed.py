@@ -135,11 +135,13 @@ class FlightSensorModel(SensorModel):
     ``spec``: the scenario's :class:`~orbitgrasp.scenario.SensorSpec` (its ``flight`` set);
     ``client_inertia``: the controller's nominal client inertia (3x3, kg m^2, C axes);
     ``true_client_inertia``: the plant's (only to run the client's motion before t = 0);
-    ``control_period``: s.
+    ``control_period``: s; ``client_com``, ``true_client_com``: the nominal and the plant's CoM
+    offset from the client frame (client axes, m; default 0): the client filter's guess of its
+    CoM offset (``ClientFilterSettings.com_offset_sigma_m``) and the motion before t = 0.
     """
 
     def __init__(self, spec, n: int, r: int, client_inertia, true_client_inertia, control_period: float,
-                 spec_source: str = "<scenario>"):
+                 spec_source: str = "<scenario>", client_com=None, true_client_com=None):
         f = spec.flight
         self.flight, self.user_spec, self.dt = f, spec, float(control_period)
         for name, s in (("joint_encoders", f.joint_encoders), ("wheel_tachometers", f.wheel_tachometers),
@@ -161,6 +163,8 @@ class FlightSensorModel(SensorModel):
         self._init_rng = rng[4]
         self._I_nominal = np.asarray(client_inertia, float)
         self._I_true = np.asarray(true_client_inertia, float)
+        self._c_nominal = np.zeros(3) if client_com is None else np.asarray(client_com, float)
+        self._c_true = np.zeros(3) if true_client_com is None else np.asarray(true_client_com, float)
         self.camera_covariance = f.client_pose.covariance()
         self.star_covariance = f.star_tracker.covariance()
         self.client: ClientFilter | None = None
@@ -286,7 +290,7 @@ class FlightSensorModel(SensorModel):
         R_WB = rotation_from_quat_xyzw(m.base_quaternion)
         # the client's free motion before t = 0: the reversed motion (w -> -w, v -> -v) run forward
         back = ClientFilter(self._I_true, 0.0, m.client_position, m.client_quaternion, -np.asarray(m.client_twist, float),
-                            settings=f.client_filter)
+                            settings=f.client_filter.model_copy(update={"com_offset_sigma_m": 0.0}), com_offset=self._c_true)
         cam_times = [t0 + k / f.client_pose.rate_hz for k in range(int(math.floor(T * f.client_pose.rate_hz + 1e-9)) + 1)]
         truth = {}
         for t in sorted(cam_times, reverse=True):
@@ -299,7 +303,7 @@ class FlightSensorModel(SensorModel):
         R0 = R_s @ pin.exp3(-d[3:6])
         self.client = ClientFilter(self._I_nominal, t0, p_s - d[0:3], quat_xyzw_from_rotation(R0),
                                    np.concatenate([R0.T @ (R_s @ tw_s[:3] - d[6:9]), tw_s[3:] - d[9:12]]),
-                                   settings=f.client_filter)
+                                   settings=f.client_filter, com_offset=self._c_nominal)
         Pa = f.attitude_filter.initial_covariance()
         da = np.linalg.cholesky(Pa) @ rng.standard_normal(6)
         self.attitude = AttitudeFilter(f.gyro, f.star_tracker, t0, quat_xyzw_from_rotation(R_WB @ pin.exp3(-da[0:3])),

@@ -34,6 +34,7 @@ _NAMED_UNITS = {
     "K_Pn": "N m/rad (one per joint)",
     "K_Dn": "N m s/rad (one per joint), or a double-diagonalization table",
     "base_damping": "N s/m (3), N m s/rad (3)",
+    "K_Ie": "N/(m s) (3), N m/s (3)",
     "F_c_max": "N (3), N m (3), end-effector axes",
     "approach_Q_tau_b": "- (QP weight)", "approach_Q_tau_r": "- (QP weight)",
     "post_grasp_Q_tau_b": "- (QP weight)", "post_grasp_Q_tau_r": "- (QP weight)",

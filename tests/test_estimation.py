@@ -120,8 +120,12 @@ def test_both_mission_loops_fly_the_same_capture_window_with_flight_sensing():
     instants itself; both loops capture at the same step and log the same mission."""
     # a short approach; a latch tolerance on the relative rate tight enough for a window of about
     # 0.1 s (130 steps) that the compiled loop flies with the estimate's hand-over
-    over = {"approach": {"duration_s": 4.0}, "capture": {"angular_velocity_tolerance_deg_s": 0.002, "window_s": 2.0}}
+    # (without sim_flight's joint friction, whose millimetres the 4 s approach does not remove in
+    # time; its integral term kept: both loops evaluate it in the same core, csrc/integral.hpp)
+    over = {"approach": {"duration_s": 4.0}, "capture": {"angular_velocity_tolerance_deg_s": 0.002, "window_s": 2.0},
+            "actuators": {"joint_friction": {"coulomb_fraction_of_rated": 0.0, "viscous_Nms_rad": 0.0}}}
     sc = load_scenario("sim_flight", overrides=over)
+    assert sc.spec.gains.approach.K_Ie[0] > 0
     a = run_mission(sc, duration=6.0, loop="python")
     b = run_mission(sc, duration=6.0, loop="compiled")
     assert a.captured and b.captured and a.metrics["capture_time_s"] == b.metrics["capture_time_s"] > 4.05

@@ -120,10 +120,10 @@ def test_both_mission_loops_fly_the_same_capture_window_with_flight_sensing():
     instants itself; both loops capture at the same step and log the same mission."""
     # a short approach; a latch tolerance on the relative rate tight enough for a window of about
     # 0.1 s (130 steps) that the compiled loop flies with the estimate's hand-over
-    # (without sim_flight's joint friction, whose millimetres the 4 s approach does not remove in
-    # time; its integral term kept: both loops evaluate it in the same core, csrc/integral.hpp)
+    # (with T1's integral term of the friction remedy, docs/assumptions.md Sec. 20: both loops
+    # evaluate it in the same core, csrc/integral.hpp)
     over = {"approach": {"duration_s": 4.0}, "capture": {"angular_velocity_tolerance_deg_s": 0.002, "window_s": 2.0},
-            "actuators": {"joint_friction": {"coulomb_fraction_of_rated": 0.0, "viscous_Nms_rad": 0.0}}}
+            "gains": {"approach": {"K_Ie": [250.0, 250.0, 250.0, 50.0, 50.0, 50.0]}}}
     sc = load_scenario("sim_flight", overrides=over)
     assert sc.spec.gains.approach.K_Ie[0] > 0
     a = run_mission(sc, duration=6.0, loop="python")
@@ -139,10 +139,9 @@ def test_both_mission_loops_fly_the_same_capture_window_with_flight_sensing():
 
 @pytest.mark.slow
 def test_sim_flight_meets_the_issue_goals():
-    """sim_flight (issue 18): captured; approach end-effector errors <= 5 mm and 0.5 deg (with joint
-    friction on: T1's integral term does it, without it 6.3 mm and no capture); the client
+    """sim_flight (issue 18): captured; approach end-effector errors <= 5 mm and 0.5 deg; the client
     estimate at capture within 2 mm and 0.2 deg and its logged error inside 3 sigma in >= 95 % of
-    the components; post-grasp ratios <= 1.05; the stack settled (not met: xfail, the reason)."""
+    the components; post-grasp ratios <= 1.05; the stack settled."""
     sc = load_scenario("sim_flight")
     r = run_mission(sc, duration=40.0)
     m = r.metrics
@@ -154,15 +153,13 @@ def test_sim_flight_meets_the_issue_goals():
     assert m["client_estimate_position_error_max_m"] >= m["client_estimate_position_error_m"]
     assert m["client_estimate_within_3sigma_fraction"] >= 0.95
     assert m["post_grasp_max_force_ratio"] <= 1.05 and m["post_grasp_max_torque_ratio"] <= 1.05
+    assert m["post_grasp_stack_settled"]
     assert m["client_pose_updates"]["rejected"] > 0  # the outliers were there and were refused
     # the capture window (its hand-over reads the client estimate) and the gyro's instants are
     # the compiled loop's: Python takes the first step, the grasp and a few declined steps only
     assert m["python_loop_steps"] < 20 and m["capture_time_s"] > sc.approach_time + 0.5
     t, e = r.log["t"], r.log["client_estimate_position_error_m"]
     assert np.all(np.isnan(e[t > m["capture_time_s"] + 0.011]))  # no tracking after the grasp
-    if not m["post_grasp_stack_settled"]:  # (every other goal checked above)
-        pytest.xfail("with joint friction on (session 7) the stack is not at rest after the grasp: a friction-driven "
-                     "oscillation of about 0.12 deg/s, also with ideal sensing (docs/assumptions.md Sec. 20)")
 
 
 def test_campaign_sensors_axis_flies_flight_sensing(tmp_path):

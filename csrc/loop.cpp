@@ -50,6 +50,9 @@ void bind_loop(py::module_& m) {
       .def("set_flight", &Loop::set_flight)
       .def("flight_taken", &Loop::flight_taken)
       .def_static("attitude_mean_at_gyro", &Loop::attitude_mean_at_gyro)
+      .def("set_rows", &Loop::set_rows)
+      .def("rows", &Loop::rows)
+      .def_property_readonly("row_width", &Loop::row_width)
       .def("record_timing", &Loop::record_timing, py::arg("capacity"))
       .def("timing", &Loop::timing)
       .def_readonly("F_e", &Loop::F_e_)
@@ -67,7 +70,8 @@ void bind_loop(py::module_& m) {
   m.attr("LOOP_HAS_WINDOW") = true;
   m.attr("HAS_FLIGHT") = true;  // Loop.set_flight: the gyro's instants and the client estimate (sensing/feed.py)
   m.attr("HAS_WORKING_SET_QP") = true;
-  m.attr("LOOP_HAS_PERIODS") = true;  // period_start, period_end: a plant stepped elsewhere
+  m.attr("LOOP_HAS_PERIODS") = true;
+  m.attr("LOOP_HAS_ROWS") = true;  // Loop.set_rows: log rows inside a block (fastloop.CompiledLoop._rows)  // period_start, period_end: a plant stepped elsewhere
 #else
   m.attr("HAS_LOOP") = false;
 #endif

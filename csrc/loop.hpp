@@ -153,6 +153,13 @@ class Loop {
       if (handle_geom_ >= static_cast<int>(aff.size())) throw std::invalid_argument("loop: unknown handle geom");
     }
     mj_object_velocity_ = reinterpret_cast<MjObjVelFn>(plant["object_velocity"].cast<std::uintptr_t>());
+    if (plant.contains("subtree_vel")) {  // the log rows inside a block (set_rows)
+      mj_subtree_vel_ = reinterpret_cast<MjFn>(plant["subtree_vel"].cast<std::uintptr_t>());
+      subtree_linvel_ = arr(plant, "subtree_linvel");
+      subtree_angmom_ = arr(plant, "subtree_angmom");
+      row_geoms_ = plant["distance_geoms"].cast<std::vector<int>>();
+      if (row_geoms_.size() != 2) throw std::invalid_argument("loop: distance_geoms is not a pair");
+    }
     if (grasp_pair_.size() * 2 != pairs_.size()) throw std::invalid_argument("loop: grasp pair flags of the wrong size");
     limit_steps_.setZero(n_);
     limit_first_.setConstant(n_, -1.0);
@@ -255,6 +262,8 @@ class Loop {
       throw std::invalid_argument("loop.run: sensor times or normals of the wrong shape (SensorModel.reserve)");
     if (window && (!window_set_ || post || times.size() < count))
       throw std::invalid_argument("loop.run: a capture window without set_window, after the grasp or without times");
+    if (!row_steps_.empty() && (times.size() < count || row_steps_.back() >= count || mj_subtree_vel_ == nullptr))
+      throw std::invalid_argument("loop.run: log rows (set_rows) without times, beyond count or without their sources");
     if (flight_ && (!sensors_ || times.size() < count || (!gyro_steps_.empty() && gyro_steps_.back() >= count)))
       throw std::invalid_argument("loop.run: flight sensing (set_flight) without sensors, times or with gyro steps beyond count");
     flight_taken_t_.clear();
@@ -302,6 +311,10 @@ class Loop {
         apply();
         peaks(post, Rd);
         ++steps_;
+        if (row_i_ < row_steps_.size() && row_steps_[row_i_] == done) {  // a log row (set_rows)
+          write_row(tm[done], Rd, pd, vd, ad, qn + n_ * i, dqn + n_ * i, ddqn + n_ * i);
+          ++row_i_;
+        }
         const auto t1 = Clock::now();
         if (before_plant && done == count - 1) {
           ++done;
@@ -325,6 +338,8 @@ class Loop {
       }
     }
     flight_ = false;  // (set_flight is for one run)
+    row_steps_.clear();  // (set_rows too)
+    row_i_ = 0;
     flight_client_rows_ = 0;
     return py::make_tuple(done, status);
   }
@@ -378,6 +393,39 @@ class Loop {
     min_clear_ = std::numeric_limits<double>::infinity();
     min_pair_ = -1;
     min_step_ = since_take_ = 0;
+    return out;
+  }
+
+  // Log rows inside a block (issue 13: the block no longer ends at each log row), for the next
+  // run() only: the steps of that run (0-based, increasing) whose row the loop writes once the
+  // step's command is applied, before its plant step (the state mission._record reads there);
+  // run() needs their times. A row holds what mission._record takes from the plant and the
+  // controller, as raw values (every formula of the row stays in Python: CompiledLoop._row):
+  // t, qpos, qvel, the base's and the client's xmat, the client's xpos, the end effector's
+  // site_xpos and site_xmat, the client's qfrc_constraint (6), Gamma (N), applied (N),
+  // saturated, F_e (6), force_ok, force_active, torque_ok, torque_active, the core's ee_position
+  // (3), ee_rotation (9, row-major), q_err (n), F_e_nom (6), F_c_est (6), dx_e (3),
+  // manipulability(), orientation_error(R_e), the step's reference R_e (9), p_e, v_e, a_e, q_n,
+  // dq_n, ddq_n; then the peaks since the last row or take() (6), the impulses since then (3, 3,
+  // 3, n, r; as take()'s), both zeroed, the last clearance, mj_subtreeVel's subtree_linvel and
+  // subtree_angmom of body 0 and of the client (3 each), mj_geomDistance of distance_geoms (the
+  // base and client boxes, distmax 50: MujocoPlant.base_client_distance), the base's xpos and
+  // subtree_com of body 0 (MujocoPlant.lever: the on/off thrusters' impulse up to the row).
+  void set_rows(const std::vector<int>& steps) {
+    for (size_t k = 1; k < steps.size(); ++k)
+      if (steps[k] <= steps[k - 1]) throw std::invalid_argument("loop.set_rows: steps not increasing");
+    if (!steps.empty() && steps.front() < 0) throw std::invalid_argument("loop.set_rows: a negative step");
+    row_steps_ = steps;
+    row_i_ = 0;
+    rows_.clear();
+  }
+  int row_width() const { return 1 + nq_ + nv_ + 9 + 9 + 3 + 3 + 9 + 6 + 2 * N_ + 1 + 6 + 4 + 3 + 9 + n_ + 6 + 6 + 3 + 2 +
+                                 9 + 3 + 6 + 6 + 3 * n_ + 6 + 9 + n_ + r_ + 1 + 12 + 1 + 6; }
+  // The rows the last run() wrote (m, row_width()).
+  py::array_t<double> rows() const {
+    const py::ssize_t w = row_width(), m = static_cast<py::ssize_t>(rows_.size()) / w;
+    py::array_t<double> out({m, w});
+    std::copy(rows_.begin(), rows_.end(), out.mutable_data());
     return out;
   }
 
@@ -629,6 +677,72 @@ class Loop {
     mc_v_ = Eigen::Map<const Vector3d>(c + 7);
     mc_w_ = Eigen::Map<const Vector3d>(c + 10);
     return std::abs(mc_q_.norm() - 1.0) <= 1e-6;
+  }
+
+  // the log rows inside a block (set_rows)
+  std::vector<int> row_steps_, row_geoms_;
+  size_t row_i_ = 0;
+  std::vector<double> rows_;
+  MjFn mj_subtree_vel_ = nullptr;
+  double *subtree_linvel_ = nullptr, *subtree_angmom_ = nullptr;
+  void write_row(double t, const Matrix3d& R_d, const Vector3d& p_d, const Vec6& v_d, const Vec6& a_d, const double* qn,
+                 const double* dqn, const double* ddqn) {
+    const Core& c = core_;
+    auto put = [&](const double* x, int k) { rows_.insert(rows_.end(), x, x + k); };
+    auto put1 = [&](double x) { rows_.push_back(x); };
+    const size_t start = rows_.size();
+    put1(t);
+    put(qpos_, nq_);
+    put(qvel_, nv_);
+    put(xmat_ + 9 * base_id_, 9);
+    put(xmat_ + 9 * client_id_, 9);
+    put(xpos_ + 3 * client_id_, 3);
+    put(site_xpos_ + 3 * ee_site_, 3);
+    put(site_xmat_ + 9 * ee_site_, 9);
+    put(qfrc_constraint_ + client_dof_, 6);
+    put(G_.data(), N_);
+    put(applied_.data(), N_);
+    put1(saturated_ ? 1.0 : 0.0);
+    put(F_e_.data(), 6);
+    for (bool b : {force_ok_, force_active_, torque_ok_, torque_active_}) put1(b ? 1.0 : 0.0);
+    const Mat3R ee_R = c.ts_.R, Rd = R_d;
+    put(c.ts_.p.data(), 3);
+    put(ee_R.data(), 9);
+    put(c.q_err.data(), n_);
+    put(c.F_e_nom.data(), 6);
+    put(c.F_c_est.data(), 6);
+    put(c.dx_e.data(), 3);
+    put1(c.manipulability());
+    put1(c.orientation_error(R_d));
+    put(Rd.data(), 9);
+    put(p_d.data(), 3);
+    put(v_d.data(), 6);
+    put(a_d.data(), 6);
+    put(qn, n_);
+    put(dqn, n_);
+    put(ddqn, n_);
+    put(peaks_.data(), 6);
+    peaks_.setZero();
+    put(imp_f_.data(), 3);
+    put(imp_tau_.data(), 3);
+    put(imp_L_.data(), 3);
+    put(imp_joint_.data(), n_);
+    put(imp_wheel_.data(), r_);
+    imp_f_.setZero();
+    imp_tau_.setZero();
+    imp_L_.setZero();
+    imp_joint_.setZero();
+    imp_wheel_.setZero();
+    put1(last_clear_);
+    mj_subtree_vel_(mj_model_, mj_data_);
+    put(subtree_linvel_, 3);
+    put(subtree_angmom_, 3);
+    put(subtree_linvel_ + 3 * client_id_, 3);
+    put(subtree_angmom_ + 3 * client_id_, 3);
+    put1(mj_geom_distance_(mj_model_, mj_data_, row_geoms_[0], row_geoms_[1], 50.0, nullptr));
+    put(xpos_ + 3 * base_id_, 3);
+    put(subtree_com_, 3);
+    if (rows_.size() - start != static_cast<size_t>(row_width())) throw std::logic_error("loop: row width");
   }
 
   using Clock = std::chrono::steady_clock;

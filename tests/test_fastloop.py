@@ -10,6 +10,7 @@ from orbitgrasp import fastloop
 from orbitgrasp.control import compiled
 from orbitgrasp.control.qp import DenseQP
 from orbitgrasp.mission import run_mission
+from orbitgrasp.plants.mujoco import IMPULSE_COLUMNS
 from orbitgrasp.scenario import bundled_scenario, load_scenario
 
 
@@ -202,3 +203,47 @@ def test_compiled_loop_with_other_integrators_and_substeps(simulation):
     a, b = run_mission(sc, duration=3.0, loop="python"), run_mission(sc, duration=3.0, loop="compiled")
     assert b.metrics["compiled_loop_steps"] == 2999
     _compare(a, b)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["sim", "hard/pulsed_noise"])
+def test_log_rows_written_inside_the_blocks_are_the_rows_of_blocks_that_end_at_them(name, monkeypatch):
+    """The compiled loop's log rows inside a block (Loop.set_rows, CompiledLoop._write_rows)
+    against the same mission whose blocks end at every row (the row then read from the plant and
+    the controller by mission._record): the same log, to the bit but for the impulse sums (added
+    in another order; the on/off thrusters' over other intervals); most rows came from inside a
+    block. Through the capture window,
+    the grasp and the first second after it (both QPs binding); with on/off thrusters, sensor
+    noise and delay."""
+    sc = load_scenario(name)
+    written = []
+    write = fastloop.CompiledLoop._write_rows
+
+    def counting(self, rec, post, lever0=None):
+        written.append(0 if self._row_data is None else len(self._row_data))
+        return write(self, rec, post, lever0)
+
+    monkeypatch.setattr(fastloop.CompiledLoop, "_write_rows", counting)
+    a = run_mission(sc, duration=21.0, loop="compiled")
+    init = fastloop.CompiledLoop.__init__
+
+    def without_rows(self, *args, **kwargs):
+        init(self, *args, **kwargs)
+        self.rows_ok = False
+
+    monkeypatch.setattr(fastloop.CompiledLoop, "__init__", without_rows)
+    b = run_mission(sc, duration=21.0, loop="compiled")
+    assert a.captured and b.captured and a.metrics["capture_time_s"] == b.metrics["capture_time_s"]
+    assert sum(written) > 0.7 * len(a.log["t"])
+    assert set(a.log) == set(b.log)
+    impulses = set(IMPULSE_COLUMNS)
+    assert impulses <= set(a.log)
+    for k in a.log:
+        if k in impulses:  # (sums in another order; on/off thrusters: the trapezoidal rule over other intervals)
+            x, y = a.log[k], b.log[k]
+            assert np.max(np.abs(x - y)) <= 1e-6 * np.max(np.abs(y)) + 1e-15, k
+        else:
+            assert np.array_equal(a.log[k], b.log[k], equal_nan=True), k
+    for k, v in a.metrics.items():
+        if k not in ("wall_time_s", "realtime_factor") and not isinstance(v, float):
+            assert v == b.metrics[k], k

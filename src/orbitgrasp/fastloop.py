@@ -9,10 +9,15 @@ from C, warm-started from the very buffers of the Python QP objects), the same c
 same MuJoCo calls. The approach's capture window runs here too (:meth:`CompiledLoop.capture_window`):
 the loop checks the capture before each step and hands the step back when the check passes or
 the deadline is past, and computes the hand-over reference (the predicted grasp frame blended into
-the measured one) from the measurement the controller sees. Everything else stays in Python: the
-first step, the grasp itself, the log rows (the loop stops before the plant step of a logged step,
-the Python loop writes the row from the plant and the controller, then steps the plant) and every
-step the loop declines (a bad measurement, an unbounded command: nothing of it is applied, the
+the measured one) from the measurement the controller sees. The log rows: where nothing else of
+Python's happens at a row (no estimator columns, no identification sample), the loop writes the
+raw pieces of each row inside its block (``Loop.set_rows``: the state, the controller's outputs,
+the peaks and impulses since the previous row) and runs on; :meth:`CompiledLoop._write_rows`
+makes the row from them with the functions the Python loop's row uses (one implementation of
+every column, ``mission._record_row``). Otherwise the loop stops before the plant step of a
+logged step, the Python loop writes the row from the plant and the controller, then steps the
+plant. Everything else stays in Python: the first step, the grasp itself and every step the loop
+declines (a bad measurement, an unbounded command: nothing of it is applied, the
 Python path takes it and applies its fallback). An infeasible torque QP gets its documented
 fallback here (the best effort of ``TorqueRedistributionQP._best_effort``, from the same
 warm-start buffer).
@@ -92,7 +97,7 @@ def _mujoco_functions() -> dict[str, int]:
     return {k: ctypes.cast(getattr(lib, f), ctypes.c_void_p).value
             for k, f in (("forward", "mj_forward"), ("step", "mj_step"), ("forward_skip", "mj_forwardSkip"),
                          ("runge_kutta", "mj_RungeKutta"), ("geom_distance", "mj_geomDistance"),
-                             ("object_velocity", "mj_objectVelocity"))}
+                         ("object_velocity", "mj_objectVelocity"), ("subtree_vel", "mj_subtreeVel"))}
 
 
 def _buffer(a: np.ndarray, name: str) -> np.ndarray:
@@ -133,6 +138,10 @@ class CompiledLoop:
             grasp_envelope=float(plant.grasp_envelope), grasp_exempt=_buffer(plant.grasp_exempt, "grasp exemption"),
             handle_geom=int(plant.handle_geom), handle_affinity=int(plant._handle_affinity), tool_bit=int(TOOL),
             geom_conaffinity=m.geom_conaffinity,
+            # the log rows inside a block (Loop.set_rows: momentum, the base-client distance)
+            subtree_linvel=_buffer(d.subtree_linvel, "MjData.subtree_linvel"),
+            subtree_angmom=_buffer(d.subtree_angmom, "MjData.subtree_angmom"),
+            distance_geoms=[int(g) for g in plant._geoms],
         )
         fq, tq, cfg = ctrl.force_qp, ctrl.torque_qp, ctrl.config
         f_rows = ctrl.force_rows()  # eqs. (21), (22): 6 per client of the set with robust-set
@@ -179,6 +188,12 @@ class CompiledLoop:
         self._none = np.zeros(0)
         self._no_normals = np.zeros((0, 1))
         self._loop = compiled._core.Loop(ctrl._core, plant_spec, ctrl_spec)
+        # log rows inside a block (run(..., rows)): the loop writes the row's sources, _row reads them
+        self.rows_ok = bool(getattr(compiled._core, "LOOP_HAS_ROWS", False))
+        self.row_writer = None  # mission._record_row (set by run_mission)
+        self._row_data, self._rows = None, ()
+        if self.rows_ok:
+            self._row_layout = self._layout(m.nq, m.nv, ctrl.n, ctrl.r)
         self._h = float(m.opt.timestep)
         self._post_ref_arrays = None
         self._window = None  # (t_check, deadline, tolerance): capture_window
@@ -276,16 +291,17 @@ class CompiledLoop:
                 a[i] = x
         return out, ref
 
-    def _monitored(self, taken: tuple, t_start: float, plant_steps: int, lever0=None) -> None:
+    def _monitored(self, taken: tuple, t_start: float, plant_steps: int, lever0=None, thrust_done: int = 0) -> None:
         """The monitor's part of ``Loop.take`` (impulses, clearance) into the plant's bookkeeping;
         ``plant_steps``: how many plant steps the loop took (none: its last clearance is older
         than the plant's). On/off thrusters (``lever0``: :meth:`MujocoPlant.lever` before the
-        steps): their impulse, constant thrust over the steps (the loop applied no base wrench)."""
+        steps): their impulse, constant thrust over the steps (the loop applied no base wrench), but
+        for the first ``thrust_done`` (added up to the log rows inside the block: :meth:`_write_rows`)."""
         if plant_steps <= 0:  # (nothing stepped: no impulse, no clearance)
             return
         plant = self.plant
         if lever0 is not None:
-            plant.add_thrust_impulse(*lever0, plant_steps * plant.control_period)
+            plant.add_thrust_impulse(*lever0, (plant_steps - thrust_done) * plant.control_period)
         impulse = plant.impulse
         for name, value in zip(IMPULSES, taken[10:15]):  # the monitor of MujocoPlant.step
             impulse[name] += value
@@ -301,6 +317,79 @@ class CompiledLoop:
         if x < plant.min_clearance:
             plant.min_clearance, plant.min_clearance_pair = x, plant._pair_names[pair]
             plant.min_clearance_time = t_start + after * self._h * plant.substeps
+
+    def _layout(self, nq: int, nv: int, n: int, r: int) -> dict[str, slice]:
+        """The fields of a log row the loop writes (``Loop.set_rows``: their order), as slices."""
+        N = 6 + n + r
+        widths = (("t", 1), ("qpos", nq), ("qvel", nv), ("R_base", 9), ("R_client", 9), ("p_client", 3), ("p_ee", 3),
+                  ("R_ee", 9), ("qfrc_client", 6), ("Gamma", N), ("applied", N), ("saturated", 1), ("F_e", 6),
+                  ("flags", 4), ("ee_position", 3), ("ee_rotation", 9), ("q_err", n), ("F_e_nom", 6), ("F_c_est", 6),
+                  ("dx_e", 3), ("manipulability", 1), ("orientation_error", 1), ("R_e", 9), ("p_e", 3), ("v_e", 6),
+                  ("a_e", 6), ("q_n", n), ("dq_n", n), ("ddq_n", n), ("peaks", 6), ("imp_f", 3), ("imp_tau", 3),
+                  ("imp_L", 3), ("imp_joint", n), ("imp_wheel", r), ("clearance", 1), ("linvel0", 3), ("angmom0", 3),
+                  ("linvel_client", 3), ("angmom_client", 3), ("distance", 1), ("p_base", 3), ("com", 3))
+        out, i = {}, 0
+        for name, w in widths:
+            out[name] = slice(i, i + w)
+            i += w
+        if i != self._loop.row_width:
+            raise LoopUnavailableError(f"the loop's log row is {self._loop.row_width} wide, not {i} (rebuild the core)")
+        return out
+
+    def _write_rows(self, rec, post: bool, lever0=None) -> tuple[object, int]:
+        """The log rows the last ``Loop.run`` wrote (``rows`` of :meth:`run`), in order, through
+        :attr:`row_writer` (mission._record_row) with the same pieces the Python loop's row takes
+        from the plant and the controller, made by the same functions (:meth:`MujocoPlant.measurement`,
+        :meth:`MujocoPlant.wrench_from`, :meth:`MujocoPlant.momentum_from`,
+        :meth:`UnifiedController.compiled_info`); the peaks and impulses since the previous row go
+        to ``rec`` and the plant's impulse sums first; on/off thrusters (``lever0``: as :meth:`run`'s)
+        add their impulse up to each row. Returns the lever and the block's steps from which the
+        thrusters' impulse is still to be added (:meth:`_monitored`)."""
+        data, self._row_data = self._row_data, None
+        if data is None or not len(data):
+            return lever0, 0
+        plant, ctrl, L = self.plant, self.ctrl, self._row_layout
+        n, thrust = ctrl.n, plant.thrusters is not None
+        impulse, prev = plant.impulse, 0
+        for step, row in zip(self._rows, data):
+            x = {k: row[v] for k, v in L.items()}
+            if lever0 is not None:  # (the thrust is constant within the block)
+                lever = (x["R_base"].reshape(3, 3).copy(), x["p_base"] - x["com"])
+                plant.add_thrust_impulse(*lever0, (step - prev) * plant.control_period, end=lever)
+                lever0, prev = lever, step
+            for name, value in zip(PEAKS, x["peaks"]):
+                rec.peak(name, value)
+            if thrust:  # (the thrust is the block's: a valve change ends a block)
+                rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
+            for name, value in zip(IMPULSES, (x["imp_f"], x["imp_tau"], x["imp_L"], x["imp_joint"], x["imp_wheel"])):
+                impulse[name] += value
+            R_base, R_client = x["R_base"].reshape(3, 3), x["R_client"].reshape(3, 3)
+            qvel = x["qvel"]
+            wrench = plant.wrench_from(x["qfrc_client"], R_client, x["p_client"], x["R_ee"].reshape(3, 3),
+                                       x["p_ee"]) if post else np.zeros(6)
+            meas = plant.measurement(float(x["t"][0]), x["qpos"], qvel, R_base, R_client, wrench, post)
+            ref = TaskReference(x["R_e"].reshape(3, 3), x["p_e"], x["v_e"], x["a_e"], x["q_n"], x["dq_n"], x["ddq_n"])
+            f = x["flags"]
+            info = ctrl.compiled_info(post, ref, x["F_e"], f[0] != 0, f[1] != 0, f[2] != 0, f[3] != 0, x["ee_position"],
+                                      x["ee_rotation"].reshape(3, 3), x["q_err"], x["F_e_nom"], x["F_c_est"], x["dx_e"],
+                                      float(x["manipulability"][0]), float(x["orientation_error"][0]))
+            applied, saturated = self._plant_command(x["applied"], bool(x["saturated"][0]))
+            mom = plant.momentum_from(x["linvel0"], x["angmom0"], x["linvel_client"], x["angmom_client"], R_base,
+                                      qvel[plant._wheel_v])
+            self.row_writer(rec, plant, meas, info, Command.from_generalized(x["Gamma"], n), applied, saturated,
+                            post, mom, float(x["distance"][0]), float(x["clearance"][0]))
+        return lever0, prev
+
+    def _plant_command(self, applied: np.ndarray, saturated: bool) -> tuple[Command, bool]:
+        """What acts on the plant after a compiled step with the clipped command ``applied``
+        (generalized) and its ``saturated`` flag: with on/off thrusters the base part is what the
+        open valves push (plants/mujoco.py)."""
+        plant = self.plant
+        a = Command.from_generalized(applied, self.ctrl.n)
+        if plant.thrusters is None:
+            return a, saturated
+        return (Command(plant.thrust_wrench[0:3].copy(), plant.thrust_wrench[3:6].copy(), a.joint_torques, a.wheel_torques),
+                plant.pulsed_saturated(np.concatenate([a.joint_torques, a.wheel_torques])))
 
     def wrench_sum(self) -> tuple[np.ndarray, int]:
         """The sum of the true grasp wrenches of the post-grasp steps this loop ran since the last
@@ -356,13 +445,14 @@ class CompiledLoop:
             plant._monitor(self._h * plant.substeps, limits=False)  # (the loop counted the limits)
         return status
 
-    def _run_loop(self, count: int, before_plant: bool) -> tuple[bool, bool, object, int, int]:
-        """``Loop.run`` for the next ``count`` steps: ``(post, window, last reference, done, status)``."""
+    def _run_loop(self, count: int, before_plant: bool, rows=()) -> tuple[bool, bool, object, int, int]:
+        """``Loop.run`` for the next ``count`` steps (with the log rows of the steps ``rows``:
+        :meth:`run`): ``(post, window, last reference, done, status)``."""
         ctrl, plant = self.ctrl, self.plant
         post = ctrl.phase == POST_GRASP
         window = self._window is not None and not post
         sn = self.sensors
-        times = np.fromiter(self._step_times(count), float, count) if sn is not None or window else self._none
+        times = np.fromiter(self._step_times(count), float, count) if sn is not None or window or rows else self._none
         refs, last_ref = self._references(count, times if times.size == count else None)
         if sn is not None:
             sn.reserve(count)
@@ -371,20 +461,24 @@ class CompiledLoop:
             normals = self._no_normals
         if self.flight is not None:  # the gyro's instants and, in the window's hand-over, the client estimate
             self.flight.loop_block(self._loop, times, window and times[count - 1] > self._t_handover)
+        self._rows = rows
+        if rows:
+            self._loop.set_rows(rows)
         done, status = self._loop.run(count, post, *refs, ctrl.torque_qp.tau_b_max, plant.force_limit,
                                       plant.torque_limit, before_plant, times, normals, window)
         if self.flight is not None:
             self.flight.loop_done(self._loop)
+        self._row_data = self._loop.rows() if rows else None
         return post, window, last_ref, done, status
 
-    def _take(self, rec, t_start: float, plant_steps: int, lever0=None) -> int:
+    def _take(self, rec, t_start: float, plant_steps: int, lever0=None, thrust_done: int = 0) -> int:
         """The loop's bookkeeping since its last take: peaks to ``rec``, QP counters, the monitor
         (:meth:`_monitored`, with the periods a plant stepped elsewhere ended); the steps it counted."""
         taken = self._loop.take()
         for name, value in zip(PEAKS, taken[:6]):
             rec.peak(name, value)
         steps, f_solves, f_failures, t_solves = taken[6:10]
-        self._monitored(taken, t_start, plant_steps, lever0)
+        self._monitored(taken, t_start, plant_steps, lever0, thrust_done)
         ctrl = self.ctrl
         ctrl.force_qp.solves += f_solves
         ctrl.force_qp.failures += f_failures
@@ -393,15 +487,17 @@ class CompiledLoop:
         self._periods, self._period_t0 = 0, self.plant.data.time
         return steps
 
-    def run(self, count: int, before_plant: bool, rec) -> tuple[int, int, Command | None]:
+    def run(self, count: int, before_plant: bool, rec, rows=()) -> tuple[int, int, Command | None]:
         """Run ``count`` plain steps (see :meth:`plain_steps`); with ``before_plant`` the last one
         stops before its plant step and its command is returned (``ctrl.info`` is set), for its
-        log row. Peaks go to ``rec``, counters to the controller and its QPs. Returns
-        ``(steps done, status, command)``."""
+        log row. ``rows``: the steps of the block (increasing, >= 1, with :attr:`rows_ok`) whose log
+        rows the loop writes (mission._record_row gets them here: :meth:`_write_rows`), so that the
+        block need not end at them. Peaks go to ``rec``, counters to the controller and its QPs.
+        Returns ``(steps done, status, command)``."""
         plant = self.plant
         t_start = plant.data.time if not self._periods else self._period_t0
         lever0 = plant.lever() if plant.thrusters is not None and plant.thrust.any() else None  # (none: no thrust)
-        post, window, last_ref, done, status = self._run_loop(count, before_plant)
+        post, window, last_ref, done, status = self._run_loop(count, before_plant, rows)
         return done, status, self._finish(rec, post, window, last_ref, done, status, t_start, lever0)
 
     def _finish(self, rec, post, window, last_ref, done, status, t_start, lever0=None) -> Command | None:
@@ -409,16 +505,12 @@ class CompiledLoop:
         controller's counters and, for a step stopped before its plant step, ``ctrl.info``): the
         command of that step, or None."""
         ctrl, plant, loop = self.ctrl, self.plant, self._loop
-        steps = self._take(rec, t_start, done - (status == BEFORE_PLANT) + self._periods, lever0)
+        lever0, thrust_done = self._write_rows(rec, post, lever0)  # (the rows within the block first: their peaks and impulses)
+        steps = self._take(rec, t_start, done - (status == BEFORE_PLANT) + self._periods, lever0, thrust_done)
         cmd = None
         if steps:  # (done, and the held steps: held_step)
-            plant.applied = Command.from_generalized(loop.applied, ctrl.n)
-            plant.saturated = bool(loop.saturated)
+            plant.applied, plant.saturated = self._plant_command(loop.applied, bool(loop.saturated))
             if plant.thrusters is not None:  # the base: what the open valves push (plants/mujoco.py)
-                a = plant.applied
-                plant.applied = Command(plant.thrust_wrench[0:3].copy(), plant.thrust_wrench[3:6].copy(),
-                                        a.joint_torques, a.wheel_torques)
-                plant.saturated = plant.pulsed_saturated(np.concatenate([a.joint_torques, a.wheel_torques]))
                 rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
         if status == EVENT:  # an overlap after the last step: the plant records it (the loop counted the limits)
             plant._monitor(self._h * plant.substeps, limits=False)

@@ -26,6 +26,10 @@ from .spatial import quat_xyzw_from_rotation
 
 log = logging.getLogger(__name__)
 
+# the longest block of the compiled loop when it writes the log rows itself (run_mission): 1 s of
+# SIM (progress is reported, and the plant's bookkeeping taken over, at least that often)
+BLOCK_STEPS = 1000
+
 
 def build_plant(scenario: Scenario, client=None, thruster_actuators: str = "resultant") -> MujocoPlant:
     """The MuJoCo plant of a scenario, reset to its initial state.
@@ -249,7 +253,8 @@ def run_mission(
     pose_every = max(1, int(round(pose_period / dt)))
     poses = Recorder(steps // pose_every + 2, pose_every) if record_poses else None
     fast = _compiled_loop(loop, ctrl, plant, sensors, F_max)
-    if fast is not None:  # (with [sensors.flight] the window's hand-over reads the client estimate: sensing/feed.py)
+    if fast is not None:
+        fast.row_writer = _record_row  # (with [sensors.flight] the window's hand-over reads the client estimate: sensing/feed.py)
         window.arm(fast)
     ident = IdentificationFeed.for_mission(ctrl, plant, dt, scenario.spec.sensors.seed)  # [client.identification]
     pulsed = _pulsed_thrusters(scenario, plant)
@@ -300,13 +305,21 @@ def run_mission(
             return False
         return events()
 
-    def next_logged(k):  # the first step after k with a log row, a replay frame, a valve change or an identification sample
-        j = (k // every + 1) * every
+    def next_logged(k, rows=True):  # the first step after k with a log row (rows), a replay frame, a valve change or an identification sample
+        j = (k // every + 1) * every if rows else steps
         if pulsed is not None:
             j = min(j, pulsed.next_change(k))
         if ident is not None and plant.grasped:
             j = min(j, ident.next_stop(k))
         return min(j, (k // pose_every + 1) * pose_every) if poses is not None else j
+
+    def rows_in_blocks() -> bool:  # the compiled loop writes the log rows inside its blocks (fastloop.CompiledLoop.run)
+        if not fast.rows_ok or (ident is not None and plant.grasped):  # (identification: its samples at the block ends)
+            return False
+        if flight is None:
+            return not rec.hooks
+        # the flight estimates' columns (FlightSensorModel.record) are Python's while it tracks the client
+        return rec.hooks == [flight.record] and (plant.grasped or not flight.tracking)
 
     def before_close():  # the latch closes at this step (CaptureWindow.check): the grasp's snapshots
         if record_poses:
@@ -325,19 +338,26 @@ def run_mission(
             # a block of plain steps in the compiled loop (fastloop.py) up to and including the
             # next logged step, stopped before that step's plant step (one call per log row; the
             # first step of a valve period and a step at which a valve closes stop it too)
+            # (the log rows within a block, where the loop writes them: rows_in_blocks; a block then
+            # runs up to BLOCK_STEPS steps)
+            inside = rows_in_blocks()
             if (k % every == 0 or (poses is not None and k % pose_every == 0)
                     or (pulsed is not None and pulsed.is_period_start(k))):
                 want, stop = 1, True
             else:
-                j = next_logged(k)
+                j = next_logged(k, rows=not inside)
                 want, stop = (j - k + 1, True) if j < steps else (steps - k, False)
+                if inside and want > BLOCK_STEPS:
+                    want, stop = BLOCK_STEPS, False
             if flight is not None:  # the block ends before the estimators' next instant (that step sees them)
                 e = k + flight.steps_to_next_event(plant.time)
                 if e < k + want:
                     want, stop = e - k, False
             count = fast.plain_steps(want, window.t_check)
             if count:
-                done, status, cmd = fast.run(count, stop and count == want, rec)
+                stop = stop and count == want
+                rows = list(range(-k % every or every, count - stop, every)) if inside else ()
+                done, status, cmd = fast.run(count, stop, rec, rows)
                 k += done
                 if status == fastloop.PYTHON:  # declined: the Python path takes step k
                     declined = k
@@ -559,10 +579,23 @@ def _record_poses(rec: Recorder, plant: MujocoPlant, t: float) -> None:
 
 
 def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cmd) -> None:
-    info = ctrl.info
+    """The log row of the plant's state now (``meas``: its measurement) and the controller's
+    last step (``ctrl.info``, its command ``cmd``)."""
+    _record_row(rec, plant, meas, ctrl.info, cmd, plant.applied, plant.saturated, ctrl.phase == POST_GRASP,
+                plant.momentum(), plant.base_client_distance(), plant.last_clearance)
+
+
+def _record_row(rec: Recorder, plant: MujocoPlant, meas, info, cmd, applied, saturated: bool, post: bool, mom: dict,
+                distance: float, clearance: float) -> None:
+    """A log row from its pieces: the measurement, the controller's :class:`StepInfo` and
+    command, what acts on the plant (``applied``, ``saturated``), the phase, the momenta
+    (:meth:`MujocoPlant.momentum`), the base-client distance and the last clearance; the plant's
+    impulse sums (then zeroed) and thrusts. :func:`_record` takes them from the plant and the
+    controller; the compiled loop from the rows it wrote inside a block
+    (fastloop.CompiledLoop._write_rows)."""
     ref = info.ref
     rec.put("t", meas.t)
-    rec.put("post_grasp", 1.0 if ctrl.phase == POST_GRASP else 0.0)
+    rec.put("post_grasp", 1.0 if post else 0.0)
     rec.put("base_position", meas.base_position)
     rec.put("base_quaternion", meas.base_quaternion)
     rec.put("base_twist", meas.base_twist)
@@ -587,24 +620,23 @@ def _record(rec: Recorder, plant: MujocoPlant, ctrl: UnifiedController, meas, cm
     rec.put("F_e", info.F_e)
     rec.put("cmd_base_force", cmd.base_force)
     rec.put("cmd_base_torque", cmd.base_torque)
-    rec.put("base_force", plant.applied.base_force)
-    rec.put("base_torque", plant.applied.base_torque)
-    rec.put("joint_torque", plant.applied.joint_torques)
-    rec.put("wheel_torque", plant.applied.wheel_torques)
+    rec.put("base_force", applied.base_force)
+    rec.put("base_torque", applied.base_torque)
+    rec.put("joint_torque", applied.joint_torques)
+    rec.put("wheel_torque", applied.wheel_torques)
     rec.put("force_qp_ok", float(info.force_qp_ok))
     rec.put("force_qp_active", float(info.force_qp_active))
     rec.put("torque_qp_ok", float(info.torque_qp_ok))
     rec.put("torque_qp_active", float(info.torque_qp_active))
     rec.put("fault", float(bool(info.fault)))
-    rec.put("saturated", float(plant.saturated))
-    mom = plant.momentum()
+    rec.put("saturated", float(saturated))
     rec.put("momentum_linear", mom["linear"])
     rec.put("momentum_angular", mom["angular"])
     rec.put("momentum_wheels", mom["wheels"])
     rec.put("momentum_client_linear", mom["client_linear"])
     rec.put("momentum_client_angular", mom["client_angular"])
-    rec.put("base_client_distance_m", plant.base_client_distance())
-    rec.put("clearance_m", plant.last_clearance)  # (after the last step; plants/mujoco.py)
+    rec.put("base_client_distance_m", distance)
+    rec.put("clearance_m", clearance)  # (after the last step; plants/mujoco.py)
     for name, value in plant.impulse.items():  # since the previous row (plants/mujoco.py), then zeroed
         rec.put(name, value)
         value.fill(0.0)

@@ -747,20 +747,31 @@ class UnifiedController:
         """``info`` and the command of a step the compiled core has just computed (here, or in
         the compiled mission loop: :mod:`orbitgrasp.fastloop`); counts the step."""
         core = self._core
-        info = StepInfo(self.phase, core.ee_position.copy(), core.ee_rotation.copy(), ref,
-                        joint_error=core.q_err.copy(), F_e_nominal=core.F_e_nom.copy(), F_c_estimate=_ZERO6)
-        info.force_qp_ok, info.force_qp_active = force_ok, force_active
-        info.torque_qp_ok, info.torque_qp_active = torque_ok, torque_active
-        if post:
-            info.F_c_estimate = core.F_c_est.copy()
-        info.manipulability = core.manipulability()
-        dx = core.dx_e
-        info.position_error = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
-        info.orientation_error = core.orientation_error(ref.R_e)
-        info.F_e = np.array(F_e, dtype=float)
-        self.info = info
+        self.info = self.compiled_info(post, ref, F_e, force_ok, force_active, torque_ok, torque_active,
+                                       core.ee_position, core.ee_rotation, core.q_err, core.F_e_nom, core.F_c_est,
+                                       core.dx_e, core.manipulability(), core.orientation_error(ref.R_e))
         self.steps += 1
         return Command.from_generalized(core.Gamma, self.n)
+
+    def compiled_info(self, post: bool, ref: TaskReference, F_e, force_ok, force_active, torque_ok, torque_active,
+                      ee_position, ee_rotation, q_err, F_e_nom, F_c_est, dx_e, manipulability: float,
+                      orientation_error: float) -> StepInfo:
+        """The :class:`StepInfo` of a compiled step from the core's outputs of that step (now:
+        :meth:`finish_compiled_step`; or as the compiled loop wrote them into a log row:
+        fastloop.CompiledLoop._row). Every array is new."""
+        info = StepInfo(self.phase, np.array(ee_position, dtype=float), np.array(ee_rotation, dtype=float), ref,
+                        joint_error=np.array(q_err, dtype=float), F_e_nominal=np.array(F_e_nom, dtype=float),
+                        F_c_estimate=_ZERO6)
+        info.force_qp_ok, info.force_qp_active = bool(force_ok), bool(force_active)
+        info.torque_qp_ok, info.torque_qp_active = bool(torque_ok), bool(torque_active)
+        if post:
+            info.F_c_estimate = np.array(F_c_est, dtype=float)
+        info.manipulability = manipulability
+        dx = dx_e
+        info.position_error = math.sqrt(dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])
+        info.orientation_error = orientation_error
+        info.F_e = np.array(F_e, dtype=float)
+        return info
 
     def safe_actuation(self, v: np.ndarray) -> np.ndarray:
         """The documented safe command: thrusters and wheels off, joints damped

@@ -470,23 +470,29 @@ class MujocoPlant:
     def measure(self) -> Measurement:
         """The measurement a real servicer would have (ground truth, no noise; SI units, see
         :class:`~orbitgrasp.control.unified.Measurement`). Every array is new."""
-        qpos, qvel = self._qpos, self._qvel
+        return self.measurement(float(self.data.time), self._qpos, self._qvel, self._R_base, self._R_client,
+                                self.interface_wrench() if self.grasped else np.zeros(6), self.grasped)
+
+    def measurement(self, t: float, qpos, qvel, R_base, R_client, wrench, grasped: bool) -> Measurement:
+        """:meth:`measure` of a state given by its MjData arrays (``qpos``, ``qvel``, the base's and
+        the client's ``xmat`` as 3x3) at time ``t``, with the grasp ``wrench`` (the compiled loop's
+        log rows: fastloop.CompiledLoop._row). Every array is new."""
         c, cd = self.client_qpos, self.client_dof
         qb, qc = qpos[3:7], qpos[c + 3 : c + 7]  # w x y z, normalized below (integration drift)
         return Measurement(
-            t=float(self.data.time),
+            t=t,
             base_position=qpos[0:3].copy(),
             base_quaternion=qpos[self._base_quat_xyzw] / math.sqrt(qb.dot(qb)),
-            base_twist=np.concatenate([self._R_base.T.dot(qvel[0:3]), qvel[3:6]]),
+            base_twist=np.concatenate([R_base.T.dot(qvel[0:3]), qvel[3:6]]),
             joint_positions=qpos[self._arm_q].copy(),
             joint_velocities=qvel[self._arm_v].copy(),
             wheel_velocities=qvel[self._wheel_v].copy(),
             wheel_positions=qpos[self._wheel_q].copy(),
             client_position=qpos[c : c + 3].copy(),
             client_quaternion=qpos[self._client_quat_xyzw] / math.sqrt(qc.dot(qc)),
-            client_twist=np.concatenate([self._R_client.T.dot(qvel[cd : cd + 3]), qvel[cd + 3 : cd + 6]]),
-            wrist_wrench=self.interface_wrench() if self.grasped else np.zeros(6),
-            grasped=self.grasped,
+            client_twist=np.concatenate([R_client.T.dot(qvel[cd : cd + 3]), qvel[cd + 3 : cd + 6]]),
+            wrist_wrench=wrench,
+            grasped=grasped,
         )
 
     def apply(self, cmd: Command) -> None:
@@ -539,15 +545,15 @@ class MujocoPlant:
         or wheel motor at its torque limit (the compiled loop knows no more than that)."""
         return self.thrust_saturated or bool(np.any(np.abs(motor_torques) >= self._motor_limit))
 
-    def add_thrust_impulse(self, R0: np.ndarray, r0: np.ndarray, dt: float) -> None:
+    def add_thrust_impulse(self, R0: np.ndarray, r0: np.ndarray, dt: float, end=None) -> None:
         """Add the thrusters' impulse over ``dt`` seconds during which their thrust was constant
         (the compiled loop's steps), by the trapezoidal rule on the base attitude ``R`` and the
-        lever ``r = p_b - c`` at the start (``R0, r0``) and now: the same rule as
-        :meth:`_accumulate_impulse` on the interval."""
+        lever ``r = p_b - c`` at the start (``R0, r0``) and now (or at ``end``, ``(R1, r1)``: a log
+        row inside a compiled block): the same rule as :meth:`_accumulate_impulse` on the interval."""
         if self.thrusters is None or dt <= 0:
             return
         f_b, tau_b = self.thrust_wrench[0:3], self.thrust_wrench[3:6]
-        R1, r1 = self._R_base, self.data.xpos[self.base_id] - self.data.subtree_com[0]
+        R1, r1 = end if end is not None else (self._R_base, self.data.xpos[self.base_id] - self.data.subtree_com[0])
         f0, f1 = R0.dot(f_b), R1.dot(f_b)
         t0, t1 = R0.dot(tau_b), R1.dot(tau_b)
         h = 0.5 * dt
@@ -638,33 +644,45 @@ class MujocoPlant:
         if not self.grasped:
             return np.zeros(6)
         cd = self.client_dof
-        f_client = self._qfrc_constraint[cd : cd + 3]  # world force on the client at its origin
-        tau_client = self._R_client.dot(self._qfrc_constraint[cd + 3 : cd + 6])  # world torque on the client
+        return self.wrench_from(self._qfrc_constraint[cd : cd + 6], self._R_client, self._p_client, self._R_ee, self._p_ee)
+
+    @staticmethod
+    def wrench_from(qfrc_client, R_client, p_client, R_ee, p_ee) -> np.ndarray:
+        """:meth:`interface_wrench` from the client's ``qfrc_constraint`` (6) and the client's and
+        end effector's poses (the compiled loop's log rows: fastloop.CompiledLoop._row)."""
+        f_client = qfrc_client[0:3]  # world force on the client at its origin
+        tau_client = R_client.dot(qfrc_client[3:6])  # world torque on the client
         # the same wrench about the end-effector point, then the reaction on the end effector
-        tau_at_ee = tau_client + cross3(self._p_client - self._p_ee, f_client)
-        Re_T = self._R_ee.T
+        tau_at_ee = tau_client + cross3(p_client - p_ee, f_client)
+        Re_T = R_ee.T
         return -np.concatenate([Re_T.dot(f_client), Re_T.dot(tau_at_ee)])
 
     # ----------------------------------------------------------------------------------------
     def momentum(self) -> dict[str, np.ndarray]:
         """Momenta in world axes: total linear (N s) and angular about the system CoM (N m s),
         the part stored in the wheels (their spin relative to the base), and the client's."""
-        m, d = self.model, self.data
-        mujoco.mj_subtreeVel(m, d)
-        total_lin = d.subtree_linvel[0] * m.body_subtreemass[0]
-        total_ang = d.subtree_angmom[0].copy()
-        R = self._R_base
-        h_w = np.zeros(3)
-        for (inertia, axis), speed in zip(self._wheel_h, self._qvel[self._wheel_v]):
-            h_w += inertia * speed * R.dot(axis)
+        d = self.data
+        mujoco.mj_subtreeVel(self.model, d)
         c = self.client_id
-        cm = m.body_mass[c]
+        return self.momentum_from(d.subtree_linvel[0], d.subtree_angmom[0], d.subtree_linvel[c], d.subtree_angmom[c],
+                                  self._R_base, self._qvel[self._wheel_v])
+
+    def momentum_from(self, linvel0, angmom0, linvel_client, angmom_client, R_base, wheel_speeds) -> dict[str, np.ndarray]:
+        """:meth:`momentum` from ``mj_subtreeVel``'s velocity and angular momentum of body 0 and the
+        client, the base's rotation and the wheel speeds (the compiled loop's log rows)."""
+        m = self.model
+        total_lin = linvel0 * m.body_subtreemass[0]
+        total_ang = angmom0.copy()
+        h_w = np.zeros(3)
+        for (inertia, axis), speed in zip(self._wheel_h, wheel_speeds):
+            h_w += inertia * speed * R_base.dot(axis)
+        cm = m.body_mass[self.client_id]
         return {
             "linear": total_lin,
             "angular": total_ang,
             "wheels": h_w,
-            "client_linear": cm * d.subtree_linvel[c],
-            "client_angular": d.subtree_angmom[c].copy(),
+            "client_linear": cm * linvel_client,
+            "client_angular": angmom_client.copy(),
         }
 
     def body_poses(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:

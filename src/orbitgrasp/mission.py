@@ -141,8 +141,9 @@ class Recorder:
 
     def put(self, name: str, value) -> None:
         """Set column ``name`` of the current row (a number, or an array of one shape for all rows)."""
-        col = self.cols.get(name)
-        if col is None:
+        try:
+            col = self.cols[name]
+        except KeyError:  # (a new column: NaN in the rows before)
             shape = np.shape(np.asarray(value, dtype=float))
             col = self.cols[name] = np.full((self.rows,) + shape, np.nan)
         col[self.k] = value  # (numpy converts, and broadcasts or raises on another shape, as asarray did)

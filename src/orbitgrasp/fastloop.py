@@ -510,7 +510,10 @@ class CompiledLoop:
         cmd = None
         if steps:  # (done, and the held steps: held_step)
             plant.applied, plant.saturated = self._plant_command(loop.applied, bool(loop.saturated))
-            if plant.thrusters is not None:  # the base: what the open valves push (plants/mujoco.py)
+            # the base: what the open valves push (plants/mujoco.py), in the block's steps after its
+            # last log row (a step stopped before its plant step: mission's, after its valves)
+            after = done - (status == BEFORE_PLANT) - (thrust_done + 1 if thrust_done else 0)
+            if plant.thrusters is not None and after > 0:
                 rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
         if status == EVENT:  # an overlap after the last step: the plant records it (the loop counted the limits)
             plant._monitor(self._h * plant.substeps, limits=False)

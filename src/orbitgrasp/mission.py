@@ -374,6 +374,8 @@ def run_mission(
                         valve_period(k - 1, cmd)
                     else:  # (a valve that closes at this step)
                         valves(k - 1)
+                    if pulsed is not None:  # (that step's thrust: control_step's peak)
+                        rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
                     meas_logged = plant.measure()
                     log_rows(k - 1, meas_logged, cmd)
                     if ident is not None and plant.grasped:  # (the block ends on the identification grid too)

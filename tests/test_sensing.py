@@ -71,6 +71,23 @@ def wrong_filter(truth, rng, settings=ClientFilterSettings()):
                         np.r_[guess_R.T @ (v - e[6:9]), w - e[9:12]], settings=settings), e
 
 
+def track(f, proc, truth, spec, steps, dt=0.05, covariance=True):
+    """Feed the pose sensor's samples of ``truth`` to filter ``f`` every ``dt`` for ``steps``
+    steps; returns the times, the estimate errors and (with ``covariance``) the covariances."""
+    times, errors, covs = [], [], []
+    for k in range(1, steps + 1):
+        t = dt * k
+        p, R, v, w = truth(t)
+        for smp in proc.step(t, relative(p, R)):
+            f.update(world_measurement(smp, spec))
+        e = f.estimate(t, covariance=covariance)
+        times.append(t)
+        errors.append(e.error(p, R, v, w))
+        if covariance:
+            covs.append(e.covariance)
+    return np.array(times), np.array(errors), np.array(covs)
+
+
 def run_client(spec, seed, duration, plant_dt=0.01, ignore_delay=False, truth=None):
     """Fly the pose sensor and the filter over a tumble; returns the filter and, at every plant
     step from 0.1 s on, ``(t, estimate error, covariance)`` and, at each arrival, the arrival time,
@@ -146,17 +163,8 @@ def test_client_filter_stays_consistent_with_an_inertia_error_when_its_process_n
     for q in (1e-3, 1e-5):
         rng = np.random.default_rng(0)
         f, _ = wrong_filter(truth, rng, ClientFilterSettings(angular_acceleration_noise_rad_s2_rt_hz=q))
-        proc = spec.process(rng)
-        errors, covs = [], []
-        for k in range(1, 401):
-            t = 0.05 * k
-            p, R, v, w = truth(t)
-            for s in proc.step(t, relative(p, R)):
-                f.update(world_measurement(s, spec))
-            e = f.estimate(t)
-            errors.append(e.error(p, R, v, w))
-            covs.append(e.covariance)
-        inside[q] = consistency(np.array(errors), np.array(covs))[1].min()
+        _, errors, covs = track(f, spec.process(rng), truth, spec, 400)
+        inside[q] = consistency(errors, covs)[1].min()
     assert inside[1e-3] >= 0.95 and inside[1e-5] < 0.8, inside
 
 
@@ -184,17 +192,8 @@ def test_client_filter_estimates_the_offset_of_the_com_from_the_tracked_frame():
     for sigma in (0.1, 0.0):
         rng = np.random.default_rng(4)
         f, _ = wrong_filter(truth, rng, ClientFilterSettings(com_offset_sigma_m=sigma))
-        proc = spec.process(rng)
-        errors, times = [], []
-        for k in range(1, 801):
-            t = 0.05 * k
-            p, R, v, w = truth(t)
-            for smp in proc.step(t, relative(p, R)):
-                f.update(world_measurement(smp, spec))
-            e = f.estimate(t, covariance=False)
-            errors.append(e.error(p, R, v, w))
-            times.append(t)
-        out[sigma] = (f, np.array(errors), np.array(times) >= 30.0, e.com_offset)
+        times, errors, _ = track(f, spec.process(rng), truth, spec, 800, covariance=False)
+        out[sigma] = (f, errors, times >= 30.0, f.estimate(times[-1], covariance=False).com_offset)
     f, err, late, c_est = out[0.1]
     assert np.linalg.norm(err[late, 0:3], axis=1).max() < 2e-3
     assert np.degrees(np.linalg.norm(err[late, 3:6], axis=1).max()) < 0.2

@@ -211,16 +211,16 @@ def test_principal_axes_follow_the_body_axes_not_the_ascending_order():
     """Moments (70, 50, 60) about x, y, z with a small product of inertia: column j of U is the
     principal axis nearest body axis j (U_jj > 0) and ev[j] the moment about it, not eigh's
     ascending order."""
-    from orbitgrasp.model.uncertainty import _principal_axes_near_body_axes
+    from orbitgrasp.model.uncertainty import principal_axes_near_body_axes
 
     I = np.diag([70.0, 50.0, 60.0])
     I[0, 1] = I[1, 0] = 0.1
-    ev, U = _principal_axes_near_body_axes(I)
+    ev, U = principal_axes_near_body_axes(I)
     assert ev[0] > 70.0 and ev[1] < 50.0 and abs(ev[2] - 60.0) < 1e-12
     assert np.all(np.diag(U) > 0.99)
     np.testing.assert_allclose(U @ np.diag(ev) @ U.T, I, atol=1e-12)
     # a negative product of inertia: the axes turn the other way (U_01 > 0), the diagonal stays positive
-    ev, U = _principal_axes_near_body_axes(np.diag([70.0, 50.0, 60.0]) - np.array([[0, 0.1, 0], [0.1, 0, 0], [0, 0, 0]]))
+    ev, U = principal_axes_near_body_axes(np.diag([70.0, 50.0, 60.0]) - np.array([[0, 0.1, 0], [0.1, 0, 0], [0, 0, 0]]))
     assert np.all(np.diag(U) > 0.99) and U[0, 1] > 0
 
 

@@ -33,7 +33,7 @@ from ..model.description import ClientDescription, RigidBody, ServicerDescriptio
 from ..model.dynamics import (ClientDynamics, ServicerDynamics, client_state_from_ee, constraint_wrench, constraint_wrench_map,
                               constraint_wrench_maps)
 from ..model.pinocchio_model import attach_client, build_client_model, build_servicer_model, grasped_client_model
-from ..model.uncertainty import ClientUncertainty
+from ..model.uncertainty import ClientSet, ClientUncertainty, principal_axes
 from ..ports import Command, Measurement
 from ..sensing.identification import (ClientIdentifier, Excitation, FreeMotionCoM, IdentificationConfig, InertialEstimate,
                                       MeanRegressor, params_from_body)
@@ -215,14 +215,12 @@ class UnifiedController:
 
     def set_client_set(self, bodies) -> None:
         """robust-set: the clients eq. (21) is imposed for (client body frame, CoM offsets from
-        the nominal CoM; :func:`orbitgrasp.model.dynamics.constraint_wrench_maps`), in both paths."""
-        self._set_bodies = list(bodies)
+        the nominal CoM; :func:`orbitgrasp.model.dynamics.constraint_wrench_maps`), in both paths.
+        ``bodies``: a :class:`ClientSet` (kept as it is) or :class:`RigidBody` objects."""
+        self._set_bodies = ClientSet.of(bodies)
         if self._core is not None:
-            K = len(self._set_bodies)
-            self._core.set_client_set(np.array([b.mass for b in self._set_bodies], float),
-                                      np.array([b.com for b in self._set_bodies], float).reshape(K, 3),
-                                      np.array([b.inertia for b in self._set_bodies], float).reshape(3 * K, 3),
-                                      ForceLimitQP.SET_MARGIN)
+            cs = self._set_bodies
+            self._core.set_client_set(cs.masses, cs.coms, cs.inertias.reshape(3 * len(cs), 3), ForceLimitQP.SET_MARGIN)
 
     # ----------------------------------------------------------------------------------------
     @classmethod
@@ -474,13 +472,7 @@ class UnifiedController:
         I1 = R.T @ est.inertia @ R
         k = self.config.identification.set_sigma
         u0 = self.config.client_uncertainty or ClientUncertainty()
-        I0 = np.asarray(b0.inertia, float)
-        if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
-            U = np.eye(3)
-        else:
-            from ..model.uncertainty import _principal_axes_near_body_axes
-
-            U = _principal_axes_near_body_axes(I0)[1]
+        U = principal_axes(b0.inertia)[1]
         w_est = np.concatenate([[k * est.mass_rel_std * est.mass], k * est.moment_std(R @ U), k * est.com_std(R), np.zeros(3)])
         w0 = u0.width
         w1 = np.where(w0 > 0, np.minimum(w0, w_est), w_est)
@@ -498,16 +490,24 @@ class UnifiedController:
                 cs1, w1[4:7] = 0.5 * (lo + hi), 0.5 * (hi - lo)
                 log.warning("client CoM: the F/T estimate and the free-motion bound disagree; the set takes both")
         u = self._id_used
-        out = dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0, sets=None,
-                   cs=(u.get("cs", u["c"]), cs1))
-        if self._set_bodies is not None:  # the set's cover at both ends (the blend interpolates them, below)
-            try:
-                B1 = ClientUncertainty(w1[0], w1[1:4], w1[4:7], w1[7:10]).cover(RigidBody(est.mass, cs1, 0.5 * (I1 + I1.T)))
-            except DescriptionError:
-                B1 = None
-            if B1 is not None and len(B1) == len(self._set_bodies):
-                out["sets"] = (list(self._set_bodies), B1)
-        return out
+        # (the set's covers at both ends: _blend_sets, built by the blend's first update; most
+        # targets are only compared with the client in use, _differs, and dropped)
+        return dict(t0=t0, m=(u["m"], est.mass), c=(u["c"], c1), I=(u["I"], I1), w=(u["w"], w1), s=0.0,
+                    cs=(u.get("cs", u["c"]), cs1), set0=self._set_bodies)
+
+    def _blend_sets(self, b: dict):
+        """The robust set's covers at both ends of the blend ``b`` (the set in use when the target
+        was made, and the estimate's), or None when they do not correspond client by client (the
+        estimate's cover is not usable or has another size)."""
+        B0 = b["set0"]
+        if B0 is None:
+            return None
+        w1, I1 = b["w"][1], b["I"][1]
+        try:
+            B1 = ClientUncertainty(w1[0], w1[1:4], w1[4:7], w1[7:10]).cover(RigidBody(b["m"][1], b["cs"][1], 0.5 * (I1 + I1.T)))
+        except DescriptionError:
+            return None
+        return (B0, B1) if len(B1) == len(B0) else None
 
     def _blend_step(self, t: float) -> None:
         b = self._blend
@@ -533,12 +533,14 @@ class UnifiedController:
         body = RigidBody(float(mass), com, 0.5 * (inertia + inertia.T))
         c = self.client_desc
         desc = ClientDescription(body, c.grasp_rotation, c.grasp_translation, c.half_extents)
-        if self._set_bodies is not None and b.get("sets") is not None:
+        if self._set_bodies is not None and "sets" not in b:
+            b["sets"] = self._blend_sets(b)
+        if self._set_bodies is not None and b["sets"] is not None:
             # the covers at both ends, client by client (a convex combination of rigid bodies is
-            # one; the cover of the interpolated widths, rebuilt, costs ~40 ms for 432 clients)
+            # one), as arrays (ClientSet.blend; the cover of the interpolated widths, rebuilt,
+            # costs ~1 ms for 432 clients)
             B0, B1 = b["sets"]
-            self.set_client_set([RigidBody((1 - s) * x.mass + s * y.mass, (1 - s) * x.com + s * y.com,
-                                           (1 - s) * x.inertia + s * y.inertia) for x, y in zip(B0, B1)])
+            self.set_client_set(B0.blend(B1, s))
         elif self._set_bodies is not None:  # (the covers differ in size: the cover of the interpolated widths)
             w = (1 - s) * b["w"][0] + s * b["w"][1]
             cs = (1 - s) * b["cs"][0] + s * b["cs"][1]  # (the set's CoM center: the model's, or cut by the free-motion bound)

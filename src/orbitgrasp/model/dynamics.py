@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from .pinocchio_model import ClientModel, ServicerModel
+from .uncertainty import ClientSet
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -183,7 +184,8 @@ def constraint_wrench_maps(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq. (19) for several candidate clients at once: ``F_c = S_k F'_e + f_k`` for each body.
 
-    ``bodies``: :class:`~orbitgrasp.model.description.RigidBody` objects in the client's body
+    ``bodies``: a :class:`~orbitgrasp.model.uncertainty.ClientSet` or
+    :class:`~orbitgrasp.model.description.RigidBody` objects in the client's body
     frame, which sits at ``ee_T_client`` in the end-effector frame (the grasp), so a body's
     ``com`` is its CoM offset from the nominal one. Returns ``S`` (K x 6 x 6) and ``f`` (K x 6),
     world axes, about the end-effector origin, like :func:`constraint_wrench_map` (which it
@@ -205,10 +207,11 @@ def constraint_wrench_maps(
     w = s.Je[3:] @ v_s
     R_c = s.ee_rotation @ ee_T_client.rotation  # client body axes -> world
     p_c = s.ee_rotation @ ee_T_client.translation  # nominal CoM from the end-effector origin
-    m = np.array([b.mass for b in bodies])
-    r = p_c + np.array([b.com for b in bodies]) @ R_c.T  # (K, 3)
-    Iw = R_c @ np.array([b.inertia for b in bodies]) @ R_c.T  # (K, 3, 3)
-    K = len(bodies)
+    cs = ClientSet.of(bodies)
+    m = cs.masses
+    r = p_c + cs.coms @ R_c.T  # (K, 3)
+    Iw = R_c @ cs.inertias @ R_c.T  # (K, 3, 3)
+    K = len(cs)
     Sr = np.zeros((K, 3, 3))
     Sr[:, 0, 1], Sr[:, 0, 2], Sr[:, 1, 2] = -r[:, 2], r[:, 1], -r[:, 0]
     Sr[:, 1, 0], Sr[:, 2, 0], Sr[:, 2, 1] = r[:, 2], -r[:, 1], r[:, 0]

@@ -20,6 +20,7 @@ adds no points, so a zero-width set has one point, the nominal client.
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,11 +58,7 @@ class ClientUncertainty:
 
     def body(self, nominal: RigidBody, d: np.ndarray) -> RigidBody:
         """The client at the offsets ``d`` (10, see :attr:`width`) from ``nominal``."""
-        I0 = nominal.inertia
-        if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
-            ev, U = np.diag(I0).copy(), np.eye(3)  # the scenario's principal moments, body axes
-        else:
-            ev, U = _principal_axes_near_body_axes(I0)
+        ev, U = principal_axes(nominal.inertia)
         R = U @ exp_so3(d[7:10]) if np.any(d[7:10]) else U
         return RigidBody(nominal.mass + d[0], nominal.com + d[4:7], R @ np.diag(ev + d[1:4]) @ R.T)
 
@@ -93,7 +90,7 @@ class ClientUncertainty:
         out[:, 4:] = np.repeat(combos[:, 1:], n, axis=0)
         return out
 
-    def vertices(self, nominal: RigidBody, com_levels: int = 2) -> list[RigidBody]:
+    def vertices(self, nominal: RigidBody, com_levels: int = 2) -> "ClientSet":
         """The bodies at the cover's points (:meth:`offsets`; with ``com_levels = 2`` the box's
         vertices); raises :class:`DescriptionError` if one of them is not a rigid body (mass <= 0,
         a moment <= 0 or the triangle inequality broken): the set then claims clients that
@@ -101,10 +98,10 @@ class ClientUncertainty:
 
         The same bodies as :meth:`body` at each offset, built for all offsets at once (one
         eigen-decomposition of the nominal inertia, batched products and checks): the controller
-        rebuilds the cover at each identification update (432 clients in ~1 ms instead of ~30)."""
+        rebuilds the cover at each identification update (432 clients in ~1 ms instead of ~30),
+        and keeps them as arrays (:class:`ClientSet`)."""
         I0 = nominal.inertia
-        diagonal = np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max())
-        ev, U = (np.diag(I0).copy(), np.eye(3)) if diagonal else _principal_axes_near_body_axes(I0)
+        ev, U = principal_axes(I0)
         try:
             offsets = self.offsets(com_levels, ev)
         except DescriptionError as exc:
@@ -128,9 +125,9 @@ class ClientUncertainty:
                 check_inertia("client uncertainty vertex", masses[k], inertias[k])
             except DescriptionError as exc:
                 raise DescriptionError(f"{exc} (the [client.uncertainty] bounds are too wide)") from None
-        return [RigidBody(float(masses[k]), coms[k], inertias[k]) for k in range(K)]
+        return ClientSet(masses, coms, inertias)
 
-    def cover(self, nominal: RigidBody) -> list[RigidBody]:
+    def cover(self, nominal: RigidBody) -> "ClientSet":
         """The clients the robust force QP enforces eq. (21) on: the vertices in mass, moments
         and axes times a ``COVER_COM_LEVELS``-point grid per CoM axis (docs/theory.md, "Robust
         force limit", has why the CoM needs more than its two extremes)."""
@@ -141,7 +138,59 @@ class ClientUncertainty:
         return [self.body(nominal, rng.uniform(-1.0, 1.0, 10) * self.width) for _ in range(n)]
 
 
-def _principal_axes_near_body_axes(I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+class ClientSet(Sequence):
+    """Clients as arrays (``K`` of them, client body frame, SI units): ``masses`` (K), ``coms``
+    (K x 3) and ``inertias`` about the CoM (K x 3 x 3); a sequence of :class:`RigidBody` (built
+    on access). What the controller hands the robust force QP (:meth:`ClientUncertainty.cover`):
+    arrays, so that the identification's blend moves the set without building a body per client
+    (:meth:`blend`)."""
+
+    __slots__ = ("masses", "coms", "inertias")
+
+    def __init__(self, masses, coms, inertias):
+        self.masses = np.asarray(masses, dtype=float).reshape(-1)
+        K = len(self.masses)
+        self.coms = np.asarray(coms, dtype=float).reshape(K, 3)
+        self.inertias = np.asarray(inertias, dtype=float).reshape(K, 3, 3)
+
+    @classmethod
+    def of(cls, bodies) -> "ClientSet":
+        """``bodies`` (a ClientSet, returned as it is, or :class:`RigidBody` objects) as arrays."""
+        if isinstance(bodies, ClientSet):
+            return bodies
+        bodies = list(bodies)
+        return cls(np.array([b.mass for b in bodies], float), np.array([b.com for b in bodies], float).reshape(-1, 3),
+                   np.array([b.inertia for b in bodies], float).reshape(-1, 3, 3))
+
+    def __len__(self) -> int:
+        return len(self.masses)
+
+    def __getitem__(self, k):
+        if isinstance(k, slice):
+            return ClientSet(self.masses[k], self.coms[k], self.inertias[k])
+        return RigidBody(float(self.masses[k]), self.coms[k].copy(), self.inertias[k].copy())
+
+    def blend(self, other: "ClientSet", s: float) -> "ClientSet":
+        """Client by client ``(1 - s) self + s other`` in mass, CoM and inertia about the CoM (a
+        convex combination of rigid bodies is one: the pseudo-inertia is linear in them)."""
+        if len(other) != len(self):
+            raise ValueError(f"client sets of {len(self)} and {len(other)} clients do not correspond")
+        return ClientSet((1 - s) * self.masses + s * other.masses, (1 - s) * self.coms + s * other.coms,
+                         (1 - s) * self.inertias + s * other.inertias)
+
+
+def principal_axes(I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The principal moments and axes ``(ev, U)``, ``I = U diag(ev) U^T``, that the bounds on the
+    moments refer to: the diagonal and the body axes when ``I`` is diagonal (to 1e-12 of its
+    largest entry; a scenario's ``principal_moi_kg_m2``), else
+    :func:`principal_axes_near_body_axes`."""
+    I = np.asarray(I, dtype=float)
+    if np.allclose(I, np.diag(np.diag(I)), atol=1e-12 * np.abs(I).max()):
+        return np.diag(I).copy(), np.eye(3)
+    return principal_axes_near_body_axes(I)
+
+
+def principal_axes_near_body_axes(I: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigen-decomposition ``I = U diag(ev) U^T`` with column ``j`` of ``U`` the principal axis
     nearest to body axis ``j`` (and ``U_jj > 0``), so that the bounds on the moments keep their
     meaning (moment about x, y, z) for an inertia that is almost diagonal, e.g. an identified

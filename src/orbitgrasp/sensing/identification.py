@@ -179,14 +179,10 @@ def set_prior(nominal: RigidBody, T: pin.SE3 | None, uncertainty, samples: int =
     axis term ``m c c^T`` of a CoM offset across the handle is of second order: a first-order map
     of the set would call it impossible). Floors (0.1 % of the mass and of each moment, 1 mm)
     keep the covariance invertible for zero bounds."""
-    from ..model.uncertainty import _principal_axes_near_body_axes
+    from ..model.uncertainty import principal_axes
 
     u = uncertainty
-    I0 = np.asarray(nominal.inertia, float)
-    if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
-        ev, U = np.diag(I0).copy(), np.eye(3)
-    else:
-        ev, U = _principal_axes_near_body_axes(I0)
+    ev, U = principal_axes(nominal.inertia)
     r3 = math.sqrt(3.0)
     w_m = max(u.mass, r3 * 1e-3 * nominal.mass)
     w_I = np.maximum(np.asarray(u.principal_moi, float), r3 * 1e-3 * ev)

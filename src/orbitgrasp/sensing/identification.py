@@ -74,7 +74,7 @@ set the QP guards from the first post-grasp step, when the interaction force pea
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -366,6 +366,7 @@ class ClientIdentifier:
             self.A0[NP:, NP:] = np.diag(np.repeat(np.asarray(bias_std, float), 3) ** -2.0)
         self._theta = log_cholesky_from_params(pi0)  # warm start of the projection
         self._Y = np.zeros((6, NP))
+        self._Phi = np.hstack([np.zeros((6, NP)), np.eye(6)]) if estimate_bias else None
 
     def regressor(self, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """``Phi`` (6 x n) of one sample: ``w_meas = Phi [pi; b] + noise``."""
@@ -386,7 +387,11 @@ class ClientIdentifier:
         """Add one sample given its Newton-Euler regressor ``Y`` (6 x 10; ``w = -Y pi + b``), e.g.
         the period-mean row of :class:`MeanRegressor`; ``weight``: the sample's information
         relative to one reading (the mean of ``weight`` readings)."""
-        Phi = -Y if not self.estimate_bias else np.hstack([-Y, np.eye(6)])
+        if self.estimate_bias:  # (Phi = [-Y, I], in a buffer that keeps the identity)
+            Phi = self._Phi
+            np.negative(Y, out=Phi[:, :NP])
+        else:
+            Phi = -Y
         PW = Phi.T * (self.W * float(weight))
         self.A += PW @ Phi
         self.g += PW @ w
@@ -570,30 +575,33 @@ class Excitation:
         self.base, self.c, self.t0, self.T, self.A = base, np.asarray(center, float), float(t0), float(duration), float(amplitude)
         self.t_end = self.t0 + self.T
         self._r0 = np.asarray(base.p_e, float) - self.c
+        self._R0 = np.asarray(base.R_e, float)
+        self._R0T = self._R0.T
+        self._w = 2 * np.pi * self.FREQ
 
     def theta(self, t: float) -> np.ndarray:
         tau = min(max(t - self.t0, 0.0), self.T)
-        return self.A * math.sin(math.pi * tau / self.T) ** 2 * np.sin(2 * np.pi * self.FREQ * tau + self.PHASE)
+        return self.A * math.sin(math.pi * tau / self.T) ** 2 * np.sin(self._w * tau + self.PHASE)
+
+    def _rotation(self, t: float) -> np.ndarray:
+        return self._R0 @ pin.exp3(self.theta(t))
 
     def _pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        R0 = np.asarray(self.base.R_e, float)
-        R = R0 @ pin.exp3(self.theta(t))
-        return R, self.c + R @ R0.T @ self._r0
+        R = self._rotation(t)
+        return R, self.c + R @ self._R0T @ self._r0
 
     def __call__(self, t: float):
         """The reference at ``t`` (the base one outside the excitation)."""
         if not (self.t0 < t < self.t_end):
             return self.base
-        import dataclasses
-
         h = 1e-3  # central differences of the smooth pose: O(h^2) ~ 1e-8 relative
         (Rm, pm), (R, p), (Rp, pp) = self._pose(t - h), self._pose(t), self._pose(t + h)
-        (Rmm, _), (Rpp, _) = self._pose(t - 2 * h), self._pose(t + 2 * h)
+        Rmm, Rpp = self._rotation(t - 2 * h), self._rotation(t + 2 * h)
         w = pin.log3(Rp @ Rm.T) / (2 * h)  # world axes
         dw = (pin.log3(Rpp @ R.T) - pin.log3(R @ Rmm.T)) / (4 * h * h)
         v = (pp - pm) / (2 * h)
         a = (pp - 2 * p + pm) / (h * h)
-        return dataclasses.replace(self.base, R_e=R, p_e=p, v_e=np.concatenate([v, w]), a_e=np.concatenate([a, dw]))
+        return replace(self.base, R_e=R, p_e=p, v_e=np.concatenate([v, w]), a_e=np.concatenate([a, dw]))
 
 
 class MeanRegressor:
@@ -692,6 +700,7 @@ class FreeMotionCoM:
         self.noise_info2 = 0.0  # (its squares: the share's spread)
         self.samples = 0
         self.t0: float | None = None
+        self._Phi = np.hstack([np.zeros((3, 3)), np.eye(3), np.zeros((3, 3))])
 
     def add(self, t: float, R: np.ndarray, v_body: np.ndarray, w_body: np.ndarray) -> None:
         """One measured twist: attitude ``R`` (body to world), the origin's velocity ``v_body``
@@ -703,9 +712,11 @@ class FreeMotionCoM:
             return
         if self.t0 is None:
             self.t0 = float(t)
-        Phi = np.hstack([-R @ skew(w), np.eye(3), (float(t) - self.t0) * np.eye(3)])
+        Phi = self._Phi  # [-R [w]x, I, (t - t_0) I] (the identity block stays)
+        Phi[:, :3] = -R @ skew(w)
+        Phi[[0, 1, 2], [6, 7, 8]] = float(t) - self.t0
         # the attitude noise turns R [w]x d by about |w| |d| sigma_theta, and [w]x by |w| sigma_theta
-        wa2 = (float(np.linalg.norm(w)) * self.attitude_noise) ** 2
+        wa2 = (math.sqrt(float(w.dot(w))) * self.attitude_noise) ** 2
         s2 = self.sigma2 + wa2 * self.d_max**2
         self.A += Phi.T @ Phi / s2
         self.g += Phi.T @ y / s2
@@ -848,13 +859,11 @@ class IdentificationFeed:
         if k % self.every or self._count == 0 or k == self._last:
             return
         self._last = k
-        import dataclasses
-
         n = self._count
         w = self._sum / n + self.rng.normal(0.0, 1.0, 6) * self.sigma / math.sqrt(n)
         self._sum[:] = 0.0
         self._count = 0
-        self.ctrl.identify(dataclasses.replace(meas, wrist_wrench=w), readings=n)
+        self.ctrl.identify(replace(meas, wrist_wrench=w), readings=n)
 
     @property
     def pre_grasp(self) -> bool:

@@ -139,7 +139,7 @@ def test_the_set_the_qp_guards_holds_the_plants_client_at_every_change():
     assert np.all((chi - clo)[[0, 2]] < 0.05 * 2 * w[[0, 2]]) and (chi - clo)[1] == pytest.approx(2 * w[1])
     assert r.metrics["client_id_time_s"] is not None  # (the blends to the F/T estimate are in `seen` too)
     I_true = np.diag(truth.inertia)
-    tol_I = 1e-4 * I_true  # the scenario's 70.0 and 46.66 are 58.33 +-20.007 %: 0.004 kg m^2 outside the declared +-20 %
+    tol_I = 1e-9 * I_true  # (the scenario's 69.99 and 46.67 are 0.006 kg m^2 inside the declared 58.33 +-20 %)
     for t, ((mlo, mhi), (ilo, ihi), (clo, chi)) in seen:
         assert mlo <= truth.mass <= mhi, (t - tg, mlo, mhi)
         assert np.all(ilo <= I_true + tol_I) and np.all(I_true <= ihi + tol_I), (t - tg, ilo, ihi)

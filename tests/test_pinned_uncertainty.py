@@ -322,3 +322,33 @@ def test_moment_vertices_keep_a_cut_box_vertex_exactly_at_the_tolerance():
     assert wz - 0.25 == edge
     v = moment_vertices(I0, np.array([0.25, 0.0, wz]))
     assert len(v) == 5 and any(np.array_equal(r, [0.25, 0.0, wz]) for r in v)
+
+
+def test_client_set_holds_the_covers_bodies_and_blends_them_client_by_client():
+    """The cover as arrays (ClientSet): its bodies are vertices()'s, ClientSet.of keeps them bit
+    for bit, and blend() is the body-by-body convex combination (0: the first set, 1: the
+    second), whose every client is a rigid body; sets of different sizes do not blend."""
+    from orbitgrasp.model.uncertainty import ClientSet
+
+    u = ClientUncertainty(mass=30.0, principal_moi=[5.0, 6.0, 7.0], com=[0.05, 0.0, 0.02], axes=[0.02, 0.0, 0.0])
+    a = u.cover(NOMINAL)
+    other = RigidBody(380.0, np.array([0.03, 0.0, -0.01]), np.diag([55.0, 58.0, 66.0]))
+    b = ClientUncertainty(mass=3.0, principal_moi=[0.5, 0.6, 0.7], com=[0.005, 0.0, 0.002], axes=[0.02, 0.0, 0.0]).cover(other)
+    assert isinstance(a, ClientSet) and len(a) == len(b) == 2 * 8 * 9 * 2
+    again = ClientSet.of(list(a))
+    for x, y in ((again.masses, a.masses), (again.coms, a.coms), (again.inertias, a.inertias)):
+        np.testing.assert_array_equal(x, y)
+    assert ClientSet.of(a) is a
+    for s in (0.0, 0.3, 1.0):
+        c = a.blend(b, s)
+        for k in (0, 17, len(a) - 1):
+            x, y, z = a[k], b[k], c[k]
+            assert z.mass == (1 - s) * x.mass + s * y.mass
+            np.testing.assert_array_equal(z.com, (1 - s) * x.com + s * y.com)
+            np.testing.assert_array_equal(z.inertia, (1 - s) * x.inertia + s * y.inertia)
+        ev = np.linalg.eigvalsh(c.inertias)
+        assert np.all(ev[:, 0] > 0) and np.all(ev[:, 0] + ev[:, 1] >= ev[:, 2])
+    np.testing.assert_array_equal(a.blend(b, 0.0).inertias, a.inertias)
+    np.testing.assert_array_equal(a.blend(b, 1.0).masses, b.masses)
+    with pytest.raises(ValueError, match="do not correspond"):
+        a.blend(a[:3], 0.5)

@@ -96,6 +96,9 @@ _TRIL = [(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (3, 2)]
 # Parametrizations
 
 
+_TRIU = np.triu_indices(3)  # (the upper triangle of a 3 x 3 inertia, row by row: xx xy xz yy yz zz)
+
+
 def params_from_body(body: RigidBody, T: pin.SE3 | None = None) -> np.ndarray:
     """``pi`` (10) of a rigid body (frame at its CoM) placed at ``T`` in the sensor frame."""
     I = body.to_pinocchio()
@@ -273,7 +276,7 @@ class InertialEstimate:
             return np.full(3, self.inertia_rel_std * np.linalg.norm(self.inertia))
         C = self.cov_mci[4:, 4:]
         out = np.empty(3)
-        iu = np.triu_indices(3)
+        iu = _TRIU
         for k in range(3):
             u = np.asarray(R, float)[:, k]
             M = np.outer(u, u)
@@ -475,7 +478,7 @@ class ClientIdentifier:
         # first-order propagation of P through pi -> (m, c, I_c)
         def out(p):
             mm, cc, II = body_from_params(p)
-            return np.concatenate([[mm], cc, II[np.triu_indices(3)]])
+            return np.concatenate([[mm], cc, II[_TRIU]])
 
         G = np.zeros((10, NP))
         for k in range(NP):

@@ -74,7 +74,7 @@ set the QP guards from the first post-grasp step, when the interaction force pea
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -94,6 +94,9 @@ _TRIL = [(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (3, 2)]
 
 # --------------------------------------------------------------------------------------------
 # Parametrizations
+
+
+_TRIU = np.triu_indices(3)  # (the upper triangle of a 3 x 3 inertia, row by row: xx xy xz yy yz zz)
 
 
 def params_from_body(body: RigidBody, T: pin.SE3 | None = None) -> np.ndarray:
@@ -179,14 +182,10 @@ def set_prior(nominal: RigidBody, T: pin.SE3 | None, uncertainty, samples: int =
     axis term ``m c c^T`` of a CoM offset across the handle is of second order: a first-order map
     of the set would call it impossible). Floors (0.1 % of the mass and of each moment, 1 mm)
     keep the covariance invertible for zero bounds."""
-    from ..model.uncertainty import _principal_axes_near_body_axes
+    from ..model.uncertainty import principal_axes
 
     u = uncertainty
-    I0 = np.asarray(nominal.inertia, float)
-    if np.allclose(I0, np.diag(np.diag(I0)), atol=1e-12 * np.abs(I0).max()):
-        ev, U = np.diag(I0).copy(), np.eye(3)
-    else:
-        ev, U = _principal_axes_near_body_axes(I0)
+    ev, U = principal_axes(nominal.inertia)
     r3 = math.sqrt(3.0)
     w_m = max(u.mass, r3 * 1e-3 * nominal.mass)
     w_I = np.maximum(np.asarray(u.principal_moi, float), r3 * 1e-3 * ev)
@@ -277,7 +276,7 @@ class InertialEstimate:
             return np.full(3, self.inertia_rel_std * np.linalg.norm(self.inertia))
         C = self.cov_mci[4:, 4:]
         out = np.empty(3)
-        iu = np.triu_indices(3)
+        iu = _TRIU
         for k in range(3):
             u = np.asarray(R, float)[:, k]
             M = np.outer(u, u)
@@ -370,6 +369,7 @@ class ClientIdentifier:
             self.A0[NP:, NP:] = np.diag(np.repeat(np.asarray(bias_std, float), 3) ** -2.0)
         self._theta = log_cholesky_from_params(pi0)  # warm start of the projection
         self._Y = np.zeros((6, NP))
+        self._Phi = np.hstack([np.zeros((6, NP)), np.eye(6)]) if estimate_bias else None
 
     def regressor(self, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """``Phi`` (6 x n) of one sample: ``w_meas = Phi [pi; b] + noise``."""
@@ -390,7 +390,11 @@ class ClientIdentifier:
         """Add one sample given its Newton-Euler regressor ``Y`` (6 x 10; ``w = -Y pi + b``), e.g.
         the period-mean row of :class:`MeanRegressor`; ``weight``: the sample's information
         relative to one reading (the mean of ``weight`` readings)."""
-        Phi = -Y if not self.estimate_bias else np.hstack([-Y, np.eye(6)])
+        if self.estimate_bias:  # (Phi = [-Y, I], in a buffer that keeps the identity)
+            Phi = self._Phi
+            np.negative(Y, out=Phi[:, :NP])
+        else:
+            Phi = -Y
         PW = Phi.T * (self.W * float(weight))
         self.A += PW @ Phi
         self.g += PW @ w
@@ -474,7 +478,7 @@ class ClientIdentifier:
         # first-order propagation of P through pi -> (m, c, I_c)
         def out(p):
             mm, cc, II = body_from_params(p)
-            return np.concatenate([[mm], cc, II[np.triu_indices(3)]])
+            return np.concatenate([[mm], cc, II[_TRIU]])
 
         G = np.zeros((10, NP))
         for k in range(NP):
@@ -574,30 +578,33 @@ class Excitation:
         self.base, self.c, self.t0, self.T, self.A = base, np.asarray(center, float), float(t0), float(duration), float(amplitude)
         self.t_end = self.t0 + self.T
         self._r0 = np.asarray(base.p_e, float) - self.c
+        self._R0 = np.asarray(base.R_e, float)
+        self._R0T = self._R0.T
+        self._w = 2 * np.pi * self.FREQ
 
     def theta(self, t: float) -> np.ndarray:
         tau = min(max(t - self.t0, 0.0), self.T)
-        return self.A * math.sin(math.pi * tau / self.T) ** 2 * np.sin(2 * np.pi * self.FREQ * tau + self.PHASE)
+        return self.A * math.sin(math.pi * tau / self.T) ** 2 * np.sin(self._w * tau + self.PHASE)
+
+    def _rotation(self, t: float) -> np.ndarray:
+        return self._R0 @ pin.exp3(self.theta(t))
 
     def _pose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        R0 = np.asarray(self.base.R_e, float)
-        R = R0 @ pin.exp3(self.theta(t))
-        return R, self.c + R @ R0.T @ self._r0
+        R = self._rotation(t)
+        return R, self.c + R @ self._R0T @ self._r0
 
     def __call__(self, t: float):
         """The reference at ``t`` (the base one outside the excitation)."""
         if not (self.t0 < t < self.t_end):
             return self.base
-        import dataclasses
-
         h = 1e-3  # central differences of the smooth pose: O(h^2) ~ 1e-8 relative
         (Rm, pm), (R, p), (Rp, pp) = self._pose(t - h), self._pose(t), self._pose(t + h)
-        (Rmm, _), (Rpp, _) = self._pose(t - 2 * h), self._pose(t + 2 * h)
+        Rmm, Rpp = self._rotation(t - 2 * h), self._rotation(t + 2 * h)
         w = pin.log3(Rp @ Rm.T) / (2 * h)  # world axes
         dw = (pin.log3(Rpp @ R.T) - pin.log3(R @ Rmm.T)) / (4 * h * h)
         v = (pp - pm) / (2 * h)
         a = (pp - 2 * p + pm) / (h * h)
-        return dataclasses.replace(self.base, R_e=R, p_e=p, v_e=np.concatenate([v, w]), a_e=np.concatenate([a, dw]))
+        return replace(self.base, R_e=R, p_e=p, v_e=np.concatenate([v, w]), a_e=np.concatenate([a, dw]))
 
 
 class MeanRegressor:
@@ -696,6 +703,7 @@ class FreeMotionCoM:
         self.noise_info2 = 0.0  # (its squares: the share's spread)
         self.samples = 0
         self.t0: float | None = None
+        self._Phi = np.hstack([np.zeros((3, 3)), np.eye(3), np.zeros((3, 3))])
 
     def add(self, t: float, R: np.ndarray, v_body: np.ndarray, w_body: np.ndarray) -> None:
         """One measured twist: attitude ``R`` (body to world), the origin's velocity ``v_body``
@@ -707,9 +715,11 @@ class FreeMotionCoM:
             return
         if self.t0 is None:
             self.t0 = float(t)
-        Phi = np.hstack([-R @ skew(w), np.eye(3), (float(t) - self.t0) * np.eye(3)])
+        Phi = self._Phi  # [-R [w]x, I, (t - t_0) I] (the identity block stays)
+        Phi[:, :3] = -R @ skew(w)
+        Phi[[0, 1, 2], [6, 7, 8]] = float(t) - self.t0
         # the attitude noise turns R [w]x d by about |w| |d| sigma_theta, and [w]x by |w| sigma_theta
-        wa2 = (float(np.linalg.norm(w)) * self.attitude_noise) ** 2
+        wa2 = (math.sqrt(float(w.dot(w))) * self.attitude_noise) ** 2
         s2 = self.sigma2 + wa2 * self.d_max**2
         self.A += Phi.T @ Phi / s2
         self.g += Phi.T @ y / s2
@@ -852,13 +862,11 @@ class IdentificationFeed:
         if k % self.every or self._count == 0 or k == self._last:
             return
         self._last = k
-        import dataclasses
-
         n = self._count
         w = self._sum / n + self.rng.normal(0.0, 1.0, 6) * self.sigma / math.sqrt(n)
         self._sum[:] = 0.0
         self._count = 0
-        self.ctrl.identify(dataclasses.replace(meas, wrist_wrench=w), readings=n)
+        self.ctrl.identify(replace(meas, wrist_wrench=w), readings=n)
 
     @property
     def pre_grasp(self) -> bool:

@@ -218,6 +218,10 @@ def test_the_tool_hitting_the_handle_far_from_the_grasp_pose_is_a_collision(tmp_
         assert m["min_clearance_m"] < 0 and "handle" in m["min_clearance_pair"]
     assert runs[0].metrics["collision"]["t_s"] == pytest.approx(runs[1].metrics["collision"]["t_s"], abs=1e-9)
     assert runs[0].metrics["python_loop_steps"] <= 2
+    # the row of the contact: the controller's columns are those of the step that met it in both
+    # loops (the compiled block's last step, not the last step at which a block stopped)
+    for col in ("t", "ee_position", "ee_position_des", "F_e", "joint_torque"):
+        np.testing.assert_allclose(runs[0].log[col][-1], runs[1].log[col][-1], atol=1e-8, err_msg=col)
     r = run_mission(load_scenario(_write(tmp_path, "default.toml", text)), duration=20.0)
     assert r.metrics["collision"] is None and r.metrics["outcome"] != "collision"
 

@@ -192,6 +192,7 @@ class CompiledLoop:
         self.rows_ok = bool(getattr(compiled._core, "LOOP_HAS_ROWS", False))
         self.row_writer = None  # mission._record_row (set by run_mission)
         self._row_data, self._rows = None, ()
+        self._block_refs = None  # the reference rows of the last block (_run_loop)
         if self.rows_ok:
             self._row_layout = self._layout(m.nq, m.nv, ctrl.n, ctrl.r)
         self._h = float(m.opt.timestep)
@@ -513,6 +514,7 @@ class CompiledLoop:
         sn = self.sensors
         times = np.fromiter(self._step_times(count), float, count) if sn is not None or window or rows else self._none
         refs, last_ref = self._references(count, times if times.size == count else None)
+        self._block_refs = refs  # (a contact's row: _finish)
         if sn is not None:
             sn.reserve(count)
             normals = sn.block
@@ -559,6 +561,20 @@ class CompiledLoop:
         post, window, last_ref, done, status = self._run_loop(count, before_plant, rows)
         return done, status, self._finish(rec, post, window, last_ref, done, status, t_start, lever0)
 
+    def _core_info(self, post: bool, window: bool, i: int):
+        """``ctrl.info`` of the block's step ``i`` (its last one: the core and the loop hold its
+        outputs), with that step's reference (:meth:`_references`' rows; in the capture window's
+        hand-over the loop's own)."""
+        ctrl, loop, core = self.ctrl, self._loop, self.ctrl._core
+        if window:
+            ref = TaskReference(np.array(loop.ref_R), np.array(loop.ref_p), np.array(loop.ref_v), np.array(loop.ref_a),
+                                *(np.array(x[min(i, len(x) - 1)]) for x in self._block_refs[4:]))
+        else:
+            ref = TaskReference(*(np.array(x[min(i, len(x) - 1)]) for x in self._block_refs))
+        return ctrl.compiled_info(post, ref, loop.F_e, loop.force_ok, loop.force_active, loop.torque_ok,
+                                  loop.torque_active, core.ee_position, core.ee_rotation, core.q_err, core.F_e_nom,
+                                  core.F_c_est, core.dx_e, core.manipulability(), core.orientation_error(ref.R_e))
+
     def _finish(self, rec, post, window, last_ref, done, status, t_start, lever0=None) -> Command | None:
         """:meth:`run`'s bookkeeping after ``Loop.run`` (:meth:`_take`, the plant's command, the
         controller's counters and, for a step stopped before its plant step, ``ctrl.info``): the
@@ -576,6 +592,8 @@ class CompiledLoop:
                 rec.peak("peak_thruster_torque_Nm", float(np.abs(plant.thrust_wrench[3:]).max()))
         if status == EVENT:  # an overlap after the last step: the plant records it (the loop counted the limits)
             plant._monitor(self._h * plant.substeps, limits=False)
+            if done and self._block_refs is not None:  # the contact's row: ctrl.info of the step that met it
+                ctrl.info = self._core_info(post, window, done - 1)
         if status == BEFORE_PLANT:
             ctrl.steps += steps - 1  # finish_compiled_step counts the last one
             if window:  # the reference the loop used (the hand-over's blend)
